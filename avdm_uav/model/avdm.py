@@ -1,0 +1,112 @@
+"""The Angular Velocity Decoding Model as one object with one verb: ``step``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from avdm_uav.errors import ConfigError
+from avdm_uav.model import kernels as K
+from avdm_uav.model.config import AVDMConfig
+from avdm_uav.model.decoder import Decoded, make_decoder
+from avdm_uav.model.estimate import Estimate, Invalid
+from avdm_uav.model.frames import FrameClock, Timing, check_frame
+
+
+class AVDM:
+    """Texture, motion and decoding layers over a stream of frames.
+
+    ``AVDM(config, shape=(rows, cols))``; ``step(frame, t_s=None) -> Estimate``;
+    ``reset()``. Frames are 2-D, uint8 (or uint16) or float in [0, 1]. Without timestamps
+    frames are taken as consecutive at ``config.frame_rate_hz``; with them, a frame that
+    goes backwards is ignored and a gap refills the delay lines.
+    """
+
+    name = "avdm"
+
+    def __init__(self, config: AVDMConfig | None = None, shape: tuple[int, int] | None = None) -> None:
+        self.config = config = config if config is not None else AVDMConfig()
+        rows, cols = shape if shape is not None else (config.rows, config.cols)
+        if not (isinstance(rows, (int, np.integer)) and isinstance(cols, (int, np.integer))):
+            raise ConfigError(f"shape: must be two whole numbers (rows, cols), got {shape!r}")
+        if rows < K.MIN_ROWS or cols < 1:
+            raise ConfigError(f"shape: need at least {K.MIN_ROWS} rows x 1 column, got {rows} x {cols}")
+        self.shape = (int(rows), int(cols))
+        self.decoder = make_decoder(config, self.shape[0])
+        self._delay = config.delay_frames
+        self._window = config.window_frames
+        self._warm_up = config.warm_up_frames
+        lags = max(config.persistence_steps, self._delay) + 1
+        n = self.shape[0] * self.shape[1]
+        self._coef = np.zeros(config.persistence_steps + 1, np.float32)
+        self._coef[1:] = config.persistence_coefficients
+        self._images = np.zeros((2, *self.shape), np.float32)
+        self._scratch = np.zeros(n, np.float32)
+        self._hist = np.zeros((lags, n), np.float32)
+        self._ring = np.zeros((self._window, K.N_STATS), np.float64)
+        self._out = np.zeros(K.N_OUT, np.float64)
+        self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
+        self._frame_index = -1
+        self.reset()
+
+    @property
+    def memory_bytes(self) -> int:
+        """Bytes of per-instance state arrays."""
+        return sum(a.nbytes for a in (self._images, self._scratch, self._hist, self._ring, self._out, self._coef))
+
+    def reset(self) -> None:
+        """Forget all motion history (the next frame starts a new stream)."""
+        self._clock.reset()
+        self._restart()
+
+    def _restart(self) -> None:
+        self._hist.fill(0.0)
+        self._ring.fill(0.0)
+        self._slot = 0
+        self._head = 0
+        self._since = 0  # frames processed since the delay lines were last emptied
+
+    def step(self, frame: np.ndarray, t_s: float | None = None) -> Estimate:
+        """Process one frame and return the estimate for it."""
+        frame, scale, check_range = check_frame(frame, self.shape)
+        self._frame_index += 1
+        index = self._frame_index
+        timing, reason, _missed = self._clock.classify(t_s)
+        if timing is Timing.IGNORE:
+            return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
+        if timing is Timing.GAP:
+            self._restart()
+        status = K.avdm_frame(
+            frame, scale, check_range, self._images, self._slot, self._hist, self._head,
+            self._coef, self._delay, self._since > 0, self._scratch, self._ring, self._since % self._window,
+            min(self._since + 1, self._window), self._out,
+        )  # fmt: skip
+        if status == K.STATUS_NONFINITE:
+            self._restart()  # the stream is broken here: refill the delay lines after it
+            return Estimate.invalid(Invalid.NON_FINITE, index, t_s)
+        if status == K.STATUS_OUT_OF_RANGE:
+            lo, hi = self._out[K.S_IMIN], self._out[K.S_IMAX]
+            raise ValueError(
+                f"float frames must hold intensities in [0, 1]; this one spans [{lo:.4g}, {hi:.4g}] "
+                "(pass uint8, or scale the frame)"
+            )
+        self._slot ^= 1
+        self._head = (self._head + 1) % self._hist.shape[0]
+        self._since += 1
+        decoded: Decoded = self.decoder.decode(self._out)
+        if self._since <= self._warm_up:
+            reason = reason if timing is Timing.GAP else Invalid.WARMING_UP
+            return Estimate(math.nan, False, reason, decoded.contrast, decoded.period_deg, decoded.response, t_s, index)
+        if timing is Timing.FAST:
+            return Estimate(
+                math.nan, False, Invalid.RATE_MISMATCH, decoded.contrast, decoded.period_deg, decoded.response, t_s, index
+            )
+        return Estimate(
+            decoded.omega_deg_s, decoded.reason is None, decoded.reason,
+            decoded.contrast, decoded.period_deg, decoded.response, t_s, index,
+        )  # fmt: skip
+
+    def window_aggregate(self) -> np.ndarray:
+        """A copy of the last window means (see ``kernels.S_*``); for fitting and tests."""
+        return self._out.copy()

@@ -1,0 +1,55 @@
+"""What every detector returns for a frame."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+
+class Invalid(enum.StrEnum):
+    """Why an estimate is not valid (the value is what logs and JSON carry)."""
+
+    WARMING_UP = "warming-up"  # delay lines and the averaging window are still filling
+    NON_FINITE = "non-finite-pixels"  # NaN or inf in the frame; the frame was skipped
+    BLACK_FRAME = "black-frame"  # Imax + Imin == 0: contrast undefined
+    LOW_CONTRAST = "low-contrast"  # contrast below min_contrast (a uniform frame has 0)
+    NO_BOUNDARIES = "no-texture-boundaries"  # no binarised edge along the motion axis
+    NON_POSITIVE_RESPONSE = "non-positive-response"  # R <= 0: no usable motion signal
+    OUT_OF_RANGE = "out-of-calibrated-range"  # the response lies beyond the decoder's table
+    TIMESTAMP_BACKWARDS = "timestamp-not-increasing"  # frame ignored
+    TIMESTAMP_NON_FINITE = "timestamp-not-finite"  # frame ignored
+    GAP = "frame-gap"  # frames were missed: delay lines refilled from this frame on
+    RATE_MISMATCH = "frame-interval-too-short"  # frames arrive faster than the configured rate
+    NO_FLOW = "no-flow"  # an optical-flow peer found nothing to track
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """One frame's estimate of the angular velocity of the image motion.
+
+    ``omega_deg_s`` is NaN whenever ``valid`` is False, and ``reason`` then says why.
+    Positive omega is motion in the preferred direction (the scene moving toward
+    increasing row index). ``contrast``, ``period_deg`` and ``response`` are the texture
+    and motion layers' outputs averaged over the model's window (NaN where undefined).
+    """
+
+    omega_deg_s: float
+    valid: bool
+    reason: Invalid | None
+    contrast: float
+    period_deg: float
+    response: float
+    t_s: float | None
+    frame_index: int
+
+    @staticmethod
+    def invalid(
+        reason: Invalid,
+        frame_index: int,
+        t_s: float | None = None,
+        contrast: float = math.nan,
+        period_deg: float = math.nan,
+        response: float = math.nan,
+    ) -> Estimate:
+        return Estimate(math.nan, False, reason, contrast, period_deg, response, t_s, frame_index)
