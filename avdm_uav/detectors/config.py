@@ -1,0 +1,103 @@
+"""Parameters of the peer detectors (``configs/peers.yaml``)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from avdm_uav.configio import build, load_yaml, require
+from avdm_uav.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class PowerLaw:
+    """omega = a * x^b: how a peer's response x becomes deg/s (fitted by ``avdm-uav fit``)."""
+
+    a: float = 1.0
+    b: float = 0.5
+    fitted_by: str | None = None
+
+    def __post_init__(self) -> None:
+        require(math.isfinite(self.a) and self.a > 0, "a", f"must be > 0, got {self.a}")
+        require(math.isfinite(self.b), "b", f"must be finite, got {self.b}")
+
+
+@dataclass(frozen=True)
+class HRConfig:
+    """Hassenstein-Reichardt correlator, fully opponent, low-pass delay."""
+
+    highpass_s: float = 0.05  # photoreceptor high-pass time constant (removes the mean)
+    lowpass_s: float = 0.01  # the delay filter: first-order low-pass time constant
+    decoder: PowerLaw = field(default_factory=PowerLaw)
+
+    def __post_init__(self) -> None:
+        require(self.highpass_s > 0, "highpass_s", "must be > 0")
+        require(self.lowpass_s > 0, "lowpass_s", "must be > 0")
+
+
+@dataclass(frozen=True)
+class HRBalancedConfig:
+    """Zanker's HR-balanced detector: pure delay, partial opponency alpha."""
+
+    highpass_s: float = 0.05
+    tau_s: float = 0.005  # pure delay (whole frames)
+    alpha: float = 0.25
+    decoder: PowerLaw = field(default_factory=PowerLaw)
+
+    def __post_init__(self) -> None:
+        require(self.highpass_s > 0, "highpass_s", "must be > 0")
+        require(self.tau_s > 0, "tau_s", "must be > 0")
+        require(0 <= self.alpha <= 1, "alpha", "must be in [0, 1]")
+
+
+@dataclass(frozen=True)
+class CHRConfig:
+    """Cope et al. 2016: ratio of two HR-balanced detectors with different delays."""
+
+    highpass_s: float = 0.05
+    tau_fast_s: float = 0.005
+    tau_slow_s: float = 0.015
+    alpha: float = 0.25
+    decoder: PowerLaw = field(default_factory=PowerLaw)
+
+    def __post_init__(self) -> None:
+        require(self.highpass_s > 0, "highpass_s", "must be > 0")
+        require(0 < self.tau_fast_s < self.tau_slow_s, "tau_slow_s", "must exceed tau_fast_s > 0")
+        require(0 <= self.alpha <= 1, "alpha", "must be in [0, 1]")
+
+
+@dataclass(frozen=True)
+class FarnebackConfig:
+    """OpenCV dense optical flow (cv2.calcOpticalFlowFarneback) parameters."""
+
+    pyr_scale: float = 0.5
+    levels: int = 3
+    winsize: int = 15
+    iterations: int = 3
+    poly_n: int = 5
+    poly_sigma: float = 1.2
+    border_px: int = 4  # flow this close to the image edge is not averaged
+
+    def __post_init__(self) -> None:
+        require(0 < self.pyr_scale < 1, "pyr_scale", "must be in (0, 1)")
+        require(self.levels >= 1, "levels", "must be >= 1")
+        require(self.winsize >= 3, "winsize", "must be >= 3")
+        require(self.iterations >= 1, "iterations", "must be >= 1")
+        require(self.poly_n in (5, 7), "poly_n", "must be 5 or 7")
+        require(self.border_px >= 0, "border_px", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class PeersConfig:
+    hr: HRConfig = field(default_factory=HRConfig)
+    hr_balanced: HRBalancedConfig = field(default_factory=HRBalancedConfig)
+    c_hr: CHRConfig = field(default_factory=CHRConfig)
+    farneback: FarnebackConfig = field(default_factory=FarnebackConfig)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> PeersConfig:
+        try:
+            return build(cls, load_yaml(path))
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None

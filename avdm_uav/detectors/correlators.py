@@ -1,0 +1,162 @@
+"""Peer motion detectors from the literature, on the same eye as the AVDM.
+
+All three see the photoreceptor signal through a first-order temporal high-pass (the usual
+front end of elementary motion detector models; it removes the mean so a large DC term
+does not swamp the correlation), correlate row neighbours along the motion axis, and
+average over the field and the model's window:
+
+- ``hr``: Hassenstein-Reichardt 1956, fully opponent, first-order low-pass as the delay:
+  ``R = <LP(S_y) S_{y+1} - S_y LP(S_{y+1})>``.
+- ``hr-balanced``: Zanker et al. 1999, pure delay tau and partial opponency alpha:
+  ``R = <S_y(t - tau) S_{y+1}(t) - alpha S_y(t) S_{y+1}(t - tau)>``.
+- ``c-hr``: Cope et al. 2016, the ratio of two HR-balanced detectors with a short and a
+  long delay (5 and 15 ms): ``r = R(tau_fast) / R(tau_slow)``.
+
+None of them measures texture, so each turns its response into deg/s with a power law
+``omega = a x^b`` fitted on gratings (``avdm-uav fit``); that is as far as these models go.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from avdm_uav.detectors.base import PeerDetector, Window
+from avdm_uav.detectors.config import CHRConfig, HRBalancedConfig, HRConfig, PowerLaw
+from avdm_uav.errors import ConfigError
+from avdm_uav.model.config import AVDMConfig
+from avdm_uav.model.estimate import Invalid
+
+
+def _frames(seconds: float, eye: AVDMConfig, key: str) -> int:
+    n = round(seconds * eye.frame_rate_hz)
+    if n < 1:
+        raise ConfigError(f"{key}: {seconds} s is shorter than one frame at {eye.frame_rate_hz} Hz")
+    return n
+
+
+class HighPass:
+    """First-order temporal high-pass per pixel: y[n] = k (y[n-1] + x[n] - x[n-1])."""
+
+    def __init__(self, shape: tuple[int, int], tau_s: float, dt_s: float) -> None:
+        self.k = np.float32(tau_s / (tau_s + dt_s))
+        self.x = np.zeros(shape, np.float32)
+        self.y = np.zeros(shape, np.float32)
+
+    def update(self, img: np.ndarray, first: bool) -> np.ndarray:
+        if first:
+            self.y.fill(0.0)
+        else:
+            self.y = self.k * (self.y + img - self.x)
+        self.x = img
+        return self.y
+
+
+def _balanced(old: np.ndarray, now: np.ndarray, alpha: float) -> float:
+    """<S_y(t - tau) S_{y+1}(t) - alpha S_y(t) S_{y+1}(t - tau)> over the field."""
+    return float(np.mean(old[:-1] * now[1:]) - alpha * np.mean(now[:-1] * old[1:]))
+
+
+class _PowerLawPeer(PeerDetector):
+    decoder: PowerLaw
+
+    def _omega(self, response: float) -> tuple[float, Invalid | None]:
+        if not response > 0.0 or not math.isfinite(response):
+            return math.nan, Invalid.NON_POSITIVE_RESPONSE
+        return self.decoder.a * response**self.decoder.b, None
+
+
+class HR(_PowerLawPeer):
+    name = "hr"
+
+    def __init__(self, eye: AVDMConfig, config: HRConfig, shape: tuple[int, int] | None = None) -> None:
+        super().__init__(eye, shape)
+        self.decoder = config.decoder
+        self._hp = HighPass(self.shape, config.highpass_s, self.dt_s)
+        self._k_lp = np.float32(self.dt_s / (config.lowpass_s + self.dt_s))
+        self._lp = np.zeros(self.shape, np.float32)
+        self._win = Window(self._window)
+        self.warm_up_frames = _frames(config.highpass_s + config.lowpass_s, eye, "hr.highpass_s") + self._window
+
+    def _restart(self) -> None:
+        self._lp.fill(0.0)
+        self._win.clear()
+
+    def _update(self, img: np.ndarray, first: bool) -> float:
+        s = self._hp.update(img, first)
+        self._lp += self._k_lp * (s - self._lp)
+        lp = self._lp
+        r = float(np.mean(lp[:-1] * s[1:]) - np.mean(s[:-1] * lp[1:]))
+        return self._win.push(r)
+
+
+class _DelayLine:
+    """The last ``n + 1`` high-passed frames."""
+
+    def __init__(self, shape: tuple[int, int], n: int) -> None:
+        self.buf = np.zeros((n + 1, *shape), np.float32)
+        self.head = 0
+
+    def clear(self) -> None:
+        self.buf.fill(0.0)
+        self.head = 0
+
+    def push(self, s: np.ndarray) -> None:
+        self.head = (self.head + 1) % self.buf.shape[0]
+        self.buf[self.head] = s
+
+    def ago(self, k: int) -> np.ndarray:
+        return self.buf[(self.head - k) % self.buf.shape[0]]
+
+
+class HRBalanced(_PowerLawPeer):
+    name = "hr-balanced"
+
+    def __init__(self, eye: AVDMConfig, config: HRBalancedConfig, shape: tuple[int, int] | None = None) -> None:
+        super().__init__(eye, shape)
+        self.decoder = config.decoder
+        self.alpha = config.alpha
+        self._d = _frames(config.tau_s, eye, "hr_balanced.tau_s")
+        self._hp = HighPass(self.shape, config.highpass_s, self.dt_s)
+        self._line = _DelayLine(self.shape, self._d)
+        self._win = Window(self._window)
+        self.warm_up_frames = _frames(config.highpass_s, eye, "hr_balanced.highpass_s") + self._d + self._window
+
+    def _restart(self) -> None:
+        self._line.clear()
+        self._win.clear()
+
+    def _update(self, img: np.ndarray, first: bool) -> float:
+        self._line.push(self._hp.update(img, first))
+        return self._win.push(_balanced(self._line.ago(self._d), self._line.ago(0), self.alpha))
+
+
+class CHR(_PowerLawPeer):
+    name = "c-hr"
+
+    def __init__(self, eye: AVDMConfig, config: CHRConfig, shape: tuple[int, int] | None = None) -> None:
+        super().__init__(eye, shape)
+        self.decoder = config.decoder
+        self.alpha = config.alpha
+        self._fast = _frames(config.tau_fast_s, eye, "c_hr.tau_fast_s")
+        self._slow = _frames(config.tau_slow_s, eye, "c_hr.tau_slow_s")
+        if self._slow <= self._fast:
+            raise ConfigError("c_hr.tau_slow_s: must be at least one frame longer than tau_fast_s")
+        self._hp = HighPass(self.shape, config.highpass_s, self.dt_s)
+        self._line = _DelayLine(self.shape, self._slow)
+        self._win_fast = Window(self._window)
+        self._win_slow = Window(self._window)
+        self.warm_up_frames = _frames(config.highpass_s, eye, "c_hr.highpass_s") + self._slow + self._window
+
+    def _restart(self) -> None:
+        self._line.clear()
+        self._win_fast.clear()
+        self._win_slow.clear()
+
+    def _update(self, img: np.ndarray, first: bool) -> float:
+        self._line.push(self._hp.update(img, first))
+        now = self._line.ago(0)
+        fast = self._win_fast.push(_balanced(self._line.ago(self._fast), now, self.alpha))
+        slow = self._win_slow.push(_balanced(self._line.ago(self._slow), now, self.alpha))
+        return fast / slow if slow > 0.0 else math.nan

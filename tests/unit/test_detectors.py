@@ -1,0 +1,75 @@
+"""Every registered detector obeys the same interface."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from avdm_uav.detectors import Detector, available_detectors, get_detector
+from avdm_uav.detectors.config import PeersConfig
+from avdm_uav.errors import FrameError
+from avdm_uav.model import AVDMConfig, Estimate, Invalid
+from avdm_uav.paths import DEFAULT_PEERS_CONFIG
+from avdm_uav.stimuli import Eye, Grating, Waveform, grating_frames
+
+NAMES = available_detectors()
+
+
+def test_that_the_registry_has_the_papers_peers() -> None:
+    assert set(NAMES) >= {"avdm", "avdm-cal", "hr", "hr-balanced", "c-hr", "farneback"}
+
+
+def test_that_an_unknown_name_lists_the_available_ones() -> None:
+    with pytest.raises(ValueError, match="available: avdm, avdm-cal"):
+        get_detector("lucas-kanade")
+
+
+@pytest.fixture(params=NAMES)
+def detector(request: pytest.FixtureRequest, shipped_config: AVDMConfig) -> Detector:
+    return get_detector(request.param, shipped_config, PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG))
+
+
+def test_that_every_detector_returns_estimates_valid_after_warm_up(detector: Detector) -> None:
+    assert isinstance(detector, Detector)
+    frames = grating_frames(Grating(30.0, 250.0, 0.7, Waveform.CHECKERBOARD, 1, 5.0), Eye(), 80)
+    ests = [detector.step(f, i / 200.0) for i, f in enumerate(frames)]
+    assert all(isinstance(e, Estimate) for e in ests)
+    assert not ests[0].valid and ests[0].reason is Invalid.WARMING_UP
+    assert ests[-1].valid and math.isfinite(ests[-1].omega_deg_s) and ests[-1].omega_deg_s > 0
+    for e in ests:
+        assert e.valid == (e.reason is None)
+        assert e.valid or math.isnan(e.omega_deg_s)
+    assert [e.frame_index for e in ests] == list(range(80))
+
+
+def test_that_every_detector_resets(detector: Detector) -> None:
+    frames = grating_frames(Grating(30.0, 250.0, 0.7, Waveform.CHECKERBOARD), Eye(), 60)
+    a = [detector.step(f).omega_deg_s for f in frames]
+    detector.reset()
+    b = [detector.step(f).omega_deg_s for f in frames]
+    assert np.array_equal(np.array(a), np.array(b), equal_nan=True)
+
+
+def test_that_every_detector_rejects_a_wrong_shape(detector: Detector) -> None:
+    with pytest.raises(FrameError):
+        detector.step(np.zeros((10, 10), np.uint8))
+
+
+def test_that_every_detector_flags_nan_pixels_and_black_frames(detector: Detector) -> None:
+    frames = grating_frames(Grating(30.0, 250.0, 0.7, Waveform.CHECKERBOARD), Eye(), 60)
+    for f in frames:
+        detector.step(f)
+    bad = frames[0].copy()
+    bad[3, 3] = np.nan
+    assert detector.step(bad).reason is Invalid.NON_FINITE
+    for _ in range(40):
+        est = detector.step(np.zeros((66, 60), np.uint8))
+    assert est.reason is Invalid.BLACK_FRAME
+
+
+def test_that_every_detector_ignores_a_timestamp_going_backwards(detector: Detector) -> None:
+    frames = grating_frames(Grating(30.0, 250.0, 0.7, Waveform.CHECKERBOARD), Eye(), 10)
+    detector.step(frames[0], 1.0)
+    assert detector.step(frames[1], 0.5).reason is Invalid.TIMESTAMP_BACKWARDS
