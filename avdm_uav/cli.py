@@ -1,0 +1,148 @@
+"""The ``avdm-uav`` command line: parsing only; each command is a typed function elsewhere."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shlex
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from avdm_uav.errors import AVDMError, ConfigError
+
+
+def _detectors(text: str) -> list[str]:
+    return [d.strip() for d in text.split(",") if d.strip()]
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = text.lower().split("x")
+        return int(h), int(w)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must look like 320x240 (width x height), got {text!r}") from None
+
+
+def _load_avdm(path: Path | None):
+    from avdm_uav.model import AVDMConfig
+    from avdm_uav.paths import DEFAULT_AVDM_CONFIG, shipped
+
+    return AVDMConfig.from_yaml(path if path is not None else shipped(DEFAULT_AVDM_CONFIG))
+
+
+def _load_peers(path: Path | None):
+    from avdm_uav.detectors.config import PeersConfig
+    from avdm_uav.paths import DEFAULT_PEERS_CONFIG
+
+    if path is not None:
+        return PeersConfig.from_yaml(path)
+    return PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG) if DEFAULT_PEERS_CONFIG.is_file() else PeersConfig()
+
+
+def cmd_gratings(args: argparse.Namespace) -> int:
+    from avdm_uav.commands import gratings
+
+    spec = gratings.QUICK if args.quick else None
+    gratings.run(args.out, args.detectors, _load_avdm(args.config), _load_peers(args.peers), spec, args.acceptance_deg)
+    return 0
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from avdm_uav.commands import fit
+    from avdm_uav.model import AVDMConfig
+    from avdm_uav.paths import DEFAULT_AVDM_CONFIG, DEFAULT_PEERS_CONFIG
+
+    src = args.config if args.config is not None else DEFAULT_AVDM_CONFIG
+    config = AVDMConfig.from_yaml(src) if src.is_file() else AVDMConfig()
+    overrides = {
+        k: v
+        for k, v in (
+            ("pixel_pitch_deg", args.pixel_pitch_deg),
+            ("frame_rate_hz", args.frame_rate_hz),
+            ("rows", args.rows),
+            ("cols", args.cols),
+            ("tau_s", args.tau_s),
+        )
+        if v is not None
+    }
+    if overrides:
+        # A new eye: the old fit does not apply to it, so start from an unfitted decoder.
+        from avdm_uav.model import DecoderConfig
+
+        config = dataclasses.replace(config, **overrides, decoder=DecoderConfig(kind=config.decoder.kind))
+    from avdm_uav.model import DecoderKind
+
+    config = dataclasses.replace(config, decoder=dataclasses.replace(config.decoder, kind=DecoderKind(args.decoder), table=None))
+    out = args.out if args.out is not None else src
+    peers_out = args.peers_out if args.peers_out is not None else (None if args.no_peers else DEFAULT_PEERS_CONFIG)
+    command = "avdm-uav fit " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else "avdm-uav fit"
+    fit.run(config, out, _load_peers(None), peers_out, fit.QUICK if args.quick else None, args.acceptance_deg, command.strip())
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from avdm_uav.commands import bench
+
+    bench.run(tuple(args.sizes) if args.sizes else ((66, 60), (240, 320)), _load_avdm(args.config), args.seconds, args.json)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="avdm-uav", description="Visually guided terrain following with the AVDM.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    g = sub.add_parser("gratings", help="the paper's grating sweep (Fig 4) for the detectors")
+    g.add_argument("--out", type=Path, required=True, help="output directory")
+    g.add_argument("--detectors", type=_detectors, default=None, help="comma-separated names (default: all)")
+    g.add_argument("--config", type=Path, default=None, help="model config (default: configs/avdm.yaml)")
+    g.add_argument("--peers", type=Path, default=None, help="peer detectors config (default: configs/peers.yaml)")
+    g.add_argument("--acceptance-deg", type=float, default=None, help="ommatidial acceptance angle FWHM (default: the pitch)")
+    g.add_argument("--quick", action="store_true", help="a small sweep (for smoke tests)")
+    g.set_defaults(func=cmd_gratings)
+
+    f = sub.add_parser("fit", help="fit the decoders (eq 10 and the calibrated table) for an eye")
+    f.add_argument("--config", type=Path, default=None, help="config to start from (default: configs/avdm.yaml)")
+    f.add_argument("--out", type=Path, default=None, help="where to write the fitted config (default: --config)")
+    f.add_argument("--peers-out", type=Path, default=None, help="where to write the peers' fits (default: configs/peers.yaml)")
+    f.add_argument("--no-peers", action="store_true", help="do not write the peers' fits")
+    f.add_argument("--pixel-pitch-deg", type=float, default=None)
+    f.add_argument("--frame-rate-hz", type=float, default=None)
+    f.add_argument("--rows", type=int, default=None)
+    f.add_argument("--cols", type=int, default=None)
+    f.add_argument("--tau-s", type=float, default=None)
+    f.add_argument("--acceptance-deg", type=float, default=None, help="acceptance angle FWHM (default: the pitch)")
+    f.add_argument(
+        "--decoder", choices=("calibrated", "paper"), default="calibrated", help="the decoder the written config selects"
+    )
+    f.add_argument("--quick", action="store_true", help="a coarse fit (for smoke tests)")
+    f.set_defaults(func=cmd_fit)
+
+    b = sub.add_parser("bench", help="time AVDM.step against OpenCV Farneback")
+    b.add_argument("--seconds", type=float, default=4.0, help="timing per size and detector")
+    b.add_argument("--sizes", type=_size, nargs="*", default=None, help="frame sizes WxH (default: 60x66 320x240)")
+    b.add_argument("--config", type=Path, default=None)
+    b.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
+    b.set_defaults(func=cmd_bench)
+
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (AVDMError, ConfigError) as exc:
+        print(f"avdm-uav {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"avdm-uav {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"avdm-uav {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,104 @@
+"""``avdm-uav bench``: AVDM.step against OpenCV Farneback on the same frames, one core."""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from avdm_uav import cv
+from avdm_uav.detectors.config import FarnebackConfig
+from avdm_uav.model import AVDM, AVDMConfig
+
+
+@dataclass(frozen=True)
+class BenchRow:
+    rows: int
+    cols: int
+    avdm_fps: float
+    farneback_fps: float
+    ratio: float
+    avdm_us_per_frame: float
+    farneback_us_per_frame: float
+    avdm_memory_bytes: int
+
+
+def texture_frames(shape: tuple[int, int], n: int, seed: int = 0, speed_px: float = 0.75) -> np.ndarray:
+    """A seeded blurred-noise texture drifting down the rows, as uint8 frames (n, H, W)."""
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    tall = h + math.ceil(speed_px * n) + 8
+    base = rng.random((tall, w))
+    # Smooth with a separable 5-tap binomial so the texture has structure at a few pixels.
+    k = np.array([1, 4, 6, 4, 1], float) / 16.0
+    for axis in (0, 1):
+        base = np.apply_along_axis(lambda v: np.convolve(v, k, mode="same"), axis, base)
+    base = (base - base.min()) / (base.max() - base.min())
+    rows = np.arange(h, dtype=float)
+    frames = np.empty((n, h, w), np.uint8)
+    for i in range(n):
+        y = rows + (tall - h - 4) - speed_px * i  # scene moves toward increasing row index
+        y0 = np.floor(y).astype(int)
+        f = (y - y0)[:, None]
+        img = (1 - f) * base[y0] + f * base[y0 + 1]
+        frames[i] = np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
+    return frames
+
+
+def _time(fn, frames: np.ndarray, min_s: float) -> float:
+    """Seconds per frame, looping over ``frames`` for at least ``min_s``."""
+    n = 0
+    t0 = time.perf_counter()
+    while True:
+        for i in range(1, frames.shape[0]):
+            fn(i)
+        n += frames.shape[0] - 1
+        dt = time.perf_counter() - t0
+        if dt >= min_s:
+            return dt / n
+
+
+def bench_size(shape: tuple[int, int], config: AVDMConfig, seconds: float = 1.0, rounds: int = 5) -> BenchRow:
+    frames = texture_frames(shape, 200)
+    model = AVDM(config, shape)
+    fb = FarnebackConfig()
+
+    def avdm_step(i: int) -> None:
+        model.step(frames[i])
+
+    def farneback_step(i: int) -> None:
+        cv.farneback_flow(frames[i - 1], frames[i], fb.pyr_scale, fb.levels, fb.winsize, fb.iterations, fb.poly_n, fb.poly_sigma)
+
+    avdm_step(1)
+    farneback_step(1)  # warm both (JIT compile, OpenCV buffers)
+    a_times, f_times = [], []
+    for _ in range(rounds):  # interleaved rounds; the median resists a busy neighbour
+        a_times.append(_time(avdm_step, frames, seconds / rounds))
+        f_times.append(_time(farneback_step, frames, seconds / rounds))
+    a, f = statistics.median(a_times), statistics.median(f_times)
+    return BenchRow(shape[0], shape[1], 1.0 / a, 1.0 / f, f / a, a * 1e6, f * 1e6, model.memory_bytes)
+
+
+def run(
+    sizes: tuple[tuple[int, int], ...] = ((66, 60), (240, 320)),
+    config: AVDMConfig | None = None,
+    seconds: float = 4.0,
+    json_path: Path | None = None,
+) -> list[BenchRow]:
+    config = config if config is not None else AVDMConfig()
+    rows = [bench_size(s, config, seconds) for s in sizes]
+    print("AVDM.step vs OpenCV Farneback, same frames, single thread (median of 5 interleaved rounds)")
+    print(f"{'size':>9}  {'AVDM fps':>10}  {'Farneback fps':>13}  {'ratio':>6}  {'AVDM us':>8}  {'state KiB':>9}")
+    for r in rows:
+        print(
+            f"{r.cols:>4}x{r.rows:<4}  {r.avdm_fps:>10.0f}  {r.farneback_fps:>13.0f}  {r.ratio:>5.1f}x  {r.avdm_us_per_frame:>8.1f}  {r.avdm_memory_bytes / 1024:>9.1f}"
+        )
+    if json_path is not None:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps([asdict(r) for r in rows], indent=2) + "\n")
+    return rows
