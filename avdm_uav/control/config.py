@@ -1,0 +1,100 @@
+"""Configuration of the terrain-following controller (a scenario's or the launcher's
+``controller:`` section)."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+from avdm_uav.configio import require
+
+
+class ControlLaw(enum.StrEnum):
+    CLIMB_RATE = "climb-rate"  # climb rate = K (eps + T_d d eps/dt), clamped: what a PX4/ArduPilot velocity loop takes
+    THRUST = "thrust"  # the paper's: lift = weight + rho eps, as a normalised collective thrust
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """The paper's initial phase: level flight (lift = weight) while the estimate settles,
+    then omega_set = the mean estimate over a short window."""
+
+    settle_s: float = 0.4  # level flight before averaging starts
+    window_s: float = 0.5  # omega_set is the mean valid estimate over this window
+    min_valid_fraction: float = 0.5  # of the window's frames; else the window slides on
+    max_s: float = 5.0  # give up (no flight) if no window qualified by then
+
+    def __post_init__(self) -> None:
+        require(self.settle_s >= 0, "settle_s", "must be >= 0")
+        require(self.window_s > 0, "window_s", "must be > 0")
+        require(0 < self.min_valid_fraction <= 1, "min_valid_fraction", "must be in (0, 1]")
+        require(self.max_s >= self.settle_s + self.window_s, "max_s", "must be at least settle_s + window_s")
+
+
+@dataclass(frozen=True)
+class KalmanConfig:
+    """Smoothing of the estimate with filterpy's Kalman filter: state (omega, d omega/dt),
+    a constant-rate model driven by white noise in the rate's derivative."""
+
+    enabled: bool = True
+    process_noise_deg_s2: float = 3000.0  # spectral density of d2 omega/dt2 (deg/s^2 per sqrt(Hz))
+    measurement_std_deg_s: float = 8.0  # per-frame estimate noise
+    predict_ahead_s: float = 0.0  # report omega this far ahead (compensates known latency)
+
+    def __post_init__(self) -> None:
+        require(self.process_noise_deg_s2 > 0, "process_noise_deg_s2", "must be > 0")
+        require(self.measurement_std_deg_s > 0, "measurement_std_deg_s", "must be > 0")
+        require(self.predict_ahead_s >= 0, "predict_ahead_s", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    law: ControlLaw = ControlLaw.CLIMB_RATE
+    # climb-rate law
+    climb_gain_m_s_per_deg_s: float = 0.01  # K: climb rate per deg/s of error
+    derivative_time_s: float = 0.0  # T_d: phase lead from the filtered error's rate
+    max_climb_m_s: float = 1.5  # clamp up
+    max_descent_m_s: float = 1.0  # clamp down
+    # thrust law (paper, eq 11-12): lift = m g + rho * eps
+    rho_n_per_deg_s: float = 0.04  # Table 1 rho: newtons of extra lift per deg/s of error
+    thrust_derivative_n_per_deg_s2: float = 0.0  # optional damping from d eps/dt (0: the paper's law)
+    mass_kg: float = 1.0  # the vehicle's mass (for the weight)
+    gravity_m_s2: float = 9.81
+    hover_thrust: float = 0.5  # normalised thrust that holds the weight (PX4 MPC_THR_HOVER)
+    min_thrust: float = 0.05
+    max_thrust: float = 1.0
+    # invalid estimates
+    hold_s: float = 0.5  # hold the last command this long, then level flight
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    kalman: KalmanConfig = field(default_factory=KalmanConfig)
+
+    def __post_init__(self) -> None:
+        require(
+            _finite(self.climb_gain_m_s_per_deg_s) and self.climb_gain_m_s_per_deg_s > 0,
+            "climb_gain_m_s_per_deg_s",
+            "must be > 0",
+        )
+        require(_finite(self.derivative_time_s) and self.derivative_time_s >= 0, "derivative_time_s", "must be >= 0")
+        require(self.max_climb_m_s > 0, "max_climb_m_s", "must be > 0")
+        require(self.max_descent_m_s > 0, "max_descent_m_s", "must be > 0")
+        require(_finite(self.rho_n_per_deg_s) and self.rho_n_per_deg_s > 0, "rho_n_per_deg_s", "must be > 0")
+        require(self.thrust_derivative_n_per_deg_s2 >= 0, "thrust_derivative_n_per_deg_s2", "must be >= 0")
+        require(self.mass_kg > 0, "mass_kg", "must be > 0")
+        require(self.gravity_m_s2 > 0, "gravity_m_s2", "must be > 0")
+        require(0 < self.hover_thrust < 1, "hover_thrust", "must be in (0, 1)")
+        require(
+            0 <= self.min_thrust < self.hover_thrust < self.max_thrust <= 1,
+            "max_thrust",
+            "need 0 <= min_thrust < hover_thrust < max_thrust <= 1",
+        )
+        require(self.hold_s >= 0, "hold_s", "must be >= 0")
+
+    @property
+    def max_lift_n(self) -> float:
+        """The lift at full thrust, from the hover thrust: m g / hover_thrust."""
+        return self.mass_kg * self.gravity_m_s2 / self.hover_thrust
+
+
+def _finite(x: float) -> bool:
+    return math.isfinite(x)

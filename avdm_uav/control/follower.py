@@ -1,0 +1,147 @@
+"""The terrain-following controller: Estimate and time in, vertical command out.
+
+It knows nothing of JSBSim or sockets. Phases:
+
+- ``calibrating``: level flight (climb rate 0, or lift = weight in the thrust law) while the
+  estimate settles; then ``omega_set`` = the mean valid estimate over a short window.
+- ``following``: the error ``eps = omega - omega_set`` (omega smoothed by a Kalman filter
+  when configured) drives the law; positive eps (the ground is closer) climbs.
+- ``holding``: the estimate is invalid (no texture, too little contrast, ...): the last
+  command computed from a valid estimate is held, never a NaN.
+- ``level``: invalid for longer than ``hold_s``: level flight until valid estimates return.
+- ``aborted``: calibration found no valid window within ``calibration.max_s``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+from avdm_uav.control.config import ControlLaw, ControllerConfig
+from avdm_uav.control.smoothing import OmegaFilter
+from avdm_uav.model.estimate import Estimate
+
+
+class Phase(enum.StrEnum):
+    CALIBRATING = "calibrating"
+    FOLLOWING = "following"
+    HOLDING = "holding"
+    LEVEL = "level"
+    ABORTED = "aborted"
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """A vertical setpoint: a climb rate (up positive) or a normalised collective thrust."""
+
+    t_s: float
+    law: ControlLaw
+    climb_rate_m_s: float  # NaN under the thrust law
+    thrust_norm: float  # NaN under the climb-rate law
+    phase: Phase
+    omega_deg_s: float  # the (smoothed) estimate the command came from; NaN if none
+    omega_set_deg_s: float  # NaN until calibrated
+    error_deg_s: float  # omega - omega_set; NaN when not following
+    reason: str | None  # why the estimate was invalid, when holding or level
+
+
+class TerrainFollower:
+    def __init__(self, config: ControllerConfig) -> None:
+        self.config = config
+        self._filter = OmegaFilter(config.kalman) if config.kalman.enabled else None
+        self.invalid_reasons: Counter[str] = Counter()
+        self.reset()
+
+    def reset(self) -> None:
+        self.phase = Phase.CALIBRATING
+        self.omega_set_deg_s = math.nan
+        self.calibrated_at_s = math.nan
+        self._t0: float | None = None
+        self._window_start: float | None = None
+        self._window: list[float] = []
+        self._window_frames = 0
+        self._last_valid_s = -math.inf
+        self._last_command: Command | None = None
+        self._last_rate = 0.0
+        if self._filter is not None:
+            self._filter.reset()
+        self.invalid_reasons.clear()
+
+    # -- commands ------------------------------------------------------------------
+    def _level(self, t_s: float, phase: Phase, omega: float, reason: str | None) -> Command:
+        c = self.config
+        if c.law is ControlLaw.CLIMB_RATE:
+            return Command(t_s, c.law, 0.0, math.nan, phase, omega, self.omega_set_deg_s, math.nan, reason)
+        return Command(t_s, c.law, math.nan, c.hover_thrust, phase, omega, self.omega_set_deg_s, math.nan, reason)
+
+    def _law(self, t_s: float, omega: float, rate: float) -> Command:
+        c = self.config
+        eps = omega - self.omega_set_deg_s
+        if c.law is ControlLaw.CLIMB_RATE:
+            climb = c.climb_gain_m_s_per_deg_s * (eps + c.derivative_time_s * rate)
+            climb = min(c.max_climb_m_s, max(-c.max_descent_m_s, climb))
+            return Command(t_s, c.law, climb, math.nan, Phase.FOLLOWING, omega, self.omega_set_deg_s, eps, None)
+        lift = c.mass_kg * c.gravity_m_s2 + c.rho_n_per_deg_s * eps + c.thrust_derivative_n_per_deg_s2 * rate
+        thrust = min(c.max_thrust, max(c.min_thrust, lift / c.max_lift_n))
+        return Command(t_s, c.law, math.nan, thrust, Phase.FOLLOWING, omega, self.omega_set_deg_s, eps, None)
+
+    # -- the one verb ----------------------------------------------------------------
+    def update(self, estimate: Estimate, t_s: float) -> Command:
+        """The command for time ``t_s`` given this frame's estimate."""
+        if self._t0 is None:
+            self._t0 = t_s
+        valid = estimate.valid and math.isfinite(estimate.omega_deg_s)
+        if valid:
+            self._last_valid_s = t_s
+        else:
+            self.invalid_reasons[str(estimate.reason)] += 1
+        omega, rate = self._smooth(estimate.omega_deg_s if valid else math.nan, t_s)
+        if self.phase is Phase.ABORTED:
+            return self._level(t_s, Phase.ABORTED, omega, "calibration-failed")
+        if self.phase is Phase.CALIBRATING:
+            return self._calibrate(estimate, valid, t_s, omega)
+        if valid:
+            cmd = self._law(t_s, omega, rate)
+            self._last_command = cmd
+            self.phase = Phase.FOLLOWING
+            return cmd
+        reason = str(estimate.reason)
+        if t_s - self._last_valid_s <= self.config.hold_s and self._last_command is not None:
+            self.phase = Phase.HOLDING
+            last = self._last_command
+            return Command(t_s, last.law, last.climb_rate_m_s, last.thrust_norm, Phase.HOLDING, omega,
+                           self.omega_set_deg_s, math.nan, reason)  # fmt: skip
+        self.phase = Phase.LEVEL
+        return self._level(t_s, Phase.LEVEL, omega, reason)
+
+    def _smooth(self, z: float, t_s: float) -> tuple[float, float]:
+        if self._filter is None:
+            return z, 0.0
+        if math.isfinite(z):
+            return self._filter.update(z, t_s)
+        return self._filter.predict_to(t_s)
+
+    def _calibrate(self, estimate: Estimate, valid: bool, t_s: float, omega: float) -> Command:
+        cal = self.config.calibration
+        assert self._t0 is not None
+        elapsed = t_s - self._t0
+        if elapsed > cal.max_s:
+            self.phase = Phase.ABORTED
+            return self._level(t_s, Phase.ABORTED, omega, "calibration-failed")
+        if elapsed >= cal.settle_s:
+            if self._window_start is None:
+                self._window_start = t_s
+            self._window_frames += 1
+            if valid:
+                self._window.append(estimate.omega_deg_s)
+            if t_s - self._window_start >= cal.window_s:
+                if self._window and len(self._window) >= cal.min_valid_fraction * self._window_frames:
+                    self.omega_set_deg_s = sum(self._window) / len(self._window)
+                    self.calibrated_at_s = t_s
+                    self.phase = Phase.FOLLOWING
+                    self._last_command = self._level(t_s, Phase.FOLLOWING, omega, None)
+                    return self._last_command
+                self._window_start, self._window, self._window_frames = t_s, [], 0  # slide on
+        return self._level(t_s, Phase.CALIBRATING, omega, None if valid else str(estimate.reason))

@@ -1,0 +1,76 @@
+"""Kalman smoothing of the angular-velocity estimate (the only module importing filterpy)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.common import Q_continuous_white_noise
+from filterpy.kalman import KalmanFilter
+
+from avdm_uav.control.config import KalmanConfig
+
+
+class OmegaFilter:
+    """Constant-rate Kalman filter on omega: state (omega, d omega/dt), deg/s and deg/s^2.
+
+    ``update`` takes a valid measurement; ``predict_to`` advances without one (an invalid
+    estimate). The filter starts from the first measurement.
+    """
+
+    def __init__(self, config: KalmanConfig) -> None:
+        self.config = config
+        self._kf: KalmanFilter | None = None
+        self._t_s = math.nan
+        self._dt_s = math.nan
+
+    def reset(self) -> None:
+        self._kf = None
+        self._t_s = math.nan
+
+    @property
+    def started(self) -> bool:
+        return self._kf is not None
+
+    def _start(self, z: float, t_s: float) -> None:
+        kf = KalmanFilter(dim_x=2, dim_z=1)
+        kf.x = np.array([z, 0.0])
+        kf.H = np.array([[1.0, 0.0]])
+        kf.R = np.array([[self.config.measurement_std_deg_s**2]])
+        kf.P = np.diag([self.config.measurement_std_deg_s**2, (10.0 * self.config.measurement_std_deg_s) ** 2 * 100.0])
+        self._kf = kf
+        self._t_s = t_s
+
+    def _advance(self, t_s: float) -> None:
+        kf = self._kf
+        assert kf is not None
+        dt = t_s - self._t_s
+        if dt <= 0:
+            return
+        if dt != self._dt_s:  # the model matrices depend on dt only
+            kf.F = np.array([[1.0, dt], [0.0, 1.0]])
+            kf.Q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=self.config.process_noise_deg_s2**2)
+            self._dt_s = dt
+        kf.predict()
+        self._t_s = t_s
+
+    def update(self, omega_deg_s: float, t_s: float) -> tuple[float, float]:
+        """Fold in a measurement; returns (omega, d omega/dt) at t_s (plus the lead)."""
+        if self._kf is None:
+            self._start(omega_deg_s, t_s)
+        else:
+            self._advance(t_s)
+            self._kf.update(np.array([omega_deg_s]))
+        return self.output()
+
+    def predict_to(self, t_s: float) -> tuple[float, float]:
+        if self._kf is None:
+            return math.nan, math.nan
+        self._advance(t_s)
+        return self.output()
+
+    def output(self) -> tuple[float, float]:
+        if self._kf is None:
+            return math.nan, math.nan
+        omega, rate = float(self._kf.x[0]), float(self._kf.x[1])
+        return omega + rate * self.config.predict_ahead_s, rate

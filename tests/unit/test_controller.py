@@ -1,0 +1,152 @@
+"""The terrain-following controller: sign, clamping, calibration, invalid estimates."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from avdm_uav.control import CalibrationConfig, ControlLaw, ControllerConfig, KalmanConfig, Phase, TerrainFollower
+from avdm_uav.errors import ConfigError
+from avdm_uav.model import Estimate, Invalid
+
+DT = 0.005
+
+
+def est(omega: float, i: int, valid: bool = True, reason: Invalid | None = None) -> Estimate:
+    if not valid:
+        return Estimate(math.nan, False, reason or Invalid.LOW_CONTRAST, 0.01, math.nan, math.nan, i * DT, i)
+    return Estimate(omega, True, None, 0.5, 30.0, 1e-3, i * DT, i)
+
+
+def calibrated(config: ControllerConfig, omega_set: float = 250.0) -> tuple[TerrainFollower, int]:
+    f = TerrainFollower(config)
+    i = 0
+    while f.phase is Phase.CALIBRATING:
+        cmd = f.update(est(omega_set, i), i * DT)
+        i += 1
+        assert i < 2000
+    assert cmd.phase is Phase.FOLLOWING
+    return f, i
+
+
+NO_KF = ControllerConfig(kalman=KalmanConfig(enabled=False))
+
+
+def test_that_calibration_flies_level_then_sets_omega_set_to_the_mean_estimate() -> None:
+    cfg = dataclasses.replace(NO_KF, calibration=CalibrationConfig(settle_s=0.2, window_s=0.1))
+    f = TerrainFollower(cfg)
+    rng = np.random.default_rng(0)
+    window = []
+    i = 0
+    while f.phase is Phase.CALIBRATING:
+        w = 250.0 + rng.normal(0, 5) if i * DT < 0.2 else 260.0 + (i % 3)
+        cmd = f.update(est(w, i), i * DT)
+        if f.phase is Phase.CALIBRATING:
+            assert cmd.climb_rate_m_s == 0.0  # level flight while calibrating
+        if i * DT >= 0.2:
+            window.append(w)
+        i += 1
+    assert f.omega_set_deg_s == pytest.approx(np.mean(window))
+    assert 0.3 - DT <= f.calibrated_at_s <= 0.3 + DT
+
+
+def test_that_the_ground_coming_closer_climbs_and_receding_descends() -> None:
+    f, i = calibrated(NO_KF)
+    up = f.update(est(300.0, i), i * DT)
+    down = f.update(est(200.0, i + 1), (i + 1) * DT)
+    assert up.climb_rate_m_s == pytest.approx(0.01 * 50.0)
+    assert down.climb_rate_m_s == pytest.approx(-0.01 * 50.0)
+    assert up.error_deg_s == pytest.approx(50.0)
+
+
+def test_that_the_climb_rate_is_clamped_both_ways() -> None:
+    cfg = dataclasses.replace(NO_KF, max_climb_m_s=0.8, max_descent_m_s=0.4)
+    f, i = calibrated(cfg)
+    assert f.update(est(1000.0, i), i * DT).climb_rate_m_s == 0.8
+    assert f.update(est(10.0, i + 1), (i + 1) * DT).climb_rate_m_s == -0.4
+
+
+def test_that_the_thrust_law_is_weight_plus_rho_times_the_error() -> None:
+    cfg = dataclasses.replace(NO_KF, law=ControlLaw.THRUST, rho_n_per_deg_s=0.04, mass_kg=1.0, hover_thrust=0.5)
+    f, i = calibrated(cfg)
+    cmd = f.update(est(275.0, i), i * DT)  # eps = 25 deg/s -> 1 N extra lift
+    assert cmd.thrust_norm == pytest.approx((9.81 + 0.04 * 25.0) / (9.81 / 0.5))
+    assert math.isnan(cmd.climb_rate_m_s)
+    assert f.update(est(250.0, i + 1), (i + 1) * DT).thrust_norm == pytest.approx(0.5)  # lift = weight
+    assert f.update(est(1e5, i + 2), (i + 2) * DT).thrust_norm == cfg.max_thrust
+    assert f.update(est(0.1, i + 3), (i + 3) * DT).thrust_norm == cfg.min_thrust
+
+
+def test_that_calibration_in_the_thrust_law_holds_lift_equal_to_weight() -> None:
+    cfg = dataclasses.replace(NO_KF, law=ControlLaw.THRUST, hover_thrust=0.42)
+    f = TerrainFollower(cfg)
+    assert f.update(est(250.0, 0), 0.0).thrust_norm == 0.42
+
+
+def test_that_an_invalid_estimate_holds_the_last_command_with_its_reason() -> None:
+    f, i = calibrated(dataclasses.replace(NO_KF, hold_s=0.1))
+    good = f.update(est(290.0, i), i * DT)
+    held = f.update(est(math.nan, i + 1, valid=False, reason=Invalid.LOW_CONTRAST), (i + 1) * DT)
+    assert held.phase is Phase.HOLDING and held.climb_rate_m_s == good.climb_rate_m_s
+    assert held.reason == "low-contrast"
+    assert math.isfinite(held.climb_rate_m_s)
+
+
+def test_that_a_long_run_of_invalid_estimates_levels_off_then_recovers() -> None:
+    f, i = calibrated(dataclasses.replace(NO_KF, hold_s=0.1))
+    f.update(est(290.0, i), i * DT)
+    for k in range(1, 40):
+        cmd = f.update(est(math.nan, i + k, valid=False, reason=Invalid.NO_BOUNDARIES), (i + k) * DT)
+    assert cmd.phase is Phase.LEVEL and cmd.climb_rate_m_s == 0.0 and cmd.reason == "no-texture-boundaries"
+    back = f.update(est(240.0, i + 40), (i + 40) * DT)
+    assert back.phase is Phase.FOLLOWING and back.climb_rate_m_s < 0
+    assert f.invalid_reasons["no-texture-boundaries"] == 39
+
+
+def test_that_calibration_without_valid_estimates_aborts() -> None:
+    cfg = dataclasses.replace(NO_KF, calibration=CalibrationConfig(settle_s=0.1, window_s=0.1, max_s=0.5))
+    f = TerrainFollower(cfg)
+    for i in range(200):
+        cmd = f.update(est(math.nan, i, valid=False), i * DT)
+    assert f.phase is Phase.ABORTED and cmd.climb_rate_m_s == 0.0 and cmd.reason == "calibration-failed"
+
+
+def test_that_the_kalman_filter_smooths_noise_and_tracks_a_ramp() -> None:
+    cfg = ControllerConfig(kalman=KalmanConfig(process_noise_deg_s2=3000.0, measurement_std_deg_s=10.0))
+    f, i = calibrated(cfg)
+    rng = np.random.default_rng(1)
+    raw, out = [], []
+    for k in range(400):
+        truth = 250.0 + 100.0 * k * DT  # a ramp of 100 deg/s per second
+        z = truth + rng.normal(0, 10.0)
+        cmd = f.update(est(z, i + k), (i + k) * DT)
+        raw.append(z - truth)
+        out.append(cmd.omega_deg_s - truth)
+    assert np.std(out[100:]) < 0.5 * np.std(raw[100:])
+    assert abs(np.mean(out[100:])) < 3.0  # no lag bias on a ramp (constant-rate model)
+
+
+def test_that_derivative_time_adds_lead() -> None:
+    cfg = dataclasses.replace(ControllerConfig(), derivative_time_s=0.2)
+    f, i = calibrated(cfg)
+    for k in range(100):
+        cmd = f.update(est(250.0 + 200.0 * k * DT, i + k), (i + k) * DT)
+    assert cmd.climb_rate_m_s > 0.01 * (cmd.omega_deg_s - 250.0)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("climb_gain_m_s_per_deg_s", 0.0),
+        ("hover_thrust", 1.5),
+        ("max_climb_m_s", -1.0),
+        ("mass_kg", 0.0),
+        ("rho_n_per_deg_s", math.inf),
+    ],
+)
+def test_that_bad_controller_values_name_the_key(field: str, value: float) -> None:
+    with pytest.raises(ConfigError, match=field):
+        dataclasses.replace(ControllerConfig(), **{field: value})
