@@ -1,0 +1,366 @@
+"""The rendered downward camera against analytic projections, and its ground textures."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from avdm_uav import cv
+from avdm_uav.errors import ConfigError
+from sim_bridge.camera import FWHM_PER_SIGMA, SKY_INTENSITY, Camera, CameraConfig, Projection
+from sim_bridge.terrain import Terrain, TerrainConfig, TerrainKind
+from sim_bridge.textures import GroundTexture, TextureConfig, TextureKind
+
+FLAT = Terrain(TerrainConfig())
+POINT = {"acceptance_deg": 0.0, "supersample": 1, "noise_std": 0.0}  # point sampling, no noise
+C, B = 0.8, 0.6  # the textures' default contrast and brightness
+
+
+@pytest.fixture(scope="module")
+def fine_sine() -> GroundTexture:
+    """A sine grating of period 0.4 m with 1 mm texels (bilinear error below 1e-5)."""
+    return GroundTexture(TextureConfig(kind=TextureKind.SINE, period_m=0.4, texel_m=0.001), seed=5)
+
+
+@pytest.fixture(scope="module")
+def snow() -> GroundTexture:
+    return GroundTexture(TextureConfig(kind=TextureKind.SNOW_ROCK, tile_m=4.0), seed=3)
+
+
+def _angles(config: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(theta_r, psi_c) in radians of an equiangular camera's pixel centres."""
+    r_c, c_c = (config.rows - 1) / 2, (config.cols - 1) / 2
+    pitch = math.radians(config.pixel_pitch_deg)
+    return (r_c - np.arange(config.rows)) * pitch, (np.arange(config.cols) - c_c) * pitch
+
+
+def _sine(tex: GroundTexture, x: np.ndarray) -> np.ndarray:
+    period = tex.config.period_m
+    return B * (1 + C * np.sin(2 * np.pi * (x + tex.origin_x_m) / period)) / (1 + C)
+
+
+@pytest.mark.parametrize("h", [0.4, 1.5, 8.0])  # 8 m: rows spread over many texels take the direct lookup
+def test_that_flat_ground_renders_as_the_analytic_equiangular_projection(
+    fine_sine: GroundTexture, snow: GroundTexture, h: float
+) -> None:
+    config = CameraConfig(**POINT)
+    x0, y0 = 2.3, 0.7
+    theta, psi = _angles(config)
+    # row r sees ground x = x0 + h tan(theta_r); column c, y = y0 + h tan(psi_c) / cos(theta_r)
+    x = x0 + h * np.tan(theta)[:, None] + 0 * psi[None, :]
+    y = y0 + h * np.tan(psi)[None, :] / np.cos(theta)[:, None]
+    img = Camera(config, FLAT, fine_sine).render_intensity(x0, y0, h)
+    assert img.shape == (66, 60) and img.dtype == np.float32
+    assert np.abs(img - _sine(fine_sine, x)).max() < 1e-4
+    img = Camera(config, FLAT, snow).render_intensity(x0, y0, h)
+    assert np.abs(img - snow.sample(x, y)).max() < 1e-4
+    assert img.std() > 0.05  # the 2-D texture does vary across the image
+
+
+def test_that_a_tilted_camera_sees_the_ground_further_ahead(snow: GroundTexture) -> None:
+    tilt = 30.0
+    config = CameraConfig(tilt_deg=tilt, **POINT)
+    h, x0 = 1.2, 5.0
+    ahead = Camera(config, FLAT, snow).ground_x_m(x0, h)
+    down = Camera(CameraConfig(**POINT), FLAT, snow).ground_x_m(x0, h)
+    seen = ~np.isnan(ahead)
+    assert seen.sum() > 40 and np.all(ahead[seen] > down[seen])
+    assert 0.5 * (ahead[32] + ahead[33]) == pytest.approx(x0 + h * math.tan(math.radians(tilt)), abs=0.01)
+    theta, psi = _angles(config)
+    theta = theta + math.radians(tilt)  # the tilt adds to the along-track angle of every row
+    rows = np.nonzero(theta < math.radians(80))[0]
+    x = x0 + h * np.tan(theta[rows])[:, None] + 0 * psi[None, :]
+    y = h * np.tan(psi)[None, :] / np.cos(theta[rows])[:, None]
+    img = Camera(config, FLAT, snow).render_intensity(x0, 0.0, h)
+    assert np.abs(img[rows] - snow.sample(x, y)).max() < 1e-4
+
+
+@pytest.mark.parametrize("tilt", [0.0, 20.0])
+def test_that_a_pinhole_render_of_flat_ground_matches_its_projection(snow: GroundTexture, tilt: float) -> None:
+    config = CameraConfig(projection=Projection.PINHOLE, fov_deg=90.0, tilt_deg=tilt, **POINT)
+    h, x0, y0 = 1.0, -3.0, 0.25
+    p = 2 * math.tan(math.radians(45.0)) / config.rows  # image plane at unit distance
+    u = ((config.rows - 1) / 2 - np.arange(config.rows))[:, None] * p
+    v = (np.arange(config.cols) - (config.cols - 1) / 2)[None, :] * p
+    tau = math.radians(tilt)
+    down = math.cos(tau) - u * math.sin(tau)  # the ray (u, v, -1) rotated forward by the tilt
+    x = x0 + h * (u * math.cos(tau) + math.sin(tau)) / down + 0 * v
+    y = y0 + h * v / down
+    img = Camera(config, FLAT, snow).render_intensity(x0, y0, h)
+    assert np.abs(img - snow.sample(x, y)).max() < 1e-4
+    assert config.effective_pixel_pitch_deg == pytest.approx(90.0 / 66)
+
+
+def test_that_a_gratings_image_period_near_the_nadir_matches_the_projection(fine_sine: GroundTexture) -> None:
+    config = CameraConfig(noise_std=0.0)  # the default acceptance: a Gaussian of FWHM one pitch
+    h, x0, period = 2.0, 1.234, fine_sine.config.period_m
+    column = Camera(config, FLAT, fine_sine).render_intensity(x0, 0.0, h)[:, 30].astype(np.float64)
+    d = column - B / (1 + C)  # the grating's mean: zero crossings of the stripes
+    k = np.nonzero(np.sign(d[:-1]) != np.sign(d[1:]))[0]
+    crossing_row = k + d[k] / (d[k] - d[k + 1])
+    theta = np.radians((32.5 - crossing_row) * config.pixel_pitch_deg)
+    nearest = np.sort(theta[np.argsort(np.abs(theta))[:3]])
+    assert np.diff(nearest) * 2 == pytest.approx([period / h] * 2, rel=0.03)  # angular period ~ L / h rad
+    # each crossing sits where the projection puts it: h tan(theta) = n L / 2 - x0 - origin
+    n = np.round((h * np.tan(theta) + x0 + fine_sine.origin_x_m) / (period / 2))
+    predicted = np.arctan((n * period / 2 - x0 - fine_sine.origin_x_m) / h)
+    near = np.abs(theta) < math.radians(20)
+    assert np.degrees(np.abs(theta - predicted))[near].max() / config.pixel_pitch_deg < 0.1
+
+
+def test_that_the_acceptance_is_a_gaussian_of_the_given_width(fine_sine: GroundTexture) -> None:
+    """A sine's amplitude near the nadir drops by the Gaussian's transfer, not a pixel box's."""
+    h, x0, period = 2.0, 0.3, fine_sine.config.period_m
+    theta, _ = _angles(CameraConfig())
+    rows = slice(26, 40)  # within 13 deg of the nadir
+    x = x0 + h * np.tan(theta[rows]) + fine_sine.origin_x_m
+    design = np.stack([np.ones(x.size), np.sin(2 * np.pi * x / period), np.cos(2 * np.pi * x / period)], axis=1)
+
+    def amplitude(config: CameraConfig) -> float:
+        column = Camera(config, FLAT, fine_sine).render_intensity(x0, 0.0, h)[rows, 30]
+        coef, *_ = np.linalg.lstsq(design, column, rcond=None)
+        return math.hypot(coef[1], coef[2]) / (B * C / (1 + C))
+
+    sigma_rad = math.radians(2.0) / FWHM_PER_SIGMA
+    gaussian = math.exp(-2 * math.pi**2 * sigma_rad**2 * (h / period) ** 2)  # 0.897 at the nadir
+    box = math.sin(math.pi * math.radians(2.0) * h / period) / (math.pi * math.radians(2.0) * h / period)  # 0.950
+    measured = amplitude(CameraConfig(noise_std=0.0))
+    assert measured == pytest.approx(gaussian, abs=0.015)
+    assert measured < box - 0.03
+    assert amplitude(CameraConfig(**POINT)) == pytest.approx(1.0, abs=1e-3)
+    assert amplitude(CameraConfig(noise_std=0.0, acceptance_deg=4.0)) < measured - 0.2  # wider: blurrier
+
+
+def test_that_a_grating_finer_than_the_pixels_does_not_alias() -> None:
+    h = 1.0
+    period = h * math.radians(2.0) * 1.1  # 1.1 pixels per period at the nadir
+    tex = GroundTexture(TextureConfig(kind=TextureKind.SINE, period_m=period, texel_m=period / 40), seed=1)
+    rows = slice(24, 42)
+    point = Camera(CameraConfig(**POINT), FLAT, tex).render_intensity(0.0, 0.0, h)[rows, 30]
+    blurred = Camera(CameraConfig(noise_std=0.0), FLAT, tex).render_intensity(0.0, 0.0, h)[rows, 30]
+    assert point.std() > 0.15  # point sampling: a strong, false, slow pattern
+    assert blurred.std() < 0.1 * point.std()
+
+
+def test_that_flying_forward_moves_the_image_toward_increasing_row_index(snow: GroundTexture) -> None:
+    config = CameraConfig(noise_std=0.0)
+    cam = Camera(config, FLAT, snow)
+    h = 1.0
+    step = h * math.tan(math.radians(2 * config.pixel_pitch_deg))  # two pixels at the nadir
+    before = cam.render_intensity(10.0, 0.0, h)
+    after = cam.render_intensity(10.0 + step, 0.0, h)
+    core = slice(25, 41)  # near the nadir a ground step moves the image by a near-constant number of rows
+
+    def mismatch(shift: int) -> float:
+        return float(np.mean((after[25 + shift : 41 + shift] - before[core]) ** 2))
+
+    shifts = range(-4, 5)
+    assert min(shifts, key=mismatch) == 2
+    assert mismatch(2) < 0.15 * mismatch(-2)
+
+
+def test_that_rays_above_the_horizon_see_the_sky(snow: GroundTexture) -> None:
+    config = CameraConfig(tilt_deg=60.0, **POINT)  # rows looking more than 30 deg above the axis point up
+    cam = Camera(config, FLAT, snow)
+    theta, _ = _angles(config)
+    up = theta + math.radians(60.0) >= math.radians(90.0)
+    img = cam.render_intensity(0.0, 0.0, 1.0)
+    assert up.sum() > 5 and np.all(img[up] == np.float32(SKY_INTENSITY))
+    assert np.all(img[~up] != np.float32(SKY_INTENSITY))
+    assert np.all(np.isnan(cam.ground_x_m(0.0, 1.0)[up]))
+    blurred = Camera(CameraConfig(tilt_deg=60.0, noise_std=0.0), FLAT, snow).render_intensity(0.0, 0.0, 1.0)
+    assert np.allclose(blurred[:5], SKY_INTENSITY, atol=1e-6)  # well inside the sky, the blur sees only sky
+
+
+def test_that_a_rising_ray_still_meets_a_mountain_above_the_camera(snow: GroundTexture) -> None:
+    terrain = Terrain(TerrainConfig(kind=TerrainKind.MOUNTAIN, peak_height_m=3.0), seed=1)
+    config = CameraConfig(tilt_deg=80.0, **POINT)
+    theta, _ = _angles(config)
+    r = int(np.argmin(np.abs(theta + math.radians(80.0) - math.radians(95.0))))  # 5 deg above level
+    x_peak = float(terrain.x0_m + terrain.dx_m * np.argmax(terrain.heights_m))
+    x0 = x_peak - 6.0
+    z0 = terrain.height_m(x0) + 0.2
+    assert z0 < 3.0 - 6.0 * math.tan(math.radians(5.0))  # the ray passes below the summit
+    hit = Camera(config, terrain, snow).ground_x_m(x0, z0)[r]
+    assert x0 < hit < x_peak
+    a = theta[r] + math.radians(80.0)
+    t = (hit - x0) / math.sin(a)
+    assert z0 - t * math.cos(a) == pytest.approx(terrain.height_m(hit), abs=1e-9)  # on the ground
+
+
+@pytest.mark.parametrize("kind", [TerrainKind.HILLS, TerrainKind.MOUNTAIN])
+def test_that_the_ray_cast_finds_the_first_ground_hit(snow: GroundTexture, kind: TerrainKind) -> None:
+    terrain = Terrain(TerrainConfig(kind=kind, amplitude_m=0.5, wavelength_m=4.0, peak_height_m=2.0, feature_length_m=3.0))
+    t = np.linspace(0.0, 40.0, 400_001)
+    for tilt in (0.0, 45.0):
+        cam = Camera(CameraConfig(tilt_deg=tilt, **POINT), terrain, snow)
+        theta, _ = _angles(cam.config)
+        for x0 in (-25.0, 12.0, 37.3, 399.5):
+            z0 = terrain.height_m(x0) + 0.7
+            hits = cam.ground_x_m(x0, z0)
+            for r in range(0, 66, 5):
+                a = theta[r] + math.radians(tilt)
+                f = z0 - t * math.cos(a) - terrain.height_m(x0 + t * math.sin(a))  # height above the ground
+                below = np.nonzero(f <= 0)[0]
+                if below.size == 0:
+                    assert np.isnan(hits[r])
+                    continue
+                i = below[0]
+                t_hit = t[i - 1] + (t[i] - t[i - 1]) * f[i - 1] / (f[i - 1] - f[i])
+                assert hits[r] == pytest.approx(x0 + t_hit * math.sin(a), abs=1e-6)
+
+
+def test_that_the_same_seed_and_frame_give_identical_bytes(snow: GroundTexture) -> None:
+    config = CameraConfig(noise_std=0.02)
+    a, b = Camera(config, FLAT, snow, seed=9), Camera(config, FLAT, snow, seed=9)
+    frames = [a.render(0.01 * k, 0.0, 1.0, k) for k in range(5)]
+    assert frames[0].dtype == np.uint8 and frames[0].shape == (66, 60)
+    assert b.render(0.03, 0.0, 1.0, 3).tobytes() == frames[3].tobytes()  # any frame renders alone
+    assert a.render(0.03, 0.0, 1.0, 3).tobytes() == frames[3].tobytes()
+    assert not np.array_equal(a.render(0.03, 0.0, 1.0, 4), frames[3])  # another frame: other noise
+    other = Camera(config, FLAT, snow, seed=10).render(0.03, 0.0, 1.0, 3)
+    assert not np.array_equal(other, frames[3])
+
+
+def test_that_the_noise_has_the_configured_std_and_no_bias(snow: GroundTexture) -> None:
+    std = 0.02
+    cam = Camera(CameraConfig(noise_std=std), FLAT, snow, seed=1)
+    clean = 255.0 * cam.render_intensity(0.0, 0.0, 1.0).astype(np.float64)
+    inside = (clean > 20) & (clean < 235)  # away from clipping
+    residual = np.concatenate([(cam.render(0.0, 0.0, 1.0, k) - clean)[inside] for k in range(20)])
+    expected = math.sqrt((255 * std) ** 2 + 1 / 12)  # plus the quantisation's uniform error
+    assert residual.std() == pytest.approx(expected, rel=0.03)
+    assert abs(residual.mean()) < 0.05
+    assert abs(np.mean(residual**3)) / residual.std() ** 3 < 0.05  # symmetric
+    assert np.mean(residual**4) / residual.std() ** 4 == pytest.approx(3.0, abs=0.15)  # Gaussian tails
+
+
+def test_that_without_noise_a_frame_is_the_rounded_intensity(snow: GroundTexture) -> None:
+    cam = Camera(CameraConfig(noise_std=0.0), FLAT, snow)
+    clean = cam.render_intensity(2.0, 1.0, 0.8)
+    expected = np.clip(np.floor(255.0 * clean.astype(np.float64) + 0.5), 0, 255)
+    assert np.abs(cam.render(2.0, 1.0, 0.8, 7).astype(np.float64) - expected).max() <= 1.0
+    assert np.mean(cam.render(2.0, 1.0, 0.8, 7) == expected) > 0.99
+
+
+def test_that_a_uniform_field_stays_uniform_through_the_acceptance_filter() -> None:
+    tex = GroundTexture(TextureConfig(kind=TextureKind.SINE, period_m=0.4), seed=0)
+    sky = Camera(CameraConfig(tilt_deg=89.0, noise_std=0.0, rows=10, pixel_pitch_deg=2.0), FLAT, tex)
+    img = sky.render_intensity(0.0, 0.0, 1.0)
+    assert np.allclose(img[:3], SKY_INTENSITY, atol=1e-6)  # all sky rows: the weights sum to one
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "key"),
+    [
+        ({"rows": 0}, "rows"),
+        ({"cols": 2.5}, "cols"),
+        ({"projection": "fisheye"}, "projection"),
+        ({"pixel_pitch_deg": -1.0}, "pixel_pitch_deg"),
+        ({"pixel_pitch_deg": 3.0}, "pixel_pitch_deg"),  # 66 rows x 3 deg > 180
+        ({"cols": 100}, "cols"),  # 100 x 2 deg across: rays parallel to the ground
+        ({"fov_deg": 175.0}, "fov_deg"),
+        ({"frame_rate_hz": 0.0}, "frame_rate_hz"),
+        ({"tilt_deg": 90.0}, "tilt_deg"),
+        ({"acceptance_deg": -0.5}, "acceptance_deg"),
+        ({"acceptance_deg": 50.0}, "acceptance_deg"),
+        ({"supersample": 0}, "supersample"),
+        ({"noise_std": -0.01}, "noise_std"),
+        ({"noise_std": float("nan")}, "noise_std"),
+    ],
+)
+def test_that_a_bad_camera_config_names_the_key(kwargs: dict, key: str) -> None:
+    with pytest.raises(ConfigError, match=rf"^{key}: "):
+        CameraConfig(**kwargs)
+
+
+def test_that_the_models_pixel_pitch_comes_from_the_camera() -> None:
+    assert CameraConfig().effective_pixel_pitch_deg == 2.0
+    assert CameraConfig(pixel_pitch_deg=1.5, rows=60).effective_pixel_pitch_deg == 1.5
+    assert CameraConfig(projection=Projection.PINHOLE, fov_deg=120.0, rows=60).effective_pixel_pitch_deg == 2.0
+
+
+# ---------------------------------------------------------------------------------------
+# Ground textures
+
+
+@pytest.mark.parametrize("kind", [TextureKind.SINE, TextureKind.SQUARE, TextureKind.CHECKERBOARD])
+def test_that_a_pattern_has_the_configured_contrast_and_brightness(kind: TextureKind) -> None:
+    tex = GroundTexture(TextureConfig(kind=kind, contrast=0.5, brightness=0.9), seed=2)
+    lo, hi = float(tex.tile.min()), float(tex.tile.max())
+    assert hi == pytest.approx(0.9, abs=1e-6)
+    assert (hi - lo) / (hi + lo) == pytest.approx(0.5, abs=1e-6)
+    assert tex.tile.dtype == np.float32
+    if kind is not TextureKind.CHECKERBOARD:
+        assert tex.tile.shape[0] == 1  # a grating is one texel tall
+        x = np.linspace(0, 3, 1000)
+        assert np.allclose(tex.sample(x, 0.0), tex.sample(x, 7.3))  # stripes across the flight direction
+
+
+def test_that_a_texture_repeats_with_its_tile(snow: GroundTexture) -> None:
+    ty, tx = snow.shape
+    x, y = np.random.default_rng(0).uniform(-5, 5, (2, 500))
+    period_x, period_y = tx * snow.texel_m, ty * snow.texel_y_m
+    assert np.allclose(snow.sample(x + period_x, y - 2 * period_y), snow.sample(x, y), atol=1e-6)
+
+
+def test_that_snow_rock_is_deterministic_per_seed_and_mostly_snow() -> None:
+    config = TextureConfig(kind=TextureKind.SNOW_ROCK, tile_m=6.0, snow_fraction=0.6)
+    a, b, c = GroundTexture(config, seed=1), GroundTexture(config, seed=1), GroundTexture(config, seed=2)
+    assert np.array_equal(a.tile, b.tile) and (a.origin_x_m, a.origin_y_m) == (b.origin_x_m, b.origin_y_m)
+    assert not np.array_equal(a.tile, c.tile)
+    tile = a.tile
+    snow = tile > 0.8 * config.brightness
+    assert snow.mean() == pytest.approx(0.6, abs=0.05)
+    assert tile[snow].std() < 0.03 * config.brightness  # snow: bright and nearly uniform
+    rock = tile < 0.5 * config.brightness
+    assert rock.mean() > 0.3 and tile[rock].std() > 0.03  # rock: darker, with fine texture
+    assert float(tile.min()) >= 0.0 and float(tile.max()) <= 1.0
+
+
+def test_that_an_image_texture_is_laid_with_its_top_forward(tmp_path: Path) -> None:
+    picture = np.zeros((40, 20), np.uint8)  # 40 rows (along x), 20 columns (along y)
+    picture[:10, :] = 255  # the top quarter white
+    picture[:, 15:] = 128  # the right quarter grey
+    cv.write_png(tmp_path / "ground.png", picture)
+    config = TextureConfig(kind=TextureKind.IMAGE, file=Path("ground.png"), size_m=(4.0, 2.0))
+    tex = GroundTexture(config, seed=0, base_dir=tmp_path)
+    assert tex.shape == (20, 40) and tex.texel_m == pytest.approx(0.1) and tex.texel_y_m == pytest.approx(0.1)
+    x_top = 3.5 - tex.origin_x_m  # 0.5 m from the far (forward) edge
+    y_left = 0.45 - tex.origin_y_m
+    assert tex.sample(x_top, y_left) == pytest.approx(1.0)
+    assert tex.sample(x_top - 2.0, y_left) == pytest.approx(0.0)
+    assert tex.sample(x_top - 2.0, y_left + 1.3) == pytest.approx(128 / 255)
+
+
+def test_that_a_missing_or_broken_image_is_named(tmp_path: Path) -> None:
+    config = TextureConfig(kind=TextureKind.IMAGE, file=tmp_path / "none.png", size_m=(1.0, 1.0))
+    with pytest.raises(ConfigError, match=r"file: .*none\.png: file not found"):
+        GroundTexture(config)
+    (tmp_path / "junk.png").write_bytes(b"not a picture")
+    with pytest.raises(ConfigError, match=r"junk\.png: not an image"):
+        GroundTexture(TextureConfig(kind=TextureKind.IMAGE, file=tmp_path / "junk.png", size_m=(1.0, 1.0)))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "key"),
+    [
+        ({"kind": "marble"}, "kind"),
+        ({"contrast": 0.0}, "contrast"),
+        ({"contrast": 1.5}, "contrast"),
+        ({"brightness": 0.0}, "brightness"),
+        ({"period_m": 0.01}, "period_m"),  # two texels
+        ({"snow_fraction": 1.2}, "snow_fraction"),
+        ({"texel_m": -0.001}, "texel_m"),
+        ({"kind": "image", "size_m": (1.0, 1.0)}, "file"),
+        ({"kind": "image", "file": Path("a.png")}, "size_m"),
+        ({"kind": "image", "file": Path("a.png"), "size_m": (1.0, 0.0)}, "size_m"),
+        ({"file": Path("a.png")}, "file"),
+    ],
+)
+def test_that_a_bad_texture_config_names_the_key(kwargs: dict, key: str) -> None:
+    with pytest.raises(ConfigError, match=rf"^{key}: "):
+        TextureConfig(**kwargs)
