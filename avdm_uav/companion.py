@@ -1,0 +1,78 @@
+"""The companion's per-frame pipeline: frame -> region of interest -> detector -> controller.
+
+The same object serves the lockstep SITL, the real-time launcher and replay; only where
+frames come from and where commands go differ.
+
+Why a region of interest: the authors' eye spans 132 x 120 degrees. Seen in perspective,
+rows far from the nadir look at ground a metre or more ahead and behind (at 0.75 m, 66
+degrees off the nadir is 1.7 m away), where the texture is compressed toward the pixel
+pitch and aliases; averaged over the whole field, the estimate moves only about 40 % as
+much as the true v/h when the height changes. The central rows see the ground under the
+vehicle: with the central 30 rows the estimate follows v/h with a gain of 0.95
+(measured in level flight over hills, see docs/SITL.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from avdm_uav.configio import require
+from avdm_uav.control import Command, TerrainFollower
+from avdm_uav.detectors import Detector
+from avdm_uav.errors import FrameError
+from avdm_uav.model import Estimate
+
+
+@dataclass(frozen=True)
+class CompanionConfig:
+    detector: str = "avdm-cal"  # registry name (avdm-cal, avdm, hr, ...)
+    roi_rows: int | None = 30  # central rows fed to the model (along the motion axis); null: all
+    roi_cols: int | None = None  # central columns; null: all
+
+    def __post_init__(self) -> None:
+        require(self.roi_rows is None or self.roi_rows >= 8, "roi_rows", "must be >= 8 (or null for all rows)")
+        require(self.roi_cols is None or self.roi_cols >= 1, "roi_cols", "must be >= 1 (or null for all columns)")
+
+    def roi_shape(self, rows: int, cols: int) -> tuple[int, int]:
+        r = rows if self.roi_rows is None else self.roi_rows
+        c = cols if self.roi_cols is None else self.roi_cols
+        require(r <= rows, "roi_rows", f"{r} is more than the camera's {rows} rows")
+        require(c <= cols, "roi_cols", f"{c} is more than the camera's {cols} columns")
+        return r, c
+
+
+class CentreCrop:
+    """The central ``rows x cols`` of a frame (a view, no copy, when already contiguous rows)."""
+
+    def __init__(self, frame_shape: tuple[int, int], roi_shape: tuple[int, int]) -> None:
+        h, w = frame_shape
+        r, c = roi_shape
+        r0, c0 = (h - r) // 2, (w - c) // 2
+        self.frame_shape = frame_shape
+        self.rows = slice(r0, r0 + r)
+        self.cols = slice(c0, c0 + c)
+        self.full = (r, c) == (h, w)
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        if getattr(frame, "shape", None) != self.frame_shape:
+            raise FrameError(f"frame shape {getattr(frame, 'shape', None)} is not the camera's {self.frame_shape}")
+        if self.full:
+            return frame
+        return np.ascontiguousarray(frame[self.rows, self.cols])
+
+
+class Companion:
+    """Frames in, commands out: the crop, the detector and the controller."""
+
+    def __init__(self, detector: Detector, follower: TerrainFollower, crop: CentreCrop | None = None) -> None:
+        self.detector = detector
+        self.follower = follower
+        self.crop = crop
+
+    def on_frame(self, frame: np.ndarray, t_s: float) -> tuple[Estimate, Command]:
+        if self.crop is not None:
+            frame = self.crop(frame)
+        est = self.detector.step(frame, t_s)
+        return est, self.follower.update(est, t_s)

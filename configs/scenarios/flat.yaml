@@ -1,0 +1,75 @@
+# Flat ground covered with a sine grating: the controller should simply hold its height.
+# Units are in the key names; every key is checked when the scenario loads.
+name: flat
+seed: 0                  # varies the terrain phase, the texture phase, the start position and the sensor noise
+duration_s: 60.0         # flight time in seconds, calibration included
+start_agl_m: 0.75        # initial height above ground (v/h = 3 / 0.75 rad/s = 229 deg/s)
+start_x_m: 0.0           # nominal start along the track
+start_jitter_m: 0.5      # the seed moves the start by up to this much either way
+crash_agl_m: 0.02        # at or below this height above ground the run ends as crashed
+setpoint_rate_hz: 50.0   # setpoints per second from the companion (at most one per frame)
+physics_rate_hz: 1000.0  # JSBSim's fixed step
+model: ../avdm.yaml      # the AVDM config (relative to this file); the camera below sets its pitch and rate
+
+vehicle:
+  mass_kg: 1.0                      # point mass
+  drag_k_n_per_m_s: 0.1             # linear vertical drag k (Table 1)
+  gravity_m_s2: 9.81                # g (Table 1)
+  forward_speed_m_s: 3.0            # the forward-speed hold's setpoint
+  speed_hold_time_constant_s: 0.3   # how fast the speed hold acts
+  dt_s: 0.001                       # = 1 / physics_rate_hz
+
+autopilot:
+  hover_thrust: 0.5         # normalised thrust holding the weight
+  velocity_p_per_s: 8.0     # vertical velocity loop, P
+  velocity_i_per_s2: 2.0    # vertical velocity loop, I
+  altitude_p_per_s: 1.5     # altitude hold (no setpoints / Hold)
+  max_climb_m_s: 3.0        # setpoint limits
+  max_descent_m_s: 2.0
+  rate_hz: 250.0            # inner-loop rate
+
+terrain:
+  kind: flat                # flat | hills | mountain | file
+  lead_in_m: 8.0            # (flat everywhere)
+  length_m: 400.0           # how far the profile reaches
+
+texture:
+  kind: sine                # stripes across the flight direction
+  period_m: 0.3             # 23 deg in the image at the start height
+  contrast: 0.8             # Michelson contrast
+  brightness: 0.6           # brightest value
+
+camera:
+  rows: 66                  # the authors' ventral eye: 66 x 60 ommatidia
+  cols: 60
+  projection: equiangular   # constant degrees per pixel (equiangular) or pinhole
+  pixel_pitch_deg: 2.0      # degrees between neighbouring pixels
+  frame_rate_hz: 200.0      # frames per second
+  tilt_deg: 0.0             # optical axis tilted forward from straight down
+  acceptance_deg: null      # acceptance angle FWHM; null: the pixel pitch
+  supersample: 3            # samples per pixel per axis for the acceptance function
+  noise_std: 0.01           # sensor noise, intensity units
+
+controller:
+  law: climb-rate                    # climb-rate (default) or thrust (the paper's law)
+  climb_gain_m_s_per_deg_s: 0.05     # K: climb rate per deg/s of error
+  derivative_time_s: 0.1             # T_d: lead from the error's rate
+  max_climb_m_s: 1.5
+  max_descent_m_s: 1.0
+  rho_n_per_deg_s: 0.04              # thrust law: newtons per deg/s (Table 1)
+  hold_s: 0.5                        # hold the last command this long on invalid estimates, then level
+  calibration:
+    settle_s: 0.4                    # level flight before averaging
+    window_s: 0.5                    # omega_set = mean over this window
+    min_valid_fraction: 0.5
+    max_s: 5.0
+  kalman:
+    enabled: true
+    process_noise_deg_s2: 3000.0
+    measurement_std_deg_s: 8.0
+    predict_ahead_s: 0.0
+
+companion:
+  detector: avdm-cal        # the model's calibrated decoder (avdm: the paper's eq 9)
+  roi_rows: 30              # central rows fed to the model (60 deg along track); null: all 66
+  roi_cols: null            # central columns; null: all

@@ -1,0 +1,201 @@
+"""A lockstep SITL flight: the simulated world and the companion advanced together.
+
+Deterministic and faster than real time: physics at a fixed step, a camera frame every
+``physics_rate / frame_rate`` steps, the companion's model and controller on each frame, a
+setpoint to the autopilot at the setpoint rate. The same seed gives the same flight, bit for
+bit. The world (``SimWorld``) and the companion (``Companion``) only meet through frames and
+setpoints, as they do across processes in the real-time run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from avdm_uav.companion import CentreCrop, Companion
+from avdm_uav.control import Command, ControlLaw, Phase, TerrainFollower
+from avdm_uav.detectors import get_detector
+from avdm_uav.model import Estimate
+from sim_bridge.autopilot import InnerController
+from sim_bridge.camera import Camera
+from sim_bridge.jsbsim_vehicle import JSBSimVehicle, VehicleState
+from sim_bridge.scenario import Scenario
+from sim_bridge.terrain import Terrain
+from sim_bridge.textures import GroundTexture
+
+RAD_TO_DEG = 180.0 / math.pi
+ORACLE = "oracle"
+
+
+class SimWorld:
+    """Vehicle, autopilot, terrain and camera: everything on the simulator's side."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        c = scenario.config
+        seeds = scenario.seeds
+        self.scenario = scenario
+        self.terrain = Terrain(c.terrain, seed=seeds.terrain, base_dir=scenario.base_dir)
+        self.texture = GroundTexture(c.texture, seed=seeds.texture, base_dir=scenario.base_dir)
+        self.camera = Camera(c.camera, self.terrain, self.texture, seed=seeds.noise)
+        x0 = scenario.start_x_m
+        alt0 = float(self.terrain.height_m(x0)) + c.start_agl_m
+        self.vehicle = JSBSimVehicle(c.vehicle, self.terrain.height_m, x0_m=x0, altitude0_m=alt0)
+        self.autopilot = InnerController(c.autopilot, c.vehicle.mass_kg, c.vehicle.gravity_m_s2)
+        self.autopilot.set_climb_rate(0.0)
+        self.steps_per_frame = round(c.physics_rate_hz / c.camera.frame_rate_hz)
+        self.dt_s = 1.0 / c.physics_rate_hz
+        self.steps_per_loop = max(1, round(c.physics_rate_hz / c.autopilot.rate_hz))  # the inner loop's rate
+        self.lift_n = self.autopilot.weight_n
+        self.state: VehicleState = self.vehicle.state
+        self._step = 0
+
+    def advance_frame(self) -> VehicleState:
+        """Physics up to the next frame time; the autopilot's loop runs at its own rate."""
+        ap, veh = self.autopilot, self.vehicle
+        loop_dt = self.steps_per_loop * self.dt_s
+        s = self.state
+        for _ in range(self.steps_per_frame):
+            if self._step % self.steps_per_loop == 0:
+                self.lift_n = ap.lift_n(s.altitude_m, s.vz_up_m_s, loop_dt)
+            s = veh.step(self.lift_n)
+            self._step += 1
+        self.state = s
+        return s
+
+    def render(self, frame_index: int) -> np.ndarray:
+        s = self.state
+        return self.camera.render(s.x_m, 0.0, s.altitude_m, frame_index)
+
+    def apply(self, command: Command) -> None:
+        """A setpoint reaching the autopilot."""
+        if command.law is ControlLaw.CLIMB_RATE:
+            self.autopilot.set_climb_rate(command.climb_rate_m_s)
+        else:
+            self.autopilot.set_thrust(command.thrust_norm)
+
+    def true_omega_deg_s(self) -> float:
+        """The ventral angular velocity straight down: forward speed over height above ground."""
+        s = self.state
+        return s.vx_m_s / s.agl_m * RAD_TO_DEG if s.agl_m > 0 else math.inf
+
+
+class OracleDetector:
+    """An 'estimate' that is the truth, for the baseline that regulates the true v/h."""
+
+    name = ORACLE
+
+    def __init__(self, world: SimWorld) -> None:
+        self.world = world
+        self.shape = (world.scenario.config.camera.rows, world.scenario.config.camera.cols)
+        self._i = -1
+
+    def reset(self) -> None:
+        self._i = -1
+
+    def step(self, frame: np.ndarray, t_s: float | None = None) -> Estimate:
+        self._i += 1
+        w = self.world.true_omega_deg_s()
+        if not math.isfinite(w):
+            return Estimate(math.nan, False, None, math.nan, math.nan, math.nan, t_s, self._i)
+        return Estimate(w, True, None, math.nan, math.nan, math.nan, t_s, self._i)
+
+
+TRACE_COLUMNS = (
+    "t_s", "x_m", "altitude_m", "terrain_m", "agl_m", "vz_up_m_s", "vx_m_s", "omega_true_deg_s",
+    "omega_est_deg_s", "omega_used_deg_s", "valid", "phase", "climb_sp_m_s", "thrust_sp", "lift_n", "sent",
+)  # fmt: skip
+PHASE_CODES = {p: i for i, p in enumerate(Phase)}
+
+
+@dataclass
+class FlightResult:
+    scenario: Scenario
+    detector: str
+    trace: dict[str, np.ndarray]
+    reasons: list[str | None]
+    crashed: bool
+    frames: int
+    setpoints: int
+    omega_set_deg_s: float
+    calibrated_at_s: float
+    wall_s: float
+    aborted: str | None = None
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+def make_companion(name: str | None, scenario: Scenario, world: SimWorld) -> Companion:
+    """The companion for a scenario; ``name`` overrides the scenario's detector."""
+    c = scenario.config
+    name = name or c.companion.detector
+    follower = TerrainFollower(c.controller)
+    if name == ORACLE:
+        return Companion(OracleDetector(world), follower)
+    shape = (c.camera.rows, c.camera.cols)
+    roi = c.companion.roi_shape(*shape)
+    return Companion(get_detector(name, scenario.model, shape=roi), follower, CentreCrop(shape, roi))
+
+
+def run_lockstep(
+    scenario: Scenario,
+    detector: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    on_frame: Callable[[int, float, np.ndarray, Estimate, Command], None] | None = None,
+) -> FlightResult:
+    """Fly a scenario in lockstep and return the trace."""
+    t_wall = time.perf_counter()
+    world = SimWorld(scenario)
+    companion = make_companion(detector, scenario, world)
+    detector = companion.detector.name
+    cfg = scenario.config
+    n = scenario.frames
+    every = max(1, round(cfg.camera.frame_rate_hz / min(cfg.setpoint_rate_hz, cfg.camera.frame_rate_hz)))
+    table = np.full((n, len(TRACE_COLUMNS)), np.nan)
+    reasons: list[str | None] = []
+    crashed = False
+    setpoints = 0
+    frames = 0
+    frame_dt = 1.0 / cfg.camera.frame_rate_hz
+    for k in range(n):
+        s = world.advance_frame()
+        t = (k + 1) * frame_dt
+        frame = world.render(k)
+        est, cmd = companion.on_frame(frame, t)
+        frames += 1
+        sent = k % every == 0
+        if sent:
+            world.apply(cmd)
+            setpoints += 1
+        if on_frame is not None:
+            on_frame(k, t, frame, est, cmd)
+        table[k] = (t, s.x_m, s.altitude_m, s.terrain_m, s.agl_m, s.vz_up_m_s, s.vx_m_s, world.true_omega_deg_s(),
+                    est.omega_deg_s, cmd.omega_deg_s, float(est.valid), PHASE_CODES[cmd.phase], cmd.climb_rate_m_s,
+                    cmd.thrust_norm, world.lift_n, float(sent))  # fmt: skip
+        reasons.append(None if est.reason is None else str(est.reason))
+        if s.agl_m <= cfg.crash_agl_m or s.ground_contact:
+            crashed = True
+            break
+        if cmd.phase is Phase.ABORTED:
+            break
+        if progress is not None and k % 200 == 0:
+            progress(k, n)
+    if progress is not None:
+        progress(n, n)
+    trace = {name: table[:frames, j].copy() for j, name in enumerate(TRACE_COLUMNS)}
+    f = companion.follower
+    return FlightResult(
+        scenario=scenario,
+        detector=detector,
+        trace=trace,
+        reasons=reasons,
+        crashed=crashed,
+        frames=frames,
+        setpoints=setpoints,
+        omega_set_deg_s=f.omega_set_deg_s,
+        calibrated_at_s=f.calibrated_at_s,
+        wall_s=time.perf_counter() - t_wall,
+        aborted="calibration found no valid estimate" if f.phase is Phase.ABORTED else None,
+    )

@@ -1,0 +1,98 @@
+"""What a flight is worth: the summary of a trace.
+
+``agl_rel_rms`` is the standard deviation of the height above ground divided by its mean,
+after calibration: how much the height above ground varies, whatever height omega_set
+settled on. ``level_agl_rel_rms`` is the same metric for a level flight at the altitude held
+during calibration along the same path (what not following at all would score), and
+``following_ratio`` their ratio: 0 is perfect following, 1 no better than flying level.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from sim_bridge.lockstep import FlightResult
+
+
+def _rel_rms(agl: np.ndarray) -> float:
+    if agl.size < 2:
+        return math.nan
+    mean = float(np.mean(agl))
+    return float(np.std(agl)) / mean if mean > 0 else math.nan
+
+
+def summarise(result: FlightResult) -> dict[str, Any]:
+    tr = result.trace
+    t = tr["t_s"]
+    frames = result.frames
+    duration = float(t[-1]) if frames else 0.0
+    cal = result.calibrated_at_s
+    after = t >= cal if math.isfinite(cal) else np.zeros_like(t, dtype=bool)
+    agl = tr["agl_m"][after]
+    if math.isfinite(cal) and after.any():
+        alt_cal = float(tr["altitude_m"][np.argmax(after)])
+        level = alt_cal - tr["terrain_m"][after]
+    else:
+        alt_cal = math.nan
+        level = np.array([])
+    rel = _rel_rms(agl)
+    level_rel = _rel_rms(level)
+    ratio = rel / level_rel if math.isfinite(rel) and math.isfinite(level_rel) and level_rel > 1e-9 else math.nan
+    valid = tr["valid"][after] if after.any() else tr["valid"]
+    reasons = Counter(r for r, a in zip(result.reasons, after, strict=True) if r is not None and a)
+    err = tr["omega_est_deg_s"][after] - tr["omega_true_deg_s"][after]
+    wall = result.wall_s
+    c = result.scenario.config
+    return {
+        "scenario": c.name,
+        "detector": result.detector,
+        "seed": c.seed,
+        "crashed": bool(result.crashed),
+        "aborted": result.aborted,
+        "duration_s": round(duration, 6),
+        "agl_min_m": float(np.min(tr["agl_m"])) if frames else math.nan,
+        "agl_mean_m": float(np.mean(agl)) if agl.size else math.nan,
+        "agl_rel_rms": rel,
+        "level_agl_rel_rms": level_rel,
+        "following_ratio": ratio,
+        "level_would_crash": bool(level.size and float(np.min(level)) <= c.crash_agl_m),
+        "omega_set_deg_s": result.omega_set_deg_s,
+        "calibrated_at_s": cal,
+        "calibration_altitude_m": alt_cal,
+        "camera_rate_hz": c.camera.frame_rate_hz,
+        "frames": frames,
+        "setpoints": result.setpoints,
+        "setpoint_rate_hz": c.setpoint_rate_hz,
+        "valid_fraction": float(np.mean(valid)) if valid.size else math.nan,
+        "invalid_reasons": dict(reasons.most_common()),
+        "omega_bias_deg_s": float(np.nanmean(err)) if err.size and np.isfinite(err).any() else math.nan,
+        "wall_s": round(wall, 4),
+        "realtime_factor": round(duration / wall, 2) if wall > 0 else math.nan,
+        **result.extra,
+    }
+
+
+def one_paragraph(s: dict[str, Any]) -> str:
+    """The summary as a sentence or three, for the terminal."""
+    if s["aborted"]:
+        head = f"{s['scenario']} (seed {s['seed']}, {s['detector']}): aborted after {s['duration_s']:.1f} s: {s['aborted']}."
+        return head
+    fate = "CRASHED" if s["crashed"] else "completed without crashing"
+    ratio = s["following_ratio"]
+    ratio_text = (
+        f"following ratio {ratio:.3f} (0 is perfect, 1 is no better than flying level)"
+        if math.isfinite(ratio)
+        else "following ratio n/a (level flight would not vary)"
+    )
+    return (
+        f"{s['scenario']} (seed {s['seed']}, {s['detector']}): {fate} in {s['duration_s']:.1f} s of flight. "
+        f"omega_set {s['omega_set_deg_s']:.1f} deg/s after calibration at {s['calibrated_at_s']:.2f} s; height above ground "
+        f"{s['agl_mean_m']:.3f} m on average (min {s['agl_min_m']:.3f} m), varying {100 * s['agl_rel_rms']:.1f}% "
+        f"against {100 * s['level_agl_rel_rms']:.1f}% for level flight: {ratio_text}. "
+        f"{s['frames']} frames at {s['camera_rate_hz']:g} Hz, {s['setpoints']} setpoints, {100 * s['valid_fraction']:.1f}% valid estimates; "
+        f"{s['wall_s']:.2f} s wall time ({s['realtime_factor']:.1f}x real time)."
+    )
