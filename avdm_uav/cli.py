@@ -88,6 +88,33 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sitl(args: argparse.Namespace) -> int:
+    from avdm_uav.commands import sitl
+
+    summary = sitl.run(args.scenario, args.out, args.duration, args.seed, args.detector)
+    return 1 if summary["crashed"] or summary["aborted"] else 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from avdm_uav.commands import compare
+
+    compare.run(args.scenarios, args.seeds, args.out, args.detectors, args.duration, args.jobs)
+    return 0
+
+
+def _seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        if "-" in part:
+            a, b = part.split("-", 1)
+            out.extend(range(int(a), int(b) + 1))
+        elif part.strip():
+            out.append(int(part))
+    if not out:
+        raise argparse.ArgumentTypeError("no seeds given")
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="avdm-uav", description="Visually guided terrain following with the AVDM.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -124,6 +151,23 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--config", type=Path, default=None)
     b.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
     b.set_defaults(func=cmd_bench)
+
+    s = sub.add_parser("sitl", help="a terrain-following flight in the simulator (lockstep, deterministic)")
+    s.add_argument("scenario", type=Path, help="scenario YAML (see configs/scenarios/)")
+    s.add_argument("--out", type=Path, required=True, help="output directory")
+    s.add_argument("--duration", type=float, default=None, help="flight time in seconds (default: the scenario's)")
+    s.add_argument("--seed", type=int, default=None, help="varies terrain, texture phase, start position, sensor noise")
+    s.add_argument("--detector", default=None, help="the scenario's (avdm-cal), avdm, a peer, or oracle (the true v/h)")
+    s.set_defaults(func=cmd_sitl)
+
+    c = sub.add_parser("compare", help="AVDM against the oracle over scenarios and seeds, in one table")
+    c.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
+    c.add_argument("--seeds", type=_seeds, default=list(range(20)), help="e.g. 0-19 (default) or 0,3,7")
+    c.add_argument("--out", type=Path, required=True, help="output directory (compare.json, compare.png)")
+    c.add_argument("--detectors", type=_detectors, default=["avdm-cal", "oracle"], help="default: avdm-cal,oracle")
+    c.add_argument("--duration", type=float, default=None)
+    c.add_argument("--jobs", type=int, default=2, help="parallel flights (Dask processes); 1 runs in this process")
+    c.set_defaults(func=cmd_compare)
 
     return p
 

@@ -156,3 +156,43 @@ def direction_figure(results: Sequence[PointResult], path: Path, detectors: Sequ
         ax.set_ylabel("decoded / |true| (signed)")
         ax.legend(fontsize=7)
     return _save(fig, path)
+
+
+def flight_figure(trace: dict[str, np.ndarray], path: Path, title: str, calibrated_at_s: float, omega_set_deg_s: float) -> Path:
+    """Paper Figs 5-7: terrain, trajectory and estimated vs true angular velocity."""
+    x = trace["x_m"]
+    t = trace["t_s"]
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(12, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]})
+    terrain = trace["terrain_m"]
+    lo = float(np.nanmin(terrain)) - 0.2
+    ax.fill_between(x, lo, terrain, color="0.25", label="terrain")
+    ax.plot(x, trace["altitude_m"], color="tab:blue", lw=1.6, label="trajectory")
+    cal = np.isfinite(calibrated_at_s) and (t >= calibrated_at_s).any()
+    if cal:
+        k = int(np.argmax(t >= calibrated_at_s))
+        ax.axvline(x[k], color="0.5", ls=":", lw=1)
+        level = trace["altitude_m"][k]
+        ax.plot(x[k:], np.full(x.size - k, level), color="tab:blue", ls="--", lw=0.8, alpha=0.6, label="level flight")
+        ax.annotate("calibrated", (x[k], level), textcoords="offset points", xytext=(4, 8), fontsize=8, color="0.4")
+    ax.set_ylabel("height (m)")
+    ax.set_ylim(lo, float(np.nanmax(trace["altitude_m"])) + 0.4)
+    ax.set_title(title)
+    axw = ax.twinx()
+    axw.plot(x, trace["omega_true_deg_s"], color="0.6", lw=0.8, label="true v/h")
+    axw.plot(x, trace["omega_est_deg_s"], color="tab:red", lw=0.8, label="estimated omega")
+    if np.isfinite(omega_set_deg_s):
+        axw.axhline(omega_set_deg_s, color="tab:red", ls=":", lw=0.8)
+    top = np.nanpercentile(np.concatenate([trace["omega_true_deg_s"], trace["omega_est_deg_s"]]), 99.5)
+    axw.set_ylim(0, 2.6 * max(top, 1.0))
+    axw.set_ylabel("angular velocity (deg/s)", color="tab:red")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = axw.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=8, ncol=5)
+    ax2.plot(x, trace["agl_m"], color="tab:blue", lw=1.2, label="height above ground")
+    if cal:
+        ax2.plot(x[k:], level - terrain[k:], color="tab:blue", ls="--", lw=0.8, alpha=0.6, label="level flight")
+    ax2.axhline(0, color="k", lw=0.6)
+    ax2.set_ylabel("AGL (m)")
+    ax2.set_xlabel("distance flown (m)")
+    ax2.legend(loc="upper left", fontsize=8)
+    return _save(fig, path)

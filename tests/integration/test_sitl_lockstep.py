@@ -1,0 +1,98 @@
+"""Closed-loop lockstep flights with the real JSBSim, camera, model and controller."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from avdm_uav.cli import main
+from sim_bridge.lockstep import run_lockstep
+from sim_bridge.scenario import load_scenario
+from sim_bridge.summary import summarise
+from tests.conftest import CONFIGS
+
+HILLS = CONFIGS / "scenarios" / "grating_hills.yaml"
+
+
+@pytest.mark.slow
+def test_that_a_short_flight_over_hills_follows_the_terrain_without_crashing() -> None:
+    s = summarise(run_lockstep(load_scenario(HILLS, duration_s=12.0)))
+    assert not s["crashed"] and s["aborted"] is None
+    assert s["frames"] == 2400
+    assert s["following_ratio"] < 0.5  # clearly better than flying level
+    assert s["agl_min_m"] > 0.4
+
+
+@pytest.mark.slow
+def test_that_the_same_seed_gives_the_same_flight_bit_for_bit() -> None:
+    a = run_lockstep(load_scenario(HILLS, seed=3, duration_s=4.0))
+    b = run_lockstep(load_scenario(HILLS, seed=3, duration_s=4.0))
+    c = run_lockstep(load_scenario(HILLS, seed=4, duration_s=4.0))
+    for k in a.trace:
+        assert np.array_equal(a.trace[k], b.trace[k], equal_nan=True), k
+    assert not np.array_equal(a.trace["omega_est_deg_s"], c.trace["omega_est_deg_s"], equal_nan=True)
+
+
+@pytest.mark.slow
+def test_that_flat_ground_is_flown_at_the_calibrated_height() -> None:
+    s = summarise(run_lockstep(load_scenario(CONFIGS / "scenarios" / "flat.yaml", duration_s=8.0)))
+    assert not s["crashed"]
+    assert abs(s["agl_mean_m"] - 0.75) < 0.03
+    assert s["agl_rel_rms"] < 0.02
+
+
+@pytest.mark.slow
+def test_that_the_oracle_regulates_the_true_v_over_h(tmp_path: Path) -> None:
+    r = run_lockstep(load_scenario(HILLS, duration_s=6.0), "oracle")
+    assert r.omega_set_deg_s == pytest.approx(3.0 / 0.75 * 180 / math.pi, rel=0.01)
+
+
+@pytest.mark.slow
+def test_that_the_sitl_command_writes_summary_trace_and_figure(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["sitl", str(HILLS), "--out", str(tmp_path), "--duration", "5", "--seed", "2"])
+    assert code == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for key in (
+        "crashed",
+        "duration_s",
+        "agl_min_m",
+        "agl_mean_m",
+        "agl_rel_rms",
+        "level_agl_rel_rms",
+        "following_ratio",
+        "omega_set_deg_s",
+        "camera_rate_hz",
+        "frames",
+        "setpoints",
+        "wall_s",
+        "realtime_factor",
+    ):
+        assert key in s, key
+    assert s["seed"] == 2 and s["frames"] == 1000 and s["setpoints"] == 250
+    rows = list(csv.DictReader((tmp_path / "trace.csv").open()))
+    assert len(rows) == 1000 and {"t_s", "agl_m", "omega_est_deg_s", "omega_true_deg_s", "phase"} <= set(rows[0])
+    assert (tmp_path / "flight.png").read_bytes()[:4] == b"\x89PNG"
+    assert "completed without crashing" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_that_the_thrust_law_flies_too() -> None:
+    from avdm_uav.control import ControlLaw
+    from sim_bridge.scenario import replace_controller
+
+    s = replace_controller(load_scenario(CONFIGS / "scenarios" / "flat.yaml", duration_s=6.0), law=ControlLaw.THRUST)
+    r = summarise(run_lockstep(s))
+    assert not r["crashed"] and math.isfinite(r["omega_set_deg_s"])
+
+
+def test_that_a_scenario_error_is_reported_before_flying(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("vehicle:\n  forward_speed_m_s: -1\n")
+    assert main(["sitl", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "forward_speed_m_s" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "summary.json").exists()
