@@ -41,7 +41,8 @@ texture:
   rock_scale_m: 1.5         # typical size of rock patches
   brightness: 0.9           # brightest value (snow)
   contrast: 0.8             # contrast between rock and snow
-  tile_m: 40.0              # the texture repeats every 40 m
+  tile_m: 24.0              # the texture repeats every 24 m
+  texel_m: 0.01             # 1 cm texels (about a third of a pixel's footprint at 0.75 m)
 
 camera:
   rows: 66                  # the authors' ventral eye: 66 x 60 ommatidia
