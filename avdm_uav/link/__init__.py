@@ -1,0 +1,1 @@
+"""Links between the companion and the autopilot: MAVLink (pymavlink or MAVSDK)."""
