@@ -1,0 +1,571 @@
+"""The simulated vehicle's MAVLink personality (PX4 or ArduPilot Copter), sans-IO.
+
+``VehicleEndpoint`` owns no socket and no clock: ``handle(msg, now_s, state)`` takes one
+received message and returns the replies, ``tick(now_s, state)`` returns what is due
+(heartbeat, telemetry) and runs the failsafes and the takeoff/landing progress. The same
+object serves the real-time UDP server and the in-memory lockstep run. It drives the
+vehicle through the ``InnerController`` (hold / climb rate / thrust) and gates the motors:
+``lift_n`` is 0 while disarmed.
+
+Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
+
+* Home is the ground under the start point (``initial.x_m``, ``initial.terrain_m``), at
+  ``home_amsl_m``; it does not move when arming. Local NED and relative altitudes are from it.
+* Refused mode changes answer as the autopilots do: PX4 ``TEMPORARILY_REJECTED`` (its
+  Commander for any denied transition, OFFBOARD without a setpoint stream included),
+  ArduPilot ``FAILED``. Refused disarm (in the air, not forced) and takeoff answer
+  ``DENIED`` for both, as specified (real PX4 says TEMPORARILY_REJECTED, ArduPilot FAILED).
+  The SET_MODE message is acked with command 176 (PX4) or 11 (ArduPilot, its own quirk).
+* The PX4 OFFBOARD precondition counts usable setpoints only (supported mask, finite
+  value): the stream starts again after a gap longer than ``1 / offboard_min_rate_hz``.
+  Entering OFFBOARD applies the latest streamed setpoint (as PX4 does); entering GUIDED
+  holds the altitude until the first setpoint (as ArduPilot does).
+* Takeoff: ``param7`` is the height above home (PX4 proper reads AMSL). PX4 with NaN (what
+  MAVSDK sends) uses ``MIS_TAKEOFF_ALT``; ArduPilot needs a finite height and a mode with a
+  user takeoff (GUIDED, LOITER). Climb at MPC_TKO_SPEED 1.5 / 2.5 m/s, captured by the hold
+  loop near the target; done within 0.1 m (PX4 then switches to Hold). Land descends at
+  0.7 / 0.5 m/s and disarms at the first ground contact (no COM_DISARM_LAND delay).
+* Unsupported and non-finite setpoints, and setpoints outside OFFBOARD/GUIDED, are counted
+  in ``setpoints_ignored``; an event is logged when the reason changes, not for every one.
+* ``MPC_THR_HOVER`` / ``MOT_THST_HOVER`` report the autopilot's hover thrust (a property
+  of the simulated motors): setting them is stored and echoed but changes no physics.
+  ``MAV_SYS_ID`` / ``SYSID_THISMAV`` likewise take effect only "after a reboot" (never).
+  PARAM_SET of a known id with a bad value (non-finite, out of range, a PX4 type mismatch)
+  changes nothing and echoes the current value.
+* DO_SET_MODE's SAFETY_ARMED bit does not arm or disarm: use ARM_DISARM. Modes other than
+  these are refused: PX4 HOLD, OFFBOARD, TAKEOFF, LAND; ArduPilot LOITER, GUIDED, LAND and
+  BRAKE (what MAVSDK's Offboard.stop asks a copter for; it holds, like LOITER).
+* Simplified: GUIDED flies velocity setpoints from the ground (real ArduPilot wants a
+  takeoff first); no land detector outside LAND; no battery (SYS_STATUS says unknown).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from avdm_uav.link.mavwire import mav, px4_custom_mode, px4_mode_parts
+from sim_bridge.autopilot import AutopilotMode, InnerController
+from sim_bridge.mavlink_personality import (
+    PROFILES,
+    STREAMS,
+    Act,
+    EndpointConfig,
+    Mode,
+    Personality,
+    as_int,
+    finite,
+    float_bits,
+    int_bits,
+)
+
+if TYPE_CHECKING:
+    from sim_bridge.jsbsim_vehicle import VehicleState
+
+__all__ = ["STREAMS", "EndpointConfig", "Personality", "VehicleEndpoint"]
+
+EARTH_RADIUS_M = 6378137.0  # the sphere of the JSBSim model: x_m = R * latitude
+FORCE_MAGIC = 21196  # ARM_DISARM param2 that forces a disarm in the air
+TAKEOFF_ACCEPT_M = 0.1  # a takeoff is done this close to its height
+EPS_S = 1e-9
+RANGE_MAX_CM = 65000  # DISTANCE_SENSOR: the truth, clamped to what uint16 centimetres hold
+APM_THRUST_IS_THRUST = 8  # GUID_OPTIONS bit 3
+STREAM_IDS = {getattr(mav, f"MAVLINK_MSG_ID_{name}"): name for name in STREAMS}
+_S = mav.MAV_SYS_STATUS_SENSOR_3D_GYRO, mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL, mav.MAV_SYS_STATUS_SENSOR_3D_MAG
+SENSORS = sum(_S) | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_PREARM_CHECK
+_C = (
+    mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+    mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
+    mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+)
+CAPABILITIES = sum(_C) | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+VELOCITY_FRAMES = (mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_OFFSET_NED, mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED)
+
+
+@dataclass(frozen=True)
+class _Cmd:
+    command: int
+    p: tuple[float, float, float, float, float, float, float]  # param1..param7 (COMMAND_INT: x, y, z as 5..7)
+    src: tuple[int, int]
+
+
+class VehicleEndpoint:
+    """The autopilot's MAVLink side: give it messages and the time, send what it returns."""
+
+    def __init__(self, config: EndpointConfig, autopilot: InnerController, initial: VehicleState) -> None:
+        self.config = config
+        self.autopilot = autopilot
+        self._profile = PROFILES[config.personality]
+        prof = self._profile
+        self._param_index = {p.name: i for i, p in enumerate(prof.params)}
+        self._params: dict[str, float] = {p.name: p.default for p in prof.params}
+        self._params[prof.hover_param] = autopilot.config.hover_thrust
+        self._params[prof.sysid_param] = config.system_id
+        self._params.update(config.params)
+        self._home_x_m = initial.x_m
+        self._home_alt_m = initial.terrain_m
+        self.armed = config.start_armed
+        self._mode = prof.mode(prof.hold)
+        self._task = Act.HOLD  # HOLD: no takeoff or landing in progress
+        self._takeoff_target_m = math.nan
+        self._hold_at(initial.altitude_m)
+        self._rates = dict(config.telemetry_hz)
+        self._due: dict[str, float] = {}
+        self._boot_s: float | None = None
+        self.events: list[tuple[float, str]] = []
+        self.setpoints_applied = 0
+        self.setpoints_ignored = 0
+        self.last_setpoint_s = math.nan  # time of the last usable setpoint (applied or not)
+        self._stream_start_s = math.nan
+        self._latest: tuple[str, float] | None = None  # the last usable setpoint: ("climb" | "thrust", value)
+        self._last_applied_s = math.nan
+        self._stopped = True  # ArduPilot: GUIDED has no live setpoint (timed out or none yet)
+        self._ignore_reason: str | None = None
+        self._handlers: dict[str, Callable[[Any, float, VehicleState], list[Any]]] = {
+            "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command, "SET_MODE": self._on_set_mode,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_position_target, "SET_ATTITUDE_TARGET": self._on_attitude_target,
+            "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_REQUEST_READ": self._on_param_read, "PARAM_SET": self._on_param_set,
+            "PING": self._on_ping, "TIMESYNC": self._on_timesync,
+        }  # fmt: skip
+        self._commands: dict[int, Callable[[_Cmd, float, VehicleState], tuple[int, list[Any]]]] = {
+            mav.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm, mav.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_interval, mav.MAV_CMD_REQUEST_MESSAGE: self._cmd_request,
+            mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda c, t, s: (mav.MAV_RESULT_ACCEPTED, [self._autopilot_version()]),
+            mav.MAV_CMD_NAV_TAKEOFF: lambda c, t, s: (self._takeoff(c.p[6], t, s), []),
+            mav.MAV_CMD_NAV_LAND: lambda c, t, s: (self._enter(self._profile.mode("LAND"), t, s), []),
+        }  # fmt: skip
+        self._builders: dict[str, Callable[[int, VehicleState], Any]] = {
+            "ATTITUDE": self._attitude, "LOCAL_POSITION_NED": self._local_position, "GLOBAL_POSITION_INT": self._global_position,
+            "ALTITUDE": self._altitude, "SYS_STATUS": self._sys_status, "EXTENDED_SYS_STATE": self._extended_sys_state,
+            "DISTANCE_SENSOR": self._distance_sensor, "HOME_POSITION": self._home_position,
+        }  # fmt: skip
+
+    # -- public API ---------------------------------------------------------------------
+
+    @property
+    def mode_name(self) -> str:
+        return self._mode.name
+
+    @property
+    def custom_mode(self) -> int:
+        return self._mode.custom_mode
+
+    def handle(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        """Replies to one received message (nothing for messages not for us or not understood)."""
+        self._clock(now_s)
+        try:
+            handler = self._handlers.get(msg.get_type())
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+        except (AttributeError, TypeError):
+            return []
+        if handler is None or src == (self.config.system_id, self.config.component_id):
+            return []
+        return handler(msg, now_s, state)
+
+    def tick(self, now_s: float, state: VehicleState) -> list[Any]:
+        """What is due at ``now_s``: takeoff/landing progress, failsafes, heartbeat, telemetry."""
+        self._clock(now_s)
+        self._progress(now_s, state)
+        self._failsafes(now_s, state)
+        out = []
+        if self._is_due("HEARTBEAT", self.config.heartbeat_hz, now_s):
+            out.append(self._heartbeat())
+        for name in STREAMS:
+            if self._is_due(name, self._rates[name], now_s):
+                out.append(self._telemetry(name, now_s, state))
+        return out
+
+    def lift_n(self, state: VehicleState, dt_s: float) -> float:
+        """What the motors give: nothing while disarmed, else the autopilot's lift."""
+        if not self.armed:
+            return 0.0
+        return self.autopilot.lift_n(state.altitude_m, state.vz_up_m_s, dt_s)
+
+    # -- modes, takeoff, landing, failsafes ----------------------------------------------
+
+    def _event(self, now_s: float, text: str) -> None:
+        self.events.append((now_s, text))
+
+    def _hold_at(self, altitude_m: float) -> None:
+        self.autopilot.set_climb_rate(0.0)  # hold() keeps an altitude it already holds; leave HOLD first
+        self.autopilot.hold(altitude_m)
+
+    def _find_mode(self, custom_mode: int) -> Mode | None:
+        if self._profile.px4:
+            custom_mode = px4_custom_mode(*px4_mode_parts(custom_mode))  # ignore the reserved low 16 bits
+        return self._profile.mode_by_number(custom_mode)
+
+    def _request_mode(self, mode: Mode | None, now_s: float, state: VehicleState) -> int:
+        if mode is None:
+            return self._profile.mode_rejected
+        if mode.act is Act.TAKEOFF:
+            return self._takeoff(math.nan, now_s, state)
+        if mode is self._mode:
+            return mav.MAV_RESULT_ACCEPTED
+        if mode.act is Act.EXTERNAL and self._profile.px4 and not self._offboard_ready(now_s):
+            self._event(now_s, "offboard rejected: no setpoint stream")
+            return self._profile.mode_rejected
+        return self._enter(mode, now_s, state)
+
+    def _offboard_ready(self, now_s: float) -> bool:
+        c = self.config
+        return (now_s - self.last_setpoint_s <= 1.0 / c.offboard_min_rate_hz + EPS_S
+                and now_s - self._stream_start_s + EPS_S >= c.offboard_stream_s)  # fmt: skip
+
+    def _enter(self, mode: Mode, now_s: float, state: VehicleState, behave: bool = True) -> int:
+        if mode is not self._mode:
+            self._event(now_s, f"mode {self._mode.name} -> {mode.name}")
+        self._mode = mode
+        self._task = mode.act if mode.act in (Act.TAKEOFF, Act.LAND) else Act.HOLD
+        if behave:
+            self._behave(state)
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _behave(self, state: VehicleState) -> None:
+        """Set the autopilot to what the mode does now (on entering it, or on arming)."""
+        act = self._mode.act
+        if act is Act.LAND:
+            self.autopilot.set_climb_rate(-self._profile.land_m_s)
+        elif act is Act.EXTERNAL and self._profile.px4 and self._latest is not None:
+            self._apply(self._latest)
+        elif act is not Act.TAKEOFF:
+            self._stopped = True
+            self._hold_at(state.altitude_m)
+
+    def _takeoff(self, height_m: float, now_s: float, state: VehicleState) -> int:
+        if self._profile.px4 and math.isnan(height_m):
+            height_m = self._params["MIS_TAKEOFF_ALT"]
+        why = next((text for bad, text in (
+            (not self.armed, "disarmed"),
+            (not state.ground_contact, "not on the ground"),
+            (not self._mode.user_takeoff, f"no takeoff in {self._mode.name}"),
+            (not (finite(height_m) and height_m > 0), f"height {height_m!r} m"),
+        ) if bad), None)  # fmt: skip
+        if why is not None:
+            self._event(now_s, f"takeoff denied: {why}")
+            return mav.MAV_RESULT_DENIED
+        if self._profile.px4:
+            self._enter(self._profile.mode("TAKEOFF"), now_s, state)  # ArduPilot takes off within GUIDED/LOITER
+        self._task = Act.TAKEOFF
+        self._takeoff_target_m = self._home_alt_m + height_m
+        self.autopilot.set_climb_rate(self._profile.takeoff_m_s)
+        self._event(now_s, f"takeoff to {height_m:g} m")
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _progress(self, now_s: float, state: VehicleState) -> None:
+        if self._task is Act.TAKEOFF:
+            remaining_m = self._takeoff_target_m - state.altitude_m
+            capture_m = self._profile.takeoff_m_s / self.autopilot.config.altitude_p_per_s
+            if remaining_m <= TAKEOFF_ACCEPT_M:
+                self._task = Act.HOLD
+                self._stopped = True
+                self._event(now_s, "takeoff complete")
+                if self._mode.act is Act.TAKEOFF:
+                    self._enter(self._profile.mode(self._profile.hold), now_s, state, behave=False)
+            if remaining_m <= capture_m and self.autopilot.mode is not AutopilotMode.HOLD:
+                self._hold_at(self._takeoff_target_m)  # the hold loop brings it in, at <= the takeoff speed
+        elif self._task is Act.LAND and state.ground_contact and self.armed:
+            self.armed = False
+            self._event(now_s, "landed: disarmed")
+
+    def _failsafes(self, now_s: float, state: VehicleState) -> None:
+        if self._mode.act is not Act.EXTERNAL or self._task is not Act.HOLD:
+            return
+        if self._profile.px4:
+            if not now_s - self.last_setpoint_s <= self._params["COM_OF_LOSS_T"]:  # NaN (never) counts as lost
+                self._event(now_s, "offboard-loss")
+                self._enter(self._profile.mode(self._profile.hold), now_s, state)
+        elif not self._stopped and now_s - self._last_applied_s > self._params["GUID_TIMEOUT"]:
+            self._stopped = True
+            self.autopilot.set_climb_rate(0.0)
+            self._event(now_s, "guided-timeout: stopped")
+
+    # -- commands ------------------------------------------------------------------------
+
+    def _for_us(self, target_system: int, target_component: int | None = None) -> bool:
+        c = self.config
+        return target_system in (0, c.system_id) and (target_component is None or target_component in (0, c.component_id))
+
+    def _on_command(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        if msg.get_type() == "COMMAND_INT":
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+        else:
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        cmd = _Cmd(msg.command, p, (msg.get_srcSystem(), msg.get_srcComponent()))
+        run = self._commands.get(cmd.command)
+        result, extra = run(cmd, now_s, state) if run is not None else (mav.MAV_RESULT_UNSUPPORTED, [])
+        return [mav.MAVLink_command_ack_message(cmd.command, result, 0, 0, *cmd.src), *extra]
+
+    def _cmd_arm(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, list[Any]]:
+        action = as_int(cmd.p[0])
+        if action == 1:
+            if not self.armed:
+                self.armed = True
+                self._event(now_s, "armed")
+                self._behave(state)
+            return mav.MAV_RESULT_ACCEPTED, []
+        if action != 0:
+            return mav.MAV_RESULT_DENIED, []
+        if self.armed:
+            if not state.ground_contact and as_int(cmd.p[1]) != FORCE_MAGIC:
+                self._event(now_s, "disarm denied: in the air")
+                return mav.MAV_RESULT_DENIED, []
+            self.armed = False
+            self._event(now_s, "disarmed")
+            if self._task is Act.TAKEOFF:
+                self._task = Act.HOLD
+                if self._mode.act is Act.TAKEOFF:
+                    self._enter(self._profile.mode(self._profile.hold), now_s, state)
+        return mav.MAV_RESULT_ACCEPTED, []
+
+    def _cmd_set_mode(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, list[Any]]:
+        base, main, sub = as_int(cmd.p[0]), as_int(cmd.p[1]), as_int(cmd.p[2])
+        if base is None or not base & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or main is None or not 0 <= main <= 255:
+            return mav.MAV_RESULT_DENIED, []
+        if self._profile.px4:
+            custom = px4_custom_mode(main, sub if sub is not None and 0 <= sub <= 255 else 0)
+        else:
+            custom = main
+        return self._request_mode(self._find_mode(custom), now_s, state), []
+
+    def _on_set_mode(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        if not self._for_us(msg.target_system):
+            return []
+        if not msg.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            result = mav.MAV_RESULT_DENIED
+        else:
+            result = self._request_mode(self._find_mode(msg.custom_mode), now_s, state)
+        return [
+            mav.MAVLink_command_ack_message(self._profile.set_mode_ack, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        ]
+
+    def _cmd_interval(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, list[Any]]:
+        msg_id, interval_us = as_int(cmd.p[0]), cmd.p[1]
+        name = STREAM_IDS.get(msg_id) if msg_id is not None else None
+        if name is None:
+            return mav.MAV_RESULT_FAILED, []  # PX4 and ArduPilot: not a stream they have
+        if not finite(interval_us):
+            return mav.MAV_RESULT_DENIED, []
+        if interval_us < 0:
+            rate_hz = 0.0
+        elif interval_us == 0:
+            rate_hz = self.config.telemetry_hz[name]
+        else:
+            rate_hz = 1e6 / interval_us
+        self._rates[name] = rate_hz
+        if rate_hz > 0:
+            self._due[name] = now_s + 1.0 / rate_hz
+        self._event(now_s, f"{name} at {rate_hz:g} Hz")
+        return mav.MAV_RESULT_ACCEPTED, []
+
+    def _cmd_request(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, list[Any]]:
+        msg_id = as_int(cmd.p[0])
+        if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return mav.MAV_RESULT_ACCEPTED, [self._autopilot_version()]
+        if msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT:
+            return mav.MAV_RESULT_ACCEPTED, [self._heartbeat()]
+        if msg_id in STREAM_IDS:
+            return mav.MAV_RESULT_ACCEPTED, [self._telemetry(STREAM_IDS[msg_id], now_s, state)]
+        return mav.MAV_RESULT_DENIED, []
+
+    # -- setpoints -----------------------------------------------------------------------
+
+    def _on_position_target(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        m = msg.type_mask
+        velocity_only = (m & 0b111 == 0b111 and m & 0b111000000 == 0b111000000 and not m & mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+                         and not m & mav.POSITION_TARGET_TYPEMASK_FORCE_SET)  # fmt: skip
+        if msg.coordinate_frame not in VELOCITY_FRAMES:
+            return self._reject(now_s, f"SET_POSITION_TARGET_LOCAL_NED frame {msg.coordinate_frame} not supported")
+        if not velocity_only:
+            return self._reject(now_s, f"SET_POSITION_TARGET_LOCAL_NED type_mask {m} not supported (velocity only)")
+        if not finite(msg.vz):
+            return self._reject(now_s, "SET_POSITION_TARGET_LOCAL_NED vz not finite")
+        return self._setpoint(("climb", -msg.vz), now_s)
+
+    def _on_attitude_target(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        if msg.type_mask & (mav.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE | 32):  # 32: thrust_body (not in this dialect)
+            return self._reject(now_s, f"SET_ATTITUDE_TARGET type_mask {msg.type_mask} not supported (needs thrust)")
+        if not finite(msg.thrust):
+            return self._reject(now_s, "SET_ATTITUDE_TARGET thrust not finite")
+        thrust = min(1.0, max(0.0, msg.thrust))
+        if self._profile.px4 or int(self._params["GUID_OPTIONS"]) & APM_THRUST_IS_THRUST:
+            return self._setpoint(("thrust", thrust), now_s)
+        c = self.autopilot.config  # ArduPilot: 0.5 = hold, 1 = max climb, 0 = max descent
+        climb = (thrust - 0.5) * 2.0 * (c.max_climb_m_s if thrust >= 0.5 else c.max_descent_m_s)
+        return self._setpoint(("climb", climb), now_s)
+
+    def _reject(self, now_s: float, reason: str) -> list[Any]:
+        self.setpoints_ignored += 1
+        if reason != self._ignore_reason:
+            self._event(now_s, f"setpoint ignored: {reason}")
+            self._ignore_reason = reason
+        return []
+
+    def _setpoint(self, sp: tuple[str, float], now_s: float) -> list[Any]:
+        if not now_s - self.last_setpoint_s <= 1.0 / self.config.offboard_min_rate_hz + EPS_S:
+            self._stream_start_s = now_s  # a new stream (the first, or after a gap)
+        self.last_setpoint_s = now_s
+        self._latest = sp
+        if self._task is Act.TAKEOFF:
+            return self._reject(now_s, "taking off")
+        if self._mode.act is not Act.EXTERNAL:
+            return self._reject(now_s, f"mode {self._mode.name}, not {self._profile.external.name}")
+        self._apply(sp)
+        self.setpoints_applied += 1
+        self._last_applied_s = now_s
+        self._stopped = False
+        self._ignore_reason = None
+        return []
+
+    def _apply(self, sp: tuple[str, float]) -> None:
+        kind, value = sp
+        if kind == "thrust":
+            self.autopilot.set_thrust(value)
+        else:
+            self.autopilot.set_climb_rate(value)
+
+    # -- params, ping, timesync ----------------------------------------------------------
+
+    def _param_msg(self, index: int) -> Any:
+        spec = self._profile.params[index]
+        value = self._params[spec.name]
+        wire = float_bits(int(value)) if spec.integer and self._profile.bytewise_params else float(value)
+        return mav.MAVLink_param_value_message(spec.name.encode(), wire, spec.param_type, len(self._profile.params), index)
+
+    def _on_param_list(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        return [self._param_msg(i) for i in range(len(self._profile.params))]
+
+    def _on_param_read(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        index = msg.param_index if 0 <= msg.param_index < len(self._profile.params) else self._param_index.get(msg.param_id)
+        return [] if index is None else [self._param_msg(index)]
+
+    def _on_param_set(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        index = self._param_index.get(msg.param_id)
+        if not self._for_us(msg.target_system, msg.target_component) or index is None:
+            return []
+        spec = self._profile.params[index]
+        value: float | int | None = msg.param_value
+        if spec.integer and self._profile.bytewise_params:
+            value = int_bits(msg.param_value) if msg.param_type == spec.param_type else None
+        elif spec.integer:
+            value = as_int(msg.param_value)
+        if value is not None and spec.accepts(value):
+            self._params[spec.name] = value
+            self._event(now_s, f"param {spec.name} = {value:g}")
+        else:
+            self._event(now_s, f"param {spec.name} rejected: {msg.param_value!r} (type {msg.param_type})")
+        return [self._param_msg(index)]
+
+    def _on_ping(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        if msg.target_system != 0 or msg.target_component != 0:
+            return []  # a reply to someone's ping, not a request
+        return [mav.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent())]
+
+    def _on_timesync(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+        if msg.tc1 != 0:
+            return []
+        return [mav.MAVLink_timesync_message(max(1, round(now_s * 1e9)), msg.ts1)]
+
+    # -- outgoing messages ---------------------------------------------------------------
+
+    def _clock(self, now_s: float) -> None:
+        if self._boot_s is None:
+            self._boot_s = now_s
+
+    def _boot_ms(self, now_s: float) -> int:
+        return max(0, round((now_s - (self._boot_s or 0.0)) * 1000)) & 0xFFFFFFFF
+
+    def _is_due(self, name: str, rate_hz: float, now_s: float) -> bool:
+        if rate_hz <= 0:
+            return False
+        due = self._due.get(name, now_s)
+        if now_s + EPS_S < due:
+            return False
+        due += 1.0 / rate_hz
+        self._due[name] = due if due > now_s else now_s + 1.0 / rate_hz  # a late caller gets no burst
+        return True
+
+    def _heartbeat(self) -> Any:
+        base = (
+            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | self._mode.base_flags | (mav.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+        )
+        status = mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY
+        return mav.MAVLink_heartbeat_message(
+            mav.MAV_TYPE_QUADROTOR, self._profile.autopilot, base, self._mode.custom_mode, status, 3
+        )
+
+    def _autopilot_version(self) -> Any:
+        p = self._profile
+        uid = (0x41564D44 << 32) | (p.autopilot << 8) | self.config.system_id  # "AVMD", autopilot, system id
+        return mav.MAVLink_autopilot_version_message(
+            CAPABILITIES | p.param_capability, p.version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid
+        )
+
+    def _landed_state(self, state: VehicleState) -> int:
+        if self._task is Act.TAKEOFF:
+            return mav.MAV_LANDED_STATE_TAKEOFF
+        if self._task is Act.LAND and not state.ground_contact:
+            return mav.MAV_LANDED_STATE_LANDING
+        return mav.MAV_LANDED_STATE_ON_GROUND if state.ground_contact else mav.MAV_LANDED_STATE_IN_AIR
+
+    def _telemetry(self, name: str, now_s: float, state: VehicleState) -> Any:
+        return self._builders[name](self._boot_ms(now_s), state)
+
+    def _heights(self, s: VehicleState) -> tuple[float, float, float]:
+        """(north of home, height above home, AMSL) in metres."""
+        rel_m = s.altitude_m - self._home_alt_m
+        return s.x_m - self._home_x_m, rel_m, self.config.home_amsl_m + rel_m
+
+    def _attitude(self, ms: int, s: VehicleState) -> Any:
+        return mav.MAVLink_attitude_message(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # level, heading north
+
+    def _local_position(self, ms: int, s: VehicleState) -> Any:
+        north_m, rel_m, _ = self._heights(s)
+        return mav.MAVLink_local_position_ned_message(ms, north_m, 0.0, -rel_m, s.vx_m_s, 0.0, -s.vz_up_m_s)
+
+    def _global_position(self, ms: int, s: VehicleState) -> Any:
+        c = self.config
+        north_m, rel_m, amsl_m = self._heights(s)
+        lat_e7 = round((c.home_lat_deg + math.degrees(north_m / EARTH_RADIUS_M)) * 1e7)
+        vx_cm_s, vz_cm_s = (max(-32768, min(32767, round(v * 100.0))) for v in (s.vx_m_s, -s.vz_up_m_s))
+        return mav.MAVLink_global_position_int_message(
+            ms, lat_e7, round(c.home_lon_deg * 1e7), round(amsl_m * 1000.0), round(rel_m * 1000.0), vx_cm_s, 0, vz_cm_s, 0
+        )
+
+    def _altitude(self, ms: int, s: VehicleState) -> Any:
+        _, rel_m, amsl_m = self._heights(s)
+        terrain_amsl_m = self.config.home_amsl_m + s.terrain_m - self._home_alt_m
+        return mav.MAVLink_altitude_message(ms * 1000, amsl_m, amsl_m, rel_m, rel_m, terrain_amsl_m, s.agl_m)
+
+    def _sys_status(self, ms: int, s: VehicleState) -> Any:
+        unknown_mv, unknown_ca, unknown_pct = 0xFFFF, -1, -1  # no battery model
+        return mav.MAVLink_sys_status_message(
+            SENSORS, SENSORS, SENSORS, 100, unknown_mv, unknown_ca, unknown_pct, 0, 0, 0, 0, 0, 0
+        )
+
+    def _extended_sys_state(self, ms: int, s: VehicleState) -> Any:
+        return mav.MAVLink_extended_sys_state_message(mav.MAV_VTOL_STATE_UNDEFINED, self._landed_state(s))
+
+    def _distance_sensor(self, ms: int, s: VehicleState) -> Any:
+        agl_cm = max(0, min(RANGE_MAX_CM, round(s.agl_m * 100.0)))  # the truth: for logs and baselines
+        laser, down = mav.MAV_DISTANCE_SENSOR_LASER, mav.MAV_SENSOR_ROTATION_PITCH_270
+        return mav.MAVLink_distance_sensor_message(ms, 0, RANGE_MAX_CM, agl_cm, laser, 0, down, 0, signal_quality=100)
+
+    def _home_position(self, ms: int, s: VehicleState) -> Any:
+        c = self.config
+        lat_e7, lon_e7, alt_mm = round(c.home_lat_deg * 1e7), round(c.home_lon_deg * 1e7), round(c.home_amsl_m * 1000.0)
+        return mav.MAVLink_home_position_message(
+            lat_e7, lon_e7, alt_mm, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, ms * 1000
+        )

@@ -1,0 +1,659 @@
+"""The simulated vehicle's MAVLink personality, through real pymavlink encoding.
+
+Every message goes from a ground-station ``Wire`` over a ``MemoryLink`` to the endpoint and
+back, so what is tested is what a companion (MAVSDK, pymavlink) would see on the wire.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import struct
+from typing import Any
+
+import pytest
+
+from avdm_uav.errors import ConfigError
+from avdm_uav.link.mavwire import (
+    APM_GUIDED,
+    APM_LAND,
+    APM_LOITER,
+    PX4_MAIN_AUTO,
+    PX4_MAIN_OFFBOARD,
+    PX4_SUB_AUTO_LOITER,
+    MemoryLink,
+    Wire,
+    mav,
+    px4_custom_mode,
+    px4_mode_parts,
+)
+from sim_bridge.autopilot import AutopilotConfig, AutopilotMode, InnerController
+from sim_bridge.jsbsim_vehicle import VehicleState
+from sim_bridge.mavlink_vehicle import EndpointConfig, Personality, VehicleEndpoint
+
+PX4, APM = Personality.PX4, Personality.ARDUPILOT
+GCS_SYS, GCS_COMP = 245, 190  # MAVSDK's own ids
+VELOCITY_MASK_MAVSDK, VELOCITY_MASK_APM, ATTITUDE_THRUST_MASK = 2503, 3527, 7
+MASS_KG, G, SKID_M = 1.0, 9.81, 0.05
+HOLD = px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER)
+OFFBOARD = px4_custom_mode(PX4_MAIN_OFFBOARD)
+CUSTOM = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+def make_state(t_s: float = 0.0, altitude_m: float = 5.0, terrain_m: float = 0.0, **kw: Any) -> VehicleState:
+    agl = altitude_m - terrain_m
+    fields = {"x_m": 0.0, "vz_up_m_s": 0.0, "vx_m_s": 0.0, "ground_contact": agl <= SKID_M} | kw
+    return VehicleState(t_s=t_s, altitude_m=altitude_m, terrain_m=terrain_m, agl_m=agl, **fields)
+
+
+class Rig:
+    """An endpoint, a real autopilot, a ground station on the other end of a MemoryLink."""
+
+    def __init__(
+        self,
+        personality: Personality = PX4,
+        state: VehicleState | None = None,
+        autopilot: AutopilotConfig | None = None,
+        **config: Any,
+    ) -> None:
+        self.autopilot = InnerController(autopilot or AutopilotConfig(), MASS_KG, G)
+        self.state = state if state is not None else make_state()
+        self.ep = VehicleEndpoint(EndpointConfig(personality=personality, **config), self.autopilot, self.state)
+        self.link = MemoryLink(Wire(1, 1), Wire(GCS_SYS, GCS_COMP))
+        self.t = 0.0
+
+    def send(self, msg: Any) -> list[Any]:
+        """One message from the ground station; the replies it receives."""
+        self.link.b.send(msg)
+        return self.deliver()
+
+    def deliver(self) -> list[Any]:
+        for m in self.link.a.poll():
+            for r in self.ep.handle(m, self.t, self.state):
+                self.link.a.send(r)
+        return self.link.b.poll()
+
+    def tick(self) -> list[Any]:
+        for m in self.ep.tick(self.t, self.state):
+            self.link.a.send(m)
+        return self.link.b.poll()
+
+    def run(self, seconds: float, dt: float = 0.01, fly: bool = False, each: Any = None) -> list[Any]:
+        """Tick for ``seconds``; with ``fly``, move the vehicle by its lift (m dv/dt = T - m g)."""
+        out: list[Any] = []
+        for _ in range(round(seconds / dt)):
+            self.t += dt
+            if fly:
+                self.state = step(self.state, self.ep.lift_n(self.state, dt), dt)
+            if each is not None:
+                out += each(self)
+            out += self.tick()
+        return out
+
+    def command(self, command: int, *params: float, target: tuple[int, int] = (1, 1)) -> Any:
+        p = [*params, *([0.0] * (7 - len(params)))]
+        replies = self.send(mav.MAVLink_command_long_message(*target, command, 0, *p))
+        acks = [r for r in replies if r.get_type() == "COMMAND_ACK"]
+        assert len(acks) <= 1
+        return acks[0] if acks else None
+
+    def velocity(self, vz_down_m_s: float, mask: int = VELOCITY_MASK_MAVSDK, frame: int = mav.MAV_FRAME_LOCAL_NED) -> list[Any]:
+        return self.send(
+            mav.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, 0, 0, 0, 0, 0, vz_down_m_s, 0, 0, 0, 0, 0)
+        )
+
+    def thrust(self, thrust: float, mask: int = ATTITUDE_THRUST_MASK) -> list[Any]:
+        return self.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, mask, [1, 0, 0, 0], 0, 0, 0, thrust))
+
+    def set_mode(self, main: int, sub: int = 0) -> Any:
+        return self.command(mav.MAV_CMD_DO_SET_MODE, CUSTOM, main, sub)
+
+    def stream_setpoints(self, seconds: float, hz: float, vz_down_m_s: float = -0.5) -> None:
+        """Setpoints from now for ``seconds`` at ``hz``, ending at the time of the last one."""
+        n = round(seconds * hz)
+        t0 = self.t
+        for k in range(n + 1):
+            self.t = t0 + k / hz
+            self.velocity(vz_down_m_s)
+
+    def param_set(self, name: str, value: float, param_type: int = mav.MAV_PARAM_TYPE_REAL32) -> list[Any]:
+        return self.send(mav.MAVLink_param_set_message(1, 1, name.encode(), value, param_type))
+
+
+def step(s: VehicleState, lift_n: float, dt: float) -> VehicleState:
+    vz = s.vz_up_m_s + (lift_n - MASS_KG * G) / MASS_KG * dt
+    alt = s.altitude_m + vz * dt
+    floor = s.terrain_m + SKID_M
+    if alt <= floor:  # resting on the skids
+        alt, vz = floor, max(0.0, vz)
+    return dataclasses.replace(
+        s, t_s=s.t_s + dt, altitude_m=alt, vz_up_m_s=vz, agl_m=alt - s.terrain_m, ground_contact=alt <= floor + 1e-9
+    )
+
+
+def of_type(msgs: list[Any], name: str) -> list[Any]:
+    return [m for m in msgs if m.get_type() == name]
+
+
+def ground_rig(personality: Personality = PX4, **config: Any) -> Rig:
+    return Rig(personality, state=make_state(altitude_m=SKID_M), start_armed=False, **config)
+
+
+# -- heartbeat -------------------------------------------------------------------------
+
+
+def test_that_the_px4_heartbeat_shows_an_armed_quadrotor_in_hold_at_2_hz() -> None:
+    rig = Rig(PX4)
+    beats = of_type(rig.run(10.0), "HEARTBEAT")
+    assert len(beats) == 20
+    hb = beats[-1]
+    assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
+    assert hb.type == mav.MAV_TYPE_QUADROTOR and hb.autopilot == mav.MAV_AUTOPILOT_PX4
+    assert hb.base_mode == CUSTOM | mav.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb.custom_mode == HOLD and px4_mode_parts(hb.custom_mode) == (4, 3)
+    assert hb.system_status == mav.MAV_STATE_ACTIVE
+    assert rig.ep.mode_name == "HOLD" and rig.ep.custom_mode == HOLD
+
+
+def test_that_the_ardupilot_heartbeat_shows_loiter_with_its_base_mode_flags() -> None:
+    rig = Rig(APM, heartbeat_hz=1.0)
+    beats = of_type(rig.run(10.0), "HEARTBEAT")
+    assert len(beats) == 10
+    hb = beats[-1]
+    assert hb.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.custom_mode == APM_LOITER
+    flags = mav.MAV_MODE_FLAG_STABILIZE_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    assert hb.base_mode == CUSTOM | flags | mav.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def test_that_a_ground_start_is_disarmed_on_standby_with_the_motors_off() -> None:
+    rig = ground_rig()
+    hb = of_type(rig.run(1.0), "HEARTBEAT")[-1]
+    assert not hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED and hb.system_status == mav.MAV_STATE_STANDBY
+    assert rig.ep.lift_n(rig.state, 0.01) == 0.0
+    assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == mav.MAV_RESULT_ACCEPTED
+    assert rig.ep.lift_n(rig.state, 0.01) == pytest.approx(MASS_KG * G, rel=0.05)
+
+
+# -- commands --------------------------------------------------------------------------
+
+SUPPORTED = [
+    (mav.MAV_CMD_COMPONENT_ARM_DISARM, (1,)),
+    (mav.MAV_CMD_DO_SET_MODE, (CUSTOM, PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER)),
+    (mav.MAV_CMD_SET_MESSAGE_INTERVAL, (mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 200_000)),
+    (mav.MAV_CMD_REQUEST_MESSAGE, (mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,)),
+    (mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, (1,)),
+    (mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, math.nan)),
+    (mav.MAV_CMD_NAV_LAND, (0, 0, 0, math.nan)),
+]
+
+
+@pytest.mark.parametrize(("command", "params"), SUPPORTED)
+def test_that_every_supported_command_is_acked_with_its_id(command: int, params: tuple[float, ...]) -> None:
+    rig = ground_rig()
+    rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    ack = rig.command(command, *params)
+    assert ack.command == command and ack.result == mav.MAV_RESULT_ACCEPTED
+    assert (ack.target_system, ack.target_component) == (GCS_SYS, GCS_COMP)
+
+
+def test_that_an_unknown_command_is_acked_unsupported_never_ignored() -> None:
+    rig = Rig()
+    ack = rig.command(mav.MAV_CMD_DO_SET_ROI_LOCATION, 1, 2, 3)
+    assert ack.command == mav.MAV_CMD_DO_SET_ROI_LOCATION and ack.result == mav.MAV_RESULT_UNSUPPORTED
+    replies = rig.send(mav.MAVLink_command_int_message(1, 1, 0, mav.MAV_CMD_DO_FLIGHTTERMINATION, 0, 0, 1, 0, 0, 0, 0, 0, 0))
+    assert [(r.command, r.result) for r in of_type(replies, "COMMAND_ACK")] == [
+        (mav.MAV_CMD_DO_FLIGHTTERMINATION, mav.MAV_RESULT_UNSUPPORTED)
+    ]
+
+
+def test_that_command_int_works_like_command_long() -> None:
+    rig = ground_rig(APM)
+    rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    frame = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    replies = rig.send(mav.MAVLink_command_int_message(1, 1, frame, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 0, 4.0))
+    assert of_type(replies, "COMMAND_ACK")[0].result == mav.MAV_RESULT_ACCEPTED
+    rig.run(6.0, fly=True)
+    assert rig.state.altitude_m == pytest.approx(4.0, abs=0.15)
+
+
+def test_that_commands_for_another_system_or_component_get_no_ack() -> None:
+    rig = Rig()
+    assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, target=(2, 1)) is None
+    assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, target=(1, 100)) is None
+    assert (
+        rig.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION, target=(0, 0)).result
+        == mav.MAV_RESULT_ACCEPTED
+    )
+
+
+def test_that_disarm_in_the_air_is_denied_unless_forced() -> None:
+    rig = Rig()
+    ack = rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    assert ack.result == mav.MAV_RESULT_DENIED and rig.ep.armed
+    assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196).result == mav.MAV_RESULT_ACCEPTED
+    assert not rig.ep.armed and rig.ep.lift_n(rig.state, 0.01) == 0.0
+    rig.state = make_state(altitude_m=SKID_M)
+    rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == mav.MAV_RESULT_ACCEPTED  # on the ground: fine
+    assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, math.nan).result == mav.MAV_RESULT_DENIED
+
+
+def test_that_the_old_set_mode_message_changes_the_mode_and_is_acked() -> None:
+    rig = Rig(APM)
+    [ack] = rig.send(mav.MAVLink_set_mode_message(1, CUSTOM, APM_GUIDED))
+    assert (ack.command, ack.result) == (mav.MAVLINK_MSG_ID_SET_MODE, mav.MAV_RESULT_ACCEPTED)  # ArduPilot acks id 11
+    assert rig.ep.mode_name == "GUIDED"
+    px4 = Rig(PX4)
+    [ack] = px4.send(mav.MAVLink_set_mode_message(1, CUSTOM, OFFBOARD))
+    assert (ack.command, ack.result) == (mav.MAV_CMD_DO_SET_MODE, mav.MAV_RESULT_TEMPORARILY_REJECTED)  # no setpoints yet
+
+
+# -- offboard and setpoints ------------------------------------------------------------
+
+
+def test_that_px4_refuses_offboard_without_a_setpoint_stream() -> None:
+    rig = Rig(PX4)
+    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    rig.stream_setpoints(0.6, 5.0)  # too short
+    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    rig.t += 5.0
+    rig.stream_setpoints(2.0, 1.0)  # too slow: every gap restarts the stream
+    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    rig.t += 5.0
+    rig.stream_setpoints(1.0, 5.0)
+    rig.t += 0.8  # the stream has stopped
+    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    assert rig.ep.mode_name == "HOLD"
+
+
+def test_that_px4_accepts_offboard_after_one_second_of_setpoints_at_5_hz() -> None:
+    rig = Rig(PX4)
+    rig.stream_setpoints(1.0, 5.0, vz_down_m_s=-0.4)
+    assert rig.ep.setpoints_applied == 0 and rig.ep.setpoints_ignored == 6
+    assert rig.autopilot.mode is AutopilotMode.HOLD
+    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED
+    assert rig.ep.mode_name == "OFFBOARD"
+    assert rig.autopilot.mode is AutopilotMode.CLIMB_RATE and rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.4)
+    hb = of_type(rig.tick(), "HEARTBEAT")[0]
+    assert hb.custom_mode == OFFBOARD and px4_mode_parts(hb.custom_mode) == (6, 0)
+
+
+@pytest.mark.parametrize(("personality", "mask"), [(PX4, VELOCITY_MASK_MAVSDK), (APM, VELOCITY_MASK_APM)])
+def test_that_velocity_setpoints_are_ignored_outside_offboard_or_guided_and_applied_inside(
+    personality: Personality, mask: int
+) -> None:
+    rig = Rig(personality)
+    rig.velocity(-1.0, mask)
+    assert rig.ep.setpoints_ignored == 1 and rig.autopilot.mode is AutopilotMode.HOLD
+    if personality is PX4:
+        rig.stream_setpoints(1.0, 5.0)
+        rig.set_mode(PX4_MAIN_OFFBOARD)
+    else:
+        assert rig.set_mode(APM_GUIDED).result == mav.MAV_RESULT_ACCEPTED
+    applied = rig.ep.setpoints_applied
+    rig.velocity(0.8, mask)  # down positive: a descent
+    assert rig.ep.setpoints_applied == applied + 1 and rig.ep.last_setpoint_s == rig.t
+    assert rig.autopilot.mode is AutopilotMode.CLIMB_RATE and rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(-0.8)
+
+
+def test_that_px4_attitude_thrust_is_normalised_collective_thrust() -> None:
+    rig = Rig(PX4)
+    for _ in range(6):
+        rig.thrust(0.62)
+        rig.t += 0.2
+    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED
+    rig.thrust(0.55)
+    assert rig.autopilot.mode is AutopilotMode.THRUST and rig.autopilot.thrust_setpoint == pytest.approx(0.55)
+
+
+def test_that_unsupported_and_non_finite_setpoints_are_ignored_with_an_event() -> None:
+    rig = Rig(APM)
+    rig.set_mode(APM_GUIDED)
+    rig.velocity(-0.5)
+    before = rig.autopilot.climb_rate_setpoint_m_s
+    position_mask = 0b110111111000  # x, y, z used
+    rig.velocity(-3.0, mask=position_mask)
+    rig.velocity(-3.0, frame=mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+    rig.velocity(math.nan)
+    rig.thrust(math.inf)
+    rig.thrust(0.9, mask=mav.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
+    assert rig.ep.setpoints_ignored == 5 and rig.ep.setpoints_applied == 1
+    assert rig.autopilot.climb_rate_setpoint_m_s == before
+    texts = [e for _, e in rig.ep.events if e.startswith("setpoint ignored")]
+    assert any("type_mask" in e for e in texts) and any("frame" in e for e in texts) and any("finite" in e for e in texts)
+
+
+def test_that_px4_falls_back_to_hold_after_com_of_loss_t_without_setpoints() -> None:
+    rig = Rig(PX4)
+    rig.stream_setpoints(1.0, 5.0)
+    rig.set_mode(PX4_MAIN_OFFBOARD)
+    rig.state = make_state(altitude_m=7.3)
+    t_last = rig.t
+    rig.run(0.95)
+    assert rig.ep.mode_name == "OFFBOARD"
+    beats = rig.run(0.6)
+    assert rig.ep.mode_name == "HOLD" and of_type(beats, "HEARTBEAT")[-1].custom_mode == HOLD
+    [(t_loss, _)] = [(t, e) for t, e in rig.ep.events if e == "offboard-loss"]
+    assert 1.0 < t_loss - t_last <= 1.02
+    assert rig.autopilot.mode is AutopilotMode.HOLD
+    assert rig.autopilot.lift_n(7.3, 0.0, 0.01) == pytest.approx(MASS_KG * G)  # holding where it was
+
+
+def test_that_com_of_loss_t_set_by_param_set_takes_effect() -> None:
+    rig = Rig(PX4)
+    [value] = rig.param_set("COM_OF_LOSS_T", 0.3)
+    assert value.param_id == "COM_OF_LOSS_T" and value.param_value == pytest.approx(0.3)
+    rig.stream_setpoints(1.0, 5.0)
+    rig.set_mode(PX4_MAIN_OFFBOARD)
+    rig.run(0.25)
+    assert rig.ep.mode_name == "OFFBOARD"
+    rig.run(0.1)
+    assert rig.ep.mode_name == "HOLD" and "offboard-loss" in [e for _, e in rig.ep.events]
+
+
+def test_that_ardupilot_attitude_thrust_is_a_climb_rate() -> None:
+    rig = Rig(APM)
+    rig.set_mode(APM_GUIDED)
+    c = rig.autopilot.config
+    rig.thrust(0.75)
+    assert rig.autopilot.mode is AutopilotMode.CLIMB_RATE
+    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.5 * c.max_climb_m_s)
+    rig.thrust(0.5)
+    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.0)
+    rig.thrust(0.25)
+    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(-0.5 * c.max_descent_m_s)
+
+
+def test_that_guid_options_8_makes_ardupilot_thrust_a_thrust() -> None:
+    rig = Rig(APM)
+    [value] = rig.param_set("GUID_OPTIONS", 8.0, mav.MAV_PARAM_TYPE_INT32)
+    assert value.param_value == 8.0 and value.param_type == mav.MAV_PARAM_TYPE_INT32
+    rig.set_mode(APM_GUIDED)
+    rig.thrust(0.75)
+    assert rig.autopilot.mode is AutopilotMode.THRUST and rig.autopilot.thrust_setpoint == pytest.approx(0.75)
+
+
+def test_that_guid_timeout_stops_the_climb_and_stays_guided() -> None:
+    rig = Rig(APM, params={"GUID_TIMEOUT": 2.0})
+    rig.set_mode(APM_GUIDED)
+    rig.velocity(-1.0)
+    rig.run(1.9)
+    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(1.0)
+    rig.run(0.2)
+    assert rig.autopilot.climb_rate_setpoint_m_s == 0.0 and rig.ep.mode_name == "GUIDED"
+    assert [e for _, e in rig.ep.events if e.startswith("guided-timeout")] == ["guided-timeout: stopped"]
+    rig.velocity(-0.5)
+    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.5)  # a new setpoint flies again
+
+
+def test_that_leaving_guided_for_loiter_holds_the_altitude() -> None:
+    rig = Rig(APM)
+    rig.set_mode(APM_GUIDED)
+    rig.velocity(-1.0)
+    rig.state = make_state(altitude_m=9.0)
+    assert rig.set_mode(APM_LOITER).result == mav.MAV_RESULT_ACCEPTED
+    assert rig.autopilot.mode is AutopilotMode.HOLD and rig.autopilot.lift_n(9.0, 0.0, 0.01) == pytest.approx(MASS_KG * G)
+    assert rig.set_mode(6).result == mav.MAV_RESULT_FAILED  # RTL: not a mode this vehicle has
+    assert rig.ep.mode_name == "LOITER"
+
+
+def test_that_ardupilot_brake_from_mavsdk_offboard_stop_holds_the_altitude() -> None:
+    rig = Rig(APM)
+    rig.set_mode(APM_GUIDED)
+    rig.velocity(-1.0)
+    rig.state = make_state(altitude_m=6.0)
+    assert rig.command(mav.MAV_CMD_DO_SET_MODE, CUSTOM | mav.MAV_MODE_FLAG_SAFETY_ARMED, 17, 0).result == mav.MAV_RESULT_ACCEPTED
+    assert rig.ep.mode_name == "BRAKE" and of_type(rig.tick(), "HEARTBEAT")[0].custom_mode == 17
+    assert rig.autopilot.mode is AutopilotMode.HOLD and rig.autopilot.lift_n(6.0, 0.0, 0.01) == pytest.approx(MASS_KG * G)
+    rig.velocity(-1.0)
+    assert rig.ep.setpoints_applied == 1  # not in GUIDED any more
+
+
+# -- streams and requests --------------------------------------------------------------
+
+
+def test_that_the_configured_telemetry_rates_are_kept() -> None:
+    msgs = Rig().run(10.0)
+    counts = {
+        name: len(of_type(msgs, name))
+        for name in ("ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS", "EXTENDED_SYS_STATE", "HOME_POSITION")
+    }
+    assert counts == {"ATTITUDE": 200, "GLOBAL_POSITION_INT": 100, "SYS_STATUS": 10, "EXTENDED_SYS_STATE": 20, "HOME_POSITION": 2}
+
+
+def test_that_set_message_interval_changes_a_stream_rate_and_minus_one_stops_it() -> None:
+    rig = Rig()
+    ext = mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+    assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, ext, 100_000).result == mav.MAV_RESULT_ACCEPTED  # 10 Hz
+    assert len(of_type(rig.run(5.0), "EXTENDED_SYS_STATE")) == 50
+    assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, ext, -1).result == mav.MAV_RESULT_ACCEPTED
+    assert of_type(rig.run(5.0), "EXTENDED_SYS_STATE") == []
+    assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, ext, 0).result == mav.MAV_RESULT_ACCEPTED  # the default, 2 Hz
+    assert len(of_type(rig.run(5.0), "EXTENDED_SYS_STATE")) == 10
+    assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HIGHRES_IMU, 1000).result == mav.MAV_RESULT_FAILED
+
+
+def test_that_request_message_sends_autopilot_version_and_home_position() -> None:
+    rig = Rig(PX4, home_lat_deg=47.5, home_lon_deg=8.25, home_amsl_m=500.0)
+    rig.link.b.send(
+        mav.MAVLink_command_long_message(
+            1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0
+        )
+    )
+    ack, version = rig.deliver()
+    assert (ack.command, ack.result) == (mav.MAV_CMD_REQUEST_MESSAGE, mav.MAV_RESULT_ACCEPTED)
+    caps = version.capabilities
+    for bit in (
+        "MAVLINK2",
+        "SET_ATTITUDE_TARGET",
+        "SET_POSITION_TARGET_LOCAL_NED",
+        "COMMAND_INT",
+        "PARAM_FLOAT",
+        "PARAM_ENCODE_BYTEWISE",
+    ):
+        assert caps & getattr(mav, f"MAV_PROTOCOL_CAPABILITY_{bit}"), bit
+    rig.link.b.send(
+        mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+    )
+    ack, home = rig.deliver()
+    assert ack.result == mav.MAV_RESULT_ACCEPTED and home.get_type() == "HOME_POSITION"
+    assert (home.latitude, home.longitude, home.altitude) == (475_000_000, 82_500_000, 500_000)
+    assert rig.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HIGHRES_IMU).result == mav.MAV_RESULT_DENIED
+
+
+def test_that_ardupilot_capabilities_announce_c_cast_params() -> None:
+    replies = Rig(APM).send(
+        mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 0, 1, 0, 0, 0, 0, 0, 0)
+    )
+    version = of_type(replies, "AUTOPILOT_VERSION")[0]
+    assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    assert not version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+
+
+# -- takeoff and landing ---------------------------------------------------------------
+
+
+def test_that_px4_takes_off_from_the_ground_to_mis_takeoff_alt_and_holds() -> None:
+    rig = ground_rig(PX4)
+    assert (
+        rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan).result == mav.MAV_RESULT_DENIED
+    )  # disarmed
+    rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    rig.run(1.0, fly=True)
+    assert rig.state.ground_contact  # armed in Hold: it stays on the ground
+    assert rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan).result == mav.MAV_RESULT_ACCEPTED
+    assert rig.ep.mode_name == "TAKEOFF"
+    landed = [m.landed_state for m in of_type(rig.run(1.0, fly=True), "EXTENDED_SYS_STATE")]
+    assert landed and set(landed) == {mav.MAV_LANDED_STATE_TAKEOFF}
+    rig.run(5.0, fly=True)
+    assert rig.ep.mode_name == "HOLD" and "takeoff complete" in [e for _, e in rig.ep.events]
+    msgs = rig.run(3.0, fly=True)
+    assert rig.state.altitude_m == pytest.approx(2.5, abs=0.1)  # MIS_TAKEOFF_ALT above home
+    assert max(m.relative_alt for m in of_type(msgs, "GLOBAL_POSITION_INT")) < 2650
+    assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_IN_AIR
+
+
+def test_that_ardupilot_takes_off_to_param7_and_stays_in_guided() -> None:
+    rig = ground_rig(APM)
+    rig.set_mode(APM_GUIDED)
+    rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, math.nan).result == mav.MAV_RESULT_DENIED  # no height
+    assert rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0).result == mav.MAV_RESULT_ACCEPTED
+    rig.velocity(-2.0)  # ignored while taking off
+    rig.run(8.0, fly=True)
+    assert rig.ep.mode_name == "GUIDED" and rig.state.altitude_m == pytest.approx(3.0, abs=0.1)
+    assert rig.ep.setpoints_applied == 0
+
+
+def test_that_takeoff_is_denied_in_the_air() -> None:
+    rig = Rig(PX4)
+    assert rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0).result == mav.MAV_RESULT_DENIED
+    assert rig.ep.mode_name == "HOLD"
+
+
+@pytest.mark.parametrize("personality", [PX4, APM])
+def test_that_land_descends_and_disarms_on_touchdown(personality: Personality) -> None:
+    rig = Rig(personality, state=make_state(altitude_m=2.0))
+    assert rig.command(mav.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan).result == mav.MAV_RESULT_ACCEPTED
+    hb = of_type(rig.tick(), "HEARTBEAT")[0]
+    assert rig.ep.mode_name == "LAND" and hb.custom_mode == (APM_LAND if personality is APM else px4_custom_mode(4, 6))
+    msgs = rig.run(1.0, fly=True)
+    assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_LANDING
+    assert rig.state.vz_up_m_s < -0.3
+    msgs = rig.run(6.0, fly=True)
+    assert not rig.ep.armed and rig.state.ground_contact and rig.ep.lift_n(rig.state, 0.01) == 0.0
+    assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+    assert of_type(msgs, "HEARTBEAT")[-1].system_status == mav.MAV_STATE_STANDBY
+
+
+# -- telemetry values ------------------------------------------------------------------
+
+
+def test_that_telemetry_matches_the_vehicle_state() -> None:
+    start = make_state(x_m=100.0, altitude_m=12.0, terrain_m=10.0)
+    rig = Rig(PX4, state=start, home_lat_deg=47.0, home_lon_deg=8.0, home_amsl_m=400.0)
+    rig.state = make_state(x_m=100.0 + 1000.0, altitude_m=15.5, terrain_m=11.25, vz_up_m_s=0.4, vx_m_s=3.0)
+    msgs = rig.run(0.5)
+    dist = of_type(msgs, "DISTANCE_SENSOR")[-1]
+    assert dist.current_distance == 425 and dist.orientation == mav.MAV_SENSOR_ROTATION_PITCH_270  # AGL 4.25 m
+    gpi = of_type(msgs, "GLOBAL_POSITION_INT")[-1]
+    assert gpi.relative_alt == 5500 and gpi.alt == 405_500  # above home (the ground under the start)
+    assert gpi.lat == round((47.0 + math.degrees(1000.0 / 6378137.0)) * 1e7) and gpi.lon == 80_000_000
+    assert (gpi.vx, gpi.vz) == (300, -40)
+    local = of_type(msgs, "LOCAL_POSITION_NED")[-1]
+    assert (local.x, local.z, local.vx, local.vz) == pytest.approx((1000.0, -5.5, 3.0, -0.4))
+    alt = of_type(msgs, "ALTITUDE")[-1]
+    assert alt.bottom_clearance == pytest.approx(4.25) and alt.altitude_relative == pytest.approx(5.5)
+    assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_IN_AIR
+    att = of_type(msgs, "ATTITUDE")
+    assert (att[-1].roll, att[-1].pitch) == (0.0, 0.0) and att[-1].time_boot_ms - att[0].time_boot_ms == 450
+    sys_status = of_type(msgs, "SYS_STATUS")[-1]
+    for sensor in ("3D_GYRO", "3D_ACCEL", "3D_MAG", "ABSOLUTE_PRESSURE", "GPS"):
+        bit = getattr(mav, f"MAV_SYS_STATUS_SENSOR_{sensor}")
+        assert bit & sys_status.onboard_control_sensors_present & sys_status.onboard_control_sensors_enabled
+        assert bit & sys_status.onboard_control_sensors_health
+    rig.state = make_state(x_m=100.0, altitude_m=10.0 + SKID_M, terrain_m=10.0, ground_contact=True)
+    assert of_type(rig.run(0.5), "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+
+
+# -- params ----------------------------------------------------------------------------
+
+
+def test_that_px4_params_are_listed_read_and_set_with_integers_bit_cast() -> None:
+    rig = Rig(PX4, system_id=1)
+    values = {m.param_id: m for m in rig.send(mav.MAVLink_param_request_list_message(1, 1))}
+    assert set(values) == {"COM_OF_LOSS_T", "MPC_THR_HOVER", "MIS_TAKEOFF_ALT", "MAV_SYS_ID"}
+    assert values["COM_OF_LOSS_T"].param_value == pytest.approx(1.0)
+    assert values["MPC_THR_HOVER"].param_value == pytest.approx(0.5)
+    sysid = values["MAV_SYS_ID"]
+    assert sysid.param_type == mav.MAV_PARAM_TYPE_INT32 and struct.unpack("<i", struct.pack("<f", sysid.param_value)) == (1,)
+    assert sysid.param_value != 1.0  # bit-cast, not converted
+    assert {m.param_index for m in values.values()} == {0, 1, 2, 3} and {m.param_count for m in values.values()} == {4}
+    [by_id] = rig.send(mav.MAVLink_param_request_read_message(1, 1, b"COM_OF_LOSS_T", -1))
+    [by_index] = rig.send(mav.MAVLink_param_request_read_message(1, 1, b"", by_id.param_index))
+    assert by_index.param_id == "COM_OF_LOSS_T"
+    seven = struct.unpack("<f", struct.pack("<i", 7))[0]
+    [echo] = rig.param_set("MAV_SYS_ID", seven, mav.MAV_PARAM_TYPE_INT32)
+    assert struct.unpack("<i", struct.pack("<f", echo.param_value)) == (7,)
+    [echo] = rig.param_set("MAV_SYS_ID", 9.0, mav.MAV_PARAM_TYPE_REAL32)  # wrong type: no change
+    assert struct.unpack("<i", struct.pack("<f", echo.param_value)) == (7,)
+    [echo] = rig.param_set("COM_OF_LOSS_T", math.nan)
+    assert echo.param_value == pytest.approx(1.0)
+    assert rig.param_set("NO_SUCH_PARAM", 1.0) == []
+    assert rig.send(mav.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1)) == []
+
+
+def test_that_ardupilot_params_travel_as_plain_floats() -> None:
+    autopilot_hover = 0.4
+    rig = Rig(APM, autopilot=AutopilotConfig(hover_thrust=autopilot_hover))
+    values = {m.param_id: m for m in rig.send(mav.MAVLink_param_request_list_message(1, 1))}
+    assert set(values) == {"GUID_TIMEOUT", "GUID_OPTIONS", "MOT_THST_HOVER", "SYSID_THISMAV"}
+    assert values["GUID_TIMEOUT"].param_value == pytest.approx(3.0)
+    assert values["MOT_THST_HOVER"].param_value == pytest.approx(autopilot_hover)  # the autopilot's hover thrust
+    assert values["SYSID_THISMAV"].param_value == 1.0 and values["SYSID_THISMAV"].param_type == mav.MAV_PARAM_TYPE_INT16
+    [echo] = rig.param_set("GUID_TIMEOUT", 1.5)
+    assert echo.param_value == pytest.approx(1.5)
+    [echo] = rig.param_set("GUID_OPTIONS", 8.0, mav.MAV_PARAM_TYPE_INT32)
+    assert echo.param_value == 8.0
+    assert Rig(APM, params={"GUID_OPTIONS": 8}).ep.events == []  # config params are start values, no events
+
+
+# -- ping, timesync, robustness, config ------------------------------------------------
+
+
+def test_that_ping_and_timesync_are_answered() -> None:
+    rig = Rig()
+    rig.t = 12.5
+    [pong] = rig.send(mav.MAVLink_ping_message(123456, 7, 0, 0))
+    assert (pong.time_usec, pong.seq, pong.target_system, pong.target_component) == (123456, 7, GCS_SYS, GCS_COMP)
+    assert rig.send(mav.MAVLink_ping_message(123456, 8, 1, 1)) == []  # a reply, not a request
+    [sync] = rig.send(mav.MAVLink_timesync_message(0, 987654321))
+    assert (sync.tc1, sync.ts1) == (12_500_000_000, 987654321)
+    assert rig.send(mav.MAVLink_timesync_message(5, 987654321)) == []  # someone's reply
+
+
+def test_that_garbage_and_messages_for_another_system_are_ignored_without_raising() -> None:
+    rig = Rig()
+    rig.link.b.send_bytes(b"\xfd\x09\x00\x00garbage\xfe\x01\x02" * 10)
+    assert rig.deliver() == []
+    other = [
+        mav.MAVLink_set_position_target_local_ned_message(0, 2, 1, 1, VELOCITY_MASK_MAVSDK, 0, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0),
+        mav.MAVLink_param_set_message(2, 1, b"COM_OF_LOSS_T", 5.0, mav.MAV_PARAM_TYPE_REAL32),
+        mav.MAVLink_param_request_list_message(3, 0),
+        mav.MAVLink_set_mode_message(9, CUSTOM, OFFBOARD),
+        mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3),
+        mav.MAVLink_command_ack_message(400, 0),
+    ]
+    for m in other:
+        assert rig.send(m) == []
+    assert rig.ep.setpoints_ignored == 0 and rig.ep.mode_name == "HOLD"
+    [value] = rig.send(mav.MAVLink_param_request_read_message(1, 1, b"COM_OF_LOSS_T", -1))
+    assert value.param_value == pytest.approx(1.0)
+    assert rig.ep.handle(object(), 0.0, rig.state) == []
+    assert rig.command(mav.MAV_CMD_DO_SET_MODE, math.nan, math.inf, math.nan).result == mav.MAV_RESULT_DENIED
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "key"),
+    [
+        ({"heartbeat_hz": 0.5}, "heartbeat_hz"),
+        ({"system_id": 0}, "system_id"),
+        ({"telemetry_hz": {"VFR_HUD": 4.0}}, "telemetry_hz.VFR_HUD"),
+        ({"telemetry_hz": {"ATTITUDE": -1.0}}, "telemetry_hz.ATTITUDE"),
+        ({"home_lat_deg": 91.0}, "home_lat_deg"),
+        ({"offboard_min_rate_hz": 0.0}, "offboard_min_rate_hz"),
+        ({"personality": "inav"}, "personality"),
+        ({"params": {"GUID_TIMEOUT": 2.0}}, "params.GUID_TIMEOUT"),  # an ArduPilot param on PX4
+        ({"params": {"COM_OF_LOSS_T": math.nan}}, "params.COM_OF_LOSS_T"),
+    ],
+)
+def test_that_a_bad_config_raises_an_error_naming_the_key(kwargs: dict[str, Any], key: str) -> None:
+    with pytest.raises(ConfigError, match=rf"^{key}:"):
+        EndpointConfig(**kwargs)
+
+
+def test_that_a_partial_telemetry_config_keeps_the_other_default_rates() -> None:
+    cfg = EndpointConfig(personality="ardupilot", telemetry_hz={"ATTITUDE": 50.0, "HOME_POSITION": 0.0})  # type: ignore[arg-type]
+    assert cfg.personality is APM and cfg.telemetry_hz["ATTITUDE"] == 50.0 and cfg.telemetry_hz["SYS_STATUS"] == 1.0
+    msgs = Rig(APM, telemetry_hz={"HOME_POSITION": 0.0}).run(10.0)
+    assert of_type(msgs, "HOME_POSITION") == [] and len(of_type(msgs, "SYS_STATUS")) == 10
