@@ -1,0 +1,127 @@
+"""Flight links: how the launcher talks to the autopilot, whichever library carries it.
+
+``MavlinkFlightLink`` runs the sans-IO ``OffboardSession`` over a pymavlink transport (UDP,
+TCP, serial, or in memory for the lockstep SITL). ``MavsdkLink`` (``mavsdk_backend``) does the
+same through MAVSDK. Both offer ``begin``, ``service``, ``set_command``, ``leave``, ``close``,
+``state`` / ``active`` / ``reason`` and ``vehicle`` (armed, mode, in_air, agl).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Protocol
+
+from avdm_uav.control import Command, ControlLaw
+from avdm_uav.link.session import OffboardSession, SessionConfig, State
+
+
+class Port(Protocol):
+    def send(self, msg: Any) -> None: ...
+    def poll(self, max_reads: int = ...) -> list[Any]: ...
+    def close(self) -> None: ...
+
+
+class FlightLink(Protocol):
+    description: str
+    state: State
+    reason: str | None
+    setpoints_sent: int
+    activated_at_s: float
+
+    @property
+    def active(self) -> bool: ...
+    def begin(self, now_s: float) -> None: ...
+    def service(self, now_s: float) -> None: ...
+    def set_command(self, command: Command) -> None: ...
+    def leave(self, now_s: float) -> None: ...
+    def close(self) -> None: ...
+
+
+class MavlinkFlightLink:
+    """The offboard session over a pymavlink port."""
+
+    description = "pymavlink"
+
+    def __init__(self, session: OffboardSession, port: Port, on_message: Callable[[Any, float], None] | None = None) -> None:
+        self.session = session
+        self.port = port
+        self.on_message = on_message
+
+    @property
+    def state(self) -> State:
+        return self.session.state
+
+    @property
+    def reason(self) -> str | None:
+        return self.session.reason
+
+    @property
+    def active(self) -> bool:
+        return self.session.active
+
+    @property
+    def vehicle(self):
+        return self.session.vehicle
+
+    @property
+    def setpoints_sent(self) -> int:
+        return self.session.setpoints_sent
+
+    @property
+    def activated_at_s(self) -> float:
+        return self.session.activated_at_s
+
+    @property
+    def events(self) -> list[tuple[float, str]]:
+        return self.session.events
+
+    @property
+    def discovered_after_s(self) -> float:
+        """Seconds from the start of the link to the autopilot's first heartbeat."""
+        return self.session.vehicle.first_heartbeat_s
+
+    def begin(self, now_s: float) -> None:
+        self.service(now_s)
+
+    def service(self, now_s: float) -> None:
+        for msg in self.port.poll():
+            self.session.handle(msg, now_s)
+            if self.on_message is not None:
+                self.on_message(msg, now_s)
+        for msg in self.session.tick(now_s):
+            self.port.send(msg)
+
+    def set_command(self, command: Command) -> None:
+        self.session.set_command(command)
+
+    def leave(self, now_s: float) -> None:
+        self.session.leave(now_s)
+        self.service(now_s)
+
+    def close(self) -> None:
+        self.port.close()
+
+
+def open_link(
+    backend: str,
+    url: str,
+    law: ControlLaw,
+    neutral: Command,
+    session: SessionConfig,
+    key: bytes | None = None,
+    on_message: Callable[[Any, float], None] | None = None,
+    tlog: Any = None,
+) -> FlightLink:
+    """A flight link by backend name (``pymavlink`` or ``mavsdk``)."""
+    if backend == "pymavlink":
+        from avdm_uav.link.mavwire import MavConnection, Wire
+
+        wire = Wire(session.system_id, session.component_id, key=key)
+        return MavlinkFlightLink(OffboardSession(session, law, neutral), MavConnection(url, wire, tlog=tlog), on_message)
+    if backend == "mavsdk":
+        if key is not None:
+            raise ValueError("MAVSDK has no MAVLink signing API: use --backend pymavlink with a signing key")
+        from avdm_uav.link.mavsdk_backend import MavsdkLink
+
+        return MavsdkLink(url, law, neutral, session.setpoint_rate_hz, session.arm, session.stream_s)
+    raise ValueError(f"unknown backend {backend!r}; available: pymavlink, mavsdk")

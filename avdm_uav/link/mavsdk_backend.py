@@ -1,0 +1,192 @@
+"""The MAVSDK backend (PyPI ``mavsdk`` 4.x, the native binding): the only module that
+imports mavsdk.
+
+MAVSDK does the offboard handshake itself: ``first_autopilot`` discovers the vehicle from
+its heartbeat, ``Offboard.start`` needs a setpoint first and sends DO_SET_MODE, and the
+Offboard plugin re-sends the last setpoint at 20 Hz. Velocity setpoints go out as
+``VelocityNedYaw`` (SET_POSITION_TARGET_LOCAL_NED), thrust as ``Attitude`` (SET_ATTITUDE_TARGET
+with a normalised thrust). MAVSDK has no MAVLink signing API: with this backend the link is
+unsigned. Connection URLs follow MAVSDK's conventions: ``udpin://0.0.0.0:14540``,
+``udpout://``, ``tcpin://``, ``tcpout://``, ``serial://``.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from mavsdk import Autopilot as MavsdkAutopilot
+from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.offboard import Attitude, Offboard, OffboardError, VelocityNedYaw
+from mavsdk.plugins.telemetry import FlightMode, Telemetry
+
+from avdm_uav.control import Command, ControlLaw
+from avdm_uav.errors import AVDMError
+from avdm_uav.link.session import Autopilot, State
+
+
+class MavsdkError(AVDMError, RuntimeError):
+    """The MAVSDK handshake failed; the message says where."""
+
+
+class MavsdkVehicle:
+    """What MAVSDK's telemetry subscriptions last said (updated from MAVSDK's threads)."""
+
+    def __init__(self) -> None:
+        self.armed = False
+        self.mode_name = "unknown"
+        self.in_air: bool | None = None
+        self.agl_m = math.nan
+        self.relative_altitude_m = math.nan
+        self.autopilot: Autopilot | None = None
+        self.lock = threading.Lock()
+
+
+class MavsdkLink:
+    """A flight link through MAVSDK with the same verbs as the pymavlink link."""
+
+    description = "mavsdk"
+
+    def __init__(self, url: str, law: ControlLaw, neutral: Command, setpoint_rate_hz: float = 20.0, arm: bool = False,
+                 stream_s: float = 1.2, connect_timeout_s: float = 10.0) -> None:  # fmt: skip
+        if "://" not in url:
+            raise ValueError(f"MAVSDK connection URLs look like udpin://0.0.0.0:14540, got {url!r}")
+        self.url = url
+        self.law = law
+        self.command = neutral
+        self.setpoint_rate_hz = setpoint_rate_hz
+        self.arm = arm
+        self.stream_s = stream_s
+        self.connect_timeout_s = connect_timeout_s
+        self.vehicle = MavsdkVehicle()
+        self.state = State.WAIT_HEARTBEAT
+        self.reason: str | None = None
+        self.setpoints_sent = 0
+        self.activated_at_s = math.nan
+        self.discovered_after_s = math.nan
+        self.events: list[tuple[float, str]] = []
+        self._last_sent = -math.inf
+        self._mavsdk: Mavsdk | None = None
+        self._offboard: Offboard | None = None
+        self._seen_offboard = False
+        self._thread: threading.Thread | None = None
+
+    @property
+    def active(self) -> bool:
+        return self.state is State.ACTIVE
+
+    def _setpoint(self, cmd: Command) -> None:
+        assert self._offboard is not None
+        if cmd.law is ControlLaw.CLIMB_RATE:
+            self._offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, -cmd.climb_rate_m_s, 0.0))
+        else:
+            self._offboard.set_attitude(Attitude(0.0, 0.0, 0.0, cmd.thrust_norm))
+        self.setpoints_sent += 1
+
+    def begin(self, now_s: float) -> None:
+        """Start the handshake in a thread, so frames keep flowing through the model meanwhile."""
+        self._t_begin = time.monotonic() - now_s
+
+        def run() -> None:
+            try:
+                self._handshake(now_s)
+            except Exception as exc:  # reported through state/reason, read by the flight loop
+                self.reason = str(exc)
+                self.state = State.FAILED
+
+        self._thread = threading.Thread(target=run, name="mavsdk-handshake", daemon=True)
+        self._thread.start()
+
+    def _handshake(self, now_s: float) -> None:
+        """Connect, discover, stream a neutral setpoint, (arm,) start offboard."""
+        t0 = time.monotonic()
+        m = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
+        self._mavsdk = m
+        result = m.add_any_connection(self.url)
+        if result != ConnectionResult.SUCCESS:
+            raise MavsdkError(f"MAVSDK could not open {self.url}: {result.name}")
+        system = m.first_autopilot(timeout_s=self.connect_timeout_s)
+        if system is None:
+            raise MavsdkError(f"no autopilot heartbeat on {self.url} within {self.connect_timeout_s:g} s")
+        self.discovered_after_s = time.monotonic() - t0
+        v = self.vehicle
+        v.autopilot = Autopilot.ARDUPILOT if system.autopilot_type() == MavsdkAutopilot.ARDUPILOT else Autopilot.PX4
+        telemetry = Telemetry(system)
+        self._telemetry = telemetry
+
+        def on_armed(armed: bool, _ud: object) -> None:
+            v.armed = bool(armed)
+
+        def on_mode(mode: FlightMode, _ud: object) -> None:
+            v.mode_name = FlightMode(mode).name
+
+        def on_in_air(in_air: bool, _ud: object) -> None:
+            v.in_air = bool(in_air)
+
+        def on_distance(d: object, _ud: object) -> None:
+            v.agl_m = float(getattr(d, "current_distance_m", math.nan))
+
+        def on_position(p: object, _ud: object) -> None:
+            v.relative_altitude_m = float(getattr(p, "relative_altitude_m", math.nan))
+
+        telemetry.subscribe_armed(on_armed)
+        telemetry.subscribe_flight_mode(on_mode)
+        telemetry.subscribe_in_air(on_in_air)
+        telemetry.subscribe_distance_sensor(on_distance)
+        telemetry.subscribe_position(on_position)
+        self._offboard = Offboard(system)
+        self._action = Action(system)
+        self.state = State.STREAMING
+        # PX4 wants setpoints streaming before OFFBOARD; MAVSDK only re-sends once offboard has
+        # started, so stream them here at our rate.
+        t_stream = time.monotonic()
+        while time.monotonic() - t_stream < self.stream_s:
+            self._setpoint(self.command)
+            time.sleep(1.0 / self.setpoint_rate_hz)
+        if self.arm and not v.armed:
+            self.state = State.ARMING
+            try:
+                self._action.arm()
+            except Exception as exc:  # MAVSDK raises ActionError with the result
+                raise MavsdkError(f"arming failed: {exc}") from None
+        self.state = State.REQUESTING_MODE
+        try:
+            self._offboard.start()
+        except OffboardError as exc:
+            raise MavsdkError(f"Offboard.start failed: {exc}") from None
+        self.activated_at_s = now_s + (time.monotonic() - t0)
+        self.events.append((self.activated_at_s, "offboard started"))
+        self.state = State.ACTIVE
+
+    def set_command(self, command: Command) -> None:
+        self.command = command
+
+    def service(self, now_s: float) -> None:
+        if self.state is not State.ACTIVE:
+            return
+        if now_s - self._last_sent >= 1.0 / self.setpoint_rate_hz - 1e-9:
+            self._setpoint(self.command)
+            self._last_sent = now_s
+        mode = self.vehicle.mode_name
+        if mode == "OFFBOARD":
+            self._seen_offboard = True
+        elif self._seen_offboard or now_s - self.activated_at_s > 2.0:  # telemetry may lag the start
+            self.reason = f"the vehicle left OFFBOARD (now {mode})"
+            self.state = State.FAILED
+
+    def leave(self, now_s: float) -> None:
+        if self._offboard is not None and self.state is State.ACTIVE:
+            try:
+                self._offboard.stop()  # MAVSDK switches the vehicle to Hold
+            except OffboardError as exc:
+                self.events.append((now_s, f"Offboard.stop: {exc}"))
+        self.state = State.DONE if self.state is not State.FAILED else self.state
+
+    def close(self) -> None:
+        if self._thread is not None:
+            self._thread.join(timeout=self.connect_timeout_s + self.stream_s + 10.0)
+        if self._mavsdk is not None:
+            self._mavsdk.destroy()
+            self._mavsdk = None
