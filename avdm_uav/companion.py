@@ -22,6 +22,7 @@ from avdm_uav.configio import require
 from avdm_uav.control import Command, TerrainFollower
 from avdm_uav.detectors import Detector
 from avdm_uav.errors import FrameError
+from avdm_uav.link.flight import FlightLink
 from avdm_uav.model import Estimate
 
 
@@ -76,3 +77,34 @@ class Companion:
             frame = self.crop(frame)
         est = self.detector.step(frame, t_s)
         return est, self.follower.update(est, t_s)
+
+
+class OffboardPilot:
+    """The companion flying through a flight link (pymavlink or MAVSDK, real or in memory).
+
+    Until the link has the vehicle in OFFBOARD / GUIDED it streams a neutral (level)
+    setpoint; from then on the controller's commands, starting with its calibration.
+    """
+
+    def __init__(self, companion: Companion, link: FlightLink, neutral: Command) -> None:
+        self.companion = companion
+        self.link = link
+        self.neutral = neutral
+        self.following = False
+
+    def on_frame(self, frame: np.ndarray, t_s: float, now_s: float) -> tuple[Estimate, Command, bool]:
+        """Process a frame; returns its estimate, the command, and whether a setpoint went out."""
+        link = self.link
+        if link.active and not self.following:
+            self.companion.follower.reset()  # calibration starts once the vehicle is ours
+            self.following = True
+        est, cmd = self.companion.on_frame(frame, t_s)
+        if not link.active:
+            cmd = self.neutral
+        link.set_command(cmd)
+        before = link.setpoints_sent
+        link.service(now_s)
+        return est, cmd, link.setpoints_sent > before
+
+    def idle(self, now_s: float) -> None:
+        self.link.service(now_s)

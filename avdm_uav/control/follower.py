@@ -47,6 +47,13 @@ class Command:
     reason: str | None  # why the estimate was invalid, when holding or level
 
 
+def level_command(law: ControlLaw, hover_thrust: float, t_s: float = 0.0) -> Command:
+    """Level flight (climb rate 0, or lift = weight): what goes out before the controller is in charge."""
+    if law is ControlLaw.CLIMB_RATE:
+        return Command(t_s, law, 0.0, math.nan, Phase.CALIBRATING, math.nan, math.nan, math.nan, None)
+    return Command(t_s, law, math.nan, hover_thrust, Phase.CALIBRATING, math.nan, math.nan, math.nan, None)
+
+
 class TerrainFollower:
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config

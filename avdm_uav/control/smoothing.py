@@ -40,6 +40,7 @@ class OmegaFilter:
         kf.P = np.diag([self.config.measurement_std_deg_s**2, (10.0 * self.config.measurement_std_deg_s) ** 2 * 100.0])
         self._kf = kf
         self._t_s = t_s
+        self._dt_s = math.nan  # a new filter: its F and Q are set on the first step
 
     def _advance(self, t_s: float) -> None:
         kf = self._kf
@@ -47,7 +48,7 @@ class OmegaFilter:
         dt = t_s - self._t_s
         if dt <= 0:
             return
-        if dt != self._dt_s:  # the model matrices depend on dt only
+        if not math.isclose(dt, self._dt_s, rel_tol=1e-6):  # the matrices depend on dt only: reuse them
             kf.F = np.array([[1.0, dt], [0.0, 1.0]])
             kf.Q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=self.config.process_noise_deg_s2**2)
             self._dt_s = dt

@@ -1,0 +1,38 @@
+# The companion on a real (or simulated) drone: `avdm-uav fly --config configs/companion.yaml`.
+# Every key is checked when the file loads; units are in the names.
+model: avdm.yaml            # the AVDM config (relative to this file); its decoder must be fitted for this camera
+setpoint_rate_hz: 20.0      # setpoints per second to the autopilot (at most one per frame)
+
+camera:                     # the downward camera, image top pointing forward
+  rows: 66                  # image rows (along the flight direction)
+  cols: 60                  # image columns
+  pixel_pitch_deg: 2.0      # degrees between neighbouring pixels (the model's phi comes from here)
+  frame_rate_hz: 200.0      # frames per second (the model's delay of one frame comes from here)
+
+companion:
+  detector: avdm-cal        # the calibrated decoder (avdm: the paper's eq 9)
+  roi_rows: 30              # central rows fed to the model (60 deg along track); null: all
+  roi_cols: null            # central columns; null: all
+
+controller:
+  law: climb-rate                    # climb-rate (PX4/ArduPilot velocity setpoints) or thrust (the paper's law)
+  climb_gain_m_s_per_deg_s: 0.03     # K: climb rate per deg/s of error (lower than SITL's 0.05 at 20 Hz setpoints)
+  derivative_time_s: 0.1             # T_d: lead from the error's rate
+  max_climb_m_s: 1.0                 # clamp up
+  max_descent_m_s: 0.7               # clamp down
+  rho_n_per_deg_s: 0.04              # thrust law: newtons per deg/s (Table 1)
+  thrust_derivative_n_per_deg_s2: 0.02  # thrust law: damping from the estimate's rate (0: the paper's law)
+  mass_kg: 1.0                       # the vehicle's mass (thrust law)
+  gravity_m_s2: 9.81
+  hover_thrust: 0.5                  # normalised thrust that holds the weight (PX4 MPC_THR_HOVER)
+  hold_s: 0.5                        # hold the last command this long on invalid estimates, then level
+  calibration:
+    settle_s: 0.4                    # level flight before averaging
+    window_s: 0.5                    # omega_set = mean over this window
+    min_valid_fraction: 0.5
+    max_s: 5.0
+  kalman:
+    enabled: true
+    process_noise_deg_s2: 3000.0
+    measurement_std_deg_s: 8.0
+    predict_ahead_s: 0.0
