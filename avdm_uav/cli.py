@@ -91,7 +91,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_sitl(args: argparse.Namespace) -> int:
     from avdm_uav.commands import sitl
 
-    summary = sitl.run(args.scenario, args.out, args.duration, args.seed, args.detector)
+    if args.realtime:
+        summary = sitl.run_realtime(args.scenario, args.out, args.duration, args.seed, args.backend, args.autopilot, args.speed)
+    else:
+        summary = sitl.run(args.scenario, args.out, args.duration, args.seed, args.detector)
     return 1 if summary["crashed"] or summary["aborted"] else 0
 
 
@@ -100,6 +103,27 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     compare.run(args.scenarios, args.seeds, args.out, args.detectors, args.duration, args.jobs)
     return 0
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    from avdm_uav.commands import fly
+    from avdm_uav.paths import CONFIG_DIR
+
+    opts = fly.FlyOptions(
+        connect=args.connect,
+        camera=args.camera,
+        config=args.config if args.config is not None else CONFIG_DIR / "companion.yaml",
+        backend=args.backend,
+        mode=args.mode,
+        arm=args.arm,
+        rate_hz=args.rate,
+        duration_s=args.duration,
+        out=args.out,
+        signing_key=args.signing_key,
+        connect_timeout_s=args.connect_timeout,
+    )
+    result = fly.run(opts)
+    return 0 if result.summary["link_state"] in ("done",) else 1
 
 
 def _seeds(text: str) -> list[int]:
@@ -158,7 +182,39 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, default=None, help="flight time in seconds (default: the scenario's)")
     s.add_argument("--seed", type=int, default=None, help="varies terrain, texture phase, start position, sensor noise")
     s.add_argument("--detector", default=None, help="the scenario's (avdm-cal), avdm, a peer, or oracle (the true v/h)")
+    s.add_argument("--realtime", action="store_true", help="run avdm-sim serve and avdm-uav fly as two processes over loopback")
+    s.add_argument(
+        "--backend", choices=("pymavlink", "mavsdk"), default="pymavlink", help="--realtime: the companion's MAVLink library"
+    )
+    s.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4", help="--realtime: the simulated autopilot")
+    s.add_argument("--speed", type=float, default=1.0, help="--realtime: simulation speed as a multiple of real time")
     s.set_defaults(func=cmd_sitl)
+
+    fl = sub.add_parser("fly", help="the offboard launcher: camera -> model -> controller -> autopilot over MAVLink")
+    fl.add_argument(
+        "--connect",
+        required=True,
+        help="pymavlink: udpin:0.0.0.0:14540, udpout:..., tcp:..., /dev/ttyUSB0; MAVSDK: udpin://0.0.0.0:14540",
+    )
+    fl.add_argument(
+        "--camera",
+        required=True,
+        help="tcp://127.0.0.1:5600 (the simulator's frames), device:0, /dev/video0, a video file, or a folder of images",
+    )
+    fl.add_argument(
+        "--config", type=Path, default=None, help="companion settings or a scenario (default: configs/companion.yaml)"
+    )
+    fl.add_argument("--mode", choices=("climb-rate", "thrust"), default=None, help="the control law (default: the config's)")
+    fl.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
+    fl.add_argument("--arm", action="store_true", help="arm the vehicle if it is not armed")
+    fl.add_argument("--rate", type=float, default=None, help="setpoints per second (default 20, at most one per frame)")
+    fl.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: until Ctrl-C)")
+    fl.add_argument("--out", type=Path, default=None, help="write fly_summary.json and fly_trace.csv here")
+    fl.add_argument(
+        "--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 bytes or 64 hex digits; pymavlink only)"
+    )
+    fl.add_argument("--connect-timeout", type=float, default=15.0, help="seconds to wait for the autopilot's heartbeat")
+    fl.set_defaults(func=cmd_fly)
 
     c = sub.add_parser("compare", help="AVDM against the oracle over scenarios and seeds, in one table")
     c.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")

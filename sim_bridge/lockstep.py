@@ -13,16 +13,21 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from avdm_uav.companion import CentreCrop, Companion
-from avdm_uav.control import Command, ControlLaw, Phase, TerrainFollower
+from avdm_uav.companion import CentreCrop, Companion, OffboardPilot
+from avdm_uav.control import Command, Phase, TerrainFollower, level_command
 from avdm_uav.detectors import get_detector
+from avdm_uav.link.flight import MavlinkFlightLink
+from avdm_uav.link.mavwire import MemoryEndpoint, MemoryLink, Wire
+from avdm_uav.link.session import OffboardSession, SessionConfig, State
 from avdm_uav.model import Estimate
 from sim_bridge.autopilot import InnerController
 from sim_bridge.camera import Camera
 from sim_bridge.jsbsim_vehicle import JSBSimVehicle, VehicleState
+from sim_bridge.mavlink_vehicle import EndpointConfig, Personality, VehicleEndpoint
 from sim_bridge.scenario import Scenario
 from sim_bridge.terrain import Terrain
 from sim_bridge.textures import GroundTexture
@@ -32,9 +37,15 @@ ORACLE = "oracle"
 
 
 class SimWorld:
-    """Vehicle, autopilot, terrain and camera: everything on the simulator's side."""
+    """Vehicle, autopilot, terrain and camera: everything on the simulator's side.
 
-    def __init__(self, scenario: Scenario) -> None:
+    ``lift`` gives the motors' lift for a state and a loop step; by default the autopilot's
+    loops (a MAVLink endpoint passes its own, which is 0 while disarmed).
+    """
+
+    def __init__(
+        self, scenario: Scenario, lift: Callable[[VehicleState, float], float] | None = None, on_ground: bool = False
+    ) -> None:
         c = scenario.config
         seeds = scenario.seeds
         self.scenario = scenario
@@ -44,23 +55,30 @@ class SimWorld:
         x0 = scenario.start_x_m
         alt0 = float(self.terrain.height_m(x0)) + c.start_agl_m
         self.vehicle = JSBSimVehicle(c.vehicle, self.terrain.height_m, x0_m=x0, altitude0_m=alt0)
+        if on_ground:  # landed: resting on the skids, not moving
+            alt0 = float(self.terrain.height_m(x0)) + self.vehicle.skid_depth_m
+            self.vehicle.reset(x0, alt0, 0.0, 0.0)
         self.autopilot = InnerController(c.autopilot, c.vehicle.mass_kg, c.vehicle.gravity_m_s2)
-        self.autopilot.set_climb_rate(0.0)
+        self.autopilot.hold(alt0)  # airborne in Hold until the companion takes over
         self.steps_per_frame = round(c.physics_rate_hz / c.camera.frame_rate_hz)
         self.dt_s = 1.0 / c.physics_rate_hz
         self.steps_per_loop = max(1, round(c.physics_rate_hz / c.autopilot.rate_hz))  # the inner loop's rate
         self.lift_n = self.autopilot.weight_n
         self.state: VehicleState = self.vehicle.state
+        self._lift = lift if lift is not None else self._autopilot_lift
         self._step = 0
+
+    def _autopilot_lift(self, s: VehicleState, dt_s: float) -> float:
+        return self.autopilot.lift_n(s.altitude_m, s.vz_up_m_s, dt_s)
 
     def advance_frame(self) -> VehicleState:
         """Physics up to the next frame time; the autopilot's loop runs at its own rate."""
-        ap, veh = self.autopilot, self.vehicle
+        veh, lift = self.vehicle, self._lift
         loop_dt = self.steps_per_loop * self.dt_s
         s = self.state
         for _ in range(self.steps_per_frame):
             if self._step % self.steps_per_loop == 0:
-                self.lift_n = ap.lift_n(s.altitude_m, s.vz_up_m_s, loop_dt)
+                self.lift_n = lift(s, loop_dt)
             s = veh.step(self.lift_n)
             self._step += 1
         self.state = s
@@ -69,13 +87,6 @@ class SimWorld:
     def render(self, frame_index: int) -> np.ndarray:
         s = self.state
         return self.camera.render(s.x_m, 0.0, s.altitude_m, frame_index)
-
-    def apply(self, command: Command) -> None:
-        """A setpoint reaching the autopilot."""
-        if command.law is ControlLaw.CLIMB_RATE:
-            self.autopilot.set_climb_rate(command.climb_rate_m_s)
-        else:
-            self.autopilot.set_thrust(command.thrust_norm)
 
     def true_omega_deg_s(self) -> float:
         """The ventral angular velocity straight down: forward speed over height above ground."""
@@ -139,36 +150,67 @@ def make_companion(name: str | None, scenario: Scenario, world: SimWorld) -> Com
     return Companion(get_detector(name, scenario.model, shape=roi), follower, CentreCrop(shape, roi))
 
 
+@dataclass
+class LockstepLinks:
+    """The MAVLink of a lockstep flight: the vehicle's and the companion's ends, in memory."""
+
+    endpoint: VehicleEndpoint
+    vehicle_port: MemoryEndpoint
+    link: MavlinkFlightLink
+
+
+def make_links(scenario: Scenario, world: SimWorld, personality: Personality, neutral: Command,
+               on_message: Callable[[Any, float], None] | None = None) -> LockstepLinks:  # fmt: skip
+    c = scenario.config
+    endpoint = VehicleEndpoint(EndpointConfig(personality=personality), world.autopilot, world.state)
+    mem = MemoryLink(Wire(1, 1), Wire(SessionConfig().system_id, SessionConfig().component_id))
+    rate = min(c.setpoint_rate_hz, c.camera.frame_rate_hz)
+    session = OffboardSession(SessionConfig(setpoint_rate_hz=rate), c.controller.law, neutral)
+    return LockstepLinks(endpoint, mem.a, MavlinkFlightLink(session, mem.b, on_message))
+
+
 def run_lockstep(
     scenario: Scenario,
     detector: str | None = None,
     progress: Callable[[int, int], None] | None = None,
     on_frame: Callable[[int, float, np.ndarray, Estimate, Command], None] | None = None,
+    personality: Personality = Personality.PX4,
+    on_message: Callable[[Any, float], None] | None = None,
 ) -> FlightResult:
-    """Fly a scenario in lockstep and return the trace."""
+    """Fly a scenario in lockstep and return the trace.
+
+    The companion flies exactly as ``avdm-uav fly`` does: its setpoints are MAVLink messages
+    (encoded, carried in memory, decoded) to the simulated autopilot's MAVLink personality,
+    which must first be put in OFFBOARD; only the transport and the clock differ.
+    """
     t_wall = time.perf_counter()
-    world = SimWorld(scenario)
+    holder: dict[str, VehicleEndpoint] = {}
+    world = SimWorld(scenario, lift=lambda st, dt: holder["ep"].lift_n(st, dt))
     companion = make_companion(detector, scenario, world)
     detector = companion.detector.name
     cfg = scenario.config
+    neutral = level_command(cfg.controller.law, cfg.controller.hover_thrust)
+    links = make_links(scenario, world, personality, neutral, on_message)
+    ep, port = links.endpoint, links.vehicle_port
+    holder["ep"] = ep
+    pilot = OffboardPilot(companion, links.link, neutral)
     n = scenario.frames
-    every = max(1, round(cfg.camera.frame_rate_hz / min(cfg.setpoint_rate_hz, cfg.camera.frame_rate_hz)))
     table = np.full((n, len(TRACE_COLUMNS)), np.nan)
     reasons: list[str | None] = []
     crashed = False
-    setpoints = 0
     frames = 0
     frame_dt = 1.0 / cfg.camera.frame_rate_hz
     for k in range(n):
         s = world.advance_frame()
         t = (k + 1) * frame_dt
+        for m in ep.tick(t, s):
+            port.send(m)
         frame = world.render(k)
-        est, cmd = companion.on_frame(frame, t)
+        est, cmd, sent = pilot.on_frame(frame, t, t)
+        for m in port.poll():
+            for r in ep.handle(m, t, s):
+                port.send(r)
         frames += 1
-        sent = k % every == 0
-        if sent:
-            world.apply(cmd)
-            setpoints += 1
         if on_frame is not None:
             on_frame(k, t, frame, est, cmd)
         table[k] = (t, s.x_m, s.altitude_m, s.terrain_m, s.agl_m, s.vz_up_m_s, s.vx_m_s, world.true_omega_deg_s(),
@@ -178,7 +220,7 @@ def run_lockstep(
         if s.agl_m <= cfg.crash_agl_m or s.ground_contact:
             crashed = True
             break
-        if cmd.phase is Phase.ABORTED:
+        if cmd.phase is Phase.ABORTED or links.link.state is State.FAILED:
             break
         if progress is not None and k % 200 == 0:
             progress(k, n)
@@ -186,6 +228,13 @@ def run_lockstep(
         progress(n, n)
     trace = {name: table[:frames, j].copy() for j, name in enumerate(TRACE_COLUMNS)}
     f = companion.follower
+    aborted = None
+    if f.phase is Phase.ABORTED:
+        aborted = "calibration found no valid estimate"
+    elif links.link.state is State.FAILED:
+        aborted = f"MAVLink: {links.link.reason}"
+    elif not links.link.active:
+        aborted = "the vehicle never entered OFFBOARD"
     return FlightResult(
         scenario=scenario,
         detector=detector,
@@ -193,9 +242,10 @@ def run_lockstep(
         reasons=reasons,
         crashed=crashed,
         frames=frames,
-        setpoints=setpoints,
+        setpoints=links.link.setpoints_sent,
         omega_set_deg_s=f.omega_set_deg_s,
         calibrated_at_s=f.calibrated_at_s,
         wall_s=time.perf_counter() - t_wall,
-        aborted="calibration found no valid estimate" if f.phase is Phase.ABORTED else None,
+        aborted=aborted,
+        extra={"offboard_at_s": links.link.activated_at_s, "setpoints_applied": float(ep.setpoints_applied)},
     )

@@ -77,3 +77,152 @@ def run(
         print(one_paragraph(summary))
         print(f"wrote {out / 'summary.json'}, {out / 'trace.csv'} and {out / 'flight.png'}")
     return summary
+
+
+def _free_port(kind: int) -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _read_companion_trace(path: Path) -> dict[str, list[str]]:
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: [r[k] for r in rows] for k in (rows[0].keys() if rows else [])}
+
+
+def _f(v: str) -> float:
+    return float(v) if v not in ("", None) else math.nan
+
+
+def _realtime_aborted(fly: dict[str, Any]) -> str | None:
+    """Why the companion never flew the vehicle, if it did not (leaving at the end is fine)."""
+    if fly["link_state"] == "failed":
+        return f"companion link failed: {fly['link_reason']}"
+    if fly["offboard_at_s"] is None:
+        return f"the companion never had the vehicle in offboard ({fly['end']})"
+    return None
+
+
+def run_realtime(
+    scenario_path: Path,
+    out: Path,
+    duration_s: float | None = None,
+    seed: int | None = None,
+    backend: str = "pymavlink",
+    autopilot: str = "px4",
+    speed: float = 1.0,
+    quiet: bool = False,
+) -> dict[str, Any]:
+    """The same flight as two processes: ``avdm-sim serve`` and ``avdm-uav fly`` over loopback."""
+    import socket
+    import subprocess
+    import time as _time
+
+    from sim_bridge.lockstep import PHASE_CODES, FlightResult
+    from sim_bridge.scenario import load_scenario
+    from sim_bridge.serve import load_truth
+    from sim_bridge.summary import one_paragraph, summarise
+
+    scenario = load_scenario(scenario_path, seed=seed, duration_s=duration_s)
+    duration = scenario.config.duration_s
+    out.mkdir(parents=True, exist_ok=True)
+    udp = _free_port(socket.SOCK_DGRAM)
+    tcp = _free_port(socket.SOCK_STREAM)
+    frames_addr = f"tcp://127.0.0.1:{tcp}"
+    connect = f"udpin://127.0.0.1:{udp}" if backend == "mavsdk" else f"udpin:127.0.0.1:{udp}"
+    py = sys.executable
+    fly_cmd = [py, "-m", "avdm_uav.cli", "fly", "--connect", connect, "--camera", frames_addr, "--config", str(scenario.path),
+               "--backend", backend, "--out", str(out / "companion"), "--duration", str(duration / speed + 30.0)]  # fmt: skip
+    sim_cmd = [py, "-m", "sim_bridge.cli", "serve", str(scenario.path), "--mavlink", f"udpout:127.0.0.1:{udp}", "--frames",
+               frames_addr, "--autopilot", autopilot, "--speed", str(speed), "--duration", str(duration),
+               "--seed", str(scenario.config.seed), "--out", str(out / "sim"), "--wait-for-companion", "20"]  # fmt: skip
+    t0 = _time.perf_counter()
+    logs = {n: (out / f"{n}.log").open("w") for n in ("companion", "sim")}
+    fly = subprocess.Popen(fly_cmd, stdout=logs["companion"], stderr=subprocess.STDOUT)
+    sim = subprocess.Popen(sim_cmd, stdout=logs["sim"], stderr=subprocess.STDOUT)
+    bar = Progress(f"sitl --realtime {scenario.config.name}", stream=None if quiet else sys.stderr)
+    try:
+        while sim.poll() is None:
+            bar.update(min(_time.perf_counter() - t0, duration / speed), duration / speed)
+            _time.sleep(0.2)
+        fly.wait(timeout=30)
+    except BaseException:
+        for p in (sim, fly):
+            if p.poll() is None:
+                p.terminate()
+        raise
+    finally:
+        for fh in logs.values():
+            fh.close()
+        bar.close()
+    wall = _time.perf_counter() - t0
+    truth_path = out / "sim" / "truth.npz"
+    comp_path = out / "companion" / "fly_trace.csv"
+    if not truth_path.is_file() or not comp_path.is_file():
+        raise RuntimeError(f"the realtime run failed: see {out / 'sim.log'} and {out / 'companion.log'}")
+    truth = load_truth(truth_path)
+    comp = _read_companion_trace(comp_path)
+    fly_summary = json.loads((out / "companion" / "fly_summary.json").read_text())
+    sim_summary = json.loads((out / "sim" / "serve_summary.json").read_text())
+    by_seq = {int(float(s)): i for i, s in enumerate(comp.get("seq", [])) if s not in ("", None)}
+    n = len(truth["seq"])
+    cols = ("t_s", "x_m", "altitude_m", "terrain_m", "agl_m", "vz_up_m_s", "vx_m_s", "omega_true_deg_s", "omega_est_deg_s",
+            "omega_used_deg_s", "valid", "phase", "climb_sp_m_s", "thrust_sp", "lift_n", "sent")  # fmt: skip
+    trace = {c: np.full(n, np.nan) for c in cols}
+    reasons: list[str | None] = []
+    for k in range(n):
+        for c in ("t_s", "x_m", "altitude_m", "terrain_m", "agl_m", "vz_up_m_s", "vx_m_s", "omega_true_deg_s", "lift_n"):
+            trace[c][k] = truth[c][k]
+        i = by_seq.get(int(truth["seq"][k]))
+        if i is None:
+            trace["valid"][k] = 0.0
+            trace["sent"][k] = 0.0
+            reasons.append("frame-not-processed")
+            continue
+        trace["omega_est_deg_s"][k] = _f(comp["omega_est_deg_s"][i])
+        trace["omega_used_deg_s"][k] = _f(comp["omega_used_deg_s"][i])
+        trace["valid"][k] = _f(comp["valid"][i])
+        trace["climb_sp_m_s"][k] = _f(comp["climb_sp_m_s"][i])
+        trace["thrust_sp"][k] = _f(comp["thrust_sp"][i])
+        trace["sent"][k] = _f(comp["sent"][i])
+        phase = comp["phase"][i]
+        trace["phase"][k] = next((code for p, code in PHASE_CODES.items() if str(p) == phase), 0)
+        reasons.append(None if trace["valid"][k] else "invalid")
+    processed = sum(1 for k in range(n) if int(truth["seq"][k]) in by_seq)
+    result = FlightResult(
+        scenario=scenario,
+        detector=scenario.config.companion.detector,
+        trace=trace,
+        reasons=reasons,
+        crashed=bool(sim_summary["crashed"]),
+        frames=n,
+        setpoints=int(fly_summary["setpoints"]),
+        omega_set_deg_s=float(fly_summary["omega_set_deg_s"] if fly_summary["omega_set_deg_s"] is not None else math.nan),
+        calibrated_at_s=float(fly_summary["calibrated_at_s"] if fly_summary["calibrated_at_s"] is not None else math.nan),
+        wall_s=wall,
+        aborted=_realtime_aborted(fly_summary),
+        extra={
+            "frames_processed": processed,
+            "frames_dropped": n - processed,
+            "latency_median_ms": fly_summary["latency_median_ms"],
+            "latency_p99_ms": fly_summary["latency_p99_ms"],
+            "setpoints_applied": sim_summary["setpoints_applied"],
+            "late_frames": sim_summary["late_frames"],
+        },
+    )
+    summary = summarise(result)
+    summary.update({"mode": "realtime", "backend": backend, "autopilot": autopilot, "speed": speed})
+    (out / "summary.json").write_text(json.dumps(_finite_or_none(summary), indent=2, allow_nan=False) + "\n")
+    write_trace_csv(out / "trace.csv", trace, reasons)
+    title = f"{scenario.config.name} (real time, {backend}, {autopilot}), seed {scenario.config.seed}: " + (
+        "crashed" if summary["crashed"] else f"following ratio {summary['following_ratio']:.3f}"
+    )
+    plots.flight_figure(trace, out / "flight.png", title, result.calibrated_at_s, result.omega_set_deg_s)
+    if not quiet:
+        print(one_paragraph(summary))
+        print(f"frames dropped {summary['frames_dropped']}; companion latency median {summary['latency_median_ms']:.2f} ms, "
+              f"p99 {summary['latency_p99_ms']:.2f} ms; wrote {out}")  # fmt: skip
+    return summary

@@ -30,7 +30,7 @@ autopilot:
 
 terrain:
   kind: hills               # flat | hills | mountain | file
-  lead_in_m: 8.0            # flat ground first: the controller calibrates over it
+  lead_in_m: 12.0           # flat ground first: OFFBOARD, then the controller calibrates over it
   amplitude_m: 0.2          # half of peak-to-peak: 0.4 m peak to peak (>= half the start height)
   wavelength_m: 11.0        # 14.7 start heights (<= 15)
   length_m: 400.0           # how far the profile reaches

@@ -30,7 +30,7 @@ autopilot:
 
 terrain:
   kind: mountain            # flat | hills | mountain | file
-  lead_in_m: 8.0            # flat ground first: the controller calibrates over it
+  lead_in_m: 12.0           # flat ground first: OFFBOARD, then the controller calibrates over it
   peak_height_m: 0.9        # the highest peak rises 0.9 m (>= the start height above ground)
   feature_length_m: 6.0     # typical distance between peaks and valleys
   length_m: 400.0           # how far the profile reaches

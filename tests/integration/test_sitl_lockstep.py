@@ -96,3 +96,23 @@ def test_that_a_scenario_error_is_reported_before_flying(tmp_path: Path, capsys:
     assert main(["sitl", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "forward_speed_m_s" in capsys.readouterr().err
     assert not (tmp_path / "o" / "summary.json").exists()
+
+
+@pytest.mark.slow
+def test_that_lockstep_setpoints_go_through_mavlink_to_the_autopilot() -> None:
+    r = run_lockstep(load_scenario(HILLS, duration_s=4.0))
+    assert 1.2 <= r.extra["offboard_at_s"] <= 2.0  # streamed, then OFFBOARD, as over UDP
+    # Setpoints sent after the companion saw OFFBOARD (50 Hz); the vehicle switched up to one
+    # heartbeat (0.5 s) before the companion saw it, and applied those too.
+    after = (4.0 - r.extra["offboard_at_s"]) * 50.0
+    assert after - 2 <= r.extra["setpoints_applied"] <= after + 0.5 * 50.0 + 2
+    assert r.setpoints > r.extra["setpoints_applied"]  # the streamed ones before OFFBOARD were ignored
+    assert r.calibrated_at_s > r.extra["offboard_at_s"]
+
+
+@pytest.mark.slow
+def test_that_lockstep_flies_the_ardupilot_personality_too() -> None:
+    from sim_bridge.mavlink_vehicle import Personality
+
+    s = summarise(run_lockstep(load_scenario(HILLS, duration_s=8.0), personality=Personality.ARDUPILOT))
+    assert not s["crashed"] and s["aborted"] is None and s["following_ratio"] < 0.6

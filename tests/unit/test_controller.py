@@ -150,3 +150,15 @@ def test_that_derivative_time_adds_lead() -> None:
 def test_that_bad_controller_values_name_the_key(field: str, value: float) -> None:
     with pytest.raises(ConfigError, match=field):
         dataclasses.replace(ControllerConfig(), **{field: value})
+
+
+def test_that_a_reset_filter_still_models_the_rate() -> None:
+    from avdm_uav.control.smoothing import OmegaFilter
+
+    f = OmegaFilter(KalmanConfig(measurement_std_deg_s=1.0))
+    for k in range(50):
+        f.update(100.0 + k, k * DT)
+    f.reset()
+    for k in range(200):
+        _omega, rate = f.update(100.0 + 200.0 * k * DT, k * DT)  # a ramp of 200 deg/s per second
+    assert rate == pytest.approx(200.0, rel=0.05)  # F and Q were rebuilt for the new filter

@@ -1,0 +1,155 @@
+"""The companion flying the simulated vehicle over real loopback MAVLink (pymavlink, MAVSDK)."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from avdm_uav.commands import fly
+from tests.integration.simproc import FLAT, HILLS, serve
+
+pytestmark = pytest.mark.slow
+
+
+def _fly(tmp: Path, connect: str, camera: str, duration: float, **kw: object) -> dict:
+    opts = fly.FlyOptions(connect=connect, camera=camera, config=kw.pop("config", HILLS), duration_s=duration,
+                          out=tmp / "companion", quiet=True, connect_timeout_s=kw.pop("connect_timeout_s", 10.0), **kw)  # fmt: skip
+    return fly.run(opts).summary
+
+
+def _serve_summary(sim_out: Path) -> dict:
+    return json.loads((sim_out / "serve_summary.json").read_text())
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_that_the_pymavlink_companion_takes_the_vehicle_into_offboard_and_flies_it(tmp_path: Path, autopilot: str) -> None:
+    with serve(tmp_path, "--autopilot", autopilot, duration=7.0) as sim:
+        s = _fly(tmp_path, f"udpin:127.0.0.1:{sim.udp}", sim.frames, 20.0)
+        sim.process.wait(timeout=30)
+    served = _serve_summary(sim.out)
+    assert s["autopilot"] == autopilot
+    assert s["offboard_at_s"] is not None and s["link_state"] in ("done", "leaving")
+    assert s["frames"] == served["frames_sent"] == 1400 and s["frames_dropped"] == 0
+    assert served["setpoints_applied"] > 150 and not served["crashed"]
+    assert s["omega_set_deg_s"] == pytest.approx(216.0, rel=0.05)
+    mode = "OFFBOARD" if autopilot == "px4" else "GUIDED"
+    assert any(mode in e for e in served["events"])
+    assert s["telemetry_received"].get("DISTANCE_SENSOR", 0) > 50
+
+
+def test_that_the_mavsdk_backend_flies_the_px4_vehicle(tmp_path: Path) -> None:
+    with serve(tmp_path, duration=7.0) as sim:
+        s = _fly(tmp_path, f"udpin://127.0.0.1:{sim.udp}", sim.frames, 25.0, backend="mavsdk")
+        sim.process.wait(timeout=30)
+    served = _serve_summary(sim.out)
+    assert s["offboard_at_s"] is not None and s["link_state"] == "done"
+    assert s["discovered_after_s"] < 2.0
+    assert served["setpoints_applied"] > 100 and not served["crashed"]
+    assert s["frames_dropped"] == 0
+
+
+def test_that_real_mavsdk_discovers_arms_and_climbs_the_vehicle(tmp_path: Path) -> None:
+    """The target: discovery within 2 s; position, armed, flight mode and in_air; arm; offboard; climb."""
+    from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.offboard import Offboard, VelocityNedYaw
+    from mavsdk.plugins.telemetry import FlightMode, Telemetry
+
+    with serve(tmp_path, "--ground-start", scenario=FLAT, duration=30.0, wait=20.0) as sim:
+        m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            assert m.add_any_connection(f"udpin://127.0.0.1:{sim.udp}") == ConnectionResult.SUCCESS
+            t0 = time.monotonic()
+            system = m.first_autopilot(timeout_s=5.0)
+            discovered = time.monotonic() - t0
+            assert system is not None and discovered < 2.0
+            tel, action, off = Telemetry(system), Action(system), Offboard(system)
+            deadline = time.monotonic() + 5
+            while not tel.health().is_armable and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert tel.armed() is False and tel.in_air() is False
+            start_alt = tel.position().relative_altitude_m
+            assert abs(start_alt) < 0.5
+            action.arm()
+            deadline = time.monotonic() + 3
+            while not tel.armed() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert tel.armed()
+            for _ in range(30):  # PX4 wants a stream of setpoints before OFFBOARD
+                off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, -1.0, 0.0))
+                time.sleep(0.05)
+            off.start()
+            deadline = time.monotonic() + 3
+            while tel.flight_mode() != FlightMode.OFFBOARD and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert tel.flight_mode() == FlightMode.OFFBOARD
+            time.sleep(3.0)
+            assert tel.in_air() is True
+            assert tel.position().relative_altitude_m > start_alt + 1.5  # climbing at 1 m/s
+            off.stop()
+        finally:
+            m.destroy()
+
+
+def test_that_losing_offboard_setpoints_puts_px4_in_hold(tmp_path: Path) -> None:
+    with serve(tmp_path, duration=10.0) as sim:
+        opts = fly.FlyOptions(connect=f"udpin:127.0.0.1:{sim.udp}", camera=sim.frames, config=HILLS, duration_s=4.0,
+                              out=tmp_path / "companion", quiet=True)  # fmt: skip
+        # The launcher stops after 4 s without handing back: simulate a crash of the companion.
+        from avdm_uav.link.session import OffboardSession
+
+        original = OffboardSession.leave
+        OffboardSession.leave = lambda self, now_s: None  # type: ignore[method-assign]
+        try:
+            fly.run(opts)
+        finally:
+            OffboardSession.leave = original  # type: ignore[method-assign]
+        sim.process.wait(timeout=30)
+    events = " ".join(_serve_summary(sim.out)["events"])
+    assert "offboard-loss" in events and "HOLD" in events
+
+
+def test_that_a_signed_vehicle_obeys_the_right_key_only(tmp_path: Path) -> None:
+    key = tmp_path / "link.key"
+    key.write_bytes(os.urandom(32))
+    wrong = tmp_path / "wrong.key"
+    wrong.write_bytes(os.urandom(32))
+    for name, k, expect in (("right", key, True), ("wrong", wrong, False), ("unsigned", None, False)):
+        d = tmp_path / name
+        d.mkdir()
+        with serve(d, "--signing-key", str(key), duration=5.0, wait=10.0) as sim:
+            s = _fly(d, f"udpin:127.0.0.1:{sim.udp}", sim.frames, 9.0, signing_key=k, connect_timeout_s=5.0)
+            sim.process.terminate()
+            sim.process.wait(timeout=20)
+        got_offboard = s["offboard_at_s"] is not None
+        assert got_offboard is expect, (name, s["end"], s["link_reason"])
+
+
+def test_that_garbage_on_both_ports_leaves_the_flight_running(tmp_path: Path) -> None:
+    """Random datagrams hit the companion's udpin port and the vehicle's udpin port all flight long."""
+    stop = threading.Event()
+
+    def spray(port: int) -> None:
+        rnd = __import__("random").Random(0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            while not stop.is_set():
+                s.sendto(bytes(rnd.randrange(256) for _ in range(rnd.randrange(1, 300))), ("127.0.0.1", port))
+                s.sendto(b"\xfd" + bytes(rnd.randrange(256) for _ in range(40)), ("127.0.0.1", port))
+                time.sleep(0.002)
+
+    # The vehicle listens (udpin) and the companion sends to it: garbage goes to the vehicle.
+    with serve(tmp_path, duration=6.0, vehicle_listens=True, wait=0.0) as sim:
+        t = threading.Thread(target=spray, args=(sim.udp,), daemon=True)
+        t.start()
+        s = _fly(tmp_path, f"udpout:127.0.0.1:{sim.udp}", sim.frames, 12.0)
+        sim.process.wait(timeout=30)
+        stop.set()
+    served = _serve_summary(sim.out)
+    assert s["offboard_at_s"] is not None and served["setpoints_applied"] > 100
+    assert served["mavlink_bad_input"] > 100 and not served["crashed"]
