@@ -44,7 +44,9 @@ def measure(scenario_path: Path, rows_list: list[int], seconds: float = 12.0, al
     for rows in rows_list:
         r0 = (c.camera.rows - rows) // 2
         model = AVDM(dataclasses.replace(s.model, rows=rows), (rows, c.camera.cols))
-        est = np.array([model.step(np.ascontiguousarray(f[r0 : r0 + rows]), (k + 1) / rate).omega_deg_s for k, f in enumerate(frames)])
+        est = np.array(
+            [model.step(np.ascontiguousarray(f[r0 : r0 + rows]), (k + 1) / rate).omega_deg_s for k, f in enumerate(frames)]
+        )
         keep = slice(100, None)
         e, t = est[keep], truth[keep]
         ok = np.isfinite(e)
@@ -71,7 +73,9 @@ def main() -> None:
     print(f"level flight over {args.scenario.name}: the estimate against the true v/h straight down")
     print(f"{'rows':>5} {'field':>7} {'gain':>6} {'lag':>7} {'rel std est':>11} {'rel std true':>12}")
     for r in rows:
-        print(f"{r['rows']:>5} {r['field_deg']:>5.0f}d {r['gain']:>6.3f} {1000 * r['lag_s']:>5.0f}ms {r['rel_std_estimate']:>11.3f} {r['rel_std_truth']:>12.3f}")
+        print(
+            f"{r['rows']:>5} {r['field_deg']:>5.0f}d {r['gain']:>6.3f} {1000 * r['lag_s']:>5.0f}ms {r['rel_std_estimate']:>11.3f} {r['rel_std_truth']:>12.3f}"
+        )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
 
