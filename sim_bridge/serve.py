@@ -86,6 +86,7 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
         print(
             f"avdm-sim: {c.name} ({opts.autopilot}) on {opts.mavlink}, frames on {pub.address}, {opts.speed:g}x real time, {duration:g} s"
         )
+    world.render(0)  # warm up (compiled kernels, caches) so the first real-time frames are not late
     try:
         pre = 0.0  # the endpoint's clock runs through the wait; the simulation's starts after it
         if opts.wait_for_companion_s > 0:

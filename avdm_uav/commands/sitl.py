@@ -40,9 +40,9 @@ def write_trace_csv(path: Path, trace: dict[str, np.ndarray], reasons: list[str 
             for name, col in zip(names, cols, strict=True):
                 v = col[i]
                 if name == "phase":
-                    row.append(phases.get(int(v), ""))
+                    row.append(phases.get(int(v), "") if math.isfinite(v) else "")
                 elif name in ("valid", "sent"):
-                    row.append(int(v))
+                    row.append(int(v) if math.isfinite(v) else "")
                 else:
                     row.append("" if not math.isfinite(v) else f"{v:.9g}")
             row.append(reasons[i] or "")
@@ -121,6 +121,7 @@ def run_realtime(
     import subprocess
     import time as _time
 
+    from avdm_uav.control import Phase
     from sim_bridge.lockstep import PHASE_CODES, FlightResult
     from sim_bridge.scenario import load_scenario
     from sim_bridge.serve import load_truth
@@ -188,8 +189,8 @@ def run_realtime(
         trace["climb_sp_m_s"][k] = _f(comp["climb_sp_m_s"][i])
         trace["thrust_sp"][k] = _f(comp["thrust_sp"][i])
         trace["sent"][k] = _f(comp["sent"][i])
-        phase = comp["phase"][i]
-        trace["phase"][k] = next((code for p, code in PHASE_CODES.items() if str(p) == phase), 0)
+        phase = comp["phase"][i]  # "waiting" (before OFFBOARD) counts as calibrating: level flight
+        trace["phase"][k] = next((code for p, code in PHASE_CODES.items() if str(p) == phase), PHASE_CODES[Phase.CALIBRATING])
         reasons.append(None if trace["valid"][k] else "invalid")
     processed = sum(1 for k in range(n) if int(truth["seq"][k]) in by_seq)
     result = FlightResult(

@@ -24,7 +24,7 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 from avdm_uav.control import Command, ControlLaw
 from avdm_uav.errors import AVDMError
-from avdm_uav.link.session import Autopilot, State
+from avdm_uav.link.session import Autopilot, State, _next_due
 
 
 class MavsdkError(AVDMError, RuntimeError):
@@ -67,7 +67,7 @@ class MavsdkLink:
         self.activated_at_s = math.nan
         self.discovered_after_s = math.nan
         self.events: list[tuple[float, str]] = []
-        self._last_sent = -math.inf
+        self._next_s = -math.inf
         self._mavsdk: Mavsdk | None = None
         self._offboard: Offboard | None = None
         self._seen_offboard = False
@@ -152,10 +152,18 @@ class MavsdkLink:
             except Exception as exc:  # MAVSDK raises ActionError with the result
                 raise MavsdkError(f"arming failed: {exc}") from None
         self.state = State.REQUESTING_MODE
-        try:
-            self._offboard.start()
-        except OffboardError as exc:
-            raise MavsdkError(f"Offboard.start failed: {exc}") from None
+        for attempt in range(1, 4):  # a busy autopilot may not count our stream yet: stream on and ask again
+            try:
+                self._offboard.start()
+                break
+            except OffboardError as exc:
+                self.events.append((now_s + time.monotonic() - t0, f"Offboard.start attempt {attempt}: {exc}"))
+                if attempt == 3:
+                    raise MavsdkError(f"Offboard.start failed three times: {exc}") from None
+                t_retry = time.monotonic()
+                while time.monotonic() - t_retry < 0.5:
+                    self._setpoint(self.command)
+                    time.sleep(1.0 / self.setpoint_rate_hz)
         self.activated_at_s = now_s + (time.monotonic() - t0)
         self.events.append((self.activated_at_s, "offboard started"))
         self.state = State.ACTIVE
@@ -166,9 +174,9 @@ class MavsdkLink:
     def service(self, now_s: float) -> None:
         if self.state is not State.ACTIVE:
             return
-        if now_s - self._last_sent >= 1.0 / self.setpoint_rate_hz - 1e-9:
+        if now_s >= self._next_s - 1e-9:
             self._setpoint(self.command)
-            self._last_sent = now_s
+            self._next_s = _next_due(self._next_s, now_s, 1.0 / self.setpoint_rate_hz)
         mode = self.vehicle.mode_name
         if mode == "OFFBOARD":
             self._seen_offboard = True

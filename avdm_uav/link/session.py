@@ -99,6 +99,13 @@ class VehicleView:
         return "unknown"
 
 
+def _next_due(due_s: float, now_s: float, period_s: float) -> float:
+    """The next slot on a fixed grid (so the average rate is exact whatever the jitter of the
+    calls), restarting from now if more than a period behind."""
+    nxt = due_s + period_s
+    return nxt if now_s - nxt < period_s else now_s + period_s
+
+
 class OffboardSession:
     def __init__(self, config: SessionConfig, law: ControlLaw, neutral: Command) -> None:
         self.config = config
@@ -109,7 +116,7 @@ class OffboardSession:
         self.command = neutral
         self._neutral = neutral
         self._t_state = 0.0
-        self._last_setpoint_s = -math.inf
+        self._next_setpoint_s = -math.inf
         self._last_request_s = -math.inf
         self._last_heartbeat_sent_s = -math.inf
         self._want_guid_options = False
@@ -186,10 +193,10 @@ class OffboardSession:
         if self.state in (State.DONE, State.FAILED):
             return out
         streaming = self.state in (State.STREAMING, State.REQUESTING_MODE, State.ARMING, State.ACTIVE)
-        if streaming and now_s - self._last_setpoint_s >= 1.0 / c.setpoint_rate_hz - 1e-9:
+        if streaming and now_s >= self._next_setpoint_s - 1e-9:
             out.append(self._setpoint(self.command if self.state is State.ACTIVE else self._neutral))
-            self._last_setpoint_s = now_s
             self.setpoints_sent += 1
+            self._next_setpoint_s = _next_due(self._next_setpoint_s, now_s, 1.0 / c.setpoint_rate_hz)
         if self.state is State.STREAMING:
             if self._want_guid_options:
                 out.extend(self._guid_options(now_s))

@@ -91,3 +91,18 @@ def test_that_a_vehicle_refusing_offboard_fails_the_session_with_a_reason() -> N
     rig.ep.handle = lambda msg, now, st: []  # an autopilot that answers nothing and never switches
     rig.run(9.0)
     assert rig.session.state is State.FAILED and "OFFBOARD" in (rig.session.reason or "")
+
+
+def test_that_setpoints_keep_their_rate_whatever_the_jitter_of_the_calls() -> None:
+    import random
+
+    from avdm_uav.link.session import _next_due
+
+    rnd = random.Random(1)
+    due, t, sent = -1e9, 0.0, 0
+    while t < 60.0:
+        if t >= due:
+            sent += 1
+            due = _next_due(due if sent > 1 else t, t, 1 / 50)
+        t += 0.005 + rnd.uniform(-0.002, 0.002)  # frames at 200 Hz with jitter
+    assert 2990 <= sent <= 3010
