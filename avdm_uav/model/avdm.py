@@ -43,6 +43,7 @@ class AVDM:
         self._coef[1:] = config.persistence_coefficients
         self._images = np.zeros((2, *self.shape), np.float32)
         self._scratch = np.zeros(n, np.float32)
+        self._binary = np.zeros(n, np.uint8)
         self._hist = np.zeros((lags, n), np.float32)
         self._ring = np.zeros((self._window, K.N_STATS), np.float64)
         self._out = np.zeros(K.N_OUT, np.float64)
@@ -53,7 +54,7 @@ class AVDM:
     @property
     def memory_bytes(self) -> int:
         """Bytes of per-instance state arrays."""
-        return sum(a.nbytes for a in (self._images, self._scratch, self._hist, self._ring, self._out, self._coef))
+        return sum(a.nbytes for a in (self._images, self._scratch, self._binary, self._hist, self._ring, self._out, self._coef))
 
     def reset(self) -> None:
         """Forget all motion history (the next frame starts a new stream)."""
@@ -78,8 +79,8 @@ class AVDM:
         if timing is Timing.GAP:
             self._restart()
         status = K.avdm_frame(
-            frame, scale, check_range, self._images, self._slot, self._hist, self._head,
-            self._coef, self._delay, self._since > 0, self._scratch, self._ring, self._since % self._window,
+            frame, scale, check_range, frame.dtype == np.uint8, self._images, self._slot, self._hist, self._head,
+            self._coef, self._delay, self._since > 0, self._scratch, self._binary, self._ring, self._since % self._window,
             min(self._since + 1, self._window), self._out,
         )  # fmt: skip
         if status == K.STATUS_NONFINITE:

@@ -2,9 +2,9 @@
 
 One call of :func:`avdm_frame` does all per-pixel work of one frame:
 
-1. the intensity image (float32) with its sum and sum of squares; a NaN or inf anywhere
-   makes the sum non-finite, which is how bad pixels are caught without a per-pixel branch;
-2. its extremes, for the Michelson contrast (eq 2);
+1. the intensity image (float32);
+2. its extremes, for the Michelson contrast (eq 2), taken on the float32 bit patterns as
+   integers, which also finds any NaN or inf without a per-pixel branch;
 3. the texture along the motion axis: boundaries of the midpoint binarisation, and the
    seven-point spatial derivative with the rectified product of neighbouring derivatives
    and their energy (the calibrated decoder's normaliser and sharpness, see ``decoder.py``);
@@ -15,12 +15,13 @@ One call of :func:`avdm_frame` does all per-pixel work of one frame:
 Every pass walks the image as one flat array (the pixel below ``p`` is ``p + w``), so the
 loops are long and vectorise even for narrow frames.
 
-Every inner loop is written so LLVM vectorises it: no per-element branches, the ON/OFF
-rectified product ``max(a,0) max(b,0) + min(a,0) min(b,0)`` computed as
-``(ab + |ab|) / 2`` (the two are equal), and extremes taken on the integer bit patterns
-of non-negative float32 values, whose order is the same as the values'. ``fastmath``
-allows reassociation and contraction only (never ``nnan``); results are identical from run
-to run on one machine.
+Every inner loop is written so LLVM vectorises it without any fastmath licence: no
+per-element branches, the ON/OFF rectified product ``max(a,0) max(b,0) + min(a,0) min(b,0)``
+computed as ``(ab + |ab|) / 2`` (the two are equal), reductions with explicit lane
+accumulators, and extremes taken on the integer bit patterns of non-negative float32
+values, whose order is the same as the values'. Strict IEEE arithmetic in source order
+means the same frames give the same bits whether the kernels were just compiled or loaded
+from numba's cache, in any process: the condition for bit-identical replay.
 
 State lives in arrays owned by the caller; on any non-OK status the state is untouched.
 """
@@ -30,7 +31,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-_FASTMATH = {"reassoc", "contract", "nsz"}
+_FASTMATH = {"contract"}  # FMA contraction only: no reassociation, so every compilation gives the same bits
 
 # Status codes returned by avdm_frame.
 STATUS_OK = 0
@@ -40,14 +41,12 @@ STATUS_OUT_OF_RANGE = 2
 # Columns of the per-frame statistics row (and of the window aggregate ``out``).
 S_IMIN = 0  # lowest intensity in the frame, [0, 1]
 S_IMAX = 1  # highest intensity, [0, 1]
-S_MEAN = 2  # mean intensity
-S_STD = 3  # standard deviation of intensity
-S_BOUNDARIES = 4  # binarised boundaries per line along the motion axis
-S_CORR_PREF = 5  # mean of P(y,t-d) P(y+1,t) over ON and OFF detectors: preferred arm
-S_CORR_NULL = 6  # mean of P(y,t) P(y+1,t-d) over ON and OFF detectors: null arm
-S_GRAD = 7  # mean of g(y) g(y+1) over ON and OFF, g the spatial derivative per pixel
-S_GRAD_SQ = 8  # mean of g(y)^2
-N_STATS = 9
+S_BOUNDARIES = 2  # binarised boundaries per line along the motion axis
+S_CORR_PREF = 3  # mean of P(y,t-d) P(y+1,t) over ON and OFF detectors: preferred arm
+S_CORR_NULL = 4  # mean of P(y,t) P(y+1,t-d) over ON and OFF detectors: null arm
+S_GRAD = 5  # mean of g(y) g(y+1) over ON and OFF, g the spatial derivative per pixel
+S_GRAD_SQ = 6  # mean of g(y)^2
+N_STATS = 7
 
 # Extra columns of ``out`` beyond the window means of the statistics.
 O_WIN_IMIN = N_STATS  # lowest intensity over the window
@@ -61,88 +60,108 @@ MIN_ROWS = 2 * GRAD_HALF + 2  # rows needed for one pair of derivatives
 
 
 _CHUNK = 1024  # float32 partial sums over this many elements, then float64
+LANES = 16  # independent float32 accumulators per reduction
 
-# A note on the loops: every inner loop runs over 1-D slices indexed from zero
-# (``a = x[b0:e]; for j in range(e - b0): a[j]``). Indexing one array at two offsets
-# (``x[p]``, ``x[p + w]``) or looping from a non-zero start keeps LLVM from vectorising;
-# slicing first makes the same arithmetic three to five times faster.
+# Two notes on the loops.
+# 1. Every inner loop runs over 1-D slices indexed from zero
+#    (``a = x[b0:e]; for j in range(e - b0): a[j]``): indexing one array at two offsets
+#    (``x[p]``, ``x[p + w]``) keeps LLVM from vectorising; slicing first is 3-5x faster.
+# 2. No fastmath: floating point follows the source order exactly, so every compilation
+#    of these kernels (a fresh JIT, a cached one, another process) gives the same bits,
+#    which replay depends on. Reductions still vectorise because they are written with
+#    ``LANES`` explicit accumulators (``acc[k] += x[j0 + k]``): a fixed order that the
+#    compiler can map onto vector registers without reassociating anything.
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def _lane_sum(acc):  # pragma: no cover - compiled
+    t = 0.0
+    for k in range(LANES):
+        t += acc[k]
+    return t
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
 def _intensity_pass(frame, scale, img):  # pragma: no cover - compiled
-    """img = frame * scale as float32; returns (sum, sum of squares) in float64."""
+    """img = frame * scale as float32."""
     n = frame.size
     src = frame.reshape(n)
     dst = img.reshape(n)
     sc = np.float32(scale)
-    total = 0.0
-    total_sq = 0.0
-    for b0 in range(0, n, _CHUNK):
-        e = min(n, b0 + _CHUNK)
-        a = src[b0:e]
-        o = dst[b0:e]
-        s = np.float32(0.0)
-        ss = np.float32(0.0)
-        for j in range(e - b0):
-            v = np.float32(a[j]) * sc
-            o[j] = v
-            s += v
-            ss += v * v
-        total += s
-        total_sq += ss
-    return total, total_sq
+    for p in range(n):
+        dst[p] = np.float32(src[p]) * sc
+
+
+_FLOAT32_INF_BITS = 0x7F800000
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
 def _extremes(img):  # pragma: no cover - compiled
-    """(min, max) of a finite float32 image, via the integer order of non-negative floats."""
+    """(finite, min, max) of a float32 image, via the integer order of non-negative floats.
+
+    As int32, non-negative floats order like their values, +inf is 0x7F800000 and +NaN lies
+    above it; anything negative (including -0.0, -inf and -NaN) has the sign bit set and
+    takes the exact, slower way.
+    """
     bits = img.reshape(img.size).view(np.int32)
     lo = np.int32(2**31 - 1)
     hi = np.int32(-(2**31))
-    for i in range(bits.size):
+    for i in range(bits.size):  # integer min/max: exact and vectorised in any order
         v = bits[i]
         lo = min(lo, v)
         hi = max(hi, v)
     if lo >= 0:
+        if hi >= _FLOAT32_INF_BITS:
+            return False, np.float32(np.nan), np.float32(np.nan)
         pair = np.empty(2, np.int32)
         pair[0] = lo
         pair[1] = hi
         f = pair.view(np.float32)
-        return f[0], f[1]
-    flat = img.reshape(img.size)  # a negative value somewhere: the slow, exact way
+        return True, f[0], f[1]
+    flat = img.reshape(img.size)
     a = np.float32(np.inf)
     b = np.float32(-np.inf)
     for i in range(flat.size):
-        a = min(a, flat[i])
-        b = max(b, flat[i])
-    return a, b
+        v = flat[i]
+        if not np.isfinite(v):
+            return False, np.float32(np.nan), np.float32(np.nan)
+        a = min(a, v)
+        b = max(b, v)
+    return True, a, b
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
-def _texture_pass(img, thr, grad, row):  # pragma: no cover - compiled
-    """Boundaries per line, and the spatial derivative's neighbour product and energy.
+def _boundary_pass(img, thr, binary, row):  # pragma: no cover - compiled
+    """Boundaries of the midpoint binarisation per line along the motion axis.
 
     The image is walked as one flat array: the pixel below ``p`` is ``p + w``, so the
-    boundaries are ``b[p] != b[p - w]`` and the derivative is a stencil at offsets ``k w``.
-    ``grad`` is scratch of the image's size.
+    boundaries are ``b[p] != b[p - w]``. ``binary`` (uint8) is scratch of the image's size.
     """
     h, w = img.shape
     n = h * w
     f = img.reshape(n)
-    one = np.float32(1.0)
-    zero = np.float32(0.0)
-    count = 0.0
+    for j in range(n):  # midpoint binarisation
+        binary[j] = np.uint8(1) if f[j] >= thr else np.uint8(0)
+    count = 0
     for b0 in range(w, n, _CHUNK):
         e = min(n, b0 + _CHUNK)
-        below = f[b0:e]
-        above = f[b0 - w : e - w]
-        k = np.float32(0.0)  # exact: a whole number below 2^24
-        for j in range(e - b0):
-            a = one if below[j] >= thr else zero
-            b = one if above[j] >= thr else zero
-            k += abs(a - b)
+        below = binary[b0:e]
+        above = binary[b0 - w : e - w]
+        k = np.int32(0)
+        for j in range(e - b0):  # an integer sum: exact, and it vectorises as it stands
+            k += np.int32(below[j] ^ above[j])
         count += k
     row[S_BOUNDARIES] = count / w
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def _grad_pass_float(img, grad, row):  # pragma: no cover - compiled
+    """The spatial derivative's neighbour product and energy, in float32 (float frames)."""
+    h, w = img.shape
+    n = h * w
+    f = img.reshape(n)
+    acc = np.zeros(LANES, np.float32)
+    acc2 = np.zeros(LANES, np.float32)
     lo = GRAD_HALF * w
     hi = n - GRAD_HALF * w  # derivative at rows GRAD_HALF .. h-1-GRAD_HALF
     c45 = np.float32(45.0)  # float32 constants: a float64 literal would promote the loop
@@ -157,27 +176,90 @@ def _texture_pass(img, thr, grad, row):  # pragma: no cover - compiled
         p3 = f[b0 + 3 * w : e + 3 * w]
         m3 = f[b0 - 3 * w : e - 3 * w]
         g = grad[b0:e]
-        acc = np.float32(0.0)
-        for j in range(e - b0):
-            v = c45 * (p1[j] - m1[j]) - c9 * (p2[j] - m2[j]) + (p3[j] - m3[j])
-            g[j] = v
-            acc += v * v
-        energy += acc
+        m = e - b0
+        full = m - m % LANES
+        for j in range(m):
+            g[j] = c45 * (p1[j] - m1[j]) - c9 * (p2[j] - m2[j]) + (p3[j] - m3[j])
+        acc[:] = 0.0
+        for j0 in range(0, full, LANES):
+            for k in range(LANES):
+                v = g[j0 + k]
+                acc[k] += v * v
+        for j in range(full, m):
+            v = g[j]
+            acc[0] += v * v
+        energy += _lane_sum(acc)
     prod = 0.0
     for b0 in range(lo + w, hi, _CHUNK):
         e = min(hi, b0 + _CHUNK)
         below = grad[b0:e]
         above = grad[b0 - w : e - w]
-        acc = np.float32(0.0)
-        for j in range(e - b0):
+        m = e - b0
+        full = m - m % LANES
+        acc2[:] = 0.0
+        for j0 in range(0, full, LANES):
+            for k in range(LANES):
+                ab = above[j0 + k] * below[j0 + k]
+                acc2[k] += ab + abs(ab)
+        for j in range(full, m):
             ab = above[j] * below[j]
-            acc += ab + abs(ab)
-        prod += acc
+            acc2[0] += ab + abs(ab)
+        prod += _lane_sum(acc2)
     pairs = hi - lo - w
     # (ab + |ab|) is twice the rectified product; /2 more for the ON and OFF halves; 60^2
     # undoes the stencil's denominator.
     row[S_GRAD] = prod / (4.0 * pairs * 3600.0)
     row[S_GRAD_SQ] = energy / ((hi - lo) * 3600.0)
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def _grad_pass_u8(frame, grad, row):  # pragma: no cover - compiled
+    """The same statistics as ``_grad_pass_float`` from a uint8 frame, in exact integers.
+
+    On 8-bit pixels the stencil ``45 d1 - 9 d2 + d3`` is an integer of at most 55 * 255 in
+    size, its square and neighbour products fit int64 sums for any frame up to 10^8 pixels,
+    and integer sums are exact in any order: fast (vectorised) and the same in every build.
+    """
+    h, w = frame.shape
+    n = h * w
+    f = frame.reshape(n)
+    g = grad.view(np.int32)  # the float32 scratch, reused as int32
+    lo = GRAD_HALF * w
+    hi = n - GRAD_HALF * w
+    for b0 in range(lo, hi, _CHUNK):
+        e = min(hi, b0 + _CHUNK)
+        p1 = f[b0 + w : e + w]
+        m1 = f[b0 - w : e - w]
+        p2 = f[b0 + 2 * w : e + 2 * w]
+        m2 = f[b0 - 2 * w : e - 2 * w]
+        p3 = f[b0 + 3 * w : e + 3 * w]
+        m3 = f[b0 - 3 * w : e - 3 * w]
+        gg = g[b0:e]
+        for j in range(e - b0):
+            gg[j] = (
+                np.int32(45) * (np.int32(p1[j]) - np.int32(m1[j]))
+                - np.int32(9) * (np.int32(p2[j]) - np.int32(m2[j]))
+                + (np.int32(p3[j]) - np.int32(m3[j]))
+            )
+    energy = np.int64(0)
+    for b0 in range(lo, hi, _CHUNK):
+        e = min(hi, b0 + _CHUNK)
+        gg = g[b0:e]
+        for j in range(e - b0):
+            v = np.int64(gg[j])
+            energy += v * v
+    prod = np.int64(0)
+    for b0 in range(lo + w, hi, _CHUNK):
+        e = min(hi, b0 + _CHUNK)
+        below = g[b0:e]
+        above = g[b0 - w : e - w]
+        for j in range(e - b0):
+            ab = np.int64(above[j]) * np.int64(below[j])
+            prod += max(ab, np.int64(0))  # the ON and OFF products: both signs equal
+    pairs = hi - lo - w
+    unit = 3600.0 * 255.0 * 255.0  # 60^2 for the stencil, 255^2 for 8-bit intensity
+    row[S_GRAD] = prod / (2.0 * pairs * unit)
+    row[S_GRAD_SQ] = energy / ((hi - lo) * unit)
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
@@ -225,21 +307,32 @@ def _correlator_pass(hist, head, delay, w, row):  # pragma: no cover - compiled
     n = cur.shape[0] - w
     pref = 0.0
     null = 0.0
+    ps = np.zeros(LANES, np.float32)
+    ns = np.zeros(LANES, np.float32)
     for b0 in range(0, n, _CHUNK):
         e = min(n, b0 + _CHUNK)
         up_old = old[b0:e]  # P(y, t - tau)
         down = cur[b0 + w : e + w]  # P(y+1, t)
         up = cur[b0:e]  # P(y, t)
         down_old = old[b0 + w : e + w]  # P(y+1, t - tau)
-        ps = np.float32(0.0)
-        ns = np.float32(0.0)
-        for j in range(e - b0):
+        m = e - b0
+        full = m - m % LANES
+        ps[:] = 0.0
+        ns[:] = 0.0
+        for j0 in range(0, full, LANES):
+            for k in range(LANES):
+                j = j0 + k
+                x = up_old[j] * down[j]
+                z = up[j] * down_old[j]
+                ps[k] += x + abs(x)
+                ns[k] += z + abs(z)
+        for j in range(full, m):
             x = up_old[j] * down[j]
             z = up[j] * down_old[j]
-            ps += x + abs(x)
-            ns += z + abs(z)
-        pref += ps
-        null += ns
+            ps[0] += x + abs(x)
+            ns[0] += z + abs(z)
+        pref += _lane_sum(ps)
+        null += _lane_sum(ns)
     # (x + |x|) is twice the ON+OFF product; an ON and an OFF detector per pair.
     detectors = 2.0 * n
     row[S_CORR_PREF] = pref / (2.0 * detectors)
@@ -248,7 +341,23 @@ def _correlator_pass(hist, head, delay, w, row):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
 def avdm_frame(
-    frame, scale, check_range, images, slot, hist, head, coef, delay, has_prev, scratch, ring, ring_pos, n_ring, out
+    frame,
+    scale,
+    check_range,
+    integer_texture,
+    images,
+    slot,
+    hist,
+    head,
+    coef,
+    delay,
+    has_prev,
+    scratch,
+    binary,
+    ring,
+    ring_pos,
+    n_ring,
+    out,
 ):  # pragma: no cover - compiled
     """Process one frame; returns a status code (``STATUS_*``).
 
@@ -258,25 +367,24 @@ def avdm_frame(
     ``ring[ring_pos]`` receives this frame's statistics; ``out`` the means over the first
     ``n_ring`` rows of the ring plus the window's intensity extremes.
     """
-    h, w = frame.shape
+    w = frame.shape[1]
     img = images[slot]
-    total, total_sq = _intensity_pass(frame, scale, img)
-    if not np.isfinite(total) or not np.isfinite(total_sq):
+    _intensity_pass(frame, scale, img)
+    finite, lo, hi = _extremes(img)
+    if not finite:
         return STATUS_NONFINITE
-    lo, hi = _extremes(img)
     if check_range and (lo < 0.0 or hi > 1.0):
         out[S_IMIN] = lo
         out[S_IMAX] = hi
         return STATUS_OUT_OF_RANGE
     tmp = np.empty(N_STATS)
-    n = h * w
-    mean = total / n
-    var = total_sq / n - mean * mean
     tmp[S_IMIN] = lo
     tmp[S_IMAX] = hi
-    tmp[S_MEAN] = mean
-    tmp[S_STD] = np.sqrt(var) if var > 0.0 else 0.0
-    _texture_pass(img, np.float32(0.5 * (lo + hi)), scratch, tmp)
+    _boundary_pass(img, np.float32(0.5 * (lo + hi)), binary, tmp)
+    if integer_texture:
+        _grad_pass_u8(frame, scratch, tmp)
+    else:
+        _grad_pass_float(img, scratch, tmp)
     _lamina_pass(img, images[1 - slot], hist, head, coef, has_prev)
     _correlator_pass(hist, head, delay, w, tmp)
     row = ring[ring_pos]

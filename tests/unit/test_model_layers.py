@@ -76,8 +76,6 @@ def test_that_the_compiled_layers_match_the_numpy_reference(waveform: Waveform, 
     keys = {
         "imin": K.S_IMIN,
         "imax": K.S_IMAX,
-        "mean": K.S_MEAN,
-        "std": K.S_STD,
         "boundaries": K.S_BOUNDARIES,
         "pref": K.S_CORR_PREF,
         "null": K.S_CORR_NULL,
