@@ -14,6 +14,7 @@ vehicle: with the central 30 rows the estimate follows v/h with a gain of 0.95
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,6 +80,9 @@ class Companion:
         return est, self.follower.update(est, t_s)
 
 
+FOLLOWER_RESET = "follower reset: calibration starts"  # replay resets its controller here too
+
+
 class OffboardPilot:
     """The companion flying through a flight link (pymavlink or MAVSDK, real or in memory).
 
@@ -86,18 +90,29 @@ class OffboardPilot:
     setpoint; from then on the controller's commands, starting with its calibration.
     """
 
-    def __init__(self, companion: Companion, link: FlightLink, neutral: Command) -> None:
+    def __init__(self, companion: Companion, link: FlightLink, neutral: Command,
+                 on_event: Callable[[float, str], None] | None = None) -> None:  # fmt: skip
         self.companion = companion
         self.link = link
         self.neutral = neutral
         self.following = False
+        self.on_event = on_event
+        self._link_state = str(link.state)
+
+    def _event(self, t_s: float, text: str) -> None:
+        if self.on_event is not None:
+            self.on_event(t_s, text)
 
     def on_frame(self, frame: np.ndarray, t_s: float, now_s: float) -> tuple[Estimate, Command, bool]:
         """Process a frame; returns its estimate, the command, and whether a setpoint went out."""
         link = self.link
+        if str(link.state) != self._link_state:
+            self._event(t_s, f"link {self._link_state} -> {link.state}" + (f": {link.reason}" if link.reason else ""))
+            self._link_state = str(link.state)
         if link.active and not self.following:
             self.companion.follower.reset()  # calibration starts once the vehicle is ours
             self.following = True
+            self._event(t_s, FOLLOWER_RESET)
         est, cmd = self.companion.on_frame(frame, t_s)
         if not link.active:
             cmd = self.neutral

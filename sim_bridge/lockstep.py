@@ -24,6 +24,7 @@ from avdm_uav.link.flight import MavlinkFlightLink
 from avdm_uav.link.mavwire import MemoryEndpoint, MemoryLink, Wire
 from avdm_uav.link.session import OffboardSession, SessionConfig, State
 from avdm_uav.model import Estimate
+from avdm_uav.recording import FlightRecording
 from sim_bridge.autopilot import InnerController
 from sim_bridge.camera import Camera
 from sim_bridge.jsbsim_vehicle import JSBSimVehicle, VehicleState
@@ -173,9 +174,8 @@ def run_lockstep(
     scenario: Scenario,
     detector: str | None = None,
     progress: Callable[[int, int], None] | None = None,
-    on_frame: Callable[[int, float, np.ndarray, Estimate, Command], None] | None = None,
+    recording: FlightRecording | None = None,
     personality: Personality = Personality.PX4,
-    on_message: Callable[[Any, float], None] | None = None,
 ) -> FlightResult:
     """Fly a scenario in lockstep and return the trace.
 
@@ -190,10 +190,15 @@ def run_lockstep(
     detector = companion.detector.name
     cfg = scenario.config
     neutral = level_command(cfg.controller.law, cfg.controller.hover_thrust)
-    links = make_links(scenario, world, personality, neutral, on_message)
+    links = make_links(scenario, world, personality, neutral, recording.message if recording else None)
     ep, port = links.endpoint, links.vehicle_port
     holder["ep"] = ep
-    pilot = OffboardPilot(companion, links.link, neutral)
+    sim_now = [0.0]
+    if recording is not None:
+        links.link.port.tlog = recording.tlog  # the companion's side: what it sent and what it received
+        base_s = time.time()
+        recording.clock_s = lambda: base_s + sim_now[0]  # log times: the simulation's clock from a wall-clock start
+    pilot = OffboardPilot(companion, links.link, neutral, recording.event if recording else None)
     n = scenario.frames
     table = np.full((n, len(TRACE_COLUMNS)), np.nan)
     reasons: list[str | None] = []
@@ -203,6 +208,7 @@ def run_lockstep(
     for k in range(n):
         s = world.advance_frame()
         t = (k + 1) * frame_dt
+        sim_now[0] = t
         for m in ep.tick(t, s):
             port.send(m)
         frame = world.render(k)
@@ -211,8 +217,8 @@ def run_lockstep(
             for r in ep.handle(m, t, s):
                 port.send(r)
         frames += 1
-        if on_frame is not None:
-            on_frame(k, t, frame, est, cmd)
+        if recording is not None:
+            recording.frame(k, t, frame, est, cmd, sent)
         table[k] = (t, s.x_m, s.altitude_m, s.terrain_m, s.agl_m, s.vz_up_m_s, s.vx_m_s, world.true_omega_deg_s(),
                     est.omega_deg_s, cmd.omega_deg_s, float(est.valid), PHASE_CODES[cmd.phase], cmd.climb_rate_m_s,
                     cmd.thrust_norm, world.lift_n, float(sent))  # fmt: skip

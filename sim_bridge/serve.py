@@ -82,11 +82,10 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
     frames = 0
     late = 0
     t0 = time.monotonic()
-    if not opts.quiet:
-        print(
-            f"avdm-sim: {c.name} ({opts.autopilot}) on {opts.mavlink}, frames on {pub.address}, {opts.speed:g}x real time, {duration:g} s"
-        )
     world.render(0)  # warm up (compiled kernels, caches) so the first real-time frames are not late
+    if not opts.quiet:  # after the warm-up: from this line on the vehicle is on the air
+        print(f"avdm-sim: {c.name} ({opts.autopilot}) on {opts.mavlink}, frames on {pub.address}, "
+              f"{opts.speed:g}x real time, {duration:g} s", flush=True)  # fmt: skip
     try:
         pre = 0.0  # the endpoint's clock runs through the wait; the simulation's starts after it
         if opts.wait_for_companion_s > 0:

@@ -29,6 +29,7 @@ from avdm_uav.detectors import get_detector
 from avdm_uav.link.flight import FlightLink, open_link
 from avdm_uav.link.mavwire import load_key
 from avdm_uav.link.session import SessionConfig, State
+from avdm_uav.recording import FlightRecording, attachments_for, camera_doc, flight_config
 from avdm_uav.settings import Loaded, load_settings
 
 COLUMNS = ("seq", "t_s", "arrival_s", "omega_est_deg_s", "valid", "contrast", "omega_used_deg_s", "omega_set_deg_s",
@@ -67,6 +68,21 @@ class _Stop:
         self.signal_name = signal.Signals(signum).name
 
 
+def default_out_dir() -> Path:
+    """Every flight is recorded: without --out, under runs/fly/<UTC time>/."""
+    return Path("runs") / "fly" / time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+
+
+def open_fly_recording(out: Path, loaded: Loaded, controller: Any, opts: FlyOptions) -> FlightRecording:
+    cam = loaded.settings.camera
+    doc = flight_config(
+        loaded.model, loaded.settings.companion, controller, camera_doc(cam.rows, cam.cols, cam.pixel_pitch_deg, cam.frame_rate_hz),
+        {"mode": "fly", "backend": opts.backend, "connect": opts.connect, "camera_source": opts.camera},
+    )  # fmt: skip
+    model_path = loaded.settings.model if loaded.settings.model.is_absolute() else loaded.path.parent / loaded.settings.model
+    return FlightRecording(out, doc, attachments_for(loaded.path, model_path))
+
+
 def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     import dataclasses
 
@@ -79,7 +95,13 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     rate = min(opts.rate_hz or loaded.setpoint_rate_hz, settings.camera.frame_rate_hz)
     key = load_key(opts.signing_key) if opts.signing_key is not None else None
     cam = settings.camera
-    source = open_source(opts.camera, cam.frame_rate_hz)
+    out = opts.out if opts.out is not None else default_out_dir()
+    recording = open_fly_recording(out, loaded, controller, opts)  # any problem with the log: here, before flying
+    try:
+        source = open_source(opts.camera, cam.frame_rate_hz)
+    except Exception:
+        recording.close()
+        raise
     roi = settings.companion.roi_shape(cam.rows, cam.cols)
     detector = get_detector(settings.companion.detector, loaded.model, shape=roi)
     follower = TerrainFollower(controller)
@@ -91,8 +113,15 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     def on_message(msg: Any, _t: float) -> None:
         name = msg.get_type()
         telemetry_counts[name] = telemetry_counts.get(name, 0) + 1
+        recording.message(msg)
 
-    link: FlightLink = open_link(opts.backend, opts.connect, law, neutral, session, key=key, on_message=on_message)
+    try:
+        link: FlightLink = open_link(opts.backend, opts.connect, law, neutral, session, key=key, on_message=on_message,
+                                     tlog=recording.tlog)  # fmt: skip
+    except Exception:
+        recording.close()
+        source.close()
+        raise
     stop = _Stop()
     old = (
         {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -106,7 +135,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     first_seq: int | None = None
     last_seq: int | None = None
     end_reason = "duration reached"
-    pilot = OffboardPilot(companion, link, neutral)
+    pilot = OffboardPilot(companion, link, neutral, on_event=recording.event)
     try:
         link.begin(0.0)
         if not opts.quiet:
@@ -139,10 +168,12 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
                 last_seq = f.seq
             est, cmd, sent = pilot.on_frame(f.frame, f.t_s, arrival)
             latency = time.monotonic() - t0 - arrival if sent else math.nan
+            seq = f.seq if f.seq is not None else f.index
+            recording.frame(seq, f.t_s, f.frame, est, cmd, sent)
             if sent and link.active:
                 latencies.append(latency)
             agl = getattr(getattr(link, "vehicle", None), "agl_m", math.nan)
-            rows.append((f.seq if f.seq is not None else f.index, f.t_s, arrival, est.omega_deg_s, int(est.valid), est.contrast,
+            rows.append((seq, f.t_s, arrival, est.omega_deg_s, int(est.valid), est.contrast,
                          cmd.omega_deg_s, cmd.omega_set_deg_s, cmd.climb_rate_m_s, cmd.thrust_norm, str(cmd.phase) if link.active else "waiting",
                          int(sent), latency, agl))  # fmt: skip
         # Hand control back.
@@ -156,6 +187,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
             signal.signal(s, h)
         source.close()
         link.close()
+        rec = recording.close()
     wall = time.monotonic() - t0
     dropped = (last_seq - first_seq + 1 - frames) if first_seq is not None and last_seq is not None else 0
     lat = sorted(latencies)
@@ -182,18 +214,18 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "events": [f"{t:.2f}s {e}" for t, e in getattr(link, "events", [])],
         "wall_s": round(wall, 3),
         "discovered_after_s": getattr(link, "discovered_after_s", None),
+        "recording": rec,
     }
     summary = _finite_or_none(summary)  # NaN (not measured) is None, in the file and for callers
-    if opts.out is not None:
-        opts.out.mkdir(parents=True, exist_ok=True)
-        (opts.out / "fly_summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        with (opts.out / "fly_trace.csv").open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(COLUMNS)
-            for r in rows:
-                w.writerow(["" if isinstance(v, float) and not math.isfinite(v) else v for v in r])
+    (out / "fly_summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    with (out / "fly_trace.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(COLUMNS)
+        for r in rows:
+            w.writerow(["" if isinstance(v, float) and not math.isfinite(v) else v for v in r])
     if not opts.quiet:
         print(one_paragraph(summary))
+        print(f"recorded {rec['mcap']} and {rec['tlog']}" + (f" (recording stopped: {rec['error']})" if rec["error"] else ""))
     return FlyResult(summary, rows)
 
 

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from avdm_uav import plots
+from avdm_uav.configio import to_mapping
 from avdm_uav.progress import Progress
 
 
@@ -49,6 +50,28 @@ def write_trace_csv(path: Path, trace: dict[str, np.ndarray], reasons: list[str 
             w.writerow(row)
 
 
+def open_recording(scenario: Any, out: Path, detector: str | None) -> Any:
+    """The SITL flight's recording in ``out`` (a previous run's there is replaced)."""
+    import dataclasses
+
+    from avdm_uav.flightlog import FlightLogError
+    from avdm_uav.recording import MCAP_NAME, TLOG_NAME, FlightRecording, attachments_for, camera_doc, flight_config
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name in (MCAP_NAME, TLOG_NAME):
+            (out / name).unlink(missing_ok=True)
+    except OSError as exc:
+        raise FlightLogError(f"cannot record the flight in {out}: {exc.strerror or exc}") from None
+    c = scenario.config
+    companion = c.companion if detector is None or detector == "oracle" else dataclasses.replace(c.companion, detector=detector)
+    cam = c.camera
+    doc = flight_config(scenario.model, companion, c.controller, camera_doc(cam.rows, cam.cols, cam.effective_pixel_pitch_deg, cam.frame_rate_hz),
+                        {"scenario": to_mapping(c), "mode": "lockstep", "detector": detector or c.companion.detector})  # fmt: skip
+    model_path = c.model if c.model.is_absolute() else scenario.base_dir / c.model
+    return FlightRecording(out, doc, attachments_for(scenario.path, model_path))
+
+
 def run(
     scenario_path: Path,
     out: Path,
@@ -62,11 +85,15 @@ def run(
     from sim_bridge.summary import one_paragraph, summarise
 
     scenario = load_scenario(scenario_path, seed=seed, duration_s=duration_s)
-    out.mkdir(parents=True, exist_ok=True)
+    recording = open_recording(scenario, out, detector)
     bar = Progress(f"sitl {scenario.config.name}", stream=None if quiet else sys.stderr)
-    result = run_lockstep(scenario, detector, progress=bar.update)
-    bar.close()
+    try:
+        result = run_lockstep(scenario, detector, progress=bar.update, recording=recording)
+    finally:
+        bar.close()
+        rec = recording.close()
     summary = summarise(result)
+    summary["recording"] = rec
     (out / "summary.json").write_text(json.dumps(_finite_or_none(summary), indent=2, allow_nan=False) + "\n")
     write_trace_csv(out / "trace.csv", result.trace, result.reasons)
     title = f"{scenario.config.name}, seed {scenario.config.seed}, {result.detector}: " + (
@@ -75,7 +102,9 @@ def run(
     plots.flight_figure(result.trace, out / "flight.png", title, result.calibrated_at_s, result.omega_set_deg_s)
     if not quiet:
         print(one_paragraph(summary))
-        print(f"wrote {out / 'summary.json'}, {out / 'trace.csv'} and {out / 'flight.png'}")
+        print(
+            f"wrote {out / 'summary.json'}, {out / 'trace.csv'}, {out / 'flight.png'}, {out / 'flight.mcap'} and {out / 'flight.tlog'}"
+        )
     return summary
 
 
@@ -122,6 +151,7 @@ def run_realtime(
     import time as _time
 
     from avdm_uav.control import Phase
+    from avdm_uav.recording import MCAP_NAME, TLOG_NAME
     from sim_bridge.lockstep import PHASE_CODES, FlightResult
     from sim_bridge.scenario import load_scenario
     from sim_bridge.serve import load_truth
@@ -130,6 +160,9 @@ def run_realtime(
     scenario = load_scenario(scenario_path, seed=seed, duration_s=duration_s)
     duration = scenario.config.duration_s
     out.mkdir(parents=True, exist_ok=True)
+    for d in (out, out / "companion"):  # a previous run's recording (fly refuses to overwrite one)
+        for name in (MCAP_NAME, TLOG_NAME):
+            (d / name).unlink(missing_ok=True)
     udp = _free_port(socket.SOCK_DGRAM)
     tcp = _free_port(socket.SOCK_STREAM)
     frames_addr = f"tcp://127.0.0.1:{tcp}"
@@ -216,6 +249,13 @@ def run_realtime(
     )
     summary = summarise(result)
     summary.update({"mode": "realtime", "backend": backend, "autopilot": autopilot, "speed": speed})
+    rec = dict(fly_summary.get("recording") or {})
+    for key, name in (("mcap", MCAP_NAME), ("tlog", TLOG_NAME)):  # the companion's recording, where lockstep puts its own
+        src = out / "companion" / name
+        if src.is_file():
+            src.replace(out / name)
+            rec[key] = str(out / name)
+    summary["recording"] = rec
     (out / "summary.json").write_text(json.dumps(_finite_or_none(summary), indent=2, allow_nan=False) + "\n")
     write_trace_csv(out / "trace.csv", trace, reasons)
     title = f"{scenario.config.name} (real time, {backend}, {autopilot}), seed {scenario.config.seed}: " + (
@@ -225,5 +265,5 @@ def run_realtime(
     if not quiet:
         print(one_paragraph(summary))
         print(f"frames dropped {summary['frames_dropped']}; companion latency median {summary['latency_median_ms']:.2f} ms, "
-              f"p99 {summary['latency_p99_ms']:.2f} ms; wrote {out}")  # fmt: skip
+              f"p99 {summary['latency_p99_ms']:.2f} ms; wrote {out} (the companion's recording: flight.mcap, flight.tlog)")  # fmt: skip
     return summary

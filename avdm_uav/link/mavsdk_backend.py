@@ -8,13 +8,22 @@ Offboard plugin re-sends the last setpoint at 20 Hz. Velocity setpoints go out a
 with a normalised thrust). MAVSDK has no MAVLink signing API: with this backend the link is
 unsigned. Connection URLs follow MAVSDK's conventions: ``udpin://0.0.0.0:14540``,
 ``udpout://``, ``tcpin://``, ``tcpout://``, ``serial://``.
+
+A tlog: MAVSDK's own transports do not hand out the bytes, so with a tlog and a UDP URL the
+link opens MAVSDK's ``raw://`` connection and moves the datagrams itself (``_RawUdp``),
+writing every packet both ways to the tlog. TCP and serial URLs fly without a tlog (the
+flight's MCAP still has the companion's side of it).
 """
 
 from __future__ import annotations
 
 import math
+import socket
 import threading
 import time
+from collections.abc import Callable
+from typing import Any
+from urllib.parse import urlsplit
 
 from mavsdk import Autopilot as MavsdkAutopilot
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
@@ -24,11 +33,97 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 from avdm_uav.control import Command, ControlLaw
 from avdm_uav.errors import AVDMError
+from avdm_uav.link.mavwire import TlogWriter, Wire
 from avdm_uav.link.session import Autopilot, State, _next_due
 
 
 class MavsdkError(AVDMError, RuntimeError):
     """The MAVSDK handshake failed; the message says where."""
+
+
+class _RawUdp:
+    """MAVSDK's ``raw://`` connection fed from our own UDP socket, every packet into a tlog.
+
+    ``udpin://host:port`` binds and answers whoever spoke last (like MAVSDK's udpin);
+    ``udpout://host:port`` sends to that address and listens on an ephemeral port.
+    """
+
+    def __init__(self, url: str, tlog: TlogWriter, on_message: Callable[[Any, float], None] | None = None) -> None:
+        parts = urlsplit(url)
+        if parts.scheme not in ("udpin", "udpout") or parts.hostname is None or parts.port is None:
+            raise ValueError(f"a tlog through MAVSDK needs a udpin://host:port or udpout://host:port URL, got {url!r}")
+        self.tlog = tlog
+        self.on_message = on_message
+        self._wire = Wire(255, 190)  # parse only (what the vehicle said, for the flight log)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.peer: tuple[str, int] | None = None
+        try:
+            if parts.scheme == "udpin":
+                self.sock.bind((parts.hostname, parts.port))
+            else:
+                self.sock.bind(("0.0.0.0", 0))
+                self.peer = (parts.hostname, parts.port)
+        except OSError as exc:
+            self.sock.close()
+            raise MavsdkError(f"cannot open {url}: {exc.strerror}") from None
+        self.sock.settimeout(0.1)
+        self._udpin = parts.scheme == "udpin"
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._mavsdk: Mavsdk | None = None
+        self._handle: object = None
+        self.datagrams_in = 0
+        self.datagrams_out = 0
+
+    def attach(self, m: Mavsdk) -> None:
+        result = m.add_any_connection("raw://")
+        if result != ConnectionResult.SUCCESS:
+            raise MavsdkError(f"MAVSDK could not open its raw connection: {result.name}")
+        self._mavsdk = m
+        self._handle = m.subscribe_raw_bytes_to_be_sent(self._send)
+        self._thread = threading.Thread(target=self._receive, name="mavsdk-raw-udp", daemon=True)
+        self._thread.start()
+
+    def _send(self, data: bytes) -> None:
+        peer = self.peer
+        if peer is None:
+            return  # udpin before the vehicle spoke: nobody to send to yet
+        try:
+            self.sock.sendto(bytes(data), peer)
+        except OSError:
+            return
+        self.datagrams_out += 1
+        self.tlog.write_stream(bytes(data))
+
+    def _receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                continue
+            if self._udpin:
+                self.peer = addr
+            self.datagrams_in += 1
+            self.tlog.write_stream(data)
+            if self.on_message is not None:
+                for msg in self._wire.parse(data, datagram=True):
+                    self.on_message(msg, time.monotonic())
+            m = self._mavsdk
+            if m is not None and not self._stop.is_set():
+                m.pass_received_raw_bytes(data)
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        if self._mavsdk is not None and self._handle is not None:
+            self._mavsdk.unsubscribe_raw_bytes_to_be_sent(self._handle)
+            self._handle = None
+        self.sock.close()
 
 
 class MavsdkVehicle:
@@ -50,10 +145,14 @@ class MavsdkLink:
     description = "mavsdk"
 
     def __init__(self, url: str, law: ControlLaw, neutral: Command, setpoint_rate_hz: float = 20.0, arm: bool = False,
-                 stream_s: float = 1.2, connect_timeout_s: float = 10.0) -> None:  # fmt: skip
+                 stream_s: float = 1.2, connect_timeout_s: float = 10.0, tlog: TlogWriter | None = None,
+                 on_message: Callable[[Any, float], None] | None = None) -> None:  # fmt: skip
         if "://" not in url:
             raise ValueError(f"MAVSDK connection URLs look like udpin://0.0.0.0:14540, got {url!r}")
         self.url = url
+        self.tlog = tlog if url.startswith(("udpin://", "udpout://")) else None
+        self.on_message = on_message  # with a tlog only: the vehicle's messages, as parsed from the raw bytes
+        self._raw: _RawUdp | None = None
         self.law = law
         self.command = neutral
         self.setpoint_rate_hz = setpoint_rate_hz
@@ -104,9 +203,13 @@ class MavsdkLink:
         t0 = time.monotonic()
         m = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
         self._mavsdk = m
-        result = m.add_any_connection(self.url)
-        if result != ConnectionResult.SUCCESS:
-            raise MavsdkError(f"MAVSDK could not open {self.url}: {result.name}")
+        if self.tlog is not None:
+            self._raw = _RawUdp(self.url, self.tlog, self.on_message)
+            self._raw.attach(m)
+        else:
+            result = m.add_any_connection(self.url)
+            if result != ConnectionResult.SUCCESS:
+                raise MavsdkError(f"MAVSDK could not open {self.url}: {result.name}")
         system = m.first_autopilot(timeout_s=self.connect_timeout_s)
         if system is None:
             raise MavsdkError(f"no autopilot heartbeat on {self.url} within {self.connect_timeout_s:g} s")
@@ -195,6 +298,9 @@ class MavsdkLink:
     def close(self) -> None:
         if self._thread is not None:
             self._thread.join(timeout=self.connect_timeout_s + self.stream_s + 10.0)
+        if self._raw is not None:
+            self._raw.close()
+            self._raw = None
         if self._mavsdk is not None:
             self._mavsdk.destroy()
             self._mavsdk = None

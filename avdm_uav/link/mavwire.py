@@ -24,6 +24,7 @@ import contextlib
 import hashlib
 import math
 import struct
+import threading
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -32,7 +33,9 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
-__all__ = ["MavConnection", "MemoryEndpoint", "MemoryLink", "TlogWriter", "Wire", "load_key", "mav", "px4_custom_mode"]
+__all__ = [
+    "MavConnection", "MemoryEndpoint", "MemoryLink", "TlogWriter", "Wire", "load_key", "mav", "px4_custom_mode", "split_packets",
+]  # fmt: skip
 
 _SIGNING_EPOCH_S = 1420070400  # 2015-01-01, the MAVLink signing epoch (timestamps in 10 us)
 KEY_BYTES = 32
@@ -283,19 +286,52 @@ class TlogWriter:
         self.path = Path(path)
         self._fh = self.path.open("wb")
         self._clock = clock if clock is not None else time.time
+        self._lock = threading.Lock()  # MAVSDK's sender callback and our receiver thread both write
         self.records = 0
 
     def write(self, packet: bytes, t_s: float | None = None) -> None:
         t = self._clock() if t_s is None else t_s
-        self._fh.write(struct.pack(">Q", int(t * 1e6)) + bytes(packet))
-        self.records += 1
+        with self._lock:
+            if self._fh.closed:
+                return  # a late packet from a thread still winding down
+            self._fh.write(struct.pack(">Q", int(t * 1e6)) + bytes(packet))
+            self.records += 1
+
+    def write_stream(self, data: bytes, t_s: float | None = None) -> None:
+        """Bytes that may hold several packets (a datagram): one record per packet."""
+        for packet in split_packets(data):
+            self.write(packet, t_s)
 
     def flush(self) -> None:
-        self._fh.flush()
+        with self._lock:
+            if not self._fh.closed:
+                self._fh.flush()
 
     def close(self) -> None:
-        if not self._fh.closed:
-            self._fh.close()
+        with self._lock:
+            if not self._fh.closed:
+                self._fh.close()
+
+
+def split_packets(data: bytes) -> list[bytes]:
+    """Cut bytes into whole MAVLink 1/2 packets by their headers; bytes between packets and a
+    truncated tail are dropped (the tlog is a record of what could be parsed, not of noise)."""
+    out: list[bytes] = []
+    i, n = 0, len(data)
+    while i < n:
+        stx = data[i]
+        if stx == 0xFD and i + 3 <= n:
+            size = 10 + data[i + 1] + 2 + (13 if data[i + 2] & 0x01 else 0)
+        elif stx == 0xFE and i + 2 <= n:
+            size = 6 + data[i + 1] + 2
+        else:
+            i += 1
+            continue
+        if i + size > n:
+            break
+        out.append(bytes(data[i : i + size]))
+        i += size
+    return out
 
 
 def read_tlog(path: str | Path) -> list[tuple[float, Any]]:

@@ -6,6 +6,7 @@ import contextlib
 import socket
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +33,14 @@ class Sim:
 
     def output(self) -> str:
         return self.log.read_text()
+
+    def wait_ready(self, timeout_s: float = 30.0) -> None:
+        """Until the vehicle is on the air (its start-up line printed)."""
+        deadline = time.monotonic() + timeout_s
+        while "avdm-sim:" not in self.output():
+            assert self.process.poll() is None, f"avdm-sim exited:\n{self.output()}"
+            assert time.monotonic() < deadline, f"avdm-sim not up within {timeout_s:g} s"
+            time.sleep(0.02)
 
 
 @contextlib.contextmanager

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import json
 import os
 import socket
@@ -12,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from avdm_uav.commands import fly
+from avdm_uav.link.mavwire import read_tlog
 from tests.integration.simproc import FLAT, HILLS, serve
 
 pytestmark = pytest.mark.slow
@@ -21,6 +23,18 @@ def _fly(tmp: Path, connect: str, camera: str, duration: float, **kw: object) ->
     opts = fly.FlyOptions(connect=connect, camera=camera, config=kw.pop("config", HILLS), duration_s=duration,
                           out=tmp / "companion", quiet=True, connect_timeout_s=kw.pop("connect_timeout_s", 10.0), **kw)  # fmt: skip
     return fly.run(opts).summary
+
+
+def _assert_tlog_both_ways(path: Path, setpoints: int) -> None:
+    """pymavlink's reader finds the vehicle's telemetry and every setpoint the companion sent."""
+    by: dict[bool, collections.Counter[str]] = {True: collections.Counter(), False: collections.Counter()}
+    for _t, m in read_tlog(path):
+        by[(m.get_srcSystem(), m.get_srcComponent()) == (1, 1)][m.get_type()] += 1
+    vehicle, companion = by[True], by[False]
+    assert vehicle["HEARTBEAT"] >= 5 and vehicle["DISTANCE_SENSOR"] > 50
+    sent = companion["SET_POSITION_TARGET_LOCAL_NED"] + companion["SET_ATTITUDE_TARGET"]
+    assert sent >= setpoints > 0  # (MAVSDK's Offboard plugin also re-sends on its own)
+    assert companion["HEARTBEAT"] >= 5
 
 
 def _serve_summary(sim_out: Path) -> dict:
@@ -41,17 +55,23 @@ def test_that_the_pymavlink_companion_takes_the_vehicle_into_offboard_and_flies_
     mode = "OFFBOARD" if autopilot == "px4" else "GUIDED"
     assert any(mode in e for e in served["events"])
     assert s["telemetry_received"].get("DISTANCE_SENSOR", 0) > 50
+    _assert_tlog_both_ways(tmp_path / "companion" / "flight.tlog", s["setpoints"])
 
 
 def test_that_the_mavsdk_backend_flies_the_px4_vehicle(tmp_path: Path) -> None:
     with serve(tmp_path, duration=7.0) as sim:
+        sim.wait_ready()  # discovery is timed from a vehicle already on the air
         s = _fly(tmp_path, f"udpin://127.0.0.1:{sim.udp}", sim.frames, 25.0, backend="mavsdk")
         sim.process.wait(timeout=30)
     served = _serve_summary(sim.out)
     assert s["offboard_at_s"] is not None and s["link_state"] == "done"
-    assert s["discovered_after_s"] < 2.0
+    assert s["discovered_after_s"] < 1.5  # within about one heartbeat period (1 Hz)
     assert served["setpoints_applied"] > 100 and not served["crashed"]
     assert s["frames_dropped"] == 0
+    # MAVSDK's raw connection: every packet both ways in the tlog, the vehicle's in the MCAP
+    _assert_tlog_both_ways(tmp_path / "companion" / "flight.tlog", s["setpoints"])
+    assert s["recording"]["counts"].get("/mavlink/HEARTBEAT", 0) >= 5
+    assert s["telemetry_received"].get("DISTANCE_SENSOR", 0) > 50
 
 
 def test_that_real_mavsdk_discovers_arms_and_climbs_the_vehicle(tmp_path: Path) -> None:

@@ -7,7 +7,17 @@ from pathlib import Path
 
 import pytest
 
-from avdm_uav.link.mavwire import MemoryLink, TlogWriter, Wire, load_key, mav, px4_custom_mode, px4_mode_parts, read_tlog
+from avdm_uav.link.mavwire import (
+    MemoryLink,
+    TlogWriter,
+    Wire,
+    load_key,
+    mav,
+    px4_custom_mode,
+    px4_mode_parts,
+    read_tlog,
+    split_packets,
+)
 
 KEY = bytes(range(32))
 
@@ -94,6 +104,28 @@ def test_that_a_tlog_of_both_directions_reads_back_with_pymavlink(tmp_path: Path
     raw = path.read_bytes()
     (t_us,) = struct.unpack(">Q", raw[:8])
     assert t_us > 1_600_000_000 * 1_000_000 and raw[8] == 0xFD
+
+
+def test_that_a_datagram_is_cut_into_whole_packets_signed_or_not() -> None:
+    plain = Wire(1, 1).pack(hb())
+    signed = Wire(1, 1, KEY).pack(mav.MAVLink_command_ack_message(400, 0))
+    v1 = bytes([0xFE, 2, 0, 1, 1, 0, 0xAA, 0xBB, 0x12, 0x34])  # a MAVLink 1 packet with a 2-byte payload
+    assert len(signed) == len(Wire(1, 1).pack(mav.MAVLink_command_ack_message(400, 0))) + 13
+    data = b"\x00junk" + plain + signed + v1 + plain[:7]  # noise before, a cut packet after
+    assert split_packets(data) == [plain, signed, v1]
+    assert split_packets(b"") == [] and split_packets(b"\xfd") == []
+
+
+def test_that_write_stream_gives_each_packet_of_a_datagram_its_own_tlog_record(tmp_path: Path) -> None:
+    path = tmp_path / "raw.tlog"
+    log = TlogWriter(path, clock=lambda: 100.0)
+    w = Wire(1, 1)
+    log.write_stream(w.pack(hb()) + w.pack(mav.MAVLink_command_ack_message(400, 0)))
+    log.close()
+    log.write(w.pack(hb()))  # a late packet after close is dropped, not an error
+    records = read_tlog(path)
+    assert [m.get_type() for _, m in records] == ["HEARTBEAT", "COMMAND_ACK"]
+    assert [t for t, _ in records] == [100.0, 100.0] and log.records == 2
 
 
 def test_that_a_key_file_is_32_bytes_or_64_hex_digits(tmp_path: Path) -> None:

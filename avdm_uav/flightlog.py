@@ -1,0 +1,643 @@
+"""Flight recording: every flight's frames, estimates, commands, events and MAVLink traffic in
+one MCAP file (https://mcap.dev/spec), and reading it back, also from a recorder that was killed.
+
+The only module in the project that imports mcap.
+
+File layout: chunked MCAP, zstd, ``CHUNK_SIZE`` chunks, every message JSON (``message
+encoding "json"``, ``schema encoding "jsonschema"``), so Foxglove and ``mcap cat --json`` read
+it without our code. Before the first chunk: the header, one metadata record ``"avdm-uav"``
+(the flight's config, one JSON text per top-level key, plus ``format_version`` and
+``recorder``) and one attachment per config file. Topics:
+
+    /camera/image      foxglove.RawImage, mono8, data base64; plus our "seq" and "t_s" (the
+                       frame's own time); "timestamp" is the message's log time
+    /avdm/estimate     avdm_uav.Estimate  seq, t_s, omega_deg_s, valid, reason, contrast,
+                       period_deg, response, frame_index
+    /avdm/command      avdm_uav.Command   seq, t_s, law, climb_rate_m_s, thrust_norm, phase,
+                       omega_deg_s, omega_set_deg_s, error_deg_s, reason, sent
+    /avdm/event        avdm_uav.Event     t_s, text
+    /mavlink/<NAME>    mavlink.<NAME>     the message's fields, one topic per message type
+
+NaN and inf become JSON null; other floats round-trip exactly (``json`` writes ``repr``).
+
+Durability: the recorder's flusher thread finalises the chunk in progress and flushes the
+stream to the OS every ``flush_interval_s`` when anything new was written, so a process
+killed with SIGKILL loses at most about one interval: the OS keeps what was flushed and
+``read_flight`` recovers every complete chunk. ``os.fsync`` runs only at ``close()`` (it
+costs milliseconds and only matters if the machine itself loses power mid-flight).
+
+Errors: the constructor checks the directory, the free space and really creates the file
+(exclusively: a flight log is never overwritten) and raises ``FlightLogError`` before the
+flight. After that, recording never raises into the flight: a failing write (disk full,
+the file closed or deleted) disables the recorder, ``error`` says why, it is logged, and the
+flight goes on. Bad arguments (a frame that is not 2-D uint8, a negative log time) are
+programming errors and raise as everywhere in the project.
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import enum
+import io
+import json
+import logging
+import math
+import os
+import shutil
+import struct
+import threading
+import time
+import zlib
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING, Any, BinaryIO, Self
+
+import numpy as np
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import breakup_chunk, make_reader
+from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from avdm_uav import __version__
+from avdm_uav.errors import AVDMError, ConfigError, FrameError
+
+if TYPE_CHECKING:  # only for the annotations: the recorder needs neither the model nor the controller
+    from avdm_uav.control.follower import Command
+    from avdm_uav.model.estimate import Estimate
+
+__all__ = [
+    "COMMAND_TOPIC",
+    "ESTIMATE_TOPIC",
+    "EVENT_TOPIC",
+    "FRAME_TOPIC",
+    "MAVLINK_TOPIC_PREFIX",
+    "FlightLog",
+    "FlightLogError",
+    "FlightRecorder",
+    "LoggedFrame",
+    "read_flight",
+]
+
+FRAME_TOPIC = "/camera/image"
+ESTIMATE_TOPIC = "/avdm/estimate"
+COMMAND_TOPIC = "/avdm/command"
+EVENT_TOPIC = "/avdm/event"
+MAVLINK_TOPIC_PREFIX = "/mavlink/"
+
+METADATA_NAME = "avdm-uav"
+RECORDER = "avdm-uav"
+FORMAT_VERSION = 1
+CHUNK_SIZE = 256 * 1024  # bytes of uncompressed records per chunk
+FRAME_ID = "camera"
+_RESERVED_KEYS = ("format_version", "recorder")
+_MAGIC = b"\x89MCAP0\r\n"
+_FOOTER_RECORD = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
+_log = logging.getLogger(__name__)
+
+
+class FlightLogError(AVDMError, OSError):
+    """A flight log cannot be written or read; the message names the file."""
+
+
+# -- schemas -----------------------------------------------------------------------------
+_NUM = {"type": ["number", "null"]}  # null where the value was NaN or inf
+_INT = {"type": "integer"}
+_STR_OR_NULL = {"type": ["string", "null"]}
+
+
+def _schema(title: str, description: str, properties: dict[str, Any]) -> bytes:
+    return json.dumps({"title": title, "description": description, "type": "object", "properties": properties}).encode()
+
+
+_RAW_IMAGE = {  # Foxglove's foxglove.RawImage JSON schema, plus our seq and t_s
+    "timestamp": {
+        "type": "object",
+        "title": "time",
+        "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+        "description": "Timestamp of image",
+    },
+    "frame_id": {"type": "string", "description": "Frame of reference for the image"},
+    "width": {"type": "integer", "minimum": 0, "description": "Image width"},
+    "height": {"type": "integer", "minimum": 0, "description": "Image height"},
+    "encoding": {"type": "string", "description": "Encoding of the raw image data"},
+    "step": {"type": "integer", "minimum": 0, "description": "Byte length of a single row"},
+    "data": {"type": "string", "contentEncoding": "base64", "description": "Raw image data"},
+    "seq": {"type": "integer", "description": "avdm-uav: the frame's sequence number"},
+    "t_s": {**_NUM, "description": "avdm-uav: the frame's own time, s"},
+}
+_SCHEMAS: dict[str, tuple[str, bytes]] = {  # topic -> (schema name, JSON schema)
+    FRAME_TOPIC: ("foxglove.RawImage", _schema("foxglove.RawImage", "A raw image", _RAW_IMAGE)),
+    ESTIMATE_TOPIC: ("avdm_uav.Estimate", _schema("avdm_uav.Estimate", "One frame's AVDM estimate", {
+        "seq": _INT, "t_s": _NUM, "omega_deg_s": _NUM, "valid": {"type": "boolean"}, "reason": _STR_OR_NULL,
+        "contrast": _NUM, "period_deg": _NUM, "response": _NUM, "frame_index": _INT})),
+    COMMAND_TOPIC: ("avdm_uav.Command", _schema("avdm_uav.Command", "A vertical command; sent: it went out as a setpoint", {
+        "seq": _INT, "t_s": _NUM, "law": {"type": "string"}, "climb_rate_m_s": _NUM, "thrust_norm": _NUM,
+        "phase": {"type": "string"}, "omega_deg_s": _NUM, "omega_set_deg_s": _NUM, "error_deg_s": _NUM,
+        "reason": _STR_OR_NULL, "sent": {"type": "boolean"}})),
+    EVENT_TOPIC: ("avdm_uav.Event", _schema("avdm_uav.Event", "Something that happened", {"t_s": _NUM, "text": {"type": "string"}})),
+}  # fmt: skip
+_MEDIA_TYPES = {".yaml": "application/yaml", ".yml": "application/yaml", ".json": "application/json", ".txt": "text/plain"}
+
+
+# -- JSON --------------------------------------------------------------------------------
+def _num(x: float | None) -> float | None:
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _json(value: Any) -> Any:
+    """A JSON-safe copy: NaN/inf -> None, numpy -> Python, bytes -> str (or a list if not text)."""
+    if value is None or isinstance(value, bool):
+        return value
+    if isinstance(value, str):
+        return str(value)  # a StrEnum becomes its plain value
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        return _num(value)
+    if isinstance(value, np.ndarray):
+        return _json(value.tolist())
+    if isinstance(value, np.generic):
+        return _json(value.item())
+    if isinstance(value, bytes | bytearray | memoryview):
+        raw = bytes(value).rstrip(b"\0")  # MAVLink char[] fields are NUL padded
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            return list(bytes(value))
+        return text if text.isprintable() else list(bytes(value))
+    if isinstance(value, Mapping):
+        return {str(k): _json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | set | frozenset):
+        return [_json(v) for v in value]
+    if isinstance(value, enum.Enum):
+        return _json(value.value)
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    return str(value)
+
+
+def _dumps(obj: Any) -> bytes:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _config_metadata(config: Mapping[str, Any]) -> dict[str, str]:
+    if not isinstance(config, Mapping):
+        raise TypeError(f"config is a dict of top-level keys, got {type(config).__name__}")
+    out: dict[str, str] = {}
+    for key, value in config.items():
+        if not isinstance(key, str):
+            raise ConfigError(f"config key {key!r}: flight-log config keys are strings")
+        if key in _RESERVED_KEYS:
+            raise ConfigError(f"config key {key!r}: reserved by the flight log ({', '.join(_RESERVED_KEYS)})")
+        out[key] = json.dumps(_json(value), allow_nan=False)
+    out["format_version"] = str(FORMAT_VERSION)
+    out["recorder"] = RECORDER
+    return out
+
+
+# -- the recorder --------------------------------------------------------------------------
+def _create(path: Path, min_free_bytes: int) -> BinaryIO:
+    """The new, empty log file, after checking its directory and the free space there."""
+    parent = path.parent
+    existing = next(p for p in (parent, *parent.parents) if p.exists())  # the root always exists
+    if not existing.is_dir():
+        raise FlightLogError(f"cannot record the flight to {path}: {existing} is not a directory")
+    free = shutil.disk_usage(existing).free
+    if free < min_free_bytes:
+        raise FlightLogError(
+            f"cannot record the flight to {path}: only {free / 2**20:.1f} MiB free in {existing}, "
+            f"at least {min_free_bytes / 2**20:.1f} MiB needed (min_free_bytes)"
+        )
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FlightLogError(f"cannot record the flight to {path}: cannot create the directory {parent} ({exc})") from exc
+    try:
+        return open(path, "xb")  # the recorder owns the file until close()
+    except FileExistsError as exc:
+        raise FlightLogError(f"cannot record the flight to {path}: the file exists (a flight log is never overwritten)") from exc
+    except OSError as exc:
+        raise FlightLogError(f"cannot record the flight to {path}: cannot create the file ({exc})") from exc
+
+
+class FlightRecorder:
+    """Writes one flight to ``path``; use as a context manager or call ``close()``.
+
+    Every write method is cheap (JSON encoding and an append to the chunk in memory); a
+    background thread flushes every ``flush_interval_s``. ``counts`` holds the messages
+    accepted per topic (after an error these include the chunk that could not be written);
+    ``error`` says why recording stopped, if it did. ``clock()`` gives the log time in ns of
+    records written without an explicit ``log_time_ns``. Writes after ``close()`` or after an
+    error are ignored.
+    """
+
+    def __init__(self, path: str | Path, config: dict, attachments: dict[str, bytes] | None = None,
+                 flush_interval_s: float = 0.5, min_free_bytes: int = 50 * 2**20,
+                 clock: Callable[[], int] | None = None) -> None:  # fmt: skip
+        if not (flush_interval_s > 0 and math.isfinite(flush_interval_s)):
+            raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s!r}")
+        self.path = Path(path)
+        self.flush_interval_s = float(flush_interval_s)
+        self.counts: dict[str, int] = dict.fromkeys(_SCHEMAS, 0)
+        self.error: str | None = None
+        self._clock = clock if clock is not None else time.time_ns
+        metadata = _config_metadata(config)  # bad config raises before anything is created
+        self._file = _create(self.path, min_free_bytes)
+        self._lock = threading.Lock()
+        self._channels: dict[str, int] = {}
+        self._dirty = False
+        self._closed = False
+        writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        try:
+            writer.start(profile="", library=f"avdm-uav {__version__} flightlog v{FORMAT_VERSION}; {LIBRARY_IDENTIFIER}")
+            self._writer: Writer | None = writer
+            for topic, (name, schema) in _SCHEMAS.items():
+                self._channels[topic] = writer.register_channel(topic, "json", writer.register_schema(name, "jsonschema", schema))
+            writer.add_metadata(METADATA_NAME, metadata)
+            now = self._clock()
+            for name, data in (attachments or {}).items():
+                media_type = _MEDIA_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
+                writer.add_attachment(create_time=0, log_time=now, name=name, media_type=media_type, data=bytes(data))
+            self._file.flush()
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                self._file.close()
+                self.path.unlink()  # a header-less file is no flight log and would block a retry
+            raise FlightLogError(f"cannot record the flight to {self.path}: writing the file header failed ({exc})") from exc
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(target=self._flush_loop, name=f"flightlog-flush {self.path.name}", daemon=True)
+        self._flusher.start()
+
+    # -- records ---------------------------------------------------------------------
+    def frame(self, seq: int, t_s: float, frame: np.ndarray, log_time_ns: int | None = None) -> None:
+        """One camera frame, (H, W) uint8."""
+        if not isinstance(frame, np.ndarray) or frame.ndim != 2 or frame.dtype != np.uint8:
+            got = f"{frame.dtype} array of shape {frame.shape}" if isinstance(frame, np.ndarray) else type(frame).__name__
+            raise FrameError(f"a recorded frame is a 2-D uint8 array (rows, cols), got a {got}")
+        log_time = self._log_time(log_time_ns)
+        if self._writer is None:
+            return  # not recording: skip the encoding
+        rows, cols = frame.shape
+        head = _dumps({"timestamp": {"sec": log_time // 1_000_000_000, "nsec": log_time % 1_000_000_000}, "frame_id": FRAME_ID,
+                       "width": cols, "height": rows, "encoding": "mono8", "step": cols, "seq": int(seq), "t_s": _num(t_s)})  # fmt: skip
+        # base64 never needs JSON escaping: splicing it in saves json's scan of ~5 kB per frame
+        data = b"".join((head[:-1], b',"data":"', base64.b64encode(np.ascontiguousarray(frame).tobytes()), b'"}'))
+        self._write(FRAME_TOPIC, log_time, data, int(seq))
+
+    def estimate(self, seq: int, t_s: float, est: Estimate, log_time_ns: int | None = None) -> None:
+        reason = None if est.reason is None else str(est.reason)
+        message = {"seq": int(seq), "t_s": _num(t_s), "omega_deg_s": _num(est.omega_deg_s), "valid": bool(est.valid),
+                   "reason": reason, "contrast": _num(est.contrast), "period_deg": _num(est.period_deg),
+                   "response": _num(est.response), "frame_index": int(est.frame_index)}  # fmt: skip
+        self._write(ESTIMATE_TOPIC, self._log_time(log_time_ns), message, int(seq))
+
+    def command(self, seq: int, t_s: float, cmd: Command, sent: bool, log_time_ns: int | None = None) -> None:
+        """One controller command; ``sent``: it went out to the autopilot as a setpoint."""
+        message = {"seq": int(seq), "t_s": _num(t_s), "law": str(cmd.law), "climb_rate_m_s": _num(cmd.climb_rate_m_s),
+                   "thrust_norm": _num(cmd.thrust_norm), "phase": str(cmd.phase), "omega_deg_s": _num(cmd.omega_deg_s),
+                   "omega_set_deg_s": _num(cmd.omega_set_deg_s), "error_deg_s": _num(cmd.error_deg_s),
+                   "reason": None if cmd.reason is None else str(cmd.reason), "sent": bool(sent)}  # fmt: skip
+        self._write(COMMAND_TOPIC, self._log_time(log_time_ns), message, int(seq))
+
+    def event(self, t_s: float, text: str, log_time_ns: int | None = None) -> None:
+        self._write(EVENT_TOPIC, self._log_time(log_time_ns), {"t_s": _num(t_s), "text": str(text)})
+
+    def mavlink(self, name: str, fields: dict, log_time_ns: int | None = None) -> None:
+        """A received MAVLink message ``name`` (e.g. ``"HEARTBEAT"``) as a dict of its fields."""
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"a MAVLink message name is a non-empty string, got {name!r}")
+        self._write(MAVLINK_TOPIC_PREFIX + name, self._log_time(log_time_ns), _json(fields))
+
+    # -- writing -----------------------------------------------------------------------
+    def _log_time(self, log_time_ns: int | None) -> int:
+        if log_time_ns is None:
+            return int(self._clock())
+        if not (isinstance(log_time_ns, int | np.integer) and 0 <= log_time_ns < 2**64):
+            raise ValueError(f"log_time_ns is an integer in 0..2**64-1 (ns), got {log_time_ns!r}")
+        return int(log_time_ns)
+
+    def _write(self, topic: str, log_time: int, message: dict | bytes, seq: int | None = None) -> None:
+        if self._writer is None:
+            return
+        data = message if isinstance(message, bytes) else _dumps(message)
+        with self._lock:
+            if self._writer is None:
+                return
+            # Only the file and mcap can fail here: whatever they raise (OSError for a full
+            # disk, ValueError for a closed file, ...) means the recording is broken, never
+            # that the flight must stop.
+            try:
+                channel = self._channels.get(topic)
+                if channel is None:
+                    channel = self._register(topic)
+                sequence = (self.counts.get(topic, 0) if seq is None else seq) & 0xFFFF_FFFF
+                self._writer.add_message(channel, log_time, data, log_time, sequence)
+            except Exception as exc:
+                self._fail(exc)
+                return
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+            self._dirty = True
+
+    def _register(self, topic: str) -> int:
+        assert self._writer is not None and topic.startswith(MAVLINK_TOPIC_PREFIX)
+        name = "mavlink." + topic.removeprefix(MAVLINK_TOPIC_PREFIX)
+        schema = json.dumps({"title": name, "description": "A MAVLink message as received: its fields (NaN -> null)",
+                             "type": "object"}).encode()  # fmt: skip
+        self._channels[topic] = self._writer.register_channel(
+            topic, "json", self._writer.register_schema(name, "jsonschema", schema)
+        )
+        return self._channels[topic]
+
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(self.flush_interval_s):
+            with self._lock:
+                if self._writer is None:
+                    return
+                try:
+                    if self._dirty:
+                        self._writer.flush()  # finishes the chunk in progress and flushes the stream
+                        self._dirty = False
+                    if os.fstat(self._file.fileno()).st_nlink == 0:
+                        raise FlightLogError(f"{self.path} was deleted while recording")
+                except Exception as exc:
+                    self._fail(exc)
+                    return
+
+    def _fail(self, exc: Exception) -> None:
+        """Stops recording after an error (the lock is held)."""
+        self.error = f"recording to {self.path} stopped: {type(exc).__name__}: {exc}"
+        _log.error("%s; the flight goes on unrecorded", self.error)
+        self._writer = None
+        with contextlib.suppress(Exception):  # the buffered tail cannot be written either: that is the error above
+            self._file.close()
+
+    def close(self) -> dict[str, int]:
+        """Finishes the file (summary, indexes, fsync) and returns the counts per topic."""
+        with self._lock:
+            if self._closed:
+                return dict(self.counts)
+            self._closed = True
+        self._stop.set()
+        self._flusher.join()
+        with self._lock:
+            if self._writer is not None:
+                try:
+                    self._writer.finish()
+                    self._file.flush()
+                    os.fsync(self._file.fileno())
+                    self._file.close()
+                except Exception as exc:
+                    self._fail(exc)
+                else:
+                    with contextlib.suppress(OSError):  # the file's directory entry: not possible everywhere
+                        _fsync_directory(self.path.parent)
+                self._writer = None
+        if self.error is not None:
+            _log.error("flight log %s is incomplete: %s", self.path, self.error)
+        return dict(self.counts)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+        self.close()
+
+
+def _fsync_directory(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+# -- the reader ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LoggedFrame:
+    seq: int
+    t_s: float  # the frame's own time, s (NaN if it was not finite)
+    frame: np.ndarray  # (H, W) uint8, read-only
+    log_time_ns: int
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """A flight read back. Each message list is in log-time order (ties as written); every
+    dict is the message's JSON plus ``"log_time_ns"``."""
+
+    path: Path
+    config: dict  # the "avdm-uav" metadata, parsed ({} if absent)
+    attachments: dict[str, bytes]
+    frames: list[LoggedFrame]
+    estimates: list[dict]
+    commands: list[dict]
+    events: list[dict]
+    mavlink: dict[str, list[dict]]  # by message name
+    counts: dict[str, int]  # messages per topic
+    schemas: dict[str, str]  # topic -> schema name
+    recovered: bool  # the file had no valid summary/footer and was read record by record
+    problem: str | None  # what was wrong, when recovered
+
+
+@dataclass
+class _Collector:
+    path: Path
+    metadata: dict[str, str] | None = None
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
+    schemas: dict[str, str] = field(default_factory=dict)
+    lists: dict[str, list[tuple[int, Any]]] = field(default_factory=dict)  # topic -> (log time, item)
+
+    def add_metadata(self, record: Metadata) -> None:
+        if record.name == METADATA_NAME:
+            self.metadata = {**(self.metadata or {}), **record.metadata}
+
+    def add_channel(self, channel: Channel, schema: Schema | None) -> None:
+        self.counts.setdefault(channel.topic, 0)
+        self.schemas[channel.topic] = schema.name if schema is not None else ""
+
+    def is_avdm(self) -> bool:
+        return self.metadata is not None or self.schemas.get(FRAME_TOPIC) == _SCHEMAS[FRAME_TOPIC][0]
+
+    def add_message(self, channel: Channel, message: Message) -> None:
+        topic = channel.topic
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        ours = topic in _SCHEMAS or topic.startswith(MAVLINK_TOPIC_PREFIX)
+        if not ours or channel.message_encoding != "json":
+            return
+        try:
+            obj = json.loads(message.data)
+            item = _decode_frame(obj, message.log_time) if topic == FRAME_TOPIC else {**obj, "log_time_ns": message.log_time}
+        except (ValueError, KeyError, TypeError) as exc:
+            raise FlightLogError(f"{self.path}: a {topic} message (log time {message.log_time} ns) is malformed: {exc}") from exc
+        self.lists.setdefault(topic, []).append((message.log_time, item))
+
+    def result(self, recovered: bool, problem: str | None) -> FlightLog:
+        if not self.is_avdm():
+            why = f"no {METADATA_NAME!r} metadata and no {FRAME_TOPIC} topic"
+            raise FlightLogError(f"{self.path}: an MCAP file, but not a flight recorded by avdm-uav ({why})"
+                                 + (f"; {problem}" if problem else ""))  # fmt: skip
+        config = {}
+        for key, text in (self.metadata or {}).items():
+            if key not in _RESERVED_KEYS:
+                try:
+                    config[key] = json.loads(text)
+                except ValueError:
+                    config[key] = text
+        by_topic = {t: [item for _, item in sorted(items, key=lambda p: p[0])] for t, items in self.lists.items()}
+        mavlink = {t.removeprefix(MAVLINK_TOPIC_PREFIX): v for t, v in by_topic.items() if t.startswith(MAVLINK_TOPIC_PREFIX)}
+        return FlightLog(self.path, config, self.attachments, by_topic.get(FRAME_TOPIC, []), by_topic.get(ESTIMATE_TOPIC, []),
+                         by_topic.get(COMMAND_TOPIC, []), by_topic.get(EVENT_TOPIC, []), mavlink, self.counts,
+                         self.schemas, recovered, problem)  # fmt: skip
+
+
+def _decode_frame(obj: dict, log_time: int) -> LoggedFrame:
+    rows, cols, step = int(obj["height"]), int(obj["width"]), int(obj["step"])
+    if obj["encoding"] != "mono8":
+        raise ValueError(f"encoding {obj['encoding']!r}, not mono8")
+    raw = base64.b64decode(obj["data"], validate=True)
+    if step < cols or len(raw) != rows * step:
+        raise ValueError(f"{len(raw)} bytes of data for {rows} rows of step {step} and width {cols}")
+    frame = np.frombuffer(raw, dtype=np.uint8).reshape(rows, step)[:, :cols]
+    t_s = obj.get("t_s")
+    return LoggedFrame(int(obj["seq"]), math.nan if t_s is None else float(t_s), frame, log_time)
+
+
+def read_flight(path: str | Path) -> FlightLog:
+    """A flight log read back; a file the recorder did not finish (killed, disk full) or a
+    truncated copy is read record by record up to its last complete record (``recovered``)."""
+    path = Path(path)
+    try:
+        fh = path.open("rb")
+    except OSError as exc:
+        raise FlightLogError(f"cannot read the flight log {path}: {exc}") from exc
+    with fh:
+        size = os.fstat(fh.fileno()).st_size
+        head = fh.read(len(_MAGIC))
+        if size == 0:
+            raise FlightLogError(f"{path}: an empty file (0 bytes), not a flight log")
+        if head != _MAGIC:
+            if _MAGIC.startswith(head):
+                raise FlightLogError(f"{path}: truncated to {size} bytes, inside the MCAP magic: no flight data")
+            raise FlightLogError(f"{path}: not an MCAP file (bad magic {head!r})")
+        why = "no summary or footer: the recorder did not finish (killed, stopped by a write error, or the file was cut)"
+        if _has_footer(fh, size):
+            try:
+                return _read_indexed(path, fh)
+            except FlightLogError:
+                raise
+            except Exception as exc:  # mcap, zstd, struct...: a damaged summary or chunk
+                why = f"the summary or index is unreadable ({type(exc).__name__}: {exc})"
+        collector, problem = _read_records(path, fh, size)
+        return collector.result(recovered=True, problem=f"{why}; {problem}")
+
+
+def _has_footer(fh: BinaryIO, size: int) -> bool:
+    if size < 2 * len(_MAGIC) + _FOOTER_RECORD:
+        return False
+    fh.seek(size - len(_MAGIC) - _FOOTER_RECORD)
+    tail = fh.read(_FOOTER_RECORD + len(_MAGIC))
+    return tail[0] == Opcode.FOOTER and tail[-len(_MAGIC) :] == _MAGIC
+
+
+class _NoSummary(McapError):
+    pass
+
+
+def _read_indexed(path: Path, fh: BinaryIO) -> FlightLog:
+    fh.seek(0)
+    reader = make_reader(fh, validate_crcs=True)
+    summary = reader.get_summary()
+    if summary is None:
+        raise _NoSummary("the footer points to no summary")
+    collector = _Collector(path)
+    for record in reader.iter_metadata():
+        collector.add_metadata(record)
+    for channel in summary.channels.values():
+        collector.add_channel(channel, summary.schemas.get(channel.schema_id))
+    if not collector.is_avdm():
+        return collector.result(recovered=False, problem=None)  # raises: not ours
+    for attachment in reader.iter_attachments():
+        collector.attachments[attachment.name] = attachment.data
+    for _, channel, message in reader.iter_messages():
+        collector.add_message(channel, message)
+    return collector.result(recovered=False, problem=None)
+
+
+def _read_records(path: Path, fh: BinaryIO, size: int) -> tuple[_Collector, str]:
+    """Reads record by record up to the end of the data section or the first record that is
+    incomplete; a chunk or attachment whose CRC fails is skipped. Returns what went wrong."""
+    collector = _Collector(path)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    skipped: list[str] = []
+    known = {int(op) for op in Opcode}
+    pos = len(_MAGIC)
+    fh.seek(pos)
+    while True:
+        if pos == size:
+            end = f"truncated at byte {size}, at the end of a complete record"
+            break
+        if size - pos < 9:
+            end = f"truncated at byte {size}, inside the header of a record starting at byte {pos}"
+            break
+        opcode, length = struct.unpack("<BQ", fh.read(9))
+        if opcode not in known:
+            end = f"an invalid record (opcode 0x{opcode:02x}) at byte {pos}; nothing after it was read"
+            break
+        kind = Opcode(opcode).name.lower()
+        if pos + 9 + length > size:
+            end = f"truncated at byte {size}, inside a {kind} record of {length} bytes starting at byte {pos}"
+            break
+        body = fh.read(length)
+        if opcode in (Opcode.DATA_END, Opcode.FOOTER):
+            end = f"the data section is complete (it ends at byte {pos})"
+            break
+        try:
+            records = _parse(opcode, body)
+        except Exception as exc:  # a corrupt record: skip it, its framing (length) is intact
+            skipped.append(f"the {kind} record at byte {pos} is corrupt ({type(exc).__name__}: {exc}) and was skipped")
+            records = []
+        for record in records:
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+                collector.add_channel(record, schemas.get(record.schema_id))
+            elif isinstance(record, Message):
+                if record.channel_id in channels:
+                    collector.add_message(channels[record.channel_id], record)
+            elif isinstance(record, Metadata):
+                collector.add_metadata(record)
+            elif isinstance(record, Attachment):
+                collector.attachments[record.name] = record.data
+        pos += 9 + length
+    return collector, "; ".join([end, *skipped])
+
+
+def _parse(opcode: int, body: bytes) -> Iterable[Schema | Channel | Message | Metadata | Attachment]:
+    stream = ReadDataStream(io.BytesIO(body))
+    if opcode == Opcode.CHUNK:
+        return breakup_chunk(Chunk.read(stream), validate_crc=True)  # type: ignore[return-value]
+    if opcode == Opcode.SCHEMA:
+        return [Schema.read(stream)]
+    if opcode == Opcode.CHANNEL:
+        return [Channel.read(stream)]
+    if opcode == Opcode.MESSAGE:
+        return [Message.read(stream, len(body))]
+    if opcode == Opcode.METADATA:
+        return [Metadata.read(stream)]
+    if opcode == Opcode.ATTACHMENT:
+        (crc,) = struct.unpack("<I", body[-4:])
+        if crc != 0 and crc != zlib.crc32(body[:-4]):
+            raise ValueError("attachment CRC mismatch")
+        return [Attachment.read(stream)]
+    return []  # header, message indexes, ...: nothing to collect

@@ -1,0 +1,93 @@
+"""Recording a flight: ``flight.mcap`` (frames, estimates, commands, events, telemetry, the
+effective configuration) and ``flight.tlog`` (the MAVLink traffic in both directions).
+
+The same object serves ``avdm-uav fly`` (wall-clock log times) and the SITL (the
+simulation's clock on a wall-clock base). Everything is set up, and every problem with the
+output directory reported, before the flight starts; afterwards nothing here can stop a
+flight (see ``flightlog``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from avdm_uav import __version__
+from avdm_uav.configio import to_mapping
+from avdm_uav.control import Command
+from avdm_uav.flightlog import FlightLogError, FlightRecorder
+from avdm_uav.link.mavwire import TlogWriter
+from avdm_uav.model import Estimate
+
+MCAP_NAME = "flight.mcap"
+TLOG_NAME = "flight.tlog"
+
+
+def flight_config(
+    model: Any, companion: Any, controller: Any, camera: dict[str, Any], extra: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The effective configuration of a flight, as plain data (what replay needs)."""
+    doc = {
+        "model": to_mapping(model),
+        "companion": to_mapping(companion),
+        "controller": to_mapping(controller),
+        "camera": camera,
+        "software": {"avdm-uav": __version__},
+    }
+    doc.update(extra or {})
+    return doc
+
+
+class FlightRecording:
+    """One flight's MCAP and tlog, with the hooks the flight loops call."""
+
+    def __init__(self, out_dir: Path, config: dict[str, Any], attachments: dict[str, bytes] | None = None,
+                 clock_s: Callable[[], float] | None = None) -> None:  # fmt: skip
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise FlightLogError(f"cannot record the flight in {out_dir}: {exc.strerror or exc}") from None
+        self.clock_s = clock_s if clock_s is not None else time.time
+        self.mcap = FlightRecorder(out_dir / MCAP_NAME, config, attachments, clock=lambda: int(self.clock_s() * 1e9))
+        try:
+            self.tlog = TlogWriter(out_dir / TLOG_NAME, clock=lambda: self.clock_s())  # clock_s may be replaced later
+        except OSError as exc:
+            self.mcap.close()
+            raise FlightLogError(f"cannot record the flight's MAVLink to {out_dir / TLOG_NAME}: {exc.strerror or exc}") from None
+        self.out_dir = out_dir
+
+    def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool) -> None:
+        self.mcap.frame(seq, t_s, frame)
+        self.mcap.estimate(seq, t_s, est)
+        self.mcap.command(seq, t_s, cmd, sent)
+
+    def message(self, msg: Any, _now_s: float | None = None) -> None:
+        """A MAVLink message the companion received (the tlog gets its bytes from the link)."""
+        fields = msg.to_dict()
+        fields.pop("mavpackettype", None)
+        self.mcap.mavlink(msg.get_type(), fields)
+
+    def event(self, t_s: float, text: str) -> None:
+        self.mcap.event(t_s, text)
+
+    def close(self) -> dict[str, Any]:
+        counts = self.mcap.close()
+        self.tlog.close()
+        return {"mcap": str(self.out_dir / MCAP_NAME), "tlog": str(self.out_dir / TLOG_NAME), "counts": counts,
+                "tlog_records": self.tlog.records, "error": self.mcap.error}  # fmt: skip
+
+
+def attachments_for(*paths: Path | None) -> dict[str, bytes]:
+    out = {}
+    for p in paths:
+        if p is not None and p.is_file():
+            out[p.name] = p.read_bytes()
+    return out
+
+
+def camera_doc(rows: int, cols: int, pixel_pitch_deg: float, frame_rate_hz: float) -> dict[str, Any]:
+    return {"rows": rows, "cols": cols, "pixel_pitch_deg": pixel_pitch_deg, "frame_rate_hz": frame_rate_hz}
