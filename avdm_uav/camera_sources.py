@@ -271,7 +271,7 @@ def open_source(spec: str, frame_rate_hz: float | None = None) -> FrameSource:
     path = Path(text)
     if text and path.is_dir():
         if frame_rate_hz is None:
-            raise SourceError(f"{path}: an image folder needs frame_rate_hz (its images carry no times)")
+            raise SourceError(f"{path}: an image folder needs a frame rate (its images carry no times; replay takes --rate HZ)")
         return FolderSource(path, frame_rate_hz)
     if text and path.is_file():
         return VideoSource(path, frame_rate_hz=frame_rate_hz)

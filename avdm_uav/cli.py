@@ -32,12 +32,10 @@ def _load_avdm(path: Path | None):
 
 
 def _load_peers(path: Path | None):
+    from avdm_uav.detectors import shipped_peers
     from avdm_uav.detectors.config import PeersConfig
-    from avdm_uav.paths import DEFAULT_PEERS_CONFIG
 
-    if path is not None:
-        return PeersConfig.from_yaml(path)
-    return PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG) if DEFAULT_PEERS_CONFIG.is_file() else PeersConfig()
+    return PeersConfig.from_yaml(path) if path is not None else shipped_peers()
 
 
 def cmd_gratings(args: argparse.Namespace) -> int:
@@ -124,6 +122,13 @@ def cmd_fly(args: argparse.Namespace) -> int:
     )
     result = fly.run(opts)
     return 0 if result.summary["link_state"] in ("done",) else 1
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from avdm_uav.commands import replay
+
+    replay.run(args.source, args.out, args.config, args.detector, args.rate, args.pixel_pitch_deg, args.fov_deg, args.roi_rows)
+    return 0
 
 
 def _seeds(text: str) -> list[int]:
@@ -216,6 +221,17 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--connect-timeout", type=float, default=15.0, help="seconds to wait for the autopilot's heartbeat")
     fl.set_defaults(func=cmd_fly)
 
+    r = sub.add_parser("replay", help="the model and controller over a recorded flight (MCAP), a video or a folder of images")
+    r.add_argument("source", type=Path, help="flight.mcap, a video file, or a folder of images (sorted by name)")
+    r.add_argument("--out", type=Path, required=True, help="output directory (replay.json, replay.png)")
+    r.add_argument("--config", type=Path, default=None, help="model config (default: the flight's own, or configs/avdm.yaml)")
+    r.add_argument("--detector", default=None, help="registry name (default: the flight's, or avdm-cal)")
+    r.add_argument("--rate", type=float, default=None, help="frames per second (required for a folder; overrides a video's)")
+    r.add_argument("--pixel-pitch-deg", type=float, default=None, help="a video's degrees per pixel (resampled to the model's)")
+    r.add_argument("--fov-deg", type=float, default=None, help="or a video's field of view across its rows, degrees")
+    r.add_argument("--roi-rows", type=int, default=None, help="feed only the central rows to the model")
+    r.set_defaults(func=cmd_replay)
+
     c = sub.add_parser("compare", help="AVDM against the oracle over scenarios and seeds, in one table")
     c.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     c.add_argument("--seeds", type=_seeds, default=list(range(20)), help="e.g. 0-19 (default) or 0,3,7")
@@ -237,6 +253,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"avdm-uav {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:
+        print(f"avdm-uav {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output that cannot be written (the file and the reason are in the message)
         print(f"avdm-uav {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -38,6 +38,11 @@ def to_grey_u8(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
+def resize_area(frame: np.ndarray, size_wh: tuple[int, int]) -> np.ndarray:
+    """Resample by area averaging (each output pixel the mean of the input pixels it covers)."""
+    return cv2.resize(frame, size_wh, interpolation=cv2.INTER_AREA)
+
+
 def read_image(path: Path) -> np.ndarray | None:
     """An image file as grey uint8, or None if OpenCV cannot decode it."""
     data = np.fromfile(str(path), dtype=np.uint8)

@@ -196,3 +196,30 @@ def flight_figure(trace: dict[str, np.ndarray], path: Path, title: str, calibrat
     ax2.set_xlabel("distance flown (m)")
     ax2.legend(loc="upper left", fontsize=8)
     return _save(fig, path)
+
+
+def replay_figure(t_s: np.ndarray, replayed: np.ndarray, path: Path, title: str, logged: np.ndarray | None = None,
+                  omega_set_deg_s: float | None = None, commands: dict[str, np.ndarray] | None = None) -> Path:  # fmt: skip
+    """The estimate over time (and the logged one, and the controller's output, where there are)."""
+    rows = 2 if commands else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(11, 3.6 * rows), sharex=True, squeeze=False)
+    ax = axes[0][0]
+    if logged is not None:
+        ax.plot(t_s, logged, color="0.65", lw=2.5, label="logged estimate")
+    ax.plot(t_s, replayed, color="tab:red", lw=0.8, label="replayed estimate")
+    if omega_set_deg_s is not None and math.isfinite(omega_set_deg_s):
+        ax.axhline(omega_set_deg_s, color="tab:red", ls=":", lw=0.8, label="omega_set")
+    invalid = ~np.isfinite(replayed)
+    if invalid.any():
+        ax.plot(t_s[invalid], np.zeros(int(invalid.sum())), "|", color="k", ms=6, label="invalid")
+    ax.set_ylabel("angular velocity (deg/s)")
+    ax.set_title(title)
+    ax.legend(fontsize=8, loc="upper right")
+    if commands:
+        ax2 = axes[1][0]
+        for name, values in commands.items():
+            ax2.plot(t_s, values, lw=0.9, label=name)
+        ax2.set_ylabel("command")
+        ax2.legend(fontsize=8, loc="upper right")
+    axes[-1][0].set_xlabel("time (s)")
+    return _save(fig, path)

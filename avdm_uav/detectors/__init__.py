@@ -16,7 +16,7 @@ from avdm_uav.detectors.base import Detector
 from avdm_uav.detectors.config import PeersConfig
 from avdm_uav.model import AVDM, AVDMConfig, DecoderKind
 
-__all__ = ["DETECTORS", "Detector", "available_detectors", "get_detector"]
+__all__ = ["DETECTORS", "Detector", "available_detectors", "get_detector", "shipped_peers"]
 
 Factory = Callable[[AVDMConfig, PeersConfig, "tuple[int, int] | None"], Detector]
 
@@ -75,9 +75,18 @@ def get_detector(
     peers: PeersConfig | None = None,
     shape: tuple[int, int] | None = None,
 ) -> Detector:
-    """A new detector by registry name; unknown names raise ValueError listing the names."""
+    """A new detector by registry name; unknown names raise ValueError listing the names.
+
+    Without ``peers`` the peers' shipped fits (``configs/peers.yaml``) are used."""
     try:
         factory = DETECTORS[name]
     except KeyError:
         raise ValueError(f"unknown detector {name!r}; available: {', '.join(DETECTORS)}") from None
-    return factory(config if config is not None else AVDMConfig(), peers if peers is not None else PeersConfig(), shape)
+    return factory(config if config is not None else AVDMConfig(), peers if peers is not None else shipped_peers(), shape)
+
+
+def shipped_peers() -> PeersConfig:
+    """The peers' fits shipped in ``configs/peers.yaml`` (unfitted defaults without it)."""
+    from avdm_uav.paths import DEFAULT_PEERS_CONFIG
+
+    return PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG) if DEFAULT_PEERS_CONFIG.is_file() else PeersConfig()

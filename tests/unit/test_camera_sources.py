@@ -184,7 +184,7 @@ def test_that_open_source_gives_a_folder_source_for_a_directory_with_a_rate(fold
         assert isinstance(source, FolderSource) and source.frame_rate_hz == 50.0
     finally:
         source.close()
-    with pytest.raises(SourceError, match="needs frame_rate_hz"):
+    with pytest.raises(SourceError, match="needs a frame rate"):
         open_source(str(folder))
 
 

@@ -1,0 +1,216 @@
+"""Replay: the model (and, for comparison, the controller) over logged frames.
+
+Sources: a flight recorded by this project (``flight.mcap``), a video file, or a folder of
+images. For a recorded flight the configuration recorded with it is used unless another is
+given; with the same configuration the replayed estimates must equal the logged ones bit for
+bit (the model is deterministic and the log keeps the frames and their times exactly), and
+the replay says whether they do. A flight whose recorder was killed is replayed as far as
+its file could be recovered, and says so.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from avdm_uav import cv
+from avdm_uav.camera_sources import EndOfSource, SourceError, open_source
+from avdm_uav.companion import FOLLOWER_RESET, CentreCrop, CompanionConfig
+from avdm_uav.configio import build
+from avdm_uav.control import ControlLaw, ControllerConfig, TerrainFollower
+from avdm_uav.detectors import get_detector
+from avdm_uav.errors import ConfigError
+from avdm_uav.flightlog import FlightLog, read_flight
+from avdm_uav.model import AVDMConfig, Estimate
+
+
+@dataclass
+class ReplayFrames:
+    """What a source gave: frames with their sequence numbers and times, and what was logged."""
+
+    kind: str  # "mcap", "video", "folder"
+    description: str
+    frames: list[tuple[int, float, np.ndarray]]
+    frame_rate_hz: float | None
+    log: FlightLog | None = None
+    problem: str | None = None  # a source that could only be read in part
+
+
+@dataclass
+class ReplayResult:
+    source: ReplayFrames
+    model: AVDMConfig
+    detector: str
+    estimates: list[tuple[int, float, Estimate]]
+    comparison: dict[str, Any] = field(default_factory=dict)
+    controller: dict[str, Any] = field(default_factory=dict)
+
+
+def _same(a: float | None, b: float) -> bool:
+    if a is None:
+        return not math.isfinite(b)
+    return a == b
+
+
+def _num(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def load_frames(source: str | Path, frame_rate_hz: float | None = None, pixel_pitch_in_deg: float | None = None,
+                pixel_pitch_out_deg: float | None = None) -> ReplayFrames:  # fmt: skip
+    """Read every frame of an MCAP flight, a video or an image folder.
+
+    ``pixel_pitch_in_deg`` (a video's degrees per pixel) with ``pixel_pitch_out_deg`` (the
+    model's) resamples video and folder frames by area averaging to the model's pitch.
+    """
+    p = Path(source)
+    if p.is_file() and p.suffix.lower() == ".mcap":
+        log = read_flight(p)
+        frames = [(f.seq, f.t_s, np.ascontiguousarray(f.frame)) for f in log.frames]
+        if not frames:
+            raise ConfigError(f"{p}: the flight log holds no camera frames" + (f" ({log.problem})" if log.problem else ""))
+        rate = log.config.get("camera", {}).get("frame_rate_hz")
+        return ReplayFrames("mcap", f"flight log {p}", frames, rate, log, log.problem if log.recovered else None)
+    src = open_source(str(p), frame_rate_hz)
+    kind = "folder" if p.is_dir() else "video"
+    frames: list[tuple[int, float, np.ndarray]] = []
+    problem = None
+    scale = None
+    if pixel_pitch_in_deg is not None and pixel_pitch_out_deg is not None:
+        scale = pixel_pitch_in_deg / pixel_pitch_out_deg
+    try:
+        while True:
+            f = src.read(timeout_s=5.0)
+            if f is None:
+                problem = f"{src.description}: no frame within 5 s; stopped there"
+                break
+            img = f.frame
+            if scale is not None and abs(scale - 1.0) > 1e-9:
+                h, w = img.shape
+                img = cv.resize_area(img, (max(1, round(w * scale)), max(1, round(h * scale))))
+            frames.append((f.index, f.t_s, img))
+    except EndOfSource:
+        pass
+    except SourceError as exc:
+        if not frames:
+            raise
+        problem = f"{exc} (replayed the {len(frames)} frames before it)"
+    finally:
+        src.close()
+    if not frames:
+        raise SourceError(f"{src.description}: no frames to replay")
+    return ReplayFrames(kind, src.description, frames, frame_rate_hz or src.frame_rate_hz, None, problem)
+
+
+def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: CompanionConfig | None = None,
+           camera_shape: tuple[int, int] | None = None) -> ReplayResult:  # fmt: skip
+    """Run the detector over the frames (cropped to the companion's region of interest)."""
+    shape = camera_shape if camera_shape is not None else frames.frames[0][2].shape
+    companion = companion if companion is not None else CompanionConfig(roi_rows=None)
+    roi = companion.roi_shape(*shape)
+    crop = CentreCrop(shape, roi)
+    det = get_detector(detector, model.with_camera(model.pixel_pitch_deg, model.frame_rate_hz, *roi), shape=roi)
+    out = []
+    for seq, t_s, frame in frames.frames:
+        out.append((seq, t_s, det.step(crop(frame), t_s)))
+    return ReplayResult(frames, model, detector, out)
+
+
+def compare_with_log(result: ReplayResult) -> dict[str, Any]:
+    """Replayed against logged estimates, frame by frame."""
+    log = result.source.log
+    assert log is not None
+    logged = {e["seq"]: e for e in log.estimates}
+    matched = 0
+    identical = True
+    max_diff = 0.0
+    both_valid = 0
+    validity_differs = 0  # an estimate in one and none in the other
+    first_diff: dict[str, Any] | None = None
+    for seq, t_s, est in result.estimates:
+        e = logged.get(seq)
+        if e is None:
+            continue
+        matched += 1
+        same = (
+            _same(e["omega_deg_s"], est.omega_deg_s)
+            and e["valid"] == est.valid
+            and (e["reason"] or None) == (None if est.reason is None else str(est.reason))
+        )
+        if e["omega_deg_s"] is not None and math.isfinite(est.omega_deg_s):
+            max_diff = max(max_diff, abs(e["omega_deg_s"] - est.omega_deg_s))
+            both_valid += 1
+        elif (e["omega_deg_s"] is None) != (not math.isfinite(est.omega_deg_s)):
+            validity_differs += 1
+        if not same and identical:
+            identical = False
+            first_diff = {"seq": seq, "t_s": t_s, "logged": e["omega_deg_s"], "replayed": _num(est.omega_deg_s),
+                          "logged_reason": e["reason"], "replayed_reason": None if est.reason is None else str(est.reason)}  # fmt: skip
+    seqs = [f[0] for f in result.source.frames]
+    missing = sum(max(0, b - a - 1) for a, b in itertools.pairwise(seqs))  # frames a damaged log lost
+    return {"identical": identical and matched > 0, "compared": matched, "logged": len(logged), "both_valid": both_valid,
+            "missing_frames": missing,
+            "max_abs_diff_deg_s": max_diff, "validity_differs": validity_differs, "first_difference": first_diff}  # fmt: skip
+
+
+def replay_controller(result: ReplayResult, controller: ControllerConfig) -> dict[str, Any]:
+    """The controller over the replayed estimates, reset where the flight reset it; compared
+    with the logged commands where there are some."""
+    log = result.source.log
+    reset_t = None
+    if log is not None:
+        resets = [e["t_s"] for e in log.events if e.get("text") == FOLLOWER_RESET]
+        reset_t = resets[0] if resets else None
+    follower = TerrainFollower(controller)
+    started = log is None  # a video or folder: the controller runs from the first frame
+    logged = {c["seq"]: c for c in (log.commands if log is not None else [])}
+    field_name = "climb_rate_m_s" if controller.law is ControlLaw.CLIMB_RATE else "thrust_norm"
+    values: list[float] = []
+    compared = 0
+    identical = True
+    max_diff = 0.0
+    for seq, t_s, est in result.estimates:
+        if not started and reset_t is not None and t_s >= reset_t:
+            follower.reset()
+            started = True
+        if not started:
+            values.append(math.nan)
+            continue
+        cmd = follower.update(est, t_s)
+        v = getattr(cmd, field_name)
+        values.append(v)
+        c = logged.get(seq)
+        if c is not None and c.get("phase") is not None:
+            compared += 1
+            if not _same(c[field_name], v):
+                identical = False
+                if c[field_name] is not None and math.isfinite(v):
+                    max_diff = max(max_diff, abs(c[field_name] - v))
+    return {
+        "law": str(controller.law),
+        "omega_set_deg_s": _num(follower.omega_set_deg_s),
+        "calibrated_at_s": _num(follower.calibrated_at_s),
+        "compared": compared,
+        "identical": identical if log is not None and compared > 0 else None,  # None: nothing to compare
+        "max_abs_diff": max_diff,
+        "field": field_name,
+        "values": values,
+    }
+
+
+def model_from_log(log: FlightLog) -> tuple[AVDMConfig, CompanionConfig, ControllerConfig, tuple[int, int]]:
+    """The model, ROI, controller and camera shape a flight was flown with."""
+    c = log.config
+    try:
+        model = build(AVDMConfig, c["model"])
+        companion = build(CompanionConfig, c["companion"])
+        controller = build(ControllerConfig, c["controller"])
+        shape = (int(c["camera"]["rows"]), int(c["camera"]["cols"]))
+    except KeyError as exc:
+        raise ConfigError(f"{log.path}: the flight log's configuration has no {exc.args[0]!r}; pass --config") from None
+    return model, companion, controller, shape

@@ -1,0 +1,137 @@
+"""A recorder killed with SIGKILL mid-flight leaves a file ``read_flight`` recovers: every frame
+older than one second before the kill is there, byte for byte.
+
+The recording process is this module run as a script (``python -m
+tests.integration.test_flightlog_durability OUT.mcap``): it records 200 frames/s with the
+default flush interval and prints ``seq wall_time`` after each ``frame()`` returns.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from avdm_uav.flightlog import FlightRecorder, read_flight
+
+REPO = Path(__file__).resolve().parents[2]
+RATE_HZ = 200.0
+RUN_FOR_S = 2.0  # before the kill
+MAX_RUN_S = 30.0  # the recorder exits by itself after this, should the kill never come
+CONFIG = {"scenario": "durability", "rate_hz": RATE_HZ}
+
+
+def frame_for(seq: int) -> np.ndarray:
+    """The frame recorded with sequence number ``seq``: both processes compute it."""
+    return np.random.default_rng(seq).integers(0, 256, (60, 66), dtype=np.uint8)
+
+
+def record_until_killed(path: Path) -> None:
+    with FlightRecorder(path, CONFIG) as rec:
+        print("READY", flush=True)
+        rec.event(0.0, "recording")
+        t0 = time.perf_counter()
+        seq = 0
+        while time.perf_counter() - t0 < MAX_RUN_S:
+            rec.frame(seq, seq / RATE_HZ, frame_for(seq))
+            print(seq, f"{time.time():.6f}", flush=True)
+            seq += 1
+            time.sleep(max(0.0, t0 + seq / RATE_HZ - time.perf_counter()))
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs POSIX SIGKILL")
+def test_that_a_recorder_killed_with_sigkill_leaves_every_frame_older_than_a_second(tmp_path: Path) -> None:
+    out, stdout = tmp_path / "killed.mcap", tmp_path / "stdout.txt"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    with stdout.open("w") as fh:
+        proc = subprocess.Popen([sys.executable, "-m", "tests.integration.test_flightlog_durability", str(out)],
+                                cwd=REPO, env=env, stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30.0
+        while "READY" not in stdout.read_text():
+            assert proc.poll() is None, f"the recorder exited early:\n{stdout.read_text()}"
+            assert time.monotonic() < deadline, "the recorder did not start within 30 s"
+            time.sleep(0.02)
+        time.sleep(RUN_FOR_S)
+        kill_time = time.time()
+        proc.send_signal(signal.SIGKILL)
+        assert proc.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+    written = {}
+    for line in stdout.read_text().splitlines()[1:]:
+        parts = line.split()
+        if len(parts) == 2:  # the last line may be cut by the kill
+            written[int(parts[0])] = float(parts[1])
+    must_survive = sorted(seq for seq, wall in written.items() if wall < kill_time - 1.0)
+    assert len(must_survive) >= 50, f"the recorder wrote too slowly: {len(written)} frames in {RUN_FOR_S} s"
+
+    log = read_flight(out)
+    assert log.recovered and "did not finish" in (log.problem or "")
+    assert log.config == CONFIG and [e["text"] for e in log.events] == ["recording"]
+    seqs = [f.seq for f in log.frames]
+    assert seqs == list(range(len(seqs))), "recovered frames are a gap-free prefix"
+    assert set(must_survive) <= set(seqs)
+    for f in log.frames:
+        assert f.frame.tobytes() == frame_for(f.seq).tobytes() and f.t_s == f.seq / RATE_HZ
+    lost_s = kill_time - written[seqs[-1]]
+    assert lost_s < 1.0, f"the last recovered frame was written {lost_s:.3f} s before the kill"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs POSIX SIGKILL")
+def test_that_avdm_uav_fly_killed_mid_flight_leaves_a_log_that_replay_recovers(tmp_path: Path) -> None:
+    """The real launcher flying the simulated vehicle over loopback, SIGKILLed mid-flight."""
+    from avdm_uav.cli import main
+    from tests.integration.simproc import serve
+
+    comp = tmp_path / "companion"
+    mcap = comp / "flight.mcap"
+    with serve(tmp_path, duration=30.0) as sim:
+        cmd = [sys.executable, "-m", "avdm_uav.cli", "fly", "--connect", f"udpin:127.0.0.1:{sim.udp}", "--camera", sim.frames,
+               "--config", str(REPO / "configs" / "scenarios" / "grating_hills.yaml"), "--out", str(comp), "--duration", "60"]  # fmt: skip
+        with (tmp_path / "fly.log").open("w") as fh:
+            fly = subprocess.Popen(cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + 40.0
+            while not mcap.is_file() or mcap.stat().st_size == 0:  # the header and configuration, before any frame
+                assert fly.poll() is None, (tmp_path / "fly.log").read_text()
+                assert time.monotonic() < deadline, "fly did not start recording"
+                time.sleep(0.01)
+            empty = mcap.stat().st_size
+            while mcap.stat().st_size < empty + 20_000:  # a flushed chunk: frames are flowing
+                assert fly.poll() is None, (tmp_path / "fly.log").read_text()
+                assert time.monotonic() < deadline, "no frames reached the log"
+                time.sleep(0.005)
+            frames_seen = time.monotonic()  # no earlier than the first frame's arrival
+            time.sleep(3.0)
+            flying_s = time.monotonic() - frames_seen
+            fly.send_signal(signal.SIGKILL)
+            assert fly.wait(timeout=10) == -signal.SIGKILL
+        finally:
+            if fly.poll() is None:
+                fly.kill()
+                fly.wait(timeout=10)
+    assert not (comp / "fly_summary.json").exists()  # it really died mid-flight
+    out = tmp_path / "replay"
+    assert main(["replay", str(mcap), "--out", str(out)]) == 0
+    doc = json.loads((out / "replay.json").read_text())
+    assert doc["recovered"] is True and "did not finish" in doc["problem"]
+    assert doc["comparison"]["identical"] is True and doc["comparison"]["missing_frames"] == 0
+    t = [e["t_s"] for e in doc["estimates"]]
+    # Frames arrive in real time, so everything older than a second before the kill is there.
+    assert t[-1] - t[0] >= flying_s - 1.0 - 0.25, f"only {t[-1] - t[0]:.2f} s of a {flying_s:.2f} s flight recovered"
+
+
+if __name__ == "__main__":
+    record_until_killed(Path(sys.argv[1]))
