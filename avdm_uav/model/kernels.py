@@ -424,11 +424,17 @@ def _bracket(nodes, x):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, nogil=True)
 def _curve(tab, c, i, log_w, lq):  # pragma: no cover - compiled
-    """log omega at log q on one node's monotone curve; linear in log-log beyond its ends."""
+    """log omega at log q on one node's monotone curve: proportional below its first node,
+    saturating at its last (the fastest speed the fit saw for this period and texture)."""
     length = int(tab[c, i, 0])
     xs = tab[c, i, 2 : 2 + length]
     if lq <= xs[0]:
         return log_w[0] + (lq - xs[0])  # slow-motion regime: omega proportional to q
+    if lq >= xs[length - 1]:
+        # Beyond the table: where the curve flattens (the response saturates) extrapolating
+        # its last slope turns a little excess q into absurd speeds (10^9 deg/s on a texture
+        # transient); report the top of the calibrated range, the fastest we can tell apart.
+        return log_w[length - 1]
     j = min(np.searchsorted(xs, lq, side="right") - 1, length - 2)
     slope = (log_w[j + 1] - log_w[j]) / (xs[j + 1] - xs[j])
     return log_w[j] + slope * (lq - xs[j])

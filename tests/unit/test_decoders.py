@@ -118,3 +118,20 @@ def test_that_the_paper_preset_keeps_the_papers_delay() -> None:
     assert not math.isinf(est.omega_deg_s)
     with pytest.raises(ConfigError, match="preset"):
         AVDMConfig.preset("nope")
+
+
+def test_that_the_calibrated_table_saturates_beyond_its_fastest_node(shipped_config: AVDMConfig) -> None:
+    """A q beyond a row's end (a saturating response, or a texture transient) decodes to the
+    row's top speed, not to an extrapolation of its flattening end."""
+    from avdm_uav.model.decoder import BlendedTable
+
+    table = BlendedTable(shipped_config.decoder.table)
+    top = max(shipped_config.decoder.table.omega_nodes_deg_s)
+    for period in (8.0, 20.0, 42.0, 120.0):
+        ends = [table.omega(period, q, kappa) for q in (2e3, 1e5, 1e9) for kappa in (0.1, 0.3, 0.5)]
+        assert all(math.isfinite(w) and 100.0 < w <= top * (1 + 1e-12) for w in ends)
+        assert table.omega(period, 1e9, 0.3) == table.omega(period, 2e3, 0.3)  # flat beyond the end
+    # and inside the table it is still increasing with q
+    qs = np.geomspace(20.0, 400.0, 12)
+    ws = [table.omega(30.0, q, 0.4) for q in qs]
+    assert np.all(np.diff(ws) > 0)
