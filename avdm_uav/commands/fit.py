@@ -12,7 +12,7 @@ import numpy as np
 from avdm_uav.commands.gratings import eye_for
 from avdm_uav.configfiles import render_avdm_yaml, render_peers_yaml
 from avdm_uav.detectors.config import PeersConfig
-from avdm_uav.experiments.fitting import FitResult, FitSpec, collect, fit_all
+from avdm_uav.experiments.fitting import PEERS_FITTED, FitResult, FitSpec, collect, fit_all
 from avdm_uav.model import AVDMConfig
 from avdm_uav.progress import Progress
 
@@ -40,9 +40,10 @@ def run(
     spec = spec if spec is not None else FitSpec()
     eye = eye_for(config, acceptance_deg)
     bar = Progress("fit", stream=None if quiet else sys.stderr)
-    points = collect(config, eye, spec, peers=peers, progress=bar.update)
+    peer_names = PEERS_FITTED if peers_out is not None else ()  # without a file to write, the peers are not fitted
+    points = collect(config, eye, spec, peer_names, peers=peers.for_frame_rate(config.frame_rate_hz), progress=bar.update)
     bar.close()
-    result = fit_all(config, spec, points, peers, command)
+    result = fit_all(config, spec, points, peers.for_frame_rate(config.frame_rate_hz), command)
     fitted = dataclasses.replace(config, decoder=result.decoder)
     header = [
         "AVDM configuration: Table 1 of Wang et al., the eye, and the fitted decoders.",
@@ -73,7 +74,8 @@ def run(
             ("hr-balanced", result.peers.hr_balanced.decoder),
             ("c-hr", result.peers.c_hr.decoder),
         ):
-            print(f"{name}: omega = {law.a:.6g} * x^{law.b:.6g}")
+            if peer_names:
+                print(f"{name}: omega = {law.a:.6g} * x^{law.b:.6g}")
         q = np.array([p.q_deg_s / p.omega_deg_s for p in points if math.isfinite(p.q_deg_s)])
         print(
             f"{len(points)} gratings; median q/omega {np.median(q):.3f}; wrote {out}" + (f" and {peers_out}" if peers_out else "")

@@ -62,7 +62,19 @@ def run(
             raise ConfigError(f"{source}: the frame rate is unknown; pass --rate")
         rows, cols = frames.frames[0][2].shape
         pitch = want_pitch if pitch_in is not None else base.pixel_pitch_deg
-        model = base.with_camera(pitch, float(rate), rows, cols)
+        try:
+            model = base.with_camera(pitch, float(rate), rows, cols)
+        except ConfigError as exc:
+            raise ConfigError(
+                f"{source}: {rate:g} frames/s does not suit this model config ({exc}); fit a decoder for the rate with "
+                f"`avdm-uav fit --frame-rate-hz {rate:g} --tau-s {1.0 / float(rate):.6g} --no-peers --out configs/avdm_{rate:g}hz.yaml` "
+                f"and pass it with --config"
+            ) from None
+        if base.decoder.fitted_frame_rate_hz is not None and not math.isclose(
+            base.decoder.fitted_frame_rate_hz, rate, rel_tol=1e-6
+        ):
+            print(f"warning: the decoder was fitted at {base.decoder.fitted_frame_rate_hz:g} frames/s, the source runs at {rate:g}; "
+                  "its estimates are not calibrated (fit one for this rate: see docs/LOGS.md)", file=sys.stderr)  # fmt: skip
         companion = CompanionConfig(detector or _detector_for(base, "avdm-cal", True), roi_rows, None)
         controller = ControllerConfig()
         shape = (rows, cols)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -94,6 +95,28 @@ class PeersConfig:
     hr_balanced: HRBalancedConfig = field(default_factory=HRBalancedConfig)
     c_hr: CHRConfig = field(default_factory=CHRConfig)
     farneback: FarnebackConfig = field(default_factory=FarnebackConfig)
+
+    def for_frame_rate(self, frame_rate_hz: float) -> PeersConfig:
+        """The same detectors with their pure delays rounded to whole frames at this rate (at
+        least one; C-HR's slow delay at least one frame longer than its fast one)."""
+        dt = 1.0 / frame_rate_hz
+
+        def frames(tau_s: float, at_least: int = 1) -> float:
+            return max(at_least, round(tau_s / dt)) * dt
+
+        def same(a: float, b: float) -> bool:
+            return math.isclose(a, b, rel_tol=1e-9)
+
+        tau = frames(self.hr_balanced.tau_s)
+        fast = frames(self.c_hr.tau_fast_s)
+        slow = frames(self.c_hr.tau_slow_s, round(fast / dt) + 1)
+        if same(tau, self.hr_balanced.tau_s) and same(fast, self.c_hr.tau_fast_s) and same(slow, self.c_hr.tau_slow_s):
+            return self
+        return dataclasses.replace(
+            self,
+            hr_balanced=dataclasses.replace(self.hr_balanced, tau_s=tau),
+            c_hr=dataclasses.replace(self.c_hr, tau_fast_s=fast, tau_slow_s=slow),
+        )
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> PeersConfig:

@@ -172,8 +172,10 @@ def fit_all(config: AVDMConfig, spec: FitSpec, points: list[FitPoint], peers: Pe
         fitted_tau_s=config.tau_s,
         fitted_by=command,
     )
-    laws = {}
+    laws = {"hr": peers.hr.decoder, "hr-balanced": peers.hr_balanced.decoder, "c-hr": peers.c_hr.decoder}
     for name in PEERS_FITTED:
+        if not any(name in p.peers for p in use):
+            continue  # not measured (fit without the peers): their laws stay as they were
         a, b = fit_power_law([p.omega_deg_s for p in use], [p.peers.get(name, math.nan) for p in use])
         laws[name] = PowerLaw(a=float(f"{a:.6g}"), b=float(f"{b:.6g}"), fitted_by=command)
     fitted_peers = dataclasses.replace(

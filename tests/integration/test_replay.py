@@ -270,3 +270,21 @@ def test_that_replay_json_is_strict_json_with_nulls_for_invalid_frames(flight, t
     doc = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     warm = [e for e in doc["estimates"] if not e["valid"]]
     assert warm and all(e["omega_deg_s"] is None and e["reason"] for e in warm)
+
+
+def test_that_a_video_at_another_frame_rate_needs_and_takes_a_decoder_fitted_for_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    video = tmp_path / "down60.avi"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 60, (60, 66), False)
+    for k in range(240):
+        w.write(_grating(66, 60, 2.0, 40.0, 60.0, k / 60))
+    w.release()
+    rc, doc = _replay(video, tmp_path / "r")
+    err = capsys.readouterr().err
+    assert rc == 2 and doc is None and "avdm-uav fit --frame-rate-hz 60" in err and str(video) in err
+    cfg = tmp_path / "avdm_60hz.yaml"
+    assert main(["fit", "--frame-rate-hz", "60", "--tau-s", str(1 / 60), "--no-peers", "--quick", "--out", str(cfg)]) == 0
+    rc, doc = _replay(video, tmp_path / "r", "--config", str(cfg))
+    assert rc == 0 and doc["model"]["frame_rate_hz"] == 60
+    assert doc["summary"]["omega_median_deg_s"] == pytest.approx(60.0, rel=0.15)  # a coarse (--quick) fit

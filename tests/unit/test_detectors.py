@@ -73,3 +73,19 @@ def test_that_every_detector_ignores_a_timestamp_going_backwards(detector: Detec
     frames = grating_frames(Grating(30.0, 250.0, 0.7, Waveform.CHECKERBOARD), Eye(), 10)
     detector.step(frames[0], 1.0)
     assert detector.step(frames[1], 0.5).reason is Invalid.TIMESTAMP_BACKWARDS
+
+
+def test_that_peers_delays_become_whole_frames_at_another_rate() -> None:
+    p = PeersConfig()
+    assert p.for_frame_rate(200.0) is p  # already whole frames (1 and 3 at 200 Hz)
+    q = p.for_frame_rate(60.0)
+    assert q.hr_balanced.tau_s == pytest.approx(1 / 60)
+    assert q.c_hr.tau_fast_s == pytest.approx(1 / 60) and q.c_hr.tau_slow_s == pytest.approx(2 / 60)  # slow > fast
+    r = p.for_frame_rate(1000.0)
+    assert r.hr_balanced.tau_s == pytest.approx(0.005) and r.c_hr.tau_slow_s == pytest.approx(0.015)
+    assert q.hr_balanced.alpha == p.hr_balanced.alpha and q.c_hr.decoder == p.c_hr.decoder
+
+
+def test_that_without_peers_the_shipped_fits_are_used() -> None:
+    det = get_detector("hr-balanced")
+    assert det.decoder == PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG).hr_balanced.decoder != PeersConfig().hr_balanced.decoder
