@@ -214,7 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--arm", action="store_true", help="arm the vehicle if it is not armed")
     fl.add_argument("--rate", type=float, default=None, help="setpoints per second (default 20, at most one per frame)")
     fl.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: until Ctrl-C)")
-    fl.add_argument("--out", type=Path, default=None, help="write fly_summary.json and fly_trace.csv here")
+    fl.add_argument("--out", type=Path, default=None,
+                    help="the flight's directory: flight.mcap, flight.tlog, fly_summary.json, fly_trace.csv (default: runs/fly/<UTC time>)")  # fmt: skip
     fl.add_argument(
         "--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 bytes or 64 hex digits; pymavlink only)"
     )
