@@ -57,6 +57,7 @@ KG_PER_SLUG = N_PER_LBF / M_PER_FT  # 14.5939 kg
 LBS_PER_SLUG = 32.174049  # JSBSim's weight -> mass factor (its constant slugtolb)
 M_PER_IN = 0.0254
 EULER = 1.0  # JSBSim integrator id of rectangular (explicit) Euler
+CONTACT_TOLERANCE_M = 1e-4  # resting on the skids reads 1.5e-9 m above them after JSBSim's ft/m round trips
 MAX_DT_S = 0.01  # the ground contacts are stable up to about 1/120 s (SIM-NOTES)
 
 
@@ -244,7 +245,7 @@ class JSBSimVehicle:
             vx_m_s=self._v_north_fps.get_double_value() * M_PER_FT,
             terrain_m=terrain_m,
             agl_m=agl_m,
-            ground_contact=agl_m <= self.skid_depth_m,
+            ground_contact=agl_m <= self.skid_depth_m + CONTACT_TOLERANCE_M,
         )
 
     def _check_model(self) -> None:

@@ -124,6 +124,15 @@ def test_that_the_speed_hold_brings_vx_to_the_setpoint_and_x_grows_at_that_speed
     assert end.x_m > 14.0
 
 
+def test_that_a_vehicle_placed_on_its_skids_is_on_the_ground_from_its_first_state() -> None:
+    """Placed at skid height, JSBSim's unit round trips put it 1.5e-9 m above: still landed
+    (an autopilot would otherwise report 'in air' until the first physics step)."""
+    vehicle = JSBSimVehicle(VehicleConfig(), flat, altitude0_m=1.0)
+    state = vehicle.reset(0.0, flat(0.0) + vehicle.skid_depth_m, 0.0, 0.0)
+    assert state.agl_m == pytest.approx(vehicle.skid_depth_m, abs=1e-6) and state.ground_contact
+    assert not vehicle.reset(0.0, flat(0.0) + vehicle.skid_depth_m + 0.001, 0.0, 0.0).ground_contact
+
+
 def test_that_without_lift_it_falls_lands_on_its_skids_and_reports_ground_contact() -> None:
     cfg = VehicleConfig()
     vehicle = JSBSimVehicle(cfg, flat, altitude0_m=1.0)
