@@ -25,6 +25,8 @@ stream to the OS every ``flush_interval_s`` when anything new was written, so a 
 killed with SIGKILL loses at most about one interval: the OS keeps what was flushed and
 ``read_flight`` recovers every complete chunk. ``os.fsync`` runs only at ``close()`` (it
 costs milliseconds and only matters if the machine itself loses power mid-flight).
+The flights themselves record through ``flightlog_process.RecorderProcess``, which runs this
+recorder in a child process so the flight loop does none of the encoding.
 
 Errors: the constructor checks the directory, the free space and really creates the file
 (exclusively: a flight log is never overwritten) and raises ``FlightLogError`` before the

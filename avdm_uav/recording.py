@@ -19,7 +19,8 @@ import numpy as np
 from avdm_uav import __version__
 from avdm_uav.configio import to_mapping
 from avdm_uav.control import Command
-from avdm_uav.flightlog import FlightLogError, FlightRecorder
+from avdm_uav.flightlog import FlightLogError
+from avdm_uav.flightlog_process import RecorderProcess
 from avdm_uav.link.mavwire import TlogWriter
 from avdm_uav.model import Estimate
 
@@ -43,16 +44,19 @@ def flight_config(
 
 
 class FlightRecording:
-    """One flight's MCAP and tlog, with the hooks the flight loops call."""
+    """One flight's MCAP (written by a recorder process) and tlog, with the hooks the flight
+    loops call. ``realtime``: drop records rather than wait when the recorder falls behind
+    (a real flight must not stall; a lockstep flight waits and loses nothing)."""
 
     def __init__(self, out_dir: Path, config: dict[str, Any], attachments: dict[str, bytes] | None = None,
-                 clock_s: Callable[[], float] | None = None) -> None:  # fmt: skip
+                 clock_s: Callable[[], float] | None = None, realtime: bool = False) -> None:  # fmt: skip
         try:
             out_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise FlightLogError(f"cannot record the flight in {out_dir}: {exc.strerror or exc}") from None
         self.clock_s = clock_s if clock_s is not None else time.time
-        self.mcap = FlightRecorder(out_dir / MCAP_NAME, config, attachments, clock=lambda: int(self.clock_s() * 1e9))
+        self.mcap = RecorderProcess(out_dir / MCAP_NAME, config, attachments, start_log_time_ns=self._now_ns(),
+                                    drop_when_behind=realtime)  # fmt: skip
         try:
             self.tlog = TlogWriter(out_dir / TLOG_NAME, clock=lambda: self.clock_s())  # clock_s may be replaced later
         except OSError as exc:
@@ -60,25 +64,26 @@ class FlightRecording:
             raise FlightLogError(f"cannot record the flight's MAVLink to {out_dir / TLOG_NAME}: {exc.strerror or exc}") from None
         self.out_dir = out_dir
 
+    def _now_ns(self) -> int:
+        return int(self.clock_s() * 1e9)
+
     def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool) -> None:
-        self.mcap.frame(seq, t_s, frame)
-        self.mcap.estimate(seq, t_s, est)
-        self.mcap.command(seq, t_s, cmd, sent)
+        self.mcap.frame(seq, t_s, frame, est, cmd, sent, self._now_ns())
 
     def message(self, msg: Any, _now_s: float | None = None) -> None:
         """A MAVLink message the companion received (the tlog gets its bytes from the link)."""
         fields = msg.to_dict()
         fields.pop("mavpackettype", None)
-        self.mcap.mavlink(msg.get_type(), fields)
+        self.mcap.mavlink(msg.get_type(), fields, self._now_ns())
 
     def event(self, t_s: float, text: str) -> None:
-        self.mcap.event(t_s, text)
+        self.mcap.event(t_s, text, self._now_ns())
 
     def close(self) -> dict[str, Any]:
         counts = self.mcap.close()
         self.tlog.close()
         return {"mcap": str(self.out_dir / MCAP_NAME), "tlog": str(self.out_dir / TLOG_NAME), "counts": counts,
-                "tlog_records": self.tlog.records, "error": self.mcap.error}  # fmt: skip
+                "tlog_records": self.tlog.records, "dropped": self.mcap.dropped, "error": self.mcap.error}  # fmt: skip
 
 
 def attachments_for(*paths: Path | None) -> dict[str, bytes]:

@@ -80,7 +80,7 @@ def open_fly_recording(out: Path, loaded: Loaded, controller: Any, opts: FlyOpti
         {"mode": "fly", "backend": opts.backend, "connect": opts.connect, "camera_source": opts.camera},
     )  # fmt: skip
     model_path = loaded.settings.model if loaded.settings.model.is_absolute() else loaded.path.parent / loaded.settings.model
-    return FlightRecording(out, doc, attachments_for(loaded.path, model_path))
+    return FlightRecording(out, doc, attachments_for(loaded.path, model_path), realtime=True)
 
 
 def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
@@ -225,7 +225,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
             w.writerow(["" if isinstance(v, float) and not math.isfinite(v) else v for v in r])
     if not opts.quiet:
         print(one_paragraph(summary))
-        print(f"recorded {rec['mcap']} and {rec['tlog']}" + (f" (recording stopped: {rec['error']})" if rec["error"] else ""))
+        print(f"recorded {rec['mcap']} and {rec['tlog']}" + (f"; {rec['error']}" if rec["error"] else ""))
     return FlyResult(summary, rows)
 
 

@@ -105,6 +105,8 @@ def run(
         print(
             f"wrote {out / 'summary.json'}, {out / 'trace.csv'}, {out / 'flight.png'}, {out / 'flight.mcap'} and {out / 'flight.tlog'}"
         )
+        if rec.get("error"):
+            print(f"the flight log is incomplete: {rec['error']}")
     return summary
 
 

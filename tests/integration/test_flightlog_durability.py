@@ -88,10 +88,33 @@ def test_that_a_recorder_killed_with_sigkill_leaves_every_frame_older_than_a_sec
     assert lost_s < 1.0, f"the last recovered frame was written {lost_s:.3f} s before the kill"
 
 
+def _children(pid: int) -> list[int]:
+    """The child processes of ``pid`` (Linux /proc), e.g. a companion's recorder process."""
+    kids: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        kids += [int(k) for k in (task / "children").read_text().split()]
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return not Path(f"/proc/{pid}/stat").read_text().split(") ")[-1].startswith("Z")
+
+
 @pytest.mark.slow
-@pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs POSIX SIGKILL")
-def test_that_avdm_uav_fly_killed_mid_flight_leaves_a_log_that_replay_recovers(tmp_path: Path) -> None:
-    """The real launcher flying the simulated vehicle over loopback, SIGKILLed mid-flight."""
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs SIGKILL and Linux /proc")
+@pytest.mark.parametrize("killed", ["companion", "companion-and-recorder"])
+def test_that_avdm_uav_fly_killed_mid_flight_leaves_a_log_that_replay_reads(tmp_path: Path, killed: str) -> None:
+    """The real launcher flying the simulated vehicle over loopback, SIGKILLed mid-flight.
+
+    Killed alone, the companion's recorder process finishes the file: a complete log with
+    every frame the companion processed. Killed with its recorder (its whole process group,
+    as an out-of-memory kill or a power-cut-like crash would), the file is recovered up to
+    about one flush interval before the kill.
+    """
     from avdm_uav.cli import main
     from tests.integration.simproc import serve
 
@@ -101,7 +124,7 @@ def test_that_avdm_uav_fly_killed_mid_flight_leaves_a_log_that_replay_recovers(t
         cmd = [sys.executable, "-m", "avdm_uav.cli", "fly", "--connect", f"udpin:127.0.0.1:{sim.udp}", "--camera", sim.frames,
                "--config", str(REPO / "configs" / "scenarios" / "grating_hills.yaml"), "--out", str(comp), "--duration", "60"]  # fmt: skip
         with (tmp_path / "fly.log").open("w") as fh:
-            fly = subprocess.Popen(cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT)
+            fly = subprocess.Popen(cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
         try:
             deadline = time.monotonic() + 40.0
             while not mcap.is_file() or mcap.stat().st_size == 0:  # the header and configuration, before any frame
@@ -115,22 +138,35 @@ def test_that_avdm_uav_fly_killed_mid_flight_leaves_a_log_that_replay_recovers(t
                 time.sleep(0.005)
             frames_seen = time.monotonic()  # no earlier than the first frame's arrival
             time.sleep(3.0)
+            (recorder,) = _children(fly.pid)
             flying_s = time.monotonic() - frames_seen
-            fly.send_signal(signal.SIGKILL)
+            if killed == "companion":
+                fly.send_signal(signal.SIGKILL)
+            else:
+                os.killpg(fly.pid, signal.SIGKILL)
             assert fly.wait(timeout=10) == -signal.SIGKILL
+            deadline = time.monotonic() + 30.0
+            while _alive(recorder):  # alone, it finishes the file; killed too, it is gone at once
+                assert time.monotonic() < deadline, "the recorder process did not end after the companion was killed"
+                time.sleep(0.01)
         finally:
             if fly.poll() is None:
-                fly.kill()
+                os.killpg(fly.pid, signal.SIGKILL)
                 fly.wait(timeout=10)
     assert not (comp / "fly_summary.json").exists()  # it really died mid-flight
     out = tmp_path / "replay"
     assert main(["replay", str(mcap), "--out", str(out)]) == 0
     doc = json.loads((out / "replay.json").read_text())
-    assert doc["recovered"] is True and "did not finish" in doc["problem"]
+    if killed == "companion":
+        assert doc["recovered"] is False and doc["problem"] is None
+    else:
+        assert doc["recovered"] is True and "did not finish" in doc["problem"]
     assert doc["comparison"]["identical"] is True and doc["comparison"]["missing_frames"] == 0
     t = [e["t_s"] for e in doc["estimates"]]
-    # Frames arrive in real time, so everything older than a second before the kill is there.
-    assert t[-1] - t[0] >= flying_s - 1.0 - 0.25, f"only {t[-1] - t[0]:.2f} s of a {flying_s:.2f} s flight recovered"
+    # Frames arrive in real time: with the recorder alive nothing older than its last batch
+    # (20 ms) is lost, without it nothing older than a flush interval (0.5 s) and a margin.
+    lost_s = 0.1 if killed == "companion" else 1.0
+    assert t[-1] - t[0] >= flying_s - lost_s - 0.25, f"only {t[-1] - t[0]:.2f} s of a {flying_s:.2f} s flight recovered"
 
 
 if __name__ == "__main__":

@@ -82,6 +82,7 @@ def test_that_real_mavsdk_discovers_arms_and_climbs_the_vehicle(tmp_path: Path) 
     from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
     with serve(tmp_path, "--ground-start", scenario=FLAT, duration=30.0, wait=20.0) as sim:
+        sim.wait_ready()  # discovery is timed from a vehicle already on the air
         m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
             assert m.add_any_connection(f"udpin://127.0.0.1:{sim.udp}") == ConnectionResult.SUCCESS

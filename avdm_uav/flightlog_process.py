@@ -1,0 +1,355 @@
+"""A ``FlightRecorder`` in a process of its own, so that recording costs the flight loop one
+pickle and one pipe write per record instead of the JSON, base64, zstd and MCAP work (about
+170 us per 66 x 60 frame in a lockstep flight, as much as the whole simulation step).
+
+The parent (``RecorderProcess``) checks nothing itself: the child builds the ``FlightRecorder``
+(directory, free space, exclusive creation, header) and reports success or the error before
+``RecorderProcess()`` returns, so a bad output directory still stops a flight before it
+starts. Records then travel through a pipe (1 MiB where Linux allows it: about 250 frames of
+66 x 60, over a second at 200 Hz). ``close()`` sends the end, the child finishes the file
+and reports its counts and error.
+
+When the pipe is full the parent either waits (``drop_when_behind=False``: lockstep flights,
+where nothing may be lost and waiting costs only wall time) or drops the record and counts it
+in ``dropped`` (a real-time flight, which must never stall on a slow disk).
+
+The child ignores SIGINT and SIGTERM (Ctrl-C reaches the whole process group; the flight
+decides when the log ends) and ends the file when its pipe closes. So a companion killed with
+SIGKILL still leaves a complete MCAP, minus the records still in its own memory; if the
+recorder is killed too, the file is as ``FlightRecorder`` leaves it (flushed every
+``flush_interval_s``, recovered by ``read_flight``).
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import fcntl
+import logging
+import math
+import os
+import pickle
+import select
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple
+
+import numpy as np
+
+from avdm_uav.errors import FrameError
+from avdm_uav.flightlog import FlightLogError, FlightRecorder
+
+if TYPE_CHECKING:
+    from avdm_uav.control.follower import Command
+    from avdm_uav.model.estimate import Estimate
+
+__all__ = ["RecorderProcess"]
+
+PIPE_BYTES = 1 << 20  # the pipe's capacity where F_SETPIPE_SZ allows it (Linux: pipe-max-size, 1 MiB by default)
+_F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
+BATCH_BYTES = 32 * 1024  # records are written to the pipe in batches of about this size ...
+BATCH_S = 0.02  # ... or this age, whichever comes first (one write per ~8 frames instead of 3 per frame)
+_LEN = struct.Struct("<I")
+_log = logging.getLogger(__name__)
+
+
+class EstimateRecord(NamedTuple):
+    """The fields of an Estimate the log keeps, as plain values (the child needs no model)."""
+
+    omega_deg_s: float
+    valid: bool
+    reason: str | None
+    contrast: float
+    period_deg: float
+    response: float
+    frame_index: int
+
+
+class CommandRecord(NamedTuple):
+    law: str
+    climb_rate_m_s: float
+    thrust_norm: float
+    phase: str
+    omega_deg_s: float
+    omega_set_deg_s: float
+    error_deg_s: float
+    reason: str | None
+
+
+def _estimate_record(e: Estimate) -> EstimateRecord:
+    reason = None if e.reason is None else str(e.reason)
+    return EstimateRecord(e.omega_deg_s, bool(e.valid), reason, e.contrast, e.period_deg, e.response, int(e.frame_index))
+
+
+def _command_record(c: Command) -> CommandRecord:
+    reason = None if c.reason is None else str(c.reason)
+    return CommandRecord(str(c.law), c.climb_rate_m_s, c.thrust_norm, str(c.phase), c.omega_deg_s, c.omega_set_deg_s,
+                         c.error_deg_s, reason)  # fmt: skip
+
+
+class RecorderProcess:
+    """Writes one flight's MCAP from a child process; the write methods never raise into the
+    flight once it is running (bad arguments, which are programming errors, still do).
+
+    The child is ``python -m avdm_uav.flightlog_process``: its stdin carries the records
+    (each a 4-byte little-endian length and a pickle), its stdout the replies. ``counts``
+    (messages written per topic) and ``error`` are the child's, known after ``close()``;
+    ``dropped`` counts the records dropped here because the recorder was behind.
+    """
+
+    def __init__(self, path: str | Path, config: dict, attachments: dict[str, bytes] | None = None, *,
+                 flush_interval_s: float = 0.5, min_free_bytes: int = 50 * 2**20, start_log_time_ns: int = 0,
+                 drop_when_behind: bool = False, start_timeout_s: float = 60.0) -> None:  # fmt: skip
+        if not (flush_interval_s > 0 and math.isfinite(flush_interval_s)):
+            raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s!r}")
+        self.path = Path(path)
+        self.drop_when_behind = bool(drop_when_behind)
+        self.counts: dict[str, int] = {}
+        self.error: str | None = None
+        self.dropped = 0
+        self._lock = threading.Lock()
+        self._closed = False
+        self._batch: list[bytes] = []  # framed records not yet written
+        self._batch_bytes = 0
+        self._batch_t_s = time.monotonic()
+        self._tail = memoryview(b"")  # real time: the part of a batch the full pipe did not take yet
+        package_root = str(Path(__file__).resolve().parent.parent)  # the child imports this very package
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH")) if p)}
+        self._proc = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      bufsize=0, env=env)  # fmt: skip
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        self._tx: int | None = self._proc.stdin.fileno()
+        self._rx = self._proc.stdout.fileno()
+        _grow_pipe(self._tx)
+        self._write(
+            pickle.dumps((str(self.path), config, attachments or {}, flush_interval_s, min_free_bytes, start_log_time_ns))
+        )
+        reply = self._reply(start_timeout_s)
+        if self.drop_when_behind:
+            os.set_blocking(self._tx, False)
+        if reply is None or reply[0] != "ready":
+            self._abandon()
+            if reply is not None and reply[0] == "error":
+                raise FlightLogError(reply[1])
+            raise FlightLogError(f"cannot record the flight to {self.path}: the recorder process did not start "
+                                 f"(exit code {self._proc.returncode})")  # fmt: skip
+        atexit.register(self.close)  # an unclosed recorder still ends its file when the interpreter exits
+
+    @property
+    def pid(self) -> int:
+        return self._proc.pid
+
+    # -- records ---------------------------------------------------------------------
+    def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool, log_time_ns: int) -> None:
+        """One frame as it entered the model, (H, W) uint8, with its estimate and command."""
+        if not isinstance(frame, np.ndarray) or frame.ndim != 2 or frame.dtype != np.uint8:
+            got = f"{frame.dtype} array of shape {frame.shape}" if isinstance(frame, np.ndarray) else type(frame).__name__
+            raise FrameError(f"a recorded frame is a 2-D uint8 array (rows, cols), got a {got}")
+        e = tuple(_estimate_record(est))  # plain tuples and bytes pickle in a microsecond
+        c = tuple(_command_record(cmd))
+        self._send(("f", int(seq), t_s, np.ascontiguousarray(frame).tobytes(), frame.shape, e, c, bool(sent), int(log_time_ns)))
+
+    def mavlink(self, name: str, fields: dict, log_time_ns: int) -> None:
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"a MAVLink message name is a non-empty string, got {name!r}")
+        self._send(("m", name, fields, int(log_time_ns)))
+
+    def event(self, t_s: float, text: str, log_time_ns: int) -> None:
+        self._send(("e", t_s, str(text), int(log_time_ns)))
+
+    def _send(self, record: tuple) -> None:
+        if self._tx is None:
+            return
+        data = pickle.dumps(record, protocol=pickle.HIGHEST_PROTOCOL)
+        with self._lock:  # MAVSDK's threads record telemetry too
+            if self._tx is None:
+                return
+            self._batch.append(_LEN.pack(len(data)))
+            self._batch.append(data)
+            self._batch_bytes += len(data) + 4
+            if self._batch_bytes >= BATCH_BYTES or time.monotonic() - self._batch_t_s >= BATCH_S:
+                self._flush_batch()
+
+    def _flush_batch(self, final: bool = False) -> None:
+        """Hands the batch to the child (the lock is held). Behind in real time, the pipe is
+        non-blocking: what it cannot take now waits in ``_tail`` and later batches are
+        dropped until the tail is through (no record is ever cut). ``final``: wait for all."""
+        if self._tx is None:
+            return
+        data, records = b"".join(self._batch), len(self._batch) // 2
+        self._batch.clear()
+        self._batch_bytes = 0
+        self._batch_t_s = time.monotonic()
+        try:
+            if final and self.drop_when_behind:
+                os.set_blocking(self._tx, True)
+            if final or not self.drop_when_behind:
+                self._write(bytes(self._tail) + data, framed=True)
+                self._tail = memoryview(b"")
+            elif self._tail and not self._write_some(self._tail):
+                self.dropped += records
+            else:
+                self._write_some(memoryview(data))
+        except OSError as exc:  # the child died: fly on unrecorded
+            self._tx = None
+            self.error = f"recording to {self.path} stopped: the recorder process is gone ({type(exc).__name__}: {exc})"
+            _log.error("%s; the flight goes on unrecorded", self.error)
+
+    def _write_some(self, view: memoryview) -> bool:
+        """Writes what the non-blocking pipe takes; keeps the rest in ``_tail``. True if all went."""
+        assert self._tx is not None
+        try:
+            while view:
+                view = view[os.write(self._tx, view) :]
+        except BlockingIOError:
+            pass
+        self._tail = view
+        return not view
+
+    def _write(self, data: bytes | memoryview, framed: bool = False) -> None:
+        assert self._tx is not None
+        view = memoryview(data if framed else _LEN.pack(len(data)) + data)
+        while view:
+            view = view[os.write(self._tx, view) :]
+
+    # -- the end ---------------------------------------------------------------------
+    def close(self, timeout_s: float = 120.0) -> dict[str, int]:
+        """Ends the file (the child writes what is still queued, the summary and indexes) and
+        returns the counts per topic."""
+        with self._lock:
+            if self._closed:
+                return dict(self.counts)
+            self._closed = True
+            self._flush_batch(final=True)  # the end: the child catches up, nothing more is dropped
+            tx, self._tx = self._tx, None
+        atexit.unregister(self.close)
+        if tx is not None:
+            self._proc.stdin.close()  # type: ignore[union-attr]  # end of records: the child finishes the file
+        reply = self._reply(timeout_s)
+        if reply is not None and reply[0] == "closed":
+            self.counts, child_error = reply[1], reply[2]
+            self.error = self.error or child_error
+        elif self.error is None:
+            self.error = f"recording to {self.path}: the recorder process ended without finishing the file"
+        self._reap()
+        if self.dropped:
+            note = f"{self.dropped} records dropped: the recorder fell behind the flight"
+            self.error = f"{self.error}; {note}" if self.error else note
+        return dict(self.counts)
+
+    def _reply(self, timeout_s: float) -> tuple | None:
+        """The child's next reply, or None if it died or did not answer within ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        buf = b""
+        need = 4
+        while len(buf) < need:
+            ready, _, _ = select.select([self._rx], [], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                return None
+            chunk = os.read(self._rx, need - len(buf))
+            if not chunk:
+                return None
+            buf += chunk
+            if need == 4 and len(buf) == 4:
+                need += _LEN.unpack(buf)[0]
+        return pickle.loads(buf[4:])
+
+    def _abandon(self) -> None:
+        self._tx = None
+        self._closed = True
+        with contextlib.suppress(OSError):
+            self._proc.stdin.close()  # type: ignore[union-attr]
+        self._reap()
+
+    def _reap(self) -> None:
+        try:
+            self._proc.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._proc.stdout.close()  # type: ignore[union-attr]
+
+    def __enter__(self) -> RecorderProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _grow_pipe(fd: int) -> None:
+    with contextlib.suppress(OSError):  # elsewhere the pipe simply holds less (Linux's default: 64 KiB)
+        fcntl.fcntl(fd, _F_SETPIPE_SZ, PIPE_BYTES)
+
+
+# -- the child -----------------------------------------------------------------------------
+def _read_exactly(stream: BinaryIO, n: int) -> bytes | None:
+    data = stream.read(n)
+    return data if data is not None and len(data) == n else None
+
+
+def _read_record(stream: BinaryIO) -> Any:
+    """The next record, or None at the end of the stream (a cut record is the end too)."""
+    head = _read_exactly(stream, 4)
+    if head is None:
+        return None
+    body = _read_exactly(stream, _LEN.unpack(head)[0])
+    return None if body is None else pickle.loads(body)
+
+
+def _reply_to_parent(out: BinaryIO, message: tuple) -> None:
+    data = pickle.dumps(message)
+    with contextlib.suppress(OSError):  # nobody is listening if the parent was killed
+        out.write(_LEN.pack(len(data)) + data)
+        out.flush()
+
+
+def serve(records: BinaryIO, replies: BinaryIO) -> int:
+    """The recorder process: the set-up record, then records until the end of ``records``."""
+    setup = _read_record(records)
+    if setup is None:
+        return 1
+    path, config, attachments, flush_interval_s, min_free_bytes, start_log_time_ns = setup
+    try:
+        rec = FlightRecorder(path, config, attachments, flush_interval_s=flush_interval_s, min_free_bytes=min_free_bytes,
+                             clock=lambda: start_log_time_ns)  # fmt: skip
+    except Exception as exc:  # every problem goes to the parent, which raises it before the flight
+        _reply_to_parent(
+            replies, ("error", str(exc) if isinstance(exc, FlightLogError) else f"cannot record the flight to {path}: {exc}")
+        )
+        return 1
+    _reply_to_parent(replies, ("ready",))
+    bad: str | None = None
+    while (record := _read_record(records)) is not None:  # None: the flight closed the pipe or is gone
+        kind = record[0]
+        try:
+            if kind == "f":
+                _, seq, t_s, pixels, shape, est, cmd, sent, ns = record
+                rec.frame(seq, t_s, np.frombuffer(pixels, np.uint8).reshape(shape), ns)
+                rec.estimate(seq, t_s, EstimateRecord(*est), ns)
+                rec.command(seq, t_s, CommandRecord(*cmd), sent, ns)
+            elif kind == "m":
+                rec.mavlink(record[1], record[2], record[3])
+            elif kind == "e":
+                rec.event(record[1], record[2], record[3])
+        except Exception as exc:  # one bad record must not lose the rest of the flight
+            bad = bad or f"a {kind!r} record could not be written: {type(exc).__name__}: {exc}"
+    counts = rec.close()
+    _reply_to_parent(replies, ("closed", counts, rec.error or bad))
+    return 0
+
+
+def main() -> int:
+    for sig in (signal.SIGINT, signal.SIGTERM):  # the flight, not the terminal, ends the log
+        signal.signal(sig, signal.SIG_IGN)
+    replies = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # a stray print must not corrupt the replies
+    return serve(sys.stdin.buffer, replies)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
