@@ -10,8 +10,9 @@ starts. Records then travel through a pipe (1 MiB where Linux allows it: about 2
 and reports its counts and error.
 
 When the pipe is full the parent either waits (``drop_when_behind=False``: lockstep flights,
-where nothing may be lost and waiting costs only wall time) or drops the record and counts it
-in ``dropped`` (a real-time flight, which must never stall on a slow disk).
+where nothing may be lost and waiting costs only wall time) or, in a real-time flight that
+must never stall on a slow disk, queues the records in memory (``backlog_bytes``, 64 MiB: a
+quarter of a minute of 66 x 60 frames) and beyond that drops them, counted in ``dropped``.
 
 The child ignores SIGINT and SIGTERM (Ctrl-C reaches the whole process group; the flight
 decides when the log ends) and ends the file when its pipe closes. So a companion killed with
@@ -23,6 +24,7 @@ recorder is killed too, the file is as ``FlightRecorder`` leaves it (flushed eve
 from __future__ import annotations
 
 import atexit
+import collections
 import contextlib
 import fcntl
 import logging
@@ -52,6 +54,7 @@ __all__ = ["RecorderProcess"]
 
 PIPE_BYTES = 1 << 20  # the pipe's capacity where F_SETPIPE_SZ allows it (Linux: pipe-max-size, 1 MiB by default)
 _F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
+BACKLOG_BYTES = 64 * 2**20  # real time: records queued here while the recorder is behind (~15 s of 66 x 60 frames)
 BATCH_BYTES = 32 * 1024  # records are written to the pipe in batches of about this size ...
 BATCH_S = 0.02  # ... or this age, whichever comes first (one write per ~8 frames instead of 3 per frame)
 _LEN = struct.Struct("<I")
@@ -104,11 +107,15 @@ class RecorderProcess:
 
     def __init__(self, path: str | Path, config: dict, attachments: dict[str, bytes] | None = None, *,
                  flush_interval_s: float = 0.5, min_free_bytes: int = 50 * 2**20, start_log_time_ns: int = 0,
-                 drop_when_behind: bool = False, start_timeout_s: float = 60.0) -> None:  # fmt: skip
+                 drop_when_behind: bool = False, backlog_bytes: int = BACKLOG_BYTES,
+                 start_timeout_s: float = 60.0) -> None:  # fmt: skip
         if not (flush_interval_s > 0 and math.isfinite(flush_interval_s)):
             raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s!r}")
         self.path = Path(path)
         self.drop_when_behind = bool(drop_when_behind)
+        if not backlog_bytes >= 0:
+            raise ValueError(f"backlog_bytes must be >= 0, got {backlog_bytes!r}")
+        self.backlog_bytes = int(backlog_bytes)
         self.counts: dict[str, int] = {}
         self.error: str | None = None
         self.dropped = 0
@@ -117,7 +124,8 @@ class RecorderProcess:
         self._batch: list[bytes] = []  # framed records not yet written
         self._batch_bytes = 0
         self._batch_t_s = time.monotonic()
-        self._tail = memoryview(b"")  # real time: the part of a batch the full pipe did not take yet
+        self._backlog: collections.deque[memoryview] = collections.deque()  # real time: what the full pipe did not take yet
+        self._backlog_bytes = 0
         package_root = str(Path(__file__).resolve().parent.parent)  # the child imports this very package
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH")) if p)}
         self._proc = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
@@ -176,9 +184,10 @@ class RecorderProcess:
                 self._flush_batch()
 
     def _flush_batch(self, final: bool = False) -> None:
-        """Hands the batch to the child (the lock is held). Behind in real time, the pipe is
-        non-blocking: what it cannot take now waits in ``_tail`` and later batches are
-        dropped until the tail is through (no record is ever cut). ``final``: wait for all."""
+        """Hands the batch to the child (the lock is held). In real time the pipe is
+        non-blocking: what it cannot take waits in a backlog of up to ``backlog_bytes``
+        (seconds of a stalled disk), written as the pipe drains; batches that would overflow
+        it are dropped whole (no record is ever cut). ``final``: write everything, waiting."""
         if self._tx is None:
             return
         data, records = b"".join(self._batch), len(self._batch) // 2
@@ -186,30 +195,39 @@ class RecorderProcess:
         self._batch_bytes = 0
         self._batch_t_s = time.monotonic()
         try:
-            if final and self.drop_when_behind:
-                os.set_blocking(self._tx, True)
             if final or not self.drop_when_behind:
-                self._write(bytes(self._tail) + data, framed=True)
-                self._tail = memoryview(b"")
-            elif self._tail and not self._write_some(self._tail):
+                os.set_blocking(self._tx, True)
+                while self._backlog:
+                    self._write(self._backlog.popleft(), framed=True)
+                self._backlog_bytes = 0
+                self._write(data, framed=True)
+                return
+            self._drain()
+            if self._backlog_bytes + len(data) > self.backlog_bytes:
                 self.dropped += records
-            else:
-                self._write_some(memoryview(data))
+                return
+            self._backlog.append(memoryview(data))
+            self._backlog_bytes += len(data)
+            self._drain()
         except OSError as exc:  # the child died: fly on unrecorded
             self._tx = None
             self.error = f"recording to {self.path} stopped: the recorder process is gone ({type(exc).__name__}: {exc})"
             _log.error("%s; the flight goes on unrecorded", self.error)
 
-    def _write_some(self, view: memoryview) -> bool:
-        """Writes what the non-blocking pipe takes; keeps the rest in ``_tail``. True if all went."""
+    def _drain(self) -> None:
+        """Writes what the non-blocking pipe takes of the backlog."""
         assert self._tx is not None
-        try:
-            while view:
-                view = view[os.write(self._tx, view) :]
-        except BlockingIOError:
-            pass
-        self._tail = view
-        return not view
+        while self._backlog:
+            view = self._backlog[0]
+            try:
+                n = os.write(self._tx, view)
+            except BlockingIOError:
+                return
+            self._backlog_bytes -= n
+            if n == len(view):
+                self._backlog.popleft()
+            else:
+                self._backlog[0] = view[n:]
 
     def _write(self, data: bytes | memoryview, framed: bool = False) -> None:
         assert self._tx is not None

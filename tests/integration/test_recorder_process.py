@@ -119,9 +119,23 @@ def test_that_a_lockstep_flight_waits_for_a_stalled_recorder_and_loses_nothing(t
     assert [f.seq for f in read_flight(tmp_path / "f.mcap").frames] == list(range(n))
 
 
-def test_that_a_realtime_flight_drops_and_counts_records_when_the_recorder_stalls(tmp_path: Path) -> None:
-    n = 3 * PIPE_BYTES // 4000
+def test_that_a_realtime_flight_rides_out_a_stalled_recorder_in_its_backlog(tmp_path: Path) -> None:
+    n = 3 * PIPE_BYTES // 4000  # a stall three pipes long: the backlog (64 MiB) holds it
     with RecorderProcess(tmp_path / "f.mcap", CONFIG, drop_when_behind=True) as rec:
+        os.kill(rec.pid, signal.SIGSTOP)
+        try:
+            sender = _sending(rec, range(n))
+            sender.join(timeout=30.0)
+            assert not sender.is_alive(), "the real-time flight stalled on the recorder"
+        finally:
+            os.kill(rec.pid, signal.SIGCONT)
+    assert rec.dropped == 0 and rec.error is None and rec.counts[FRAME_TOPIC] == n
+    assert [f.seq for f in read_flight(tmp_path / "f.mcap").frames] == list(range(n))
+
+
+def test_that_a_realtime_flight_drops_and_counts_records_beyond_its_backlog(tmp_path: Path) -> None:
+    n = 3 * PIPE_BYTES // 4000
+    with RecorderProcess(tmp_path / "f.mcap", CONFIG, drop_when_behind=True, backlog_bytes=256 * 1024) as rec:
         os.kill(rec.pid, signal.SIGSTOP)
         try:
             sender = _sending(rec, range(n))
@@ -135,6 +149,9 @@ def test_that_a_realtime_flight_drops_and_counts_records_when_the_recorder_stall
     seqs = [f.seq for f in read_flight(tmp_path / "f.mcap").frames]
     assert rec.counts[FRAME_TOPIC] == len(seqs) == n + 10 - rec.dropped
     assert seqs == sorted(seqs) and seqs[-10:] == list(range(n, n + 10))
+    # what the pipe (1 MiB) and the backlog (256 KiB) held when the stall began went through
+    held = (PIPE_BYTES + 256 * 1024) // 4500  # a frame record is about 4.2 kB
+    assert seqs[:held] == list(range(held))
 
 
 def test_that_a_dead_recorder_never_stops_the_flight_and_its_file_is_recovered(tmp_path: Path) -> None:
