@@ -9,7 +9,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from avdm_uav.errors import AVDMError, ConfigError
+from avdm_uav.errors import AVDMError
 
 
 def _detectors(text: str) -> list[str]:
@@ -250,13 +250,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (AVDMError, ConfigError) as exc:
-        print(f"avdm-uav {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except ValueError as exc:
-        print(f"avdm-uav {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # an output that cannot be written (the file and the reason are in the message)
+    except (AVDMError, ValueError, OSError) as exc:  # OSError: an output that cannot be written (file and reason in the message)
         print(f"avdm-uav {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
