@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -66,7 +66,8 @@ def load_frames(source: str | Path, frame_rate_hz: float | None = None, pixel_pi
     """Read every frame of an MCAP flight, a video or an image folder.
 
     ``pixel_pitch_in_deg`` (a video's degrees per pixel) with ``pixel_pitch_out_deg`` (the
-    model's) resamples video and folder frames by area averaging to the model's pitch.
+    model's) resamples video and folder frames by area averaging to the model's pitch
+    (``resampled``).
     """
     p = Path(source)
     if p.is_file() and p.suffix.lower() == ".mcap":
@@ -80,20 +81,13 @@ def load_frames(source: str | Path, frame_rate_hz: float | None = None, pixel_pi
     kind = "folder" if p.is_dir() else "video"
     frames: list[tuple[int, float, np.ndarray]] = []
     problem = None
-    scale = None
-    if pixel_pitch_in_deg is not None and pixel_pitch_out_deg is not None:
-        scale = pixel_pitch_in_deg / pixel_pitch_out_deg
     try:
         while True:
             f = src.read(timeout_s=5.0)
             if f is None:
                 problem = f"{src.description}: no frame within 5 s; stopped there"
                 break
-            img = f.frame
-            if scale is not None and abs(scale - 1.0) > 1e-9:
-                h, w = img.shape
-                img = cv.resize_area(img, (max(1, round(w * scale)), max(1, round(h * scale))))
-            frames.append((f.index, f.t_s, img))
+            frames.append((f.index, f.t_s, f.frame))
     except EndOfSource:
         pass
     except SourceError as exc:
@@ -104,7 +98,22 @@ def load_frames(source: str | Path, frame_rate_hz: float | None = None, pixel_pi
         src.close()
     if not frames:
         raise SourceError(f"{src.description}: no frames to replay")
-    return ReplayFrames(kind, src.description, frames, frame_rate_hz or src.frame_rate_hz, None, problem)
+    read = ReplayFrames(kind, src.description, frames, frame_rate_hz or src.frame_rate_hz, None, problem)
+    if pixel_pitch_in_deg is not None and pixel_pitch_out_deg is not None:
+        return resampled(read, pixel_pitch_in_deg, pixel_pitch_out_deg)
+    return read
+
+
+def resampled(frames: ReplayFrames, pixel_pitch_in_deg: float, pixel_pitch_out_deg: float) -> ReplayFrames:
+    """The frames resampled by area averaging from ``pixel_pitch_in_deg`` to the model's pitch."""
+    scale = pixel_pitch_in_deg / pixel_pitch_out_deg
+    if abs(scale - 1.0) <= 1e-9:
+        return frames
+    out = []
+    for index, t_s, img in frames.frames:
+        h, w = img.shape
+        out.append((index, t_s, cv.resize_area(img, (max(1, round(w * scale)), max(1, round(h * scale))))))
+    return replace(frames, frames=out)
 
 
 def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: CompanionConfig | None = None,

@@ -17,7 +17,7 @@ from avdm_uav.control import ControllerConfig
 from avdm_uav.errors import ConfigError
 from avdm_uav.model import AVDMConfig, DecoderKind
 from avdm_uav.paths import DEFAULT_AVDM_CONFIG, shipped
-from avdm_uav.replay import compare_with_log, load_frames, model_from_log, replay, replay_controller
+from avdm_uav.replay import compare_with_log, load_frames, model_from_log, replay, replay_controller, resampled
 
 
 def run(
@@ -54,7 +54,7 @@ def run(
         rows0 = probe.frames[0][2].shape[0]
         pitch_in = pixel_pitch_deg if pixel_pitch_deg is not None else (fov_deg / rows0 if fov_deg is not None else None)
         if pitch_in is not None and not math.isclose(pitch_in, want_pitch, rel_tol=1e-6):
-            frames = load_frames(source, rate_hz, pitch_in, want_pitch)  # resampled to the model's pitch
+            frames = resampled(probe, pitch_in, want_pitch)  # to the model's pitch
         else:
             frames = probe
         rate = rate_hz or frames.frame_rate_hz
