@@ -55,12 +55,10 @@ def open_recording(scenario: Any, out: Path, detector: str | None) -> Any:
     import dataclasses
 
     from avdm_uav.flightlog import FlightLogError
-    from avdm_uav.recording import MCAP_NAME, TLOG_NAME, FlightRecording, attachments_for, camera_doc, flight_config
+    from avdm_uav.recording import FlightRecording, attachments_for, camera_doc, flight_config
 
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        for name in (MCAP_NAME, TLOG_NAME):
-            (out / name).unlink(missing_ok=True)
+        _remove_previous_recording(out)
     except OSError as exc:
         raise FlightLogError(f"cannot record the flight in {out}: {exc.strerror or exc}") from None
     c = scenario.config
@@ -110,6 +108,15 @@ def run(
     return summary
 
 
+def _remove_previous_recording(d: Path) -> None:
+    """A previous run's flight log in ``d`` goes: a recorder never overwrites one."""
+    from avdm_uav.recording import MCAP_NAME, TLOG_NAME
+
+    d.mkdir(parents=True, exist_ok=True)
+    for name in (MCAP_NAME, TLOG_NAME):
+        (d / name).unlink(missing_ok=True)
+
+
 def _free_port(kind: int) -> int:
     import socket
 
@@ -154,17 +161,15 @@ def run_realtime(
 
     from avdm_uav.control import Phase
     from avdm_uav.recording import MCAP_NAME, TLOG_NAME
-    from sim_bridge.lockstep import PHASE_CODES, FlightResult
+    from sim_bridge.lockstep import PHASE_CODES, TRACE_COLUMNS, FlightResult
     from sim_bridge.scenario import load_scenario
     from sim_bridge.serve import load_truth
     from sim_bridge.summary import one_paragraph, summarise
 
     scenario = load_scenario(scenario_path, seed=seed, duration_s=duration_s)
     duration = scenario.config.duration_s
-    out.mkdir(parents=True, exist_ok=True)
-    for d in (out, out / "companion"):  # a previous run's recording (fly refuses to overwrite one)
-        for name in (MCAP_NAME, TLOG_NAME):
-            (d / name).unlink(missing_ok=True)
+    for d in (out, out / "companion"):  # fly refuses to overwrite a recording
+        _remove_previous_recording(d)
     udp = _free_port(socket.SOCK_DGRAM)
     tcp = _free_port(socket.SOCK_STREAM)
     frames_addr = f"tcp://127.0.0.1:{tcp}"
@@ -205,13 +210,13 @@ def run_realtime(
     sim_summary = json.loads((out / "sim" / "serve_summary.json").read_text())
     by_seq = {int(float(s)): i for i, s in enumerate(comp.get("seq", [])) if s not in ("", None)}
     n = len(truth["seq"])
-    cols = ("t_s", "x_m", "altitude_m", "terrain_m", "agl_m", "vz_up_m_s", "vx_m_s", "omega_true_deg_s", "omega_est_deg_s",
-            "omega_used_deg_s", "valid", "phase", "climb_sp_m_s", "thrust_sp", "lift_n", "sent")  # fmt: skip
-    trace = {c: np.full(n, np.nan) for c in cols}
+    trace = {c: np.full(n, np.nan) for c in TRACE_COLUMNS}
+    for c in ("t_s", "x_m", "altitude_m", "terrain_m", "agl_m", "vz_up_m_s", "vx_m_s", "omega_true_deg_s", "lift_n"):
+        trace[c][:] = truth[c][:n]  # the simulator's side, frame by frame
+    phase_codes = {str(p): code for p, code in PHASE_CODES.items()}
     reasons: list[str | None] = []
+    processed = 0
     for k in range(n):
-        for c in ("t_s", "x_m", "altitude_m", "terrain_m", "agl_m", "vz_up_m_s", "vx_m_s", "omega_true_deg_s", "lift_n"):
-            trace[c][k] = truth[c][k]
         i = by_seq.get(int(truth["seq"][k]))
         if i is None:
             trace["valid"][k] = 0.0
@@ -225,9 +230,9 @@ def run_realtime(
         trace["thrust_sp"][k] = _f(comp["thrust_sp"][i])
         trace["sent"][k] = _f(comp["sent"][i])
         phase = comp["phase"][i]  # "waiting" (before OFFBOARD) counts as calibrating: level flight
-        trace["phase"][k] = next((code for p, code in PHASE_CODES.items() if str(p) == phase), PHASE_CODES[Phase.CALIBRATING])
+        trace["phase"][k] = phase_codes.get(phase, PHASE_CODES[Phase.CALIBRATING])
         reasons.append(None if trace["valid"][k] else "invalid")
-    processed = sum(1 for k in range(n) if int(truth["seq"][k]) in by_seq)
+        processed += 1
     result = FlightResult(
         scenario=scenario,
         detector=scenario.config.companion.detector,
