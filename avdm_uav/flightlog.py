@@ -230,6 +230,14 @@ def _create(path: Path, min_free_bytes: int) -> BinaryIO:
         raise FlightLogError(f"cannot record the flight to {path}: cannot create the file ({exc})") from exc
 
 
+def check_log_time_ns(log_time_ns: int) -> int:
+    """``log_time_ns`` as an int; anything but an integer in 0..2**64-1 is a programming error
+    (also checked by ``RecorderProcess`` in the flight's process, where it can raise)."""
+    if not (isinstance(log_time_ns, int | np.integer) and 0 <= log_time_ns < 2**64):
+        raise ValueError(f"log_time_ns is an integer in 0..2**64-1 (ns), got {log_time_ns!r}")
+    return int(log_time_ns)
+
+
 class FlightRecorder:
     """Writes one flight to ``path``; use as a context manager or call ``close()``.
 
@@ -320,11 +328,7 @@ class FlightRecorder:
 
     # -- writing -----------------------------------------------------------------------
     def _log_time(self, log_time_ns: int | None) -> int:
-        if log_time_ns is None:
-            return int(self._clock())
-        if not (isinstance(log_time_ns, int | np.integer) and 0 <= log_time_ns < 2**64):
-            raise ValueError(f"log_time_ns is an integer in 0..2**64-1 (ns), got {log_time_ns!r}")
-        return int(log_time_ns)
+        return int(self._clock()) if log_time_ns is None else check_log_time_ns(log_time_ns)
 
     def _write(self, topic: str, log_time: int, message: dict | bytes, seq: int | None = None) -> None:
         if self._writer is None:

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple
 import numpy as np
 
 from avdm_uav.errors import FrameError
-from avdm_uav.flightlog import FlightLogError, FlightRecorder
+from avdm_uav.flightlog import FlightLogError, FlightRecorder, check_log_time_ns
 
 if TYPE_CHECKING:
     from avdm_uav.control.follower import Command
@@ -84,15 +84,17 @@ class CommandRecord(NamedTuple):
     reason: str | None
 
 
-def _estimate_record(e: Estimate) -> EstimateRecord:
+def _estimate_record(e: Estimate) -> tuple:
+    """The fields of ``EstimateRecord``, as a plain tuple (it pickles in a microsecond)."""
     reason = None if e.reason is None else str(e.reason)
-    return EstimateRecord(e.omega_deg_s, bool(e.valid), reason, e.contrast, e.period_deg, e.response, int(e.frame_index))
+    return (e.omega_deg_s, bool(e.valid), reason, e.contrast, e.period_deg, e.response, int(e.frame_index))
 
 
-def _command_record(c: Command) -> CommandRecord:
+def _command_record(c: Command) -> tuple:
+    """The fields of ``CommandRecord``, as a plain tuple."""
     reason = None if c.reason is None else str(c.reason)
-    return CommandRecord(str(c.law), c.climb_rate_m_s, c.thrust_norm, str(c.phase), c.omega_deg_s, c.omega_set_deg_s,
-                         c.error_deg_s, reason)  # fmt: skip
+    return (str(c.law), c.climb_rate_m_s, c.thrust_norm, str(c.phase), c.omega_deg_s, c.omega_set_deg_s,
+            c.error_deg_s, reason)  # fmt: skip
 
 
 class RecorderProcess:
@@ -158,17 +160,17 @@ class RecorderProcess:
         if not isinstance(frame, np.ndarray) or frame.ndim != 2 or frame.dtype != np.uint8:
             got = f"{frame.dtype} array of shape {frame.shape}" if isinstance(frame, np.ndarray) else type(frame).__name__
             raise FrameError(f"a recorded frame is a 2-D uint8 array (rows, cols), got a {got}")
-        e = tuple(_estimate_record(est))  # plain tuples and bytes pickle in a microsecond
-        c = tuple(_command_record(cmd))
-        self._send(("f", int(seq), t_s, np.ascontiguousarray(frame).tobytes(), frame.shape, e, c, bool(sent), int(log_time_ns)))
+        ns = check_log_time_ns(log_time_ns)  # raised here: the child could only note it
+        e, c = _estimate_record(est), _command_record(cmd)
+        self._send(("f", int(seq), t_s, frame.tobytes(), frame.shape, e, c, bool(sent), ns))
 
     def mavlink(self, name: str, fields: dict, log_time_ns: int) -> None:
         if not isinstance(name, str) or not name:
             raise ValueError(f"a MAVLink message name is a non-empty string, got {name!r}")
-        self._send(("m", name, fields, int(log_time_ns)))
+        self._send(("m", name, fields, check_log_time_ns(log_time_ns)))
 
     def event(self, t_s: float, text: str, log_time_ns: int) -> None:
-        self._send(("e", t_s, str(text), int(log_time_ns)))
+        self._send(("e", t_s, str(text), check_log_time_ns(log_time_ns)))
 
     def _send(self, record: tuple) -> None:
         if self._tx is None:
@@ -183,11 +185,13 @@ class RecorderProcess:
             if self._batch_bytes >= BATCH_BYTES or time.monotonic() - self._batch_t_s >= BATCH_S:
                 self._flush_batch()
 
-    def _flush_batch(self, final: bool = False) -> None:
-        """Hands the batch to the child (the lock is held). In real time the pipe is
-        non-blocking: what it cannot take waits in a backlog of up to ``backlog_bytes``
-        (seconds of a stalled disk), written as the pipe drains; batches that would overflow
-        it are dropped whole (no record is ever cut). ``final``: write everything, waiting."""
+    def _flush_batch(self) -> None:
+        """Hands the batch to the child (the lock is held). On a blocking pipe (lockstep, and
+        ``close()``) this waits until the pipe took everything. In real time the pipe is
+        non-blocking: what it cannot take waits in a backlog, written as the pipe drains; a
+        batch that finds more than ``backlog_bytes`` (seconds of a stalled disk) still queued
+        is dropped whole (no record is ever cut). A batch that finds the backlog empty always
+        goes in, however big: a recorder that keeps up loses nothing."""
         if self._tx is None:
             return
         data, records = b"".join(self._batch), len(self._batch) // 2
@@ -195,17 +199,11 @@ class RecorderProcess:
         self._batch_bytes = 0
         self._batch_t_s = time.monotonic()
         try:
-            if final or not self.drop_when_behind:
-                os.set_blocking(self._tx, True)
-                while self._backlog:
-                    self._write(self._backlog.popleft(), framed=True)
-                self._backlog_bytes = 0
-                self._write(data, framed=True)
-                return
-            self._drain()
-            if self._backlog_bytes + len(data) > self.backlog_bytes:
-                self.dropped += records
-                return
+            if self.drop_when_behind:
+                self._drain()
+                if self._backlog and self._backlog_bytes + len(data) > self.backlog_bytes:
+                    self.dropped += records
+                    return
             self._backlog.append(memoryview(data))
             self._backlog_bytes += len(data)
             self._drain()
@@ -215,7 +213,8 @@ class RecorderProcess:
             _log.error("%s; the flight goes on unrecorded", self.error)
 
     def _drain(self) -> None:
-        """Writes what the non-blocking pipe takes of the backlog."""
+        """Writes the backlog: all of it on a blocking pipe, what the pipe takes on a
+        non-blocking one."""
         assert self._tx is not None
         while self._backlog:
             view = self._backlog[0]
@@ -229,9 +228,10 @@ class RecorderProcess:
             else:
                 self._backlog[0] = view[n:]
 
-    def _write(self, data: bytes | memoryview, framed: bool = False) -> None:
+    def _write(self, data: bytes) -> None:
+        """Writes one record to the (still blocking) pipe: the set-up record."""
         assert self._tx is not None
-        view = memoryview(data if framed else _LEN.pack(len(data)) + data)
+        view = memoryview(_LEN.pack(len(data)) + data)
         while view:
             view = view[os.write(self._tx, view) :]
 
@@ -243,11 +243,11 @@ class RecorderProcess:
             if self._closed:
                 return dict(self.counts)
             self._closed = True
-            self._flush_batch(final=True)  # the end: the child catches up, nothing more is dropped
-            tx, self._tx = self._tx, None
+            if self._tx is not None:
+                os.set_blocking(self._tx, True)  # the end: the child catches up, nothing more is dropped
+            self._flush_batch()
+            self._end_records()
         atexit.unregister(self.close)
-        if tx is not None:
-            self._proc.stdin.close()  # type: ignore[union-attr]  # end of records: the child finishes the file
         reply = self._reply(timeout_s)
         if reply is not None and reply[0] == "closed":
             self.counts, child_error = reply[1], reply[2]
@@ -278,11 +278,16 @@ class RecorderProcess:
         return pickle.loads(buf[4:])
 
     def _abandon(self) -> None:
-        self._tx = None
         self._closed = True
+        self._end_records()
+        self._reap()
+
+    def _end_records(self) -> None:
+        """Closes the child's stdin, also after the child died: the end of the records, on
+        which the child finishes the file."""
+        self._tx = None
         with contextlib.suppress(OSError):
             self._proc.stdin.close()  # type: ignore[union-attr]
-        self._reap()
 
     def _reap(self) -> None:
         try:

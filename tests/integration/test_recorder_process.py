@@ -93,6 +93,11 @@ def test_that_bad_records_are_programming_errors_in_the_flight_s_process(tmp_pat
             rec.frame(0, 0.0, np.zeros((60, 66)), estimate_for(0), command_for(0), True, 0)
         with pytest.raises(ValueError, match="MAVLink message name"):
             rec.mavlink("", {}, 0)
+        for bad in (-1, 2**64, 1.5, None):  # raised here: in the recorder's process it would only be noted
+            with pytest.raises(ValueError, match="log_time_ns"):
+                rec.event(0.0, "bad time", bad)  # type: ignore[arg-type]
+            with pytest.raises(ValueError, match="log_time_ns"):
+                rec.frame(0, 0.0, frame_for(0), estimate_for(0), command_for(0), True, bad)  # type: ignore[arg-type]
         send_frames(rec, range(3))
     assert rec.error is None and rec.counts[FRAME_TOPIC] == 3
 
@@ -152,6 +157,18 @@ def test_that_a_realtime_flight_drops_and_counts_records_beyond_its_backlog(tmp_
     # what the pipe (1 MiB) and the backlog (256 KiB) held when the stall began went through
     held = (PIPE_BYTES + 256 * 1024) // 4500  # a frame record is about 4.2 kB
     assert seqs[:held] == list(range(held))
+
+
+def test_that_a_realtime_flight_records_frames_bigger_than_its_backlog_while_the_recorder_keeps_up(tmp_path: Path) -> None:
+    shape = (480, 640)  # a 307 kB record: a VGA camera with a small backlog must not lose its frames
+    with RecorderProcess(tmp_path / "f.mcap", CONFIG, drop_when_behind=True, backlog_bytes=0) as rec:
+        for seq in range(20):
+            rec.frame(seq, seq * 0.005, frame_for(seq, shape), estimate_for(seq), command_for(seq), True, 1_000_000 + seq)
+            time.sleep(0.05)  # the recorder keeps up (a few ms per frame)
+    assert rec.dropped == 0 and rec.error is None and rec.counts[FRAME_TOPIC] == 20
+    frames = read_flight(tmp_path / "f.mcap").frames
+    assert [f.seq for f in frames] == list(range(20))
+    assert all(f.frame.tobytes() == frame_for(f.seq, shape).tobytes() for f in frames)
 
 
 def test_that_a_dead_recorder_never_stops_the_flight_and_its_file_is_recovered(tmp_path: Path) -> None:
