@@ -11,12 +11,14 @@ and reports its counts and error.
 
 When the pipe is full the parent either waits (``drop_when_behind=False``: lockstep flights,
 where nothing may be lost and waiting costs only wall time) or, in a real-time flight that
-must never stall on a slow disk, queues the records in memory (``backlog_bytes``, 64 MiB: a
-quarter of a minute of 66 x 60 frames) and beyond that drops them, counted in ``dropped``.
+must never stall on a slow disk, queues the records in memory (``backlog_bytes``, 64 MiB:
+about 16,000 records of a 66 x 60 frame, 4.1 kB each, some 80 s at 200 Hz) and beyond that
+drops them, counted in ``dropped``.
 
 The child ignores SIGINT and SIGTERM (Ctrl-C reaches the whole process group; the flight
 decides when the log ends) and ends the file when its pipe closes. So a companion killed with
-SIGKILL still leaves a complete MCAP, minus the records still in its own memory; if the
+SIGKILL still leaves a complete MCAP, minus the records still in its own memory (the last
+batch, 20 ms, and whatever its backlog held if the recorder was behind); if the
 recorder is killed too, the file is as ``FlightRecorder`` leaves it (flushed every
 ``flush_interval_s``, recovered by ``read_flight``).
 """
@@ -54,7 +56,7 @@ __all__ = ["RecorderProcess"]
 
 PIPE_BYTES = 1 << 20  # the pipe's capacity where F_SETPIPE_SZ allows it (Linux: pipe-max-size, 1 MiB by default)
 _F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
-BACKLOG_BYTES = 64 * 2**20  # real time: records queued here while the recorder is behind (~15 s of 66 x 60 frames)
+BACKLOG_BYTES = 64 * 2**20  # real time: records queued here while the recorder is behind (~80 s of 66 x 60 frames at 200 Hz)
 BATCH_BYTES = 32 * 1024  # records are written to the pipe in batches of about this size ...
 BATCH_S = 0.02  # ... or this age, whichever comes first (one write per ~8 frames instead of 3 per frame)
 _LEN = struct.Struct("<I")
