@@ -41,9 +41,9 @@ def run(
     eye = eye_for(config, acceptance_deg)
     bar = Progress("fit", stream=None if quiet else sys.stderr)
     peer_names = PEERS_FITTED if peers_out is not None else ()  # without a file to write, the peers are not fitted
-    points = collect(config, eye, spec, peer_names, peers=peers.for_frame_rate(config.frame_rate_hz), progress=bar.update)
+    points = collect(config, eye, spec, peer_names, peers=peers, progress=bar.update)
     bar.close()
-    result = fit_all(config, spec, points, peers.for_frame_rate(config.frame_rate_hz), command)
+    result = fit_all(config, spec, points, peers, command)
     fitted = dataclasses.replace(config, decoder=result.decoder)
     header = [
         "AVDM configuration: Table 1 of Wang et al., the eye, and the fitted decoders.",

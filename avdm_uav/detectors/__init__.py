@@ -77,12 +77,16 @@ def get_detector(
 ) -> Detector:
     """A new detector by registry name; unknown names raise ValueError listing the names.
 
-    Without ``peers`` the peers' shipped fits (``configs/peers.yaml``) are used."""
+    Without ``peers`` the peers' shipped fits (``configs/peers.yaml``) are used. The peers'
+    pure delays are rounded to whole frames at the model's frame rate
+    (:meth:`PeersConfig.for_frame_rate`; a no-op where they already are, as at 200 Hz)."""
     try:
         factory = DETECTORS[name]
     except KeyError:
         raise ValueError(f"unknown detector {name!r}; available: {', '.join(DETECTORS)}") from None
-    return factory(config if config is not None else AVDMConfig(), peers if peers is not None else shipped_peers(), shape)
+    config = config if config is not None else AVDMConfig()
+    peers = peers if peers is not None else shipped_peers()
+    return factory(config, peers.for_frame_rate(config.frame_rate_hz), shape)
 
 
 def shipped_peers() -> PeersConfig:

@@ -98,18 +98,23 @@ class PeersConfig:
 
     def for_frame_rate(self, frame_rate_hz: float) -> PeersConfig:
         """The same detectors with their pure delays rounded to whole frames at this rate (at
-        least one; C-HR's slow delay at least one frame longer than its fast one)."""
+        least one; C-HR's slow delay at least one frame longer than its fast one).
+
+        ``get_detector`` applies this to every detector it builds. The frame counts are
+        rounded as the detectors round them (``round(tau_s * frame_rate_hz)``), so a delay
+        they accepted before keeps its number of frames."""
         dt = 1.0 / frame_rate_hz
 
-        def frames(tau_s: float, at_least: int = 1) -> float:
-            return max(at_least, round(tau_s / dt)) * dt
+        def frames(tau_s: float, at_least: int = 1) -> int:
+            return max(at_least, round(tau_s * frame_rate_hz))
 
         def same(a: float, b: float) -> bool:
             return math.isclose(a, b, rel_tol=1e-9)
 
-        tau = frames(self.hr_balanced.tau_s)
-        fast = frames(self.c_hr.tau_fast_s)
-        slow = frames(self.c_hr.tau_slow_s, round(fast / dt) + 1)
+        n_fast = frames(self.c_hr.tau_fast_s)
+        tau = frames(self.hr_balanced.tau_s) * dt
+        fast = n_fast * dt
+        slow = frames(self.c_hr.tau_slow_s, n_fast + 1) * dt
         if same(tau, self.hr_balanced.tau_s) and same(fast, self.c_hr.tau_fast_s) and same(slow, self.c_hr.tau_slow_s):
             return self
         return dataclasses.replace(

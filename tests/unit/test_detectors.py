@@ -86,6 +86,41 @@ def test_that_peers_delays_become_whole_frames_at_another_rate() -> None:
     assert q.hr_balanced.alpha == p.hr_balanced.alpha and q.c_hr.decoder == p.c_hr.decoder
 
 
+PEERS = ("hr", "hr-balanced", "c-hr", "farneback")
+
+
+def test_that_every_peer_is_built_for_a_60_hz_eye_with_the_shipped_peers() -> None:
+    # The shipped 5 ms delays are shorter than one 60 Hz frame: get_detector rounds them up
+    # (this raised ConfigError: "c_hr.tau_fast_s: 0.005 s is shorter than one frame at 60 Hz").
+    config = AVDMConfig(frame_rate_hz=60.0, tau_s=1 / 60)
+    eye = Eye(frame_rate_hz=60.0)
+    frames = grating_frames(Grating(30.0, 60.0, 0.7, Waveform.SINE), eye, 40)
+    for name in PEERS:
+        det = get_detector(name, config)
+        assert det.step(frames[0]).reason is Invalid.WARMING_UP
+        ests = [det.step(f) for f in frames[1:]]
+        assert ests[-1].valid and ests[-1].omega_deg_s > 0, name
+    assert get_detector("hr-balanced", config)._d == 1
+    chr_ = get_detector("c-hr", config)
+    assert (chr_._fast, chr_._slow) == (1, 2)
+
+
+def test_that_at_200_hz_get_detector_builds_the_shipped_peers_unchanged(shipped_config: AVDMConfig) -> None:
+    from avdm_uav.detectors.correlators import CHR, HRBalanced
+
+    peers = PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG)
+    assert shipped_config.frame_rate_hz == 200.0
+    assert peers.for_frame_rate(200.0) is peers  # the delays are already whole frames
+    hrb, chr_ = get_detector("hr-balanced", shipped_config, peers), get_detector("c-hr", shipped_config, peers)
+    direct_hrb, direct_chr = HRBalanced(shipped_config, peers.hr_balanced), CHR(shipped_config, peers.c_hr)
+    assert hrb._d == direct_hrb._d == 1 and hrb.warm_up_frames == direct_hrb.warm_up_frames
+    assert (chr_._fast, chr_._slow) == (direct_chr._fast, direct_chr._slow) == (1, 3)
+    assert chr_.warm_up_frames == direct_chr.warm_up_frames
+    frames = grating_frames(Grating(30.0, 250.0, 0.7, Waveform.SINE), Eye(), 40)
+    for det, direct in ((hrb, direct_hrb), (chr_, direct_chr)):
+        assert [repr(det.step(f)) for f in frames] == [repr(direct.step(f)) for f in frames]  # NaN-safe
+
+
 def test_that_without_peers_the_shipped_fits_are_used() -> None:
     det = get_detector("hr-balanced")
     assert det.decoder == PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG).hr_balanced.decoder != PeersConfig().hr_balanced.decoder
