@@ -6,6 +6,8 @@ bad *data* (NaN pixels, a black frame) never raises: it gives an invalid ``Estim
 
 from __future__ import annotations
 
+import numpy as np
+
 
 class AVDMError(Exception):
     """Base class of every error this project raises on purpose."""
@@ -17,3 +19,11 @@ class ConfigError(AVDMError, ValueError):
 
 class FrameError(AVDMError, ValueError):
     """A frame cannot be used at all (wrong shape, dimensionality or dtype)."""
+
+
+def check_mono8(frame: object, what: str) -> None:
+    """Raises ``FrameError`` unless ``frame`` is a 2-D uint8 array; ``what`` names it in the
+    message (``"a recorded frame"``)."""
+    if not isinstance(frame, np.ndarray) or frame.ndim != 2 or frame.dtype != np.uint8:
+        got = f"{frame.dtype} array of shape {frame.shape}" if isinstance(frame, np.ndarray) else type(frame).__name__
+        raise FrameError(f"{what} is a 2-D uint8 array (rows, cols), got a {got}")

@@ -66,7 +66,7 @@ from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from avdm_uav import __version__
-from avdm_uav.errors import AVDMError, ConfigError, FrameError
+from avdm_uav.errors import AVDMError, ConfigError, check_mono8
 
 if TYPE_CHECKING:  # only for the annotations: the recorder needs neither the model nor the controller
     from avdm_uav.control.follower import Command
@@ -230,9 +230,21 @@ def _create(path: Path, min_free_bytes: int) -> BinaryIO:
         raise FlightLogError(f"cannot record the flight to {path}: cannot create the file ({exc})") from exc
 
 
+# Checks of the records' arguments, shared with ``RecorderProcess``, which raises them in
+# the flight's process (its recorder process could only note them).
+def check_flush_interval_s(flush_interval_s: float) -> float:
+    if not (flush_interval_s > 0 and math.isfinite(flush_interval_s)):
+        raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s!r}")
+    return float(flush_interval_s)
+
+
+def check_mavlink_name(name: str) -> None:
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"a MAVLink message name is a non-empty string, got {name!r}")
+
+
 def check_log_time_ns(log_time_ns: int) -> int:
-    """``log_time_ns`` as an int; anything but an integer in 0..2**64-1 is a programming error
-    (also checked by ``RecorderProcess`` in the flight's process, where it can raise)."""
+    """``log_time_ns`` as an int; anything but an integer in 0..2**64-1 is a programming error."""
     if not (isinstance(log_time_ns, int | np.integer) and 0 <= log_time_ns < 2**64):
         raise ValueError(f"log_time_ns is an integer in 0..2**64-1 (ns), got {log_time_ns!r}")
     return int(log_time_ns)
@@ -252,10 +264,8 @@ class FlightRecorder:
     def __init__(self, path: str | Path, config: dict, attachments: dict[str, bytes] | None = None,
                  flush_interval_s: float = 0.5, min_free_bytes: int = 50 * 2**20,
                  clock: Callable[[], int] | None = None) -> None:  # fmt: skip
-        if not (flush_interval_s > 0 and math.isfinite(flush_interval_s)):
-            raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s!r}")
+        self.flush_interval_s = check_flush_interval_s(flush_interval_s)
         self.path = Path(path)
-        self.flush_interval_s = float(flush_interval_s)
         self.counts: dict[str, int] = dict.fromkeys(_SCHEMAS, 0)
         self.error: str | None = None
         self._clock = clock if clock is not None else time.time_ns
@@ -289,9 +299,7 @@ class FlightRecorder:
     # -- records ---------------------------------------------------------------------
     def frame(self, seq: int, t_s: float, frame: np.ndarray, log_time_ns: int | None = None) -> None:
         """One camera frame, (H, W) uint8."""
-        if not isinstance(frame, np.ndarray) or frame.ndim != 2 or frame.dtype != np.uint8:
-            got = f"{frame.dtype} array of shape {frame.shape}" if isinstance(frame, np.ndarray) else type(frame).__name__
-            raise FrameError(f"a recorded frame is a 2-D uint8 array (rows, cols), got a {got}")
+        check_mono8(frame, "a recorded frame")
         log_time = self._log_time(log_time_ns)
         if self._writer is None:
             return  # not recording: skip the encoding
@@ -322,8 +330,7 @@ class FlightRecorder:
 
     def mavlink(self, name: str, fields: dict, log_time_ns: int | None = None) -> None:
         """A received MAVLink message ``name`` (e.g. ``"HEARTBEAT"``) as a dict of its fields."""
-        if not isinstance(name, str) or not name:
-            raise ValueError(f"a MAVLink message name is a non-empty string, got {name!r}")
+        check_mavlink_name(name)
         self._write(MAVLINK_TOPIC_PREFIX + name, self._log_time(log_time_ns), _json(fields))
 
     # -- writing -----------------------------------------------------------------------

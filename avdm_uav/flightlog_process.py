@@ -30,7 +30,6 @@ import collections
 import contextlib
 import fcntl
 import logging
-import math
 import os
 import pickle
 import select
@@ -45,8 +44,14 @@ from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple
 
 import numpy as np
 
-from avdm_uav.errors import FrameError
-from avdm_uav.flightlog import FlightLogError, FlightRecorder, check_log_time_ns
+from avdm_uav.errors import check_mono8
+from avdm_uav.flightlog import (
+    FlightLogError,
+    FlightRecorder,
+    check_flush_interval_s,
+    check_log_time_ns,
+    check_mavlink_name,
+)
 
 if TYPE_CHECKING:
     from avdm_uav.control.follower import Command
@@ -113,8 +118,7 @@ class RecorderProcess:
                  flush_interval_s: float = 0.5, min_free_bytes: int = 50 * 2**20, start_log_time_ns: int = 0,
                  drop_when_behind: bool = False, backlog_bytes: int = BACKLOG_BYTES,
                  start_timeout_s: float = 60.0) -> None:  # fmt: skip
-        if not (flush_interval_s > 0 and math.isfinite(flush_interval_s)):
-            raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s!r}")
+        flush_interval_s = check_flush_interval_s(flush_interval_s)
         self.path = Path(path)
         self.drop_when_behind = bool(drop_when_behind)
         if not backlog_bytes >= 0:
@@ -159,16 +163,13 @@ class RecorderProcess:
     # -- records ---------------------------------------------------------------------
     def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool, log_time_ns: int) -> None:
         """One frame as it entered the model, (H, W) uint8, with its estimate and command."""
-        if not isinstance(frame, np.ndarray) or frame.ndim != 2 or frame.dtype != np.uint8:
-            got = f"{frame.dtype} array of shape {frame.shape}" if isinstance(frame, np.ndarray) else type(frame).__name__
-            raise FrameError(f"a recorded frame is a 2-D uint8 array (rows, cols), got a {got}")
+        check_mono8(frame, "a recorded frame")
         ns = check_log_time_ns(log_time_ns)  # raised here: the child could only note it
         e, c = _estimate_record(est), _command_record(cmd)
         self._send(("f", int(seq), t_s, frame.tobytes(), frame.shape, e, c, bool(sent), ns))
 
     def mavlink(self, name: str, fields: dict, log_time_ns: int) -> None:
-        if not isinstance(name, str) or not name:
-            raise ValueError(f"a MAVLink message name is a non-empty string, got {name!r}")
+        check_mavlink_name(name)
         self._send(("m", name, fields, check_log_time_ns(log_time_ns)))
 
     def event(self, t_s: float, text: str, log_time_ns: int) -> None:

@@ -45,7 +45,7 @@ from typing import Self
 import numpy as np
 import zmq
 
-from avdm_uav.errors import FrameError
+from avdm_uav.errors import FrameError, check_mono8
 
 __all__ = [
     "DEFAULT_ADDRESS",
@@ -98,9 +98,7 @@ class _EndMarker:
 
 def to_msg(seq: int, t_s: float, frame: np.ndarray) -> list[bytes]:
     """The two message parts for one frame; raises ``FrameError``/``ValueError`` on bad input."""
-    if not isinstance(frame, np.ndarray) or frame.ndim != 2 or frame.dtype != np.uint8:
-        got = f"{frame.dtype} array of shape {frame.shape}" if isinstance(frame, np.ndarray) else type(frame).__name__
-        raise FrameError(f"a stream frame is a 2-D uint8 array (rows, cols), got a {got}")
+    check_mono8(frame, "a stream frame")
     rows, cols = frame.shape
     if not (0 < rows <= _MAX_DIM and 0 < cols <= _MAX_DIM):
         raise FrameError(f"a stream frame has 1..{_MAX_DIM} rows and columns, got {rows} x {cols}")
