@@ -47,11 +47,13 @@ class Command:
     reason: str | None  # why the estimate was invalid, when holding or level
 
 
-def level_command(law: ControlLaw, hover_thrust: float, t_s: float = 0.0) -> Command:
-    """Level flight (climb rate 0, or lift = weight): what goes out before the controller is in charge."""
+def level_command(law: ControlLaw, hover_thrust: float, t_s: float = 0.0, phase: Phase = Phase.CALIBRATING,
+                  omega_deg_s: float = math.nan, omega_set_deg_s: float = math.nan, reason: str | None = None) -> Command:  # fmt: skip
+    """Level flight (climb rate 0, or lift = weight): what goes out before the controller is in
+    charge, and whenever it flies level (calibrating, aborted, invalid for too long)."""
     if law is ControlLaw.CLIMB_RATE:
-        return Command(t_s, law, 0.0, math.nan, Phase.CALIBRATING, math.nan, math.nan, math.nan, None)
-    return Command(t_s, law, math.nan, hover_thrust, Phase.CALIBRATING, math.nan, math.nan, math.nan, None)
+        return Command(t_s, law, 0.0, math.nan, phase, omega_deg_s, omega_set_deg_s, math.nan, reason)
+    return Command(t_s, law, math.nan, hover_thrust, phase, omega_deg_s, omega_set_deg_s, math.nan, reason)
 
 
 class TerrainFollower:
@@ -78,10 +80,7 @@ class TerrainFollower:
 
     # -- commands ------------------------------------------------------------------
     def _level(self, t_s: float, phase: Phase, omega: float, reason: str | None) -> Command:
-        c = self.config
-        if c.law is ControlLaw.CLIMB_RATE:
-            return Command(t_s, c.law, 0.0, math.nan, phase, omega, self.omega_set_deg_s, math.nan, reason)
-        return Command(t_s, c.law, math.nan, c.hover_thrust, phase, omega, self.omega_set_deg_s, math.nan, reason)
+        return level_command(self.config.law, self.config.hover_thrust, t_s, phase, omega, self.omega_set_deg_s, reason)
 
     def _law(self, t_s: float, omega: float, rate: float) -> Command:
         c = self.config
