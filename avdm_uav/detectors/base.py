@@ -8,7 +8,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from avdm_uav.model.config import AVDMConfig
-from avdm_uav.model.decoder import michelson
+from avdm_uav.model.decoder import contrast_gate, michelson
 from avdm_uav.model.estimate import Estimate, Invalid
 from avdm_uav.model.frames import FrameClock, Timing, check_frame
 
@@ -74,10 +74,9 @@ class PeerDetector:
             return Estimate.invalid(reason if timing is Timing.GAP else Invalid.WARMING_UP, index, t_s, contrast)
         if timing is Timing.FAST:
             return Estimate.invalid(Invalid.RATE_MISMATCH, index, t_s, contrast, response=response)
-        if math.isnan(contrast):
-            return Estimate.invalid(Invalid.BLACK_FRAME, index, t_s, contrast, response=response)
-        if contrast < self.eye.min_contrast or contrast <= 0.0:
-            return Estimate.invalid(Invalid.LOW_CONTRAST, index, t_s, contrast, response=response)
+        gate = contrast_gate(contrast, self.eye.min_contrast)
+        if gate is not None:
+            return Estimate.invalid(gate, index, t_s, contrast, response=response)
         omega, why = self._omega(response)
         if why is not None:
             return Estimate.invalid(why, index, t_s, contrast, response=response)

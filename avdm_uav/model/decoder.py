@@ -59,6 +59,15 @@ def michelson(lo: float, hi: float) -> float:
     return (hi - lo) / total if total > 0.0 else math.nan
 
 
+def contrast_gate(contrast: float, min_contrast: float) -> Invalid | None:
+    """Why a frame's contrast rules out an estimate (black frame, or too low), else None."""
+    if math.isnan(contrast):
+        return Invalid.BLACK_FRAME
+    if contrast < min_contrast or contrast <= 0.0:
+        return Invalid.LOW_CONTRAST
+    return None
+
+
 def period_from_boundaries(boundaries_per_line: float, rows: int, pixel_pitch_deg: float) -> float:
     """Spatial period in degrees from binarised boundaries per line along the motion axis.
 
@@ -86,10 +95,9 @@ class Decoder:
         contrast = michelson(o[K.S_IMIN], o[K.S_IMAX])
         period = period_from_boundaries(o[K.S_BOUNDARIES], self.rows, self.config.pixel_pitch_deg)
         response = self._response(o[K.S_CORR_PREF], o[K.S_CORR_NULL])
-        if math.isnan(contrast):
-            return Decoded(math.nan, Invalid.BLACK_FRAME, contrast, period, response)
-        if contrast < self.min_contrast or contrast <= 0.0:
-            return Decoded(math.nan, Invalid.LOW_CONTRAST, contrast, period, response)
+        gate = contrast_gate(contrast, self.min_contrast)
+        if gate is not None:
+            return Decoded(math.nan, gate, contrast, period, response)
         if math.isnan(period):
             return Decoded(math.nan, Invalid.NO_BOUNDARIES, contrast, period, response)
         if not response > 0.0:

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from avdm_uav.errors import ConfigError
-from avdm_uav.model import AVDM, AVDMConfig, DecoderKind
-from avdm_uav.model.decoder import paper_omega
+from avdm_uav.model import AVDM, AVDMConfig, DecoderKind, Invalid
+from avdm_uav.model.decoder import contrast_gate, michelson, paper_omega
 from avdm_uav.model.fit import build_curves, fit_paper_decoder, fit_power_law
 from avdm_uav.stimuli import Eye, Grating, Waveform, grating_frames
 
@@ -135,3 +135,10 @@ def test_that_the_calibrated_table_saturates_beyond_its_fastest_node(shipped_con
     qs = np.geomspace(20.0, 400.0, 12)
     ws = [table.omega(30.0, q, 0.4) for q in qs]
     assert np.all(np.diff(ws) > 0)
+
+
+def test_that_the_contrast_gate_flags_black_and_low_contrast_frames() -> None:
+    assert contrast_gate(michelson(0.0, 0.0), 0.02) is Invalid.BLACK_FRAME
+    assert contrast_gate(michelson(0.5, 0.5), 0.0) is Invalid.LOW_CONTRAST  # uniform: C = 0 even at no threshold
+    assert contrast_gate(0.019, 0.02) is Invalid.LOW_CONTRAST
+    assert contrast_gate(0.02, 0.02) is None and contrast_gate(0.6, 0.02) is None
