@@ -102,22 +102,24 @@ def test_that_bad_records_are_programming_errors_in_the_flight_s_process(tmp_pat
     assert rec.error is None and rec.counts[FRAME_TOPIC] == 3
 
 
-def _sending(rec: RecorderProcess, seqs: range) -> threading.Thread:
-    thread = threading.Thread(target=send_frames, args=(rec, seqs), daemon=True)
-    thread.start()
-    return thread
+def send_while_stopped(rec: RecorderProcess, seqs: range, timeout_s: float) -> tuple[threading.Thread, bool]:
+    """Sends ``seqs`` from a thread while the recorder process is stopped (SIGSTOP, as by a
+    stalled disk) for up to ``timeout_s``; the thread, and whether it was still sending then."""
+    os.kill(rec.pid, signal.SIGSTOP)
+    try:
+        sender = threading.Thread(target=send_frames, args=(rec, seqs), daemon=True)
+        sender.start()
+        sender.join(timeout=timeout_s)
+        return sender, sender.is_alive()
+    finally:
+        os.kill(rec.pid, signal.SIGCONT)
 
 
 def test_that_a_lockstep_flight_waits_for_a_stalled_recorder_and_loses_nothing(tmp_path: Path) -> None:
     n = 3 * PIPE_BYTES // 4000  # three pipes' worth of 66 x 60 frames
     with RecorderProcess(tmp_path / "f.mcap", CONFIG, drop_when_behind=False) as rec:
-        os.kill(rec.pid, signal.SIGSTOP)
-        try:
-            sender = _sending(rec, range(n))
-            sender.join(timeout=2.0)
-            assert sender.is_alive(), "the flight did not wait for the stalled recorder"
-        finally:
-            os.kill(rec.pid, signal.SIGCONT)
+        sender, waited = send_while_stopped(rec, range(n), 2.0)
+        assert waited, "the flight did not wait for the stalled recorder"
         sender.join(timeout=60.0)
         assert not sender.is_alive()
     assert rec.dropped == 0 and rec.error is None and rec.counts[FRAME_TOPIC] == n
@@ -127,13 +129,8 @@ def test_that_a_lockstep_flight_waits_for_a_stalled_recorder_and_loses_nothing(t
 def test_that_a_realtime_flight_rides_out_a_stalled_recorder_in_its_backlog(tmp_path: Path) -> None:
     n = 3 * PIPE_BYTES // 4000  # a stall three pipes long: the backlog (64 MiB) holds it
     with RecorderProcess(tmp_path / "f.mcap", CONFIG, drop_when_behind=True) as rec:
-        os.kill(rec.pid, signal.SIGSTOP)
-        try:
-            sender = _sending(rec, range(n))
-            sender.join(timeout=30.0)
-            assert not sender.is_alive(), "the real-time flight stalled on the recorder"
-        finally:
-            os.kill(rec.pid, signal.SIGCONT)
+        _, waited = send_while_stopped(rec, range(n), 30.0)
+        assert not waited, "the real-time flight stalled on the recorder"
     assert rec.dropped == 0 and rec.error is None and rec.counts[FRAME_TOPIC] == n
     assert [f.seq for f in read_flight(tmp_path / "f.mcap").frames] == list(range(n))
 
@@ -141,13 +138,8 @@ def test_that_a_realtime_flight_rides_out_a_stalled_recorder_in_its_backlog(tmp_
 def test_that_a_realtime_flight_drops_and_counts_records_beyond_its_backlog(tmp_path: Path) -> None:
     n = 3 * PIPE_BYTES // 4000
     with RecorderProcess(tmp_path / "f.mcap", CONFIG, drop_when_behind=True, backlog_bytes=256 * 1024) as rec:
-        os.kill(rec.pid, signal.SIGSTOP)
-        try:
-            sender = _sending(rec, range(n))
-            sender.join(timeout=30.0)
-            assert not sender.is_alive(), "the real-time flight stalled on the recorder"
-        finally:
-            os.kill(rec.pid, signal.SIGCONT)
+        _, waited = send_while_stopped(rec, range(n), 30.0)
+        assert not waited, "the real-time flight stalled on the recorder"
         time.sleep(1.0)  # the recorder drains the pipe (1 MiB) in a few tens of milliseconds
         send_frames(rec, range(n, n + 10))  # caught up again: recorded
     assert rec.dropped > 0 and f"{rec.dropped} records dropped" in (rec.error or "")
