@@ -40,6 +40,7 @@ Conventions:
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,6 +51,7 @@ from avdm_uav.errors import ConfigError
 
 CONFIGS_DIR = Path(__file__).resolve().parents[1] / "configs"  # JSBSim root: aircraft/hover/hover.xml
 MODEL_NAME = "hover"
+MODEL_FILE = CONFIGS_DIR / "aircraft" / MODEL_NAME / f"{MODEL_NAME}.xml"
 
 M_PER_FT = 0.3048
 N_PER_LBF = 4.4482216152605  # 1 N = 0.224808943 lbf
@@ -57,7 +59,6 @@ KG_PER_SLUG = N_PER_LBF / M_PER_FT  # 14.5939 kg
 LBS_PER_SLUG = 32.174049  # JSBSim's weight -> mass factor (its constant slugtolb)
 M_PER_IN = 0.0254
 EULER = 1.0  # JSBSim integrator id of rectangular (explicit) Euler
-CONTACT_TOLERANCE_M = 1e-4  # resting on the skids reads 1.5e-9 m above them after JSBSim's ft/m round trips
 MAX_DT_S = 0.01  # the ground contacts are stable up to about 1/120 s (SIM-NOTES)
 
 
@@ -112,7 +113,11 @@ class JSBSimVehicle:
         altitude0_m: float = 1.0,
         vx0_m_s: float | None = None,
         vz0_m_s: float = 0.0,
+        *,
+        landed: bool = False,
     ) -> None:
+        """``landed``: start at rest on the skids at ``x0_m`` (see ``reset_landed``); the
+        altitude and speeds given are then not used."""
         self.config = config
         self._terrain_height_m = terrain_height_m
         jsbsim.set_logger(jsbsim.DefaultLogger(jsbsim.LogLevel.WARN))
@@ -133,7 +138,17 @@ class JSBSimVehicle:
         n_gear = round(node("gear/num-units").get_double_value())
         skid_z_in = min(node(f"gear/unit[{i}]/z-position").get_double_value() for i in range(n_gear))
         self.skid_depth_m = (cg_z_in - skid_z_in) * M_PER_IN
-        self.reset(x0_m, altitude0_m, vx0_m_s, vz0_m_s)
+        # Resting on them, the skids' springs carry the weight: the CG is this high.
+        skids = [node(f"gear/unit[{i}]/z-position").get_double_value() == skid_z_in for i in range(n_gear)]
+        springs_n_per_m = _contact_springs_n_per_m(MODEL_FILE)
+        if len(springs_n_per_m) != n_gear:
+            raise RuntimeError(f"{MODEL_FILE} has {len(springs_n_per_m)} contacts, JSBSim loaded {n_gear}")
+        self.skid_spring_n_per_m = sum(k for k, skid in zip(springs_n_per_m, skids, strict=True) if skid)
+        self.rest_agl_m = self.skid_depth_m - config.mass_kg * config.gravity_m_s2 / self.skid_spring_n_per_m
+        if landed:
+            self.reset_landed(x0_m)
+        else:
+            self.reset(x0_m, altitude0_m, vx0_m_s, vz0_m_s)
 
     # -- public API ---------------------------------------------------------------------
 
@@ -174,6 +189,20 @@ class JSBSimVehicle:
         self._check_model()
         self._state = self._read_state()
         return self._state
+
+    def reset_landed(self, x0_m: float = 0.0) -> VehicleState:
+        """Start again at rest on the skids at ``x0_m``: not moving, the springs compressed
+        by the weight (``rest_agl_m``), so the first state is already on the ground and,
+        without lift, it stays at that height."""
+        state = self.reset(x0_m, self._terrain_at(x0_m) + self.rest_agl_m, 0.0, 0.0)
+        # run_ic evaluated the contact forces there: they must carry the weight.
+        gear_n = -self._node("forces/fbz-gear-lbs").get_double_value() * N_PER_LBF
+        if not math.isclose(gear_n, self.hover_lift_n, rel_tol=1e-5):
+            raise RuntimeError(
+                f"at rest on the skids JSBSim's contacts carry {gear_n} N, not the weight {self.hover_lift_n} N "
+                f"(spring constants read from {MODEL_FILE}: {self.skid_spring_n_per_m} N/m in all)"
+            )
+        return state
 
     def step(self, lift_n: float) -> VehicleState:
         """Hold ``lift_n`` (N, up, clamped >= 0) over one step of dt and return the new state."""
@@ -245,7 +274,7 @@ class JSBSimVehicle:
             vx_m_s=self._v_north_fps.get_double_value() * M_PER_FT,
             terrain_m=terrain_m,
             agl_m=agl_m,
-            ground_contact=agl_m <= self.skid_depth_m + CONTACT_TOLERANCE_M,
+            ground_contact=agl_m <= self.skid_depth_m,
         )
 
     def _check_model(self) -> None:
@@ -272,3 +301,21 @@ class JSBSimVehicle:
                 raise RuntimeError(f"JSBSim {name} is {get(name)}, want {want}")
         if self._fdm.get_delta_t() != cfg.dt_s:
             raise RuntimeError(f"JSBSim dt is {self._fdm.get_delta_t()} s, config dt_s {cfg.dt_s}")
+
+
+SPRING_UNITS_N_PER_M = {"N/M": 1.0, "LBS/FT": N_PER_LBF / M_PER_FT}
+
+
+def _contact_springs_n_per_m(model_file: Path) -> list[float]:
+    """The spring constant of each ground contact in the model file, N/m, in file order
+    (JSBSim does not expose them as properties)."""
+    springs = []
+    for contact in ET.parse(model_file).getroot().iterfind("ground_reactions/contact"):
+        coeff = contact.find("spring_coeff")
+        if coeff is None or coeff.text is None:
+            raise RuntimeError(f"{model_file}: contact {contact.get('name')!r} has no spring_coeff")
+        unit = coeff.get("unit", "LBS/FT")  # JSBSim's default
+        if unit not in SPRING_UNITS_N_PER_M:
+            raise RuntimeError(f"{model_file}: contact {contact.get('name')!r}: spring_coeff unit {unit!r} not handled")
+        springs.append(float(coeff.text) * SPRING_UNITS_N_PER_M[unit])
+    return springs

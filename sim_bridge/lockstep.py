@@ -54,11 +54,12 @@ class SimWorld:
         self.texture = GroundTexture(c.texture, seed=seeds.texture, base_dir=scenario.base_dir)
         self.camera = Camera(c.camera, self.terrain, self.texture, seed=seeds.noise)
         x0 = scenario.start_x_m
-        alt0 = float(self.terrain.height_m(x0)) + c.start_agl_m
-        self.vehicle = JSBSimVehicle(c.vehicle, self.terrain.height_m, x0_m=x0, altitude0_m=alt0)
-        if on_ground:  # landed: resting on the skids, not moving
-            alt0 = float(self.terrain.height_m(x0)) + self.vehicle.skid_depth_m
-            self.vehicle.reset(x0, alt0, 0.0, 0.0)
+        if on_ground:  # landed: at rest on the skids, not moving
+            self.vehicle = JSBSimVehicle(c.vehicle, self.terrain.height_m, x0_m=x0, landed=True)
+            alt0 = float(self.terrain.height_m(x0)) + self.vehicle.rest_agl_m
+        else:
+            alt0 = float(self.terrain.height_m(x0)) + c.start_agl_m
+            self.vehicle = JSBSimVehicle(c.vehicle, self.terrain.height_m, x0_m=x0, altitude0_m=alt0)
         self.autopilot = InnerController(c.autopilot, c.vehicle.mass_kg, c.vehicle.gravity_m_s2)
         self.autopilot.hold(alt0)  # airborne in Hold until the companion takes over
         self.steps_per_frame = round(c.physics_rate_hz / c.camera.frame_rate_hz)

@@ -124,13 +124,58 @@ def test_that_the_speed_hold_brings_vx_to_the_setpoint_and_x_grows_at_that_speed
     assert end.x_m > 14.0
 
 
-def test_that_a_vehicle_placed_on_its_skids_is_on_the_ground_from_its_first_state() -> None:
-    """Placed at skid height, JSBSim's unit round trips put it 1.5e-9 m above: still landed
-    (an autopilot would otherwise report 'in air' until the first physics step)."""
+def test_that_a_landed_vehicle_rests_on_its_compressed_skids_from_its_first_state() -> None:
+    """Placed landed, the four 1000 N/m springs already carry the weight: on the ground from
+    the first state (no physics step yet) and, without lift, it neither drops nor bounces."""
+    cfg = VehicleConfig(forward_speed_m_s=0.0)
+    ground_m = 12.3
+
+    def raised(x_m: float) -> float:
+        return ground_m
+
+    vehicle = JSBSimVehicle(cfg, raised, x0_m=2.0, landed=True)
+    assert vehicle.rest_agl_m == pytest.approx(vehicle.skid_depth_m - cfg.mass_kg * G / (4 * 1000.0), rel=1e-12)
+    first = vehicle.state
+    assert first.t_s == 0.0 and first.ground_contact
+    assert first.agl_m == pytest.approx(vehicle.rest_agl_m, abs=1e-8)
+    assert first.vz_up_m_s == 0.0 and first.vx_m_s == 0.0
+    states = [vehicle.step(0.0) for _ in range(1000)]  # 1 s
+    assert all(s.ground_contact for s in states)
+    assert max(abs(s.agl_m - vehicle.rest_agl_m) for s in states) < 1e-6
+    assert max(abs(s.vz_up_m_s) for s in states) < 1e-5
+    assert states[-1].x_m == pytest.approx(first.x_m, abs=1e-9)  # no forward speed set: it stays put
+    # reset_landed places it the same way again, after a flight.
+    vehicle.reset(0.0, ground_m + 1.0)
+    assert not vehicle.state.ground_contact
+    again = vehicle.reset_landed(2.0)
+    assert again.ground_contact and again.agl_m == pytest.approx(vehicle.rest_agl_m, abs=1e-8)
+
+
+def test_that_ground_contact_starts_at_touchdown_not_before() -> None:
+    """At zero spring compression JSBSim's own WOW is off: a vehicle just above its skid
+    height is in the air, one at rest compression is on the ground."""
     vehicle = JSBSimVehicle(VehicleConfig(), flat, altitude0_m=1.0)
-    state = vehicle.reset(0.0, flat(0.0) + vehicle.skid_depth_m, 0.0, 0.0)
-    assert state.agl_m == pytest.approx(vehicle.skid_depth_m, abs=1e-6) and state.ground_contact
-    assert not vehicle.reset(0.0, flat(0.0) + vehicle.skid_depth_m + 0.001, 0.0, 0.0).ground_contact
+    for above_m in (0.001, 1e-5):
+        state = vehicle.reset(0.0, flat(0.0) + vehicle.skid_depth_m + above_m, 0.0, 0.0)
+        assert not state.ground_contact, above_m
+    assert vehicle.reset(0.0, flat(0.0) + vehicle.skid_depth_m - 1e-5, 0.0, 0.0).ground_contact
+
+
+def test_that_a_world_started_on_the_ground_is_on_the_ground_from_its_first_state() -> None:
+    """avdm-sim serve --ground-start: SimWorld(on_ground=True), motors off (zero lift)."""
+    from sim_bridge.lockstep import SimWorld
+    from sim_bridge.scenario import load_scenario
+    from tests.conftest import CONFIGS
+
+    world = SimWorld(load_scenario(CONFIGS / "scenarios" / "flat.yaml"), lift=lambda s, dt: 0.0, on_ground=True)
+    rest_agl_m = world.vehicle.rest_agl_m
+    assert world.state.t_s == 0.0 and world.state.ground_contact
+    assert world.state.agl_m == pytest.approx(rest_agl_m, abs=1e-8)
+    states = [world.advance_frame() for _ in range(round(1.0 * world.scenario.config.camera.frame_rate_hz))]
+    assert states[-1].t_s == pytest.approx(1.0, abs=0.05)
+    assert all(s.ground_contact for s in states)
+    assert max(abs(s.agl_m - rest_agl_m) for s in states) < 1e-6
+    assert max(abs(s.vz_up_m_s) for s in states) < 1e-5
 
 
 def test_that_without_lift_it_falls_lands_on_its_skids_and_reports_ground_contact() -> None:
