@@ -123,6 +123,6 @@ def open_link(
             raise ValueError("MAVSDK has no MAVLink signing API: use --backend pymavlink with a signing key")
         from avdm_uav.link.mavsdk_backend import MavsdkLink
 
-        return MavsdkLink(url, law, neutral, session.setpoint_rate_hz, session.arm, session.stream_s, tlog=tlog,
+        return MavsdkLink(url, neutral, session.setpoint_rate_hz, session.arm, session.stream_s, tlog=tlog,
                           on_message=on_message)  # fmt: skip
     raise ValueError(f"unknown backend {backend!r}; available: pymavlink, mavsdk")

@@ -134,9 +134,7 @@ class MavsdkVehicle:
         self.mode_name = "unknown"
         self.in_air: bool | None = None
         self.agl_m = math.nan
-        self.relative_altitude_m = math.nan
         self.autopilot: Autopilot | None = None
-        self.lock = threading.Lock()
 
 
 class MavsdkLink:
@@ -144,7 +142,7 @@ class MavsdkLink:
 
     description = "mavsdk"
 
-    def __init__(self, url: str, law: ControlLaw, neutral: Command, setpoint_rate_hz: float = 20.0, arm: bool = False,
+    def __init__(self, url: str, neutral: Command, setpoint_rate_hz: float = 20.0, arm: bool = False,
                  stream_s: float = 1.2, connect_timeout_s: float = 10.0, tlog: TlogWriter | None = None,
                  on_message: Callable[[Any, float], None] | None = None) -> None:  # fmt: skip
         if "://" not in url:
@@ -153,7 +151,6 @@ class MavsdkLink:
         self.tlog = tlog if url.startswith(("udpin://", "udpout://")) else None
         self.on_message = on_message  # with a tlog only: the vehicle's messages, as parsed from the raw bytes
         self._raw: _RawUdp | None = None
-        self.law = law
         self.command = neutral
         self.setpoint_rate_hz = setpoint_rate_hz
         self.arm = arm
@@ -186,7 +183,6 @@ class MavsdkLink:
 
     def begin(self, now_s: float) -> None:
         """Start the handshake in a thread, so frames keep flowing through the model meanwhile."""
-        self._t_begin = time.monotonic() - now_s
 
         def run() -> None:
             try:
@@ -231,14 +227,10 @@ class MavsdkLink:
         def on_distance(d: object, _ud: object) -> None:
             v.agl_m = float(getattr(d, "current_distance_m", math.nan))
 
-        def on_position(p: object, _ud: object) -> None:
-            v.relative_altitude_m = float(getattr(p, "relative_altitude_m", math.nan))
-
         telemetry.subscribe_armed(on_armed)
         telemetry.subscribe_flight_mode(on_mode)
         telemetry.subscribe_in_air(on_in_air)
         telemetry.subscribe_distance_sensor(on_distance)
-        telemetry.subscribe_position(on_position)
         self._offboard = Offboard(system)
         self._action = Action(system)
         self.state = State.STREAMING
