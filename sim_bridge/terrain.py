@@ -109,18 +109,23 @@ class Terrain:
         self.heights_m: NDArray[np.float64] = _PROFILES[config.kind](config, xs_m, seed, base_dir)  # (n,)
         self.heights_m.setflags(write=False)
         self._heights_list: list[float] = self.heights_m.tolist()  # fast scalar lookups
+        self._last_u = float(n - 1)  # the scalar path's clip bound and last interval, as Python numbers
+        self._last_i = n - 2
         self.max_slope = float(np.max(np.abs(np.diff(self.heights_m)))) / self.dx_m
         self.min_height_m = float(self.heights_m.min())
         self.max_height_m = float(self.heights_m.max())
 
     def height_m(self, x_m: float | np.ndarray) -> float | np.ndarray:
         """Ground height at x: linear interpolation of the samples, end values held beyond."""
+        if isinstance(x_m, (float, int)) or np.ndim(x_m) == 0:
+            # The per-physics-step case: Python floats (np.float64 is one), no numpy calls.
+            # The same operations as the array path below, so the same bits.
+            u = min(max((float(x_m) - self.x0_m) / self.dx_m, 0.0), self._last_u)
+            i = min(int(u), self._last_i)
+            heights = self._heights_list
+            h0 = heights[i]
+            return h0 + (u - i) * (heights[i + 1] - h0)
         last = self.heights_m.size - 1
-        if np.ndim(x_m) == 0:  # the per-physics-step case: plain floats, no array set-up
-            u = min(max((float(x_m) - self.x0_m) / self.dx_m, 0.0), float(last))
-            i = min(int(u), last - 1)
-            h0 = self._heights_list[i]
-            return h0 + (u - i) * (self._heights_list[i + 1] - h0)
         u = np.clip((np.asarray(x_m, np.float64) - self.x0_m) / self.dx_m, 0.0, last)
         i = np.minimum(u.astype(np.int64), last - 1)
         h = self.heights_m

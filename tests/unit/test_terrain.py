@@ -94,6 +94,28 @@ def test_that_height_is_the_exact_linear_interpolation_of_the_samples() -> None:
     assert t.height_m(1e6) == t.heights_m[-1]  # the end value holds beyond the profile
 
 
+@pytest.mark.parametrize("kind", [k for k in TerrainKind if k is not TerrainKind.FILE])
+def test_that_scalar_and_array_heights_agree_bit_for_bit(kind: TerrainKind) -> None:
+    """The physics step asks one float at a time (a fast path without numpy); the camera
+    asks arrays. Both must give the same bits, at and between samples and beyond the ends."""
+    t = Terrain(TerrainConfig(kind=kind), seed=5)
+    rng = np.random.default_rng(0)
+    xs = np.concatenate([
+        rng.uniform(X_START_M - 10.0, t.config.length_m + 10.0, 3000),
+        _xs(t)[::97],  # exactly on samples
+        [-1e9, X_START_M, X_START_M + 1e-12, 0.0, -0.0, t.config.length_m, t.config.length_m - 1e-12, 1e9],
+    ])  # fmt: skip
+    array = t.height_m(xs)
+    scalar = [t.height_m(x) for x in xs.tolist()]
+    assert all(type(h) is float for h in scalar)
+    assert np.array_equal(np.array(scalar).view(np.int64), array.view(np.int64))
+    # np.float64 (a float), ints and other numpy scalars take the scalar path too.
+    assert [t.height_m(x) for x in xs[:100]] == scalar[:100]
+    for x in (-25, 0, 3, 17, 399, 400, 5000):
+        assert t.height_m(x) == t.height_m(float(x)) == t.height_m(np.array([x], np.float64))[0]
+    assert isinstance(t.height_m(np.float32(3.25)), float) and isinstance(t.height_m(np.array(3.25)), float)
+
+
 def _csv(tmp_path: Path, text: str, name: str = "profile.csv") -> Path:
     path = tmp_path / name
     path.write_text(text)
