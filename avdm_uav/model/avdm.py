@@ -46,7 +46,7 @@ class AVDM:
         self._binary = np.zeros(n, np.uint8)
         self._hist = np.zeros((lags, n), np.float32)
         self._ring = np.zeros((self._window, K.N_STATS), np.float64)
-        self._out = np.zeros(K.N_OUT, np.float64)
+        self._out = np.zeros(K.N_STATS, np.float64)
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
         self._frame_index = -1
         self.reset()

@@ -48,11 +48,6 @@ S_GRAD = 5  # mean of g(y) g(y+1) over ON and OFF, g the spatial derivative per 
 S_GRAD_SQ = 6  # mean of g(y)^2
 N_STATS = 7
 
-# Extra columns of ``out`` beyond the window means of the statistics.
-O_WIN_IMIN = N_STATS  # lowest intensity over the window
-O_WIN_IMAX = N_STATS + 1  # highest intensity over the window
-N_OUT = N_STATS + 2
-
 # The spatial derivative along the motion axis is the seven-point central difference
 # (45 d1 - 9 d2 + d3) / 60 with dk = I(y+k) - I(y-k), exact for polynomials to degree 6.
 GRAD_HALF = 3
@@ -364,8 +359,8 @@ def avdm_frame(
     ``images[slot]`` receives this frame's intensities and ``images[1 - slot]`` must hold
     the previous frame's. On a non-OK status ``hist`` and ``ring`` are untouched and
     ``out[S_IMIN], out[S_IMAX]`` hold the offending extremes where known.
-    ``ring[ring_pos]`` receives this frame's statistics; ``out`` the means over the first
-    ``n_ring`` rows of the ring plus the window's intensity extremes.
+    ``ring[ring_pos]`` receives this frame's statistics (written in place: every early
+    return comes before it); ``out`` the means over the first ``n_ring`` rows of the ring.
     """
     w = frame.shape[1]
     img = images[slot]
@@ -377,31 +372,21 @@ def avdm_frame(
         out[S_IMIN] = lo
         out[S_IMAX] = hi
         return STATUS_OUT_OF_RANGE
-    tmp = np.empty(N_STATS)
-    tmp[S_IMIN] = lo
-    tmp[S_IMAX] = hi
-    _boundary_pass(img, np.float32(0.5 * (lo + hi)), binary, tmp)
-    if integer_texture:
-        _grad_pass_u8(frame, scratch, tmp)
-    else:
-        _grad_pass_float(img, scratch, tmp)
-    _lamina_pass(img, images[1 - slot], hist, head, coef, has_prev)
-    _correlator_pass(hist, head, delay, w, tmp)
     row = ring[ring_pos]
-    for k in range(N_STATS):
-        row[k] = tmp[k]
+    row[S_IMIN] = lo
+    row[S_IMAX] = hi
+    _boundary_pass(img, np.float32(0.5 * (lo + hi)), binary, row)
+    if integer_texture:
+        _grad_pass_u8(frame, scratch, row)
+    else:
+        _grad_pass_float(img, scratch, row)
+    _lamina_pass(img, images[1 - slot], hist, head, coef, has_prev)
+    _correlator_pass(hist, head, delay, w, row)
     for k in range(N_STATS):
         acc = 0.0
         for j in range(n_ring):
             acc += ring[j, k]
         out[k] = acc / n_ring
-    wlo = np.inf
-    whi = -np.inf
-    for j in range(n_ring):
-        wlo = min(wlo, ring[j, S_IMIN])
-        whi = max(whi, ring[j, S_IMAX])
-    out[O_WIN_IMIN] = wlo
-    out[O_WIN_IMAX] = whi
     return STATUS_OK
 
 
