@@ -172,7 +172,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
             recording.frame(seq, f.t_s, f.frame, est, cmd, sent)
             if sent and link.active:
                 latencies.append(latency)
-            agl = getattr(getattr(link, "vehicle", None), "agl_m", math.nan)
+            agl = link.vehicle.agl_m
             rows.append((seq, f.t_s, arrival, est.omega_deg_s, int(est.valid), est.contrast,
                          cmd.omega_deg_s, cmd.omega_set_deg_s, cmd.climb_rate_m_s, cmd.thrust_norm, str(cmd.phase) if link.active else "waiting",
                          int(sent), latency, agl))  # fmt: skip
@@ -199,7 +199,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "end": end_reason,
         "link_state": str(link.state),
         "link_reason": link.reason,
-        "autopilot": str(getattr(getattr(link, "vehicle", None), "autopilot", None)),
+        "autopilot": str(link.vehicle.autopilot),
         "frames": frames,
         "frames_dropped": max(0, dropped),
         "setpoints": link.setpoints_sent,
@@ -211,9 +211,9 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "latency_median_ms": 1000 * statistics.median(lat) if lat else math.nan,
         "latency_p99_ms": 1000 * float(np.percentile(lat, 99)) if lat else math.nan,
         "telemetry_received": telemetry_counts,
-        "events": [f"{t:.2f}s {e}" for t, e in getattr(link, "events", [])],
+        "events": [f"{t:.2f}s {e}" for t, e in link.events],
         "wall_s": round(wall, 3),
-        "discovered_after_s": getattr(link, "discovered_after_s", None),
+        "discovered_after_s": link.discovered_after_s,
         "recording": rec,
     }
     summary = _finite_or_none(summary)  # NaN (not measured) is None, in the file and for callers

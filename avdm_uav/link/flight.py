@@ -12,7 +12,7 @@ from collections.abc import Callable
 from typing import Any, Protocol
 
 from avdm_uav.control import Command, ControlLaw
-from avdm_uav.link.session import OffboardSession, SessionConfig, State
+from avdm_uav.link.session import Autopilot, OffboardSession, SessionConfig, State, VehicleView
 
 
 class Port(Protocol):
@@ -21,12 +21,44 @@ class Port(Protocol):
     def close(self) -> None: ...
 
 
+class VehicleStatus(Protocol):
+    """What a flight link knows of the vehicle (``VehicleView``, ``MavsdkVehicle``)."""
+
+    @property
+    def autopilot(self) -> Autopilot | None: ...
+    @property
+    def armed(self) -> bool: ...
+    @property
+    def mode_name(self) -> str: ...
+    @property
+    def in_air(self) -> bool | None: ...
+    @property
+    def agl_m(self) -> float: ...
+
+
 class FlightLink(Protocol):
-    description: str
-    state: State
-    reason: str | None
-    setpoints_sent: int
-    activated_at_s: float
+    """Read-only to callers: ``MavlinkFlightLink`` answers from its session, ``MavsdkLink``
+    from attributes its handshake thread sets."""
+
+    @property
+    def description(self) -> str: ...
+    @property
+    def state(self) -> State: ...
+    @property
+    def reason(self) -> str | None: ...
+    @property
+    def setpoints_sent(self) -> int: ...
+    @property
+    def activated_at_s(self) -> float: ...
+    @property
+    def vehicle(self) -> VehicleStatus: ...
+    @property
+    def events(self) -> list[tuple[float, str]]:
+        """(time, what happened) along the handshake and the flight."""
+
+    @property
+    def discovered_after_s(self) -> float:
+        """Seconds from the start of the link to the autopilot's first heartbeat; NaN before."""
 
     @property
     def active(self) -> bool: ...
@@ -60,7 +92,7 @@ class MavlinkFlightLink:
         return self.session.active
 
     @property
-    def vehicle(self):
+    def vehicle(self) -> VehicleView:
         return self.session.vehicle
 
     @property
@@ -77,7 +109,7 @@ class MavlinkFlightLink:
 
     @property
     def discovered_after_s(self) -> float:
-        """Seconds from the start of the link to the autopilot's first heartbeat."""
+        """Seconds from the start of the link to the autopilot's first heartbeat; NaN before."""
         return self.session.vehicle.first_heartbeat_s
 
     def begin(self, now_s: float) -> None:
