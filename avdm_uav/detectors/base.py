@@ -59,8 +59,10 @@ class PeerDetector:
         if timing is Timing.GAP:
             self._since = 0
             self._restart()
-        img = frame.astype(np.float32) * np.float32(scale)
-        if not np.isfinite(img).all():
+        img = frame.astype(np.float32)  # a new array: scaled in place, the caller's frame untouched
+        if scale != 1.0:
+            img *= np.float32(scale)
+        if frame.dtype.kind != "u" and not np.isfinite(img).all():  # integer pixels are always finite
             self._since = 0
             self._restart()
             return Estimate.invalid(Invalid.NON_FINITE, index, t_s)

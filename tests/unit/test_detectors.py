@@ -124,3 +124,13 @@ def test_that_at_200_hz_get_detector_builds_the_shipped_peers_unchanged(shipped_
 def test_that_without_peers_the_shipped_fits_are_used() -> None:
     det = get_detector("hr-balanced")
     assert det.decoder == PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG).hr_balanced.decoder != PeersConfig().hr_balanced.decoder
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32])
+def test_that_no_detector_writes_into_the_callers_frame(detector: Detector, dtype: type) -> None:
+    frames = grating_frames(Grating(30.0, 250.0, 0.7, Waveform.SINE), Eye(), 5)
+    frames = (frames * 255).astype(np.uint8) if dtype is np.uint8 else frames.astype(np.float32)
+    kept = frames.copy()
+    for f in frames:
+        detector.step(f)
+    assert np.array_equal(frames, kept)
