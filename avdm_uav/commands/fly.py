@@ -107,7 +107,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     follower = TerrainFollower(controller)
     companion = Companion(detector, follower, CentreCrop((cam.rows, cam.cols), roi))
     neutral = level_command(law, controller.hover_thrust)
-    session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm)
+    session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm, connect_timeout_s=opts.connect_timeout_s)
     telemetry_counts: dict[str, int] = {}
 
     def on_message(msg: Any, _t: float) -> None:
@@ -149,9 +149,6 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
                 break
             if link.state is State.FAILED:
                 end_reason = f"link failed: {link.reason}"
-                break
-            if link.state is State.WAIT_HEARTBEAT and now > opts.connect_timeout_s:
-                end_reason = f"no autopilot heartbeat on {opts.connect} within {opts.connect_timeout_s:g} s"
                 break
             try:
                 f = source.read(timeout_s=0.01)

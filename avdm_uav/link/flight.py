@@ -144,17 +144,23 @@ def open_link(
     on_message: Callable[[Any, float], None] | None = None,
     tlog: Any = None,
 ) -> FlightLink:
-    """A flight link by backend name (``pymavlink`` or ``mavsdk``)."""
+    """A flight link by backend name (``pymavlink`` or ``mavsdk``).
+
+    Either fails (``state`` FAILED, ``reason`` "no autopilot heartbeat on URL within S s") when
+    no autopilot is heard within ``session.connect_timeout_s``.
+    """
     if backend == "pymavlink":
         from avdm_uav.link.mavwire import MavConnection, Wire
 
         wire = Wire(session.system_id, session.component_id, key=key)
-        return MavlinkFlightLink(OffboardSession(session, law, neutral), MavConnection(url, wire, tlog=tlog), on_message)
+        return MavlinkFlightLink(
+            OffboardSession(session, law, neutral, peer=url), MavConnection(url, wire, tlog=tlog), on_message
+        )
     if backend == "mavsdk":
         if key is not None:
             raise ValueError("MAVSDK has no MAVLink signing API: use --backend pymavlink with a signing key")
         from avdm_uav.link.mavsdk_backend import MavsdkLink
 
-        return MavsdkLink(url, neutral, session.setpoint_rate_hz, session.arm, session.stream_s, tlog=tlog,
-                          on_message=on_message)  # fmt: skip
+        return MavsdkLink(url, neutral, session.setpoint_rate_hz, session.arm, session.stream_s,
+                          connect_timeout_s=session.connect_timeout_s, tlog=tlog, on_message=on_message)  # fmt: skip
     raise ValueError(f"unknown backend {backend!r}; available: pymavlink, mavsdk")

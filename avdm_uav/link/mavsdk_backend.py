@@ -34,7 +34,7 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry
 from avdm_uav.control import Command, ControlLaw
 from avdm_uav.errors import AVDMError
 from avdm_uav.link.mavwire import TlogWriter, Wire
-from avdm_uav.link.session import Autopilot, State, _next_due
+from avdm_uav.link.session import Autopilot, SessionConfig, State, _next_due
 
 
 class MavsdkError(AVDMError, RuntimeError):
@@ -142,8 +142,8 @@ class MavsdkLink:
 
     description = "mavsdk"
 
-    def __init__(self, url: str, neutral: Command, setpoint_rate_hz: float = 20.0, arm: bool = False,
-                 stream_s: float = 1.2, connect_timeout_s: float = 10.0, tlog: TlogWriter | None = None,
+    def __init__(self, url: str, neutral: Command, setpoint_rate_hz: float = 20.0, arm: bool = False, stream_s: float = 1.2,
+                 connect_timeout_s: float = SessionConfig.connect_timeout_s, tlog: TlogWriter | None = None,
                  on_message: Callable[[Any, float], None] | None = None) -> None:  # fmt: skip
         if "://" not in url:
             raise ValueError(f"MAVSDK connection URLs look like udpin://0.0.0.0:14540, got {url!r}")

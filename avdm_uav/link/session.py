@@ -7,6 +7,7 @@ UDP in real time (``avdm-uav fly``) and over an in-memory link in the lockstep S
                                                                    \\-> FAILED (with a reason)
 
 - WAIT_HEARTBEAT: listen for an autopilot (component 1); PX4 or ArduPilot from HEARTBEAT.
+  None by ``connect_timeout_s`` (from time 0 of the session's clock) -> FAILED.
 - STREAMING: send the initial (neutral) setpoint at the setpoint rate for ``stream_s``: PX4
   refuses OFFBOARD unless setpoints are already streaming. ArduPilot with the thrust law:
   set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust means thrust, not a climb rate.
@@ -64,6 +65,7 @@ class SessionConfig:
     setpoint_rate_hz: float = 20.0
     stream_s: float = 1.2  # setpoints streamed before asking for OFFBOARD / GUIDED
     mode_timeout_s: float = 5.0
+    connect_timeout_s: float = 15.0  # for the autopilot's first heartbeat (MAVSDK's discovery too)
     arm: bool = False
     heartbeat_hz: float = 1.0
 
@@ -107,8 +109,9 @@ def _next_due(due_s: float, now_s: float, period_s: float) -> float:
 
 
 class OffboardSession:
-    def __init__(self, config: SessionConfig, law: ControlLaw, neutral: Command) -> None:
+    def __init__(self, config: SessionConfig, law: ControlLaw, neutral: Command, peer: str | None = None) -> None:
         self.config = config
+        self.peer = peer  # where the autopilot is expected (a connection URL), for the reason of a failure
         self.law = law
         self.vehicle = VehicleView()
         self.state = State.WAIT_HEARTBEAT
@@ -189,6 +192,9 @@ class OffboardSession:
             if v.autopilot is not None:
                 self._want_guid_options = v.autopilot is Autopilot.ARDUPILOT and self.law is ControlLaw.THRUST
                 self._to(State.STREAMING, now_s)
+            elif now_s - self._t_state > c.connect_timeout_s:
+                where = f" on {self.peer}" if self.peer else ""
+                self._fail(now_s, f"no autopilot heartbeat{where} within {c.connect_timeout_s:g} s")
             return out
         if self.state in (State.DONE, State.FAILED):
             return out

@@ -174,3 +174,30 @@ def test_that_garbage_on_both_ports_leaves_the_flight_running(tmp_path: Path) ->
     served = _serve_summary(sim.out)
     assert s["offboard_at_s"] is not None and served["setpoints_applied"] > 100
     assert served["mavlink_bad_input"] > 100 and not served["crashed"]
+
+
+@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
+def test_that_either_backend_gives_up_on_a_silent_port_after_the_connect_timeout(backend: str) -> None:
+    """One timeout for both: ``open_link`` hands ``connect_timeout_s`` to MAVSDK's discovery too."""
+    from avdm_uav.control import ControlLaw, level_command
+    from avdm_uav.link.flight import open_link
+    from avdm_uav.link.session import SessionConfig, State
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # free now; nobody will send on it
+    url = f"udpin://127.0.0.1:{port}" if backend == "mavsdk" else f"udpin:127.0.0.1:{port}"
+    law = ControlLaw.CLIMB_RATE
+    link = open_link(backend, url, law, level_command(law, 0.5), SessionConfig(connect_timeout_s=1.0))
+    t0 = time.monotonic()
+    try:
+        link.begin(0.0)
+        while link.state is not State.FAILED and time.monotonic() - t0 < 8.0:
+            link.service(time.monotonic() - t0)
+            time.sleep(0.01)
+        failed_after = time.monotonic() - t0
+    finally:
+        link.close()
+    assert link.state is State.FAILED
+    assert link.reason == f"no autopilot heartbeat on {url} within 1 s"
+    assert 0.9 < failed_after < 3.0  # the 1 s asked for, not a default of the backend

@@ -106,3 +106,25 @@ def test_that_setpoints_keep_their_rate_whatever_the_jitter_of_the_calls() -> No
             due = _next_due(due if sent > 1 else t, t, 1 / 50)
         t += 0.005 + rnd.uniform(-0.002, 0.002)  # frames at 200 Hz with jitter
     assert 2990 <= sent <= 3010
+
+
+def test_that_no_heartbeat_within_the_connect_timeout_fails_the_link_with_a_reason() -> None:
+    mem = MemoryLink(Wire(1, 1), Wire(255, 191))  # nobody on the other end
+    law = ControlLaw.CLIMB_RATE
+    session = OffboardSession(SessionConfig(connect_timeout_s=2.0), law, level_command(law, 0.5), peer="udpin:0.0.0.0:14550")
+    link = MavlinkFlightLink(session, mem.b)
+    link.begin(0.0)
+    for i in range(1, 201):  # up to the timeout: still waiting
+        link.service(i / 100)
+        assert link.state is State.WAIT_HEARTBEAT
+    link.service(2.01)
+    assert link.state is State.FAILED
+    assert link.reason == "no autopilot heartbeat on udpin:0.0.0.0:14550 within 2 s"
+
+
+def test_that_a_heartbeat_within_the_connect_timeout_starts_the_handshake() -> None:
+    rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE)
+    rig.session = OffboardSession(SessionConfig(connect_timeout_s=0.5), ControlLaw.CLIMB_RATE, rig.session.command)
+    rig.link = MavlinkFlightLink(rig.session, rig.mem.b)
+    rig.run(3.0)
+    assert rig.session.state is State.ACTIVE and rig.session.reason is None
