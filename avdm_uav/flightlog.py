@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import base64
 import contextlib
-import enum
 import io
 import json
 import logging
@@ -67,6 +66,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from avdm_uav import __version__
 from avdm_uav.errors import AVDMError, ConfigError, check_mono8
+from avdm_uav.jsonsafe import finite_or_none, json_safe
 
 if TYPE_CHECKING:  # only for the annotations: the recorder needs neither the model nor the controller
     from avdm_uav.control.follower import Command
@@ -147,45 +147,6 @@ _MEDIA_TYPES = {".yaml": "application/yaml", ".yml": "application/yaml", ".json"
 
 
 # -- JSON --------------------------------------------------------------------------------
-def _num(x: float | None) -> float | None:
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def _json(value: Any) -> Any:
-    """A JSON-safe copy: NaN/inf -> None, numpy -> Python, bytes -> str (or a list if not text)."""
-    if value is None or isinstance(value, bool):
-        return value
-    if isinstance(value, str):
-        return str(value)  # a StrEnum becomes its plain value
-    if isinstance(value, int):
-        return int(value)
-    if isinstance(value, float):
-        return _num(value)
-    if isinstance(value, np.ndarray):
-        return _json(value.tolist())
-    if isinstance(value, np.generic):
-        return _json(value.item())
-    if isinstance(value, bytes | bytearray | memoryview):
-        raw = bytes(value).rstrip(b"\0")  # MAVLink char[] fields are NUL padded
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError:
-            return list(bytes(value))
-        return text if text.isprintable() else list(bytes(value))
-    if isinstance(value, Mapping):
-        return {str(k): _json(v) for k, v in value.items()}
-    if isinstance(value, list | tuple | set | frozenset):
-        return [_json(v) for v in value]
-    if isinstance(value, enum.Enum):
-        return _json(value.value)
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    return str(value)
-
-
 def _dumps(obj: Any) -> bytes:
     return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
 
@@ -199,7 +160,7 @@ def _config_metadata(config: Mapping[str, Any]) -> dict[str, str]:
             raise ConfigError(f"config key {key!r}: flight-log config keys are strings")
         if key in _RESERVED_KEYS:
             raise ConfigError(f"config key {key!r}: reserved by the flight log ({', '.join(_RESERVED_KEYS)})")
-        out[key] = json.dumps(_json(value), allow_nan=False)
+        out[key] = json.dumps(json_safe(value), allow_nan=False)
     out["format_version"] = str(FORMAT_VERSION)
     out["recorder"] = RECORDER
     return out
@@ -305,33 +266,33 @@ class FlightRecorder:
             return  # not recording: skip the encoding
         rows, cols = frame.shape
         head = _dumps({"timestamp": {"sec": log_time // 1_000_000_000, "nsec": log_time % 1_000_000_000}, "frame_id": FRAME_ID,
-                       "width": cols, "height": rows, "encoding": "mono8", "step": cols, "seq": int(seq), "t_s": _num(t_s)})  # fmt: skip
+                       "width": cols, "height": rows, "encoding": "mono8", "step": cols, "seq": int(seq), "t_s": finite_or_none(t_s)})  # fmt: skip
         # base64 never needs JSON escaping: splicing it in saves json's scan of ~5 kB per frame
         data = b"".join((head[:-1], b',"data":"', base64.b64encode(np.ascontiguousarray(frame).tobytes()), b'"}'))
         self._write(FRAME_TOPIC, log_time, data, int(seq))
 
     def estimate(self, seq: int, t_s: float, est: Estimate, log_time_ns: int | None = None) -> None:
         reason = None if est.reason is None else str(est.reason)
-        message = {"seq": int(seq), "t_s": _num(t_s), "omega_deg_s": _num(est.omega_deg_s), "valid": bool(est.valid),
-                   "reason": reason, "contrast": _num(est.contrast), "period_deg": _num(est.period_deg),
-                   "response": _num(est.response), "frame_index": int(est.frame_index)}  # fmt: skip
+        message = {"seq": int(seq), "t_s": finite_or_none(t_s), "omega_deg_s": finite_or_none(est.omega_deg_s), "valid": bool(est.valid),
+                   "reason": reason, "contrast": finite_or_none(est.contrast), "period_deg": finite_or_none(est.period_deg),
+                   "response": finite_or_none(est.response), "frame_index": int(est.frame_index)}  # fmt: skip
         self._write(ESTIMATE_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
     def command(self, seq: int, t_s: float, cmd: Command, sent: bool, log_time_ns: int | None = None) -> None:
         """One controller command; ``sent``: it went out to the autopilot as a setpoint."""
-        message = {"seq": int(seq), "t_s": _num(t_s), "law": str(cmd.law), "climb_rate_m_s": _num(cmd.climb_rate_m_s),
-                   "thrust_norm": _num(cmd.thrust_norm), "phase": str(cmd.phase), "omega_deg_s": _num(cmd.omega_deg_s),
-                   "omega_set_deg_s": _num(cmd.omega_set_deg_s), "error_deg_s": _num(cmd.error_deg_s),
+        message = {"seq": int(seq), "t_s": finite_or_none(t_s), "law": str(cmd.law), "climb_rate_m_s": finite_or_none(cmd.climb_rate_m_s),
+                   "thrust_norm": finite_or_none(cmd.thrust_norm), "phase": str(cmd.phase), "omega_deg_s": finite_or_none(cmd.omega_deg_s),
+                   "omega_set_deg_s": finite_or_none(cmd.omega_set_deg_s), "error_deg_s": finite_or_none(cmd.error_deg_s),
                    "reason": None if cmd.reason is None else str(cmd.reason), "sent": bool(sent)}  # fmt: skip
         self._write(COMMAND_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
     def event(self, t_s: float, text: str, log_time_ns: int | None = None) -> None:
-        self._write(EVENT_TOPIC, self._log_time(log_time_ns), {"t_s": _num(t_s), "text": str(text)})
+        self._write(EVENT_TOPIC, self._log_time(log_time_ns), {"t_s": finite_or_none(t_s), "text": str(text)})
 
     def mavlink(self, name: str, fields: dict, log_time_ns: int | None = None) -> None:
         """A received MAVLink message ``name`` (e.g. ``"HEARTBEAT"``) as a dict of its fields."""
         check_mavlink_name(name)
-        self._write(MAVLINK_TOPIC_PREFIX + name, self._log_time(log_time_ns), _json(fields))
+        self._write(MAVLINK_TOPIC_PREFIX + name, self._log_time(log_time_ns), json_safe(fields))
 
     # -- writing -----------------------------------------------------------------------
     def _log_time(self, log_time_ns: int | None) -> int:

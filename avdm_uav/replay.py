@@ -26,6 +26,7 @@ from avdm_uav.control import ControlLaw, ControllerConfig, TerrainFollower
 from avdm_uav.detectors import get_detector
 from avdm_uav.errors import ConfigError
 from avdm_uav.flightlog import FlightLog, read_flight
+from avdm_uav.jsonsafe import finite_or_none
 from avdm_uav.model import AVDMConfig, Estimate
 
 
@@ -55,10 +56,6 @@ def _same(a: float | None, b: float) -> bool:
     if a is None:
         return not math.isfinite(b)
     return a == b
-
-
-def _num(x: float) -> float | None:
-    return x if math.isfinite(x) else None
 
 
 def load_frames(source: str | Path, frame_rate_hz: float | None = None, pixel_pitch_in_deg: float | None = None,
@@ -158,7 +155,7 @@ def compare_with_log(result: ReplayResult) -> dict[str, Any]:
             validity_differs += 1
         if not same and identical:
             identical = False
-            first_diff = {"seq": seq, "t_s": t_s, "logged": e["omega_deg_s"], "replayed": _num(est.omega_deg_s),
+            first_diff = {"seq": seq, "t_s": t_s, "logged": e["omega_deg_s"], "replayed": finite_or_none(est.omega_deg_s),
                           "logged_reason": e["reason"], "replayed_reason": None if est.reason is None else str(est.reason)}  # fmt: skip
     seqs = [f[0] for f in result.source.frames]
     missing = sum(max(0, b - a - 1) for a, b in itertools.pairwise(seqs))  # frames a damaged log lost
@@ -202,8 +199,8 @@ def replay_controller(result: ReplayResult, controller: ControllerConfig) -> dic
                     max_diff = max(max_diff, abs(c[field_name] - v))
     return {
         "law": str(controller.law),
-        "omega_set_deg_s": _num(follower.omega_set_deg_s),
-        "calibrated_at_s": _num(follower.calibrated_at_s),
+        "omega_set_deg_s": finite_or_none(follower.omega_set_deg_s),
+        "calibrated_at_s": finite_or_none(follower.calibrated_at_s),
         "compared": compared,
         "identical": identical if log is not None and compared > 0 else None,  # None: nothing to compare
         "max_abs_diff": max_diff,

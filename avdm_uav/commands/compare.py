@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from avdm_uav.commands.sitl import _finite_or_none
+from avdm_uav.jsonsafe import json_safe
 from avdm_uav.sweep import map_jobs
 
 
@@ -92,7 +92,7 @@ def run(
         "table": rows,
         "flights": summaries,
     }
-    (out / "compare.json").write_text(json.dumps(_finite_or_none(doc), indent=1, allow_nan=False) + "\n")
+    (out / "compare.json").write_text(json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n")
     if not quiet:
         print(text)
         print(f"{len(work)} flights in {doc['wall_s']:.1f} s; wrote {out / 'compare.json'}")

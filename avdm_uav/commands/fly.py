@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from avdm_uav.camera_sources import EndOfSource, open_source
-from avdm_uav.commands.sitl import _finite_or_none
 from avdm_uav.companion import CentreCrop, Companion, OffboardPilot
 from avdm_uav.control import ControlLaw, TerrainFollower, level_command
 from avdm_uav.detectors import get_detector
+from avdm_uav.jsonsafe import json_safe
 from avdm_uav.link.flight import FlightLink, open_link
 from avdm_uav.link.mavwire import load_key
 from avdm_uav.link.session import SessionConfig, State
@@ -213,7 +213,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "discovered_after_s": link.discovered_after_s,
         "recording": rec,
     }
-    summary = _finite_or_none(summary)  # NaN (not measured) is None, in the file and for callers
+    summary = json_safe(summary)  # NaN (not measured) is None, in the file and for callers
     (out / "fly_summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     with (out / "fly_trace.csv").open("w", newline="") as fh:
         w = csv.writer(fh)

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 
 from avdm_uav import plots
-from avdm_uav.commands.sitl import _finite_or_none
 from avdm_uav.companion import CompanionConfig
 from avdm_uav.control import ControllerConfig
 from avdm_uav.errors import ConfigError
+from avdm_uav.jsonsafe import json_safe
 from avdm_uav.model import AVDMConfig, DecoderKind
 from avdm_uav.paths import DEFAULT_AVDM_CONFIG, shipped
 from avdm_uav.replay import compare_with_log, load_frames, model_from_log, replay, replay_controller, resampled
@@ -84,7 +84,7 @@ def run(
     if is_log:
         result.comparison = compare_with_log(result)
     doc = _document(result, source, config)
-    (out / "replay.json").write_text(json.dumps(_finite_or_none(doc), indent=1, allow_nan=False) + "\n")
+    (out / "replay.json").write_text(json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n")
     t = np.array([t for _, t, _ in result.estimates])
     replayed = np.array([e.omega_deg_s for _, _, e in result.estimates])
     logged = None

@@ -13,18 +13,8 @@ import numpy as np
 
 from avdm_uav import plots
 from avdm_uav.configio import to_mapping
+from avdm_uav.jsonsafe import json_safe
 from avdm_uav.progress import Progress
-
-
-def _finite_or_none(v: Any) -> Any:
-    """JSON-safe: NaN and inf become null, recursively (JSON has no NaN)."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _finite_or_none(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_finite_or_none(x) for x in v]
-    return v
 
 
 def write_trace_csv(path: Path, trace: dict[str, np.ndarray], reasons: list[str | None]) -> None:
@@ -92,7 +82,7 @@ def run(
         rec = recording.close()
     summary = summarise(result)
     summary["recording"] = rec
-    (out / "summary.json").write_text(json.dumps(_finite_or_none(summary), indent=2, allow_nan=False) + "\n")
+    (out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     write_trace_csv(out / "trace.csv", result.trace, result.reasons)
     title = f"{scenario.config.name}, seed {scenario.config.seed}, {result.detector}: " + (
         "crashed" if summary["crashed"] else f"following ratio {summary['following_ratio']:.3f}"
@@ -263,7 +253,7 @@ def run_realtime(
             src.replace(out / name)
             rec[key] = str(out / name)
     summary["recording"] = rec
-    (out / "summary.json").write_text(json.dumps(_finite_or_none(summary), indent=2, allow_nan=False) + "\n")
+    (out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     write_trace_csv(out / "trace.csv", trace, reasons)
     title = f"{scenario.config.name} (real time, {backend}, {autopilot}), seed {scenario.config.seed}: " + (
         "crashed" if summary["crashed"] else f"following ratio {summary['following_ratio']:.3f}"
