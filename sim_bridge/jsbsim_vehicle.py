@@ -171,6 +171,7 @@ class JSBSimVehicle:
         set_("inertia/pointmass-weight-lbs[0]", cfg.mass_kg / KG_PER_SLUG * LBS_PER_SLUG)
         set_("fcs/drag-k-n-per-m-s", cfg.drag_k_n_per_m_s)
         set_("fcs/forward-speed-cmd-m-s", cfg.forward_speed_m_s)
+        self._forward_speed_cmd_m_s = cfg.forward_speed_m_s
         set_("fcs/speed-hold-gain-n-per-m-s", cfg.mass_kg / cfg.speed_hold_time_constant_s)
         set_("fcs/lift-cmd-n", 0.0)
         self._lift_n = 0.0
@@ -195,6 +196,7 @@ class JSBSimVehicle:
         by the weight (``rest_agl_m``), so the first state is already on the ground and,
         without lift, it stays at that height."""
         state = self.reset(x0_m, self._terrain_at(x0_m) + self.rest_agl_m, 0.0, 0.0)
+        self.set_forward_speed_m_s(0.0)  # on the ground the hold stands in for friction: it stays put
         # run_ic evaluated the contact forces there: they must carry the weight.
         gear_n = -self._node("forces/fbz-gear-lbs").get_double_value() * N_PER_LBF
         if not math.isclose(gear_n, self.hover_lift_n, rel_tol=1e-5):
@@ -203,6 +205,15 @@ class JSBSimVehicle:
                 f"(spring constants read from {MODEL_FILE}: {self.skid_spring_n_per_m} N/m in all)"
             )
         return state
+
+    def set_forward_speed_m_s(self, v_m_s: float) -> None:
+        """The forward-speed hold's setpoint, m/s north (0: brake to a stop); a no-op if unchanged."""
+        if not math.isfinite(v_m_s):
+            raise ValueError(f"v_m_s: must be finite, got {v_m_s!r}")
+        if v_m_s != self._forward_speed_cmd_m_s:
+            self._set("fcs/forward-speed-cmd-m-s", float(v_m_s))
+            self._forward_speed_cmd_m_s = float(v_m_s)
+            self._reevaluate_forces()
 
     def step(self, lift_n: float) -> VehicleState:
         """Hold ``lift_n`` (N, up, clamped >= 0) over one step of dt and return the new state."""

@@ -68,16 +68,22 @@ class SimWorld:
         self.lift_n = self.autopilot.weight_n
         self.state: VehicleState = self.vehicle.state
         self._lift = lift if lift is not None else self._autopilot_lift
+        self._cruise_m_s = c.vehicle.forward_speed_m_s
         self._step = 0
 
     def _autopilot_lift(self, s: VehicleState, dt_s: float) -> float:
         return self.autopilot.lift_n(s.altitude_m, s.vz_up_m_s, dt_s)
 
     def advance_frame(self) -> VehicleState:
-        """Physics up to the next frame time; the autopilot's loop runs at its own rate."""
+        """Physics up to the next frame time; the autopilot's loop runs at its own rate.
+
+        On the ground the forward-speed hold is set to 0, standing in for the friction the
+        skids do not model (a landed vehicle stays where it is); in the air it cruises.
+        """
         veh, lift = self.vehicle, self._lift
         loop_dt = self.steps_per_loop * self.dt_s
         s = self.state
+        veh.set_forward_speed_m_s(0.0 if s.ground_contact else self._cruise_m_s)  # a no-op in flight
         for _ in range(self.steps_per_frame):
             if self._step % self.steps_per_loop == 0:
                 self.lift_n = lift(s, loop_dt)

@@ -176,6 +176,21 @@ def test_that_a_world_started_on_the_ground_is_on_the_ground_from_its_first_stat
     assert all(s.ground_contact for s in states)
     assert max(abs(s.agl_m - rest_agl_m) for s in states) < 1e-6
     assert max(abs(s.vz_up_m_s) for s in states) < 1e-5
+    assert max(abs(s.x_m - world.scenario.start_x_m) for s in states) < 1e-9  # disarmed, it does not slide
+    assert max(abs(s.vx_m_s) for s in states) < 1e-9
+
+
+def test_that_a_world_taking_off_from_the_ground_cruises_once_airborne() -> None:
+    from sim_bridge.lockstep import SimWorld
+    from sim_bridge.scenario import load_scenario
+    from tests.conftest import CONFIGS
+
+    scenario = load_scenario(CONFIGS / "scenarios" / "flat.yaml")
+    world = SimWorld(scenario, lift=lambda s, dt: 1.2 * world.vehicle.hover_lift_n, on_ground=True)
+    states = [world.advance_frame() for _ in range(round(2.0 * scenario.config.camera.frame_rate_hz))]
+    lifted = next(i for i, s in enumerate(states) if not s.ground_contact)
+    assert all(abs(s.vx_m_s) < 1e-9 for s in states[:lifted])  # on the skids until it lifts off
+    assert states[-1].vx_m_s == pytest.approx(scenario.config.vehicle.forward_speed_m_s, rel=0.01)
 
 
 def test_that_without_lift_it_falls_lands_on_its_skids_and_reports_ground_contact() -> None:
