@@ -62,6 +62,7 @@ __all__ = ["RecorderProcess"]
 PIPE_BYTES = 1 << 20  # the pipe's capacity where F_SETPIPE_SZ allows it (Linux: pipe-max-size, 1 MiB by default)
 _F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
 BACKLOG_BYTES = 64 * 2**20  # real time: records queued here while the recorder is behind (~80 s of 66 x 60 frames at 200 Hz)
+RECORDER_NICE = 10  # the recorder's scheduling niceness: a frame's setpoint never waits behind a zstd chunk
 BATCH_BYTES = 32 * 1024  # records are written to the pipe in batches of about this size ...
 BATCH_S = 0.02  # ... or this age, whichever comes first (one write per ~8 frames instead of 3 per frame)
 _LEN = struct.Struct("<I")
@@ -372,6 +373,8 @@ def serve(records: BinaryIO, replies: BinaryIO) -> int:
 def main() -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):  # the flight, not the terminal, ends the log
         signal.signal(sig, signal.SIG_IGN)
+    with contextlib.suppress(OSError):  # the log yields the CPU to the flight (pipe and backlog absorb the wait)
+        os.nice(RECORDER_NICE)
     replies = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # a stray print must not corrupt the replies
     return serve(sys.stdin.buffer, replies)

@@ -191,3 +191,13 @@ def test_that_ctrl_c_and_sigterm_do_not_end_the_recording(tmp_path: Path) -> Non
     assert rec.error is None and rec.counts[FRAME_TOPIC] == 100
     log = read_flight(tmp_path / "f.mcap")
     assert not log.recovered and len(log.frames) == 100
+
+
+def test_that_the_recorder_yields_the_cpu_to_the_flight(tmp_path: Path) -> None:
+    """Niced, so that a frame's setpoint never waits behind the recorder's compression."""
+    from avdm_uav.flightlog_process import RECORDER_NICE
+
+    with RecorderProcess(tmp_path / "f.mcap", CONFIG) as rec:
+        assert os.getpriority(os.PRIO_PROCESS, rec.pid) == min(19, os.getpriority(os.PRIO_PROCESS, 0) + RECORDER_NICE)
+        send_frames(rec, range(5))
+    assert rec.counts[FRAME_TOPIC] == 5
