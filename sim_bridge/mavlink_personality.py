@@ -17,6 +17,7 @@ from typing import Any
 from avdm_uav.configio import require
 from avdm_uav.errors import ConfigError
 from avdm_uav.link.mavwire import (
+    APM_BRAKE,
     APM_GUIDED,
     APM_LAND,
     APM_LOITER,
@@ -42,7 +43,6 @@ DEFAULT_RATES_HZ = {
     "HOME_POSITION": 0.2,
 }
 STREAMS = tuple(DEFAULT_RATES_HZ)  # the telemetry messages the vehicle can stream
-APM_BRAKE = 17  # ArduCopter BRAKE: stop and hold (what MAVSDK's Offboard.stop asks an ArduPilot copter for)
 APM_GUIDED_FLAGS = mav.MAV_MODE_FLAG_STABILIZE_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
 
 

@@ -46,7 +46,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from avdm_uav.link.mavwire import mav, px4_custom_mode, px4_mode_parts
+from avdm_uav.link.mavwire import GUID_OPTIONS_THRUST_BIT, mav, px4_custom_mode, px4_mode_parts
 from sim_bridge.autopilot import AutopilotMode, InnerController
 from sim_bridge.mavlink_personality import (
     PROFILES,
@@ -71,7 +71,6 @@ FORCE_MAGIC = 21196  # ARM_DISARM param2 that forces a disarm in the air
 TAKEOFF_ACCEPT_M = 0.1  # a takeoff is done this close to its height
 EPS_S = 1e-9
 RANGE_MAX_CM = 65000  # DISTANCE_SENSOR: the truth, clamped to what uint16 centimetres hold
-APM_THRUST_IS_THRUST = 8  # GUID_OPTIONS bit 3
 STREAM_IDS = {getattr(mav, f"MAVLINK_MSG_ID_{name}"): name for name in STREAMS}
 _S = mav.MAV_SYS_STATUS_SENSOR_3D_GYRO, mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL, mav.MAV_SYS_STATUS_SENSOR_3D_MAG
 SENSORS = sum(_S) | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_PREARM_CHECK
@@ -396,7 +395,7 @@ class VehicleEndpoint:
         if not finite(msg.thrust):
             return self._reject(now_s, "SET_ATTITUDE_TARGET thrust not finite")
         thrust = min(1.0, max(0.0, msg.thrust))
-        if self._profile.px4 or int(self._params["GUID_OPTIONS"]) & APM_THRUST_IS_THRUST:
+        if self._profile.px4 or int(self._params["GUID_OPTIONS"]) & GUID_OPTIONS_THRUST_BIT:
             return self._setpoint(("thrust", thrust), now_s)
         c = self.autopilot.config  # ArduPilot: 0.5 = hold, 1 = max climb, 0 = max descent
         climb = (thrust - 0.5) * 2.0 * (c.max_climb_m_s if thrust >= 0.5 else c.max_descent_m_s)

@@ -55,6 +55,8 @@ APM_ALT_HOLD = 2
 APM_GUIDED = 4
 APM_LOITER = 5
 APM_LAND = 9
+APM_BRAKE = 17  # stop and hold (what MAVSDK's Offboard.stop asks an ArduPilot copter for)
+GUID_OPTIONS_THRUST_BIT = 8  # ArduPilot GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust, not a climb rate
 
 
 def px4_custom_mode(main: int, sub: int = 0) -> int:
@@ -175,7 +177,27 @@ class Wire:
         return out
 
 
-class MavConnection:
+class _Transport:
+    """What both transports share: counting, and the tlog of every packet each way."""
+
+    tlog: TlogWriter | None
+    sent: int
+    received: int
+
+    def _sent_packet(self, data: bytes) -> None:
+        self.sent += 1
+        if self.tlog is not None:
+            self.tlog.write(data)
+
+    def _parsed(self, msgs: list[Any]) -> list[Any]:
+        self.received += len(msgs)
+        if self.tlog is not None:
+            for m in msgs:
+                self.tlog.write(m.get_msgbuf())
+        return msgs
+
+
+class MavConnection(_Transport):
     """MAVLink over a pymavlink connection URL (UDP, TCP or serial), non-blocking."""
 
     def __init__(self, url: str, wire: Wire, tlog: TlogWriter | None = None) -> None:
@@ -186,7 +208,7 @@ class MavConnection:
             self._port = mavutil.mavlink_connection(url, source_system=wire.mav.srcSystem, source_component=wire.mav.srcComponent)
         except Exception as exc:  # pymavlink raises bare exceptions for bad URLs and busy ports
             raise ValueError(f"cannot open MAVLink connection {url!r}: {exc}") from None
-        self._datagram = url.startswith(("udp", "udpin:", "udpout:", "udpbcast:"))
+        self._datagram = url.startswith("udp")  # udpin:, udpout:, udpbcast:
         self.sent = 0
         self.received = 0
 
@@ -196,9 +218,7 @@ class MavConnection:
             self._port.write(data)
         except OSError:
             return  # udpin: no peer yet; a closed peer: the next send may find it again
-        self.sent += 1
-        if self.tlog is not None:
-            self.tlog.write(data)
+        self._sent_packet(data)
 
     def poll(self, max_reads: int = 64) -> list[Any]:
         """All messages that have arrived (never blocks)."""
@@ -206,18 +226,11 @@ class MavConnection:
         for _ in range(max_reads):
             try:
                 data = self._port.recv(65535)
-            except (BlockingIOError, ConnectionRefusedError, TimeoutError):
-                break
-            except OSError:
+            except OSError:  # nothing waiting (BlockingIOError), a refused or closed peer
                 break
             if not data:
                 break
-            msgs = self.wire.parse(bytes(data), datagram=self._datagram)
-            self.received += len(msgs)
-            if self.tlog is not None:
-                for m in msgs:
-                    self.tlog.write(m.get_msgbuf())
-            out.extend(msgs)
+            out.extend(self._parsed(self.wire.parse(bytes(data), datagram=self._datagram)))
         return out
 
     def close(self) -> None:
@@ -225,7 +238,7 @@ class MavConnection:
             self._port.close()
 
 
-class MemoryEndpoint:
+class MemoryEndpoint(_Transport):
     """One side of an in-process link: the same send/poll as ``MavConnection``."""
 
     def __init__(
@@ -241,9 +254,7 @@ class MemoryEndpoint:
     def send(self, msg: Any) -> None:
         data = self.wire.pack(msg)
         self._out.append(data)
-        self.sent += 1
-        if self.tlog is not None:
-            self.tlog.write(data)
+        self._sent_packet(data)
 
     def send_bytes(self, data: bytes) -> None:
         """Raw bytes (for tests: garbage, forged packets)."""
@@ -252,12 +263,7 @@ class MemoryEndpoint:
     def poll(self, max_reads: int = 1 << 30) -> list[Any]:
         out: list[Any] = []
         while self._in and max_reads > 0:
-            msgs = self.wire.parse(self._in.popleft(), datagram=True)
-            self.received += len(msgs)
-            if self.tlog is not None:
-                for m in msgs:
-                    self.tlog.write(m.get_msgbuf())
-            out.extend(msgs)
+            out.extend(self._parsed(self.wire.parse(self._in.popleft(), datagram=True)))
             max_reads -= 1
         return out
 

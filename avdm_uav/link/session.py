@@ -29,6 +29,7 @@ from avdm_uav.control import Command, ControlLaw
 from avdm_uav.link.mavwire import (
     APM_GUIDED,
     APM_LOITER,
+    GUID_OPTIONS_THRUST_BIT,
     PX4_MAIN_AUTO,
     PX4_MAIN_OFFBOARD,
     PX4_SUB_AUTO_LOITER,
@@ -39,7 +40,6 @@ from avdm_uav.link.mavwire import (
 # SET_POSITION_TARGET_LOCAL_NED: use vx, vy, vz only (ignore position, acceleration, yaw, yaw rate).
 VELOCITY_TYPE_MASK = 0b110111000111  # 3527, as ArduPilot documents; PX4 accepts it too
 ATTITUDE_TYPE_MASK = 0b00000111  # SET_ATTITUDE_TARGET: ignore body rates, use attitude + thrust
-GUID_OPTIONS_THRUST_BIT = 8
 
 
 class Autopilot(enum.StrEnum):
