@@ -9,7 +9,7 @@ after it). ``open_source(spec)`` picks the source from a string:
     an existing directory           images sorted by name (``FolderSource``, needs a frame rate)
     an existing file                a video file (``VideoSource``, the video's own timestamps)
 
-OpenCV goes through ``avdm_uav.cv`` and ZeroMQ through ``avdm_uav.framestream``; this module
+OpenCV goes through ``avdm_common.cv`` and ZeroMQ through ``avdm_common.framestream``; this module
 imports neither library. A source that cannot be used (a missing file, a device that does
 not open, a corrupt or odd-sized image) raises ``SourceError`` naming it and what is wrong.
 """
@@ -26,9 +26,9 @@ from typing import Protocol, Self, runtime_checkable
 
 import numpy as np
 
-from avdm_uav import cv
-from avdm_uav.errors import AVDMError
-from avdm_uav.framestream import EndOfStream, FrameSubscriber
+from avdm_common import cv
+from avdm_common.errors import AVDMError
+from avdm_common.framestream import EndOfStream, FrameSubscriber
 
 __all__ = [
     "ACCEPTED_FORMS",

@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avdm_uav.configio import require
+from avdm_common.configio import require
+from avdm_common.errors import FrameError
 from avdm_uav.control import Command, TerrainFollower
 from avdm_uav.detectors import Detector
-from avdm_uav.errors import FrameError
 from avdm_uav.link.flight import FlightLink
 from avdm_uav.model import Estimate
 

@@ -64,8 +64,8 @@ from mcap.reader import breakup_chunk, make_reader
 from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
+from avdm_common.errors import AVDMError, ConfigError, check_mono8
 from avdm_uav import __version__
-from avdm_uav.errors import AVDMError, ConfigError, check_mono8
 from avdm_uav.jsonsafe import finite_or_none, json_safe
 
 if TYPE_CHECKING:  # only for the annotations: the recorder needs neither the model nor the controller

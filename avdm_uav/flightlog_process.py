@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple
 
 import numpy as np
 
-from avdm_uav.errors import check_mono8
+from avdm_common.errors import check_mono8
 from avdm_uav.flightlog import (
     FlightLogError,
     FlightRecorder,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPO_ROOT / "configs"

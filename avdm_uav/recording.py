@@ -16,12 +16,12 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.configio import to_mapping
+from avdm_common.mavwire import TlogWriter
 from avdm_uav import __version__
-from avdm_uav.configio import to_mapping
 from avdm_uav.control import Command
 from avdm_uav.flightlog import FlightLogError
 from avdm_uav.flightlog_process import RecorderProcess
-from avdm_uav.link.mavwire import TlogWriter
 from avdm_uav.model import Estimate
 
 MCAP_NAME = "flight.mcap"

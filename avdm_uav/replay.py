@@ -18,13 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from avdm_uav import cv
+from avdm_common import cv
+from avdm_common.configio import build
+from avdm_common.errors import ConfigError
 from avdm_uav.camera_sources import EndOfSource, SourceError, open_source
 from avdm_uav.companion import FOLLOWER_RESET, CentreCrop, CompanionConfig
-from avdm_uav.configio import build
 from avdm_uav.control import ControlLaw, ControllerConfig, TerrainFollower
 from avdm_uav.detectors import get_detector
-from avdm_uav.errors import ConfigError
 from avdm_uav.flightlog import FlightLog, read_flight
 from avdm_uav.jsonsafe import finite_or_none
 from avdm_uav.model import AVDMConfig, Estimate

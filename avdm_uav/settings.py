@@ -10,10 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from avdm_common.configio import build, load_yaml, require
+from avdm_common.errors import ConfigError
 from avdm_uav.companion import CompanionConfig
-from avdm_uav.configio import build, load_yaml, require
 from avdm_uav.control import ControllerConfig
-from avdm_uav.errors import ConfigError
 from avdm_uav.model import AVDM, AVDMConfig
 
 SCENARIO_KEYS = {"vehicle", "terrain", "texture", "autopilot", "physics_rate_hz", "start_agl_m"}

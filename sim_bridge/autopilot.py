@@ -12,7 +12,7 @@ import enum
 import math
 from dataclasses import dataclass
 
-from avdm_uav.configio import require
+from avdm_common.configio import require
 
 
 class AutopilotMode(enum.StrEnum):

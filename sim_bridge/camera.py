@@ -35,8 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from avdm_uav.configio import require
-from avdm_uav.errors import ConfigError
+from avdm_common.configio import require
+from avdm_common.errors import ConfigError
 from sim_bridge import render_kernels as rk
 from sim_bridge.terrain import Terrain, coerce_enum
 from sim_bridge.textures import GroundTexture

@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from avdm_uav.errors import AVDMError
+from avdm_common.errors import AVDMError
 
 
 def cmd_serve(args: argparse.Namespace) -> int:

@@ -47,7 +47,7 @@ from pathlib import Path
 
 import jsbsim
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 
 CONFIGS_DIR = Path(__file__).resolve().parents[1] / "configs"  # JSBSim root: aircraft/hover/hover.xml
 MODEL_NAME = "hover"

@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.mavwire import MemoryEndpoint, MemoryLink, Wire
 from avdm_uav.companion import CentreCrop, Companion, OffboardPilot
 from avdm_uav.control import Command, Phase, TerrainFollower, level_command
 from avdm_uav.detectors import get_detector
 from avdm_uav.link.flight import MavlinkFlightLink
-from avdm_uav.link.mavwire import MemoryEndpoint, MemoryLink, Wire
 from avdm_uav.link.session import OffboardSession, SessionConfig, State
 from avdm_uav.model import Estimate
 from avdm_uav.recording import FlightRecording

@@ -14,9 +14,9 @@ import struct
 from dataclasses import dataclass, field
 from typing import Any
 
-from avdm_uav.configio import require
-from avdm_uav.errors import ConfigError
-from avdm_uav.link.mavwire import (
+from avdm_common.configio import require
+from avdm_common.errors import ConfigError
+from avdm_common.mavwire import (
     APM_BRAKE,
     APM_GUIDED,
     APM_LAND,

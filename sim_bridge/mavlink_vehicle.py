@@ -46,7 +46,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from avdm_uav.link.mavwire import GUID_OPTIONS_THRUST_BIT, mav, px4_custom_mode, px4_mode_parts
+from avdm_common.mavwire import GUID_OPTIONS_THRUST_BIT, mav, px4_custom_mode, px4_mode_parts
 from sim_bridge.autopilot import AutopilotMode, InnerController
 from sim_bridge.mavlink_personality import (
     PROFILES,

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.configio import build, load_yaml, require
+from avdm_common.errors import ConfigError
 from avdm_uav.companion import CompanionConfig
-from avdm_uav.configio import build, load_yaml, require
 from avdm_uav.control import ControllerConfig
-from avdm_uav.errors import ConfigError
 from avdm_uav.model import AVDM, AVDMConfig
 from sim_bridge.autopilot import AutopilotConfig
 from sim_bridge.camera import CameraConfig

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from avdm_uav.framestream import FramePublisher
-from avdm_uav.link.mavwire import MavConnection, TlogWriter, Wire, load_key
+from avdm_common.framestream import FramePublisher
+from avdm_common.mavwire import MavConnection, TlogWriter, Wire, load_key
 from sim_bridge.lockstep import SimWorld
 from sim_bridge.mavlink_vehicle import EndpointConfig, Personality, VehicleEndpoint
 from sim_bridge.scenario import Scenario

@@ -34,8 +34,8 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from avdm_uav.configio import require
-from avdm_uav.errors import ConfigError
+from avdm_common.configio import require
+from avdm_common.errors import ConfigError
 
 X_START_M = -20.0  # the profile starts this far behind the origin
 MAX_SAMPLES = 20_000_000  # a profile finer or longer than this is a config mistake

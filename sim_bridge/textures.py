@@ -39,9 +39,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from avdm_uav import cv
-from avdm_uav.configio import require
-from avdm_uav.errors import ConfigError
+from avdm_common import cv
+from avdm_common.configio import require
+from avdm_common.errors import ConfigError
 from sim_bridge import render_kernels as rk
 from sim_bridge.terrain import coerce_enum
 

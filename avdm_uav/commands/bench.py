@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from avdm_uav import cv
+from avdm_common import cv
 from avdm_uav.detectors.config import FarnebackConfig
 from avdm_uav.model import AVDM, AVDMConfig
 

@@ -21,13 +21,13 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.mavwire import load_key
 from avdm_uav.camera_sources import EndOfSource, open_source
 from avdm_uav.companion import CentreCrop, Companion, OffboardPilot
 from avdm_uav.control import ControlLaw, TerrainFollower, level_command
 from avdm_uav.detectors import get_detector
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.link.flight import FlightLink, open_link
-from avdm_uav.link.mavwire import load_key
 from avdm_uav.link.session import SessionConfig, State
 from avdm_uav.recording import FlightRecording, attachments_for, camera_doc, flight_config
 from avdm_uav.settings import Loaded, load_settings

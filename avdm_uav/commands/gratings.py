@@ -10,8 +10,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from avdm_common.configio import to_mapping
 from avdm_uav import plots
-from avdm_uav.configio import to_mapping
 from avdm_uav.detectors import available_detectors
 from avdm_uav.detectors.config import PeersConfig
 from avdm_uav.experiments.gratings import DetectorMetrics, PointResult, SweepSpec, metrics, run_sweep

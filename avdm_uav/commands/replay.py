@@ -10,10 +10,10 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.errors import ConfigError
 from avdm_uav import plots
 from avdm_uav.companion import CompanionConfig
 from avdm_uav.control import ControllerConfig
-from avdm_uav.errors import ConfigError
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.model import AVDMConfig, DecoderKind
 from avdm_uav.paths import DEFAULT_AVDM_CONFIG, shipped

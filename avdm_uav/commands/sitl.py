@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.configio import to_mapping
 from avdm_uav import plots
-from avdm_uav.configio import to_mapping
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.progress import Progress
 

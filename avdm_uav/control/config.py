@@ -7,7 +7,7 @@ import enum
 import math
 from dataclasses import dataclass, field
 
-from avdm_uav.configio import require
+from avdm_common.configio import require
 
 
 class ControlLaw(enum.StrEnum):

@@ -7,8 +7,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from avdm_uav.configio import build, load_yaml, require
-from avdm_uav.errors import ConfigError
+from avdm_common.configio import build, load_yaml, require
+from avdm_common.errors import ConfigError
 
 
 @dataclass(frozen=True)

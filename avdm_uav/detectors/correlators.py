@@ -22,9 +22,9 @@ import math
 
 import numpy as np
 
+from avdm_common.errors import ConfigError
 from avdm_uav.detectors.base import PeerDetector, Window
 from avdm_uav.detectors.config import CHRConfig, HRBalancedConfig, HRConfig, PowerLaw
-from avdm_uav.errors import ConfigError
 from avdm_uav.model.config import AVDMConfig
 from avdm_uav.model.estimate import Invalid
 

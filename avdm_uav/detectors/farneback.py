@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from avdm_uav import cv
+from avdm_common import cv
 from avdm_uav.detectors.base import PeerDetector
 from avdm_uav.detectors.config import FarnebackConfig
 from avdm_uav.model.config import AVDMConfig

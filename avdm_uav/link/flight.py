@@ -150,7 +150,7 @@ def open_link(
     no autopilot is heard within ``session.connect_timeout_s``.
     """
     if backend == "pymavlink":
-        from avdm_uav.link.mavwire import MavConnection, Wire
+        from avdm_common.mavwire import MavConnection, Wire
 
         wire = Wire(session.system_id, session.component_id, key=key)
         return MavlinkFlightLink(

@@ -31,9 +31,9 @@ from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import Attitude, Offboard, OffboardError, VelocityNedYaw
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
+from avdm_common.errors import AVDMError
+from avdm_common.mavwire import TlogWriter, Wire
 from avdm_uav.control import Command, ControlLaw
-from avdm_uav.errors import AVDMError
-from avdm_uav.link.mavwire import TlogWriter, Wire
 from avdm_uav.link.session import Autopilot, SessionConfig, State, _next_due
 
 

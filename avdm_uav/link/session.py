@@ -25,8 +25,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from avdm_uav.control import Command, ControlLaw
-from avdm_uav.link.mavwire import (
+from avdm_common.mavwire import (
     APM_GUIDED,
     APM_LOITER,
     GUID_OPTIONS_THRUST_BIT,
@@ -36,6 +35,7 @@ from avdm_uav.link.mavwire import (
     mav,
     px4_mode_parts,
 )
+from avdm_uav.control import Command, ControlLaw
 
 # SET_POSITION_TARGET_LOCAL_NED: use vx, vy, vz only (ignore position, acceleration, yaw, yaw rate).
 VELOCITY_TYPE_MASK = 0b110111000111  # 3527, as ArduPilot documents; PX4 accepts it too

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 from avdm_uav.model import kernels as K
 from avdm_uav.model.config import AVDMConfig
 from avdm_uav.model.decoder import Decoded, make_decoder

@@ -14,8 +14,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from avdm_uav.configio import build, load_yaml, require
-from avdm_uav.errors import ConfigError
+from avdm_common.configio import build, load_yaml, require
+from avdm_common.errors import ConfigError
 
 # The paper's decoding constants (Table 1, eq 9); fitted for the authors' Matlab set-up.
 PAPER_A = 48.84

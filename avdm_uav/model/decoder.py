@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 from avdm_uav.model import kernels as K
 from avdm_uav.model.config import AVDMConfig, CalibrationTable, DecoderKind
 from avdm_uav.model.estimate import Invalid

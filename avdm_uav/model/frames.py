@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avdm_uav.errors import FrameError
+from avdm_common.errors import FrameError
 from avdm_uav.model.estimate import Invalid
 
 _SCALES = {np.dtype(np.uint8): 1.0 / 255.0, np.dtype(np.uint16): 1.0 / 65535.0}

@@ -15,9 +15,8 @@ import numpy as np
 import pytest
 import zmq
 
-from avdm_uav.camera_sources import EndOfSource, SourceFrame, StreamSource
-from avdm_uav.errors import FrameError
-from avdm_uav.framestream import (
+from avdm_common.errors import FrameError
+from avdm_common.framestream import (
     HEADER,
     MAGIC,
     VERSION,
@@ -28,6 +27,7 @@ from avdm_uav.framestream import (
     from_msg,
     to_msg,
 )
+from avdm_uav.camera_sources import EndOfSource, SourceFrame, StreamSource
 
 ROWS, COLS = 66, 60
 WAIT_S = 5.0  # the longest any single step may take before the test fails

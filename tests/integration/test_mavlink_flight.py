@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from avdm_common.mavwire import read_tlog
 from avdm_uav.commands import fly
-from avdm_uav.link.mavwire import read_tlog
 from tests.integration.simproc import FLAT, HILLS, serve
 
 pytestmark = pytest.mark.slow

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from avdm_common.errors import FrameError
 from avdm_uav.control.config import ControlLaw
 from avdm_uav.control.follower import Command, Phase
-from avdm_uav.errors import FrameError
 from avdm_uav.flightlog import COMMAND_TOPIC, ESTIMATE_TOPIC, EVENT_TOPIC, FRAME_TOPIC, FlightLogError, read_flight
 from avdm_uav.flightlog_process import PIPE_BYTES, RecorderProcess
 from avdm_uav.model.estimate import Estimate, Invalid

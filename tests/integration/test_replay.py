@@ -15,10 +15,10 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from avdm_common.mavwire import read_tlog
 from avdm_uav.cli import main
 from avdm_uav.commands import replay as replay_cmd
 from avdm_uav.commands import sitl
-from avdm_uav.link.mavwire import read_tlog
 from tests.conftest import CONFIGS
 
 pytestmark = pytest.mark.slow

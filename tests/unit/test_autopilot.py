@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 from sim_bridge.autopilot import AutopilotConfig, AutopilotMode, InnerController
 
 M, G, K = 1.0, 9.81, 0.1

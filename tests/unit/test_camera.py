@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from avdm_uav import cv
-from avdm_uav.errors import ConfigError
+from avdm_common import cv
+from avdm_common.errors import ConfigError
 from sim_bridge.camera import FWHM_PER_SIGMA, SKY_INTENSITY, Camera, CameraConfig, Projection
 from sim_bridge.terrain import Terrain, TerrainConfig, TerrainKind
 from sim_bridge.textures import GroundTexture, TextureConfig, TextureKind

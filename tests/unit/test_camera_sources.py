@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from avdm_uav import cv
+from avdm_common import cv
 from avdm_uav.camera_sources import (
     EndOfSource,
     FolderSource,

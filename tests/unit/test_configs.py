@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
+from avdm_common.errors import ConfigError
 from avdm_uav.configfiles import render_avdm_yaml, render_peers_yaml
 from avdm_uav.detectors.config import PeersConfig
-from avdm_uav.errors import ConfigError
 from avdm_uav.model import AVDM, AVDMConfig
 from tests.conftest import CONFIGS
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
+from avdm_common.errors import ConfigError
 from avdm_uav.control import CalibrationConfig, ControlLaw, ControllerConfig, KalmanConfig, Phase, TerrainFollower
-from avdm_uav.errors import ConfigError
 from avdm_uav.model import Estimate, Invalid
 
 DT = 0.005

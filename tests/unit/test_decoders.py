@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 from avdm_uav.model import AVDM, AVDMConfig, DecoderKind, Invalid
 from avdm_uav.model.decoder import contrast_gate, michelson, paper_omega
 from avdm_uav.model.fit import build_curves, fit_paper_decoder, fit_power_law

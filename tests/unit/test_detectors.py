@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from avdm_common.errors import FrameError
 from avdm_uav.detectors import Detector, available_detectors, get_detector
 from avdm_uav.detectors.config import PeersConfig
-from avdm_uav.errors import FrameError
 from avdm_uav.model import AVDMConfig, Estimate, Invalid
 from avdm_uav.paths import DEFAULT_PEERS_CONFIG
 from avdm_uav.stimuli import Eye, Grating, Waveform, grating_frames

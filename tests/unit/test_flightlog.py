@@ -18,9 +18,9 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from avdm_common.errors import ConfigError, FrameError
 from avdm_uav.control.config import ControlLaw
 from avdm_uav.control.follower import Command, Phase
-from avdm_uav.errors import ConfigError, FrameError
 from avdm_uav.flightlog import (
     COMMAND_TOPIC,
     ESTIMATE_TOPIC,

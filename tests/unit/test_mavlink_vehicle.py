@@ -13,8 +13,8 @@ from typing import Any
 
 import pytest
 
-from avdm_uav.errors import ConfigError
-from avdm_uav.link.mavwire import (
+from avdm_common.errors import ConfigError
+from avdm_common.mavwire import (
     APM_GUIDED,
     APM_LAND,
     APM_LOITER,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from avdm_uav.link.mavwire import (
+from avdm_common.mavwire import (
     MemoryLink,
     TlogWriter,
     Wire,

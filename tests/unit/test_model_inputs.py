@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from avdm_uav.errors import ConfigError, FrameError
+from avdm_common.errors import ConfigError, FrameError
 from avdm_uav.model import AVDM, AVDMConfig, Invalid
 from avdm_uav.stimuli import Eye, Grating, grating_frames
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 from sim_bridge.scenario import Seeds, load_scenario
 from tests.conftest import CONFIGS
 

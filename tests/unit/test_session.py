@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from avdm_common.mavwire import MemoryLink, Wire
 from avdm_uav.control import ControlLaw, level_command
 from avdm_uav.link.flight import MavlinkFlightLink
-from avdm_uav.link.mavwire import MemoryLink, Wire
 from avdm_uav.link.session import Autopilot, OffboardSession, SessionConfig, State
 from sim_bridge.autopilot import AutopilotConfig, InnerController
 from sim_bridge.jsbsim_vehicle import VehicleState

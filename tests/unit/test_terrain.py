@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 from sim_bridge.terrain import X_START_M, Terrain, TerrainConfig, TerrainKind
 
 

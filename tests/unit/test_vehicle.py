@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 from sim_bridge.jsbsim_vehicle import JSBSimVehicle, VehicleConfig
 
 G = 9.81

@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from avdm_uav.errors import ConfigError
+from avdm_common.errors import ConfigError
 
 T = TypeVar("T")
 

@@ -45,7 +45,7 @@ from typing import Self
 import numpy as np
 import zmq
 
-from avdm_uav.errors import FrameError, check_mono8
+from avdm_common.errors import FrameError, check_mono8
 
 __all__ = [
     "DEFAULT_ADDRESS",

@@ -1,0 +1,6 @@
+"""What the vehicle's side (``sim_bridge``) and the companion's side (``avdm_uav``) share.
+
+It imports neither side: the MAVLink wire (framing, signing, codecs, mode numbers), the
+typed setpoints and their codecs, the camera frame stream, the OpenCV adapter, config
+loading and the project's errors. Either process loads only this and its own side.
+"""
