@@ -1,10 +1,22 @@
 """MAVLink 2 on the wire: encoding, parsing, signing, transports and tlogs.
 
-The only module in the project that imports pymavlink. Everything else speaks MAVLink
-through it: ``mav`` is the MAVLink 2 ``common`` dialect (message classes and enums),
-``Wire`` encodes and parses with its own parser state, ``MavConnection`` moves bytes over a
-pymavlink connection URL (``udpin:``, ``udpout:``, ``tcp:``, ``tcpin:``, serial ports), and
-``MemoryLink`` moves them between two in-process endpoints (the lockstep SITL).
+The only module in the project that imports pymavlink (``avdm_common.setpoints`` beside it
+encodes the setpoints with its dialect). Everything else speaks MAVLink through it:
+
+- the MAVLink enum values the two sides use, under their MAVLink names (``MAV_RESULT_ACCEPTED``,
+  ``MAV_CMD_DO_SET_MODE``, ...), and the flight modes from pymavlink's own tables
+  (``PX4_MAIN_OFFBOARD``, ``APM_GUIDED``, ``px4_mode_name``, ...);
+- one builder per message a side sends (``heartbeat``, ``command_long``, ``command_ack``, ...),
+  taking the MAVLink field names and units of the common message set (``time_boot_ms``,
+  ``lat`` in degE7, ``relative_alt`` in mm, angles in rad);
+- ``MavMessage``, the type of a received (or built) message: ``get_type()``, the sender's ids,
+  the packet bytes and its fields as attributes;
+- ``Wire`` encodes and parses with its own parser state, ``MavConnection`` moves bytes over a
+  pymavlink connection URL (``udpin:``, ``udpout:``, ``tcp:``, ``tcpin:``, serial ports), and
+  ``MemoryLink`` moves them between two in-process endpoints (the lockstep SITL).
+
+``mav`` (the pymavlink ``common`` dialect) is still importable from here, but is not part of
+the interface: use the names above.
 
 Deliberately not used: ``mavutil``'s own parser (``recv_msg``), which switches the wire
 protocol by setting ``os.environ['MAVLINK20']`` and a module-global dialect on the first
@@ -26,36 +38,62 @@ import math
 import struct
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final, Protocol
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
 __all__ = [
-    "MavConnection", "MemoryEndpoint", "MemoryLink", "TlogWriter", "Wire", "load_key", "mav", "px4_custom_mode", "split_packets",
+    "MavConnection", "MavMessage", "MemoryEndpoint", "MemoryLink", "TlogWriter", "Wire",
+    "altitude", "apm_mode", "apm_mode_name", "attitude", "autopilot_version", "command_ack", "command_long",
+    "distance_sensor", "extended_sys_state", "global_position_int", "heartbeat", "home_position", "load_key",
+    "local_position_ned", "message_id", "param_request_read", "param_set", "param_value", "ping", "px4_custom_mode",
+    "px4_mode", "px4_mode_name", "px4_mode_parts", "read_tlog", "split_packets", "sys_status", "timesync",
 ]  # fmt: skip
 
 _SIGNING_EPOCH_S = 1420070400  # 2015-01-01, the MAVLink signing epoch (timestamps in 10 us)
 KEY_BYTES = 32
 
-# PX4 custom_mode: main mode << 16 | sub mode << 24 (PX4's px4_custom_mode.h).
-PX4_MAIN_MANUAL = 1
-PX4_MAIN_ALTCTL = 2
-PX4_MAIN_POSCTL = 3
-PX4_MAIN_AUTO = 4
-PX4_MAIN_OFFBOARD = 6
-PX4_SUB_AUTO_TAKEOFF = 2
-PX4_SUB_AUTO_LOITER = 3  # "Hold"
-PX4_SUB_AUTO_LAND = 6
-# ArduPilot Copter mode numbers.
-APM_STABILIZE = 0
-APM_ALT_HOLD = 2
-APM_GUIDED = 4
-APM_LOITER = 5
-APM_LAND = 9
-APM_BRAKE = 17  # stop and hold (what MAVSDK's Offboard.stop asks an ArduPilot copter for)
+
+class MavMessage(Protocol):
+    """A MAVLink message as the wire gives it (or a builder makes it): its fields are attributes
+    under their MAVLink names (``msg.custom_mode``, ``msg.vz``), typed ``Any`` because they
+    depend on the message type; char arrays arrive as ``str``."""
+
+    def get_type(self) -> str: ...
+    def get_srcSystem(self) -> int: ...
+    def get_srcComponent(self) -> int: ...
+    def get_msgbuf(self) -> bytearray: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __getattr__(self, name: str) -> Any: ...
+
+
+# -- flight modes, from pymavlink's own tables -----------------------------------------
+# PX4: custom_mode = main << 16 | sub << 24 (PX4's px4_custom_mode.h); ``mavutil.px4_map`` gives
+# (base_mode, main, sub) by name, ``mavutil.interpret_px4_mode`` the name of a custom_mode.
+# PX4's AUTO/LOITER is "Hold" in PX4, QGroundControl and MAVSDK, so it is named HOLD here.
+# ArduPilot Copter: custom_mode is the mode number; ``mavutil.mode_mapping_acm`` its name.
+_PX4_RENAMED = {"LOITER": "HOLD"}
+_PX4_MODES: dict[str, tuple[int, int]] = {
+    _PX4_RENAMED.get(name, name): (int(main), int(sub)) for name, (_base, main, sub) in mavutil.px4_map.items()
+}
+_APM_MODES: dict[str, int] = {str(name): int(number) for number, name in mavutil.mode_mapping_acm.items()}
+
+PX4_MAIN_MANUAL = _PX4_MODES["MANUAL"][0]
+PX4_MAIN_ALTCTL = _PX4_MODES["ALTCTL"][0]
+PX4_MAIN_POSCTL = _PX4_MODES["POSCTL"][0]
+PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER = _PX4_MODES["HOLD"]  # AUTO/LOITER: "Hold"
+PX4_MAIN_OFFBOARD = _PX4_MODES["OFFBOARD"][0]
+PX4_SUB_AUTO_TAKEOFF = _PX4_MODES["TAKEOFF"][1]
+PX4_SUB_AUTO_LAND = _PX4_MODES["LAND"][1]
+APM_STABILIZE = _APM_MODES["STABILIZE"]
+APM_ALT_HOLD = _APM_MODES["ALT_HOLD"]
+APM_GUIDED = _APM_MODES["GUIDED"]
+APM_LOITER = _APM_MODES["LOITER"]
+APM_LAND = _APM_MODES["LAND"]
+APM_BRAKE = _APM_MODES["BRAKE"]  # stop and hold (what MAVSDK's Offboard.stop asks an ArduPilot copter for)
 GUID_OPTIONS_THRUST_BIT = 8  # ArduPilot GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust, not a climb rate
 
 
@@ -65,6 +103,249 @@ def px4_custom_mode(main: int, sub: int = 0) -> int:
 
 def px4_mode_parts(custom_mode: int) -> tuple[int, int]:
     return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
+
+def px4_mode(name: str) -> int:
+    """The custom_mode of a PX4 mode by its name (``OFFBOARD``, ``HOLD``, ``TAKEOFF``, ``LAND``, ...)."""
+    if name not in _PX4_MODES:
+        raise ValueError(f"no PX4 mode {name!r}; the modes are {sorted(_PX4_MODES)}")
+    return px4_custom_mode(*_PX4_MODES[name])
+
+
+def px4_mode_name(custom_mode: int) -> str:
+    """The name of a PX4 custom_mode (pymavlink's, with HOLD for AUTO/LOITER); ``PX4(main,sub)``
+    for one pymavlink does not know."""
+    name = str(mavutil.interpret_px4_mode(0, custom_mode))
+    if name == "UNKNOWN":
+        return "PX4({},{})".format(*px4_mode_parts(custom_mode))
+    return _PX4_RENAMED.get(name, name)
+
+
+def apm_mode(name: str) -> int:
+    """The custom_mode (mode number) of an ArduPilot Copter mode by its name (``GUIDED``, ``LOITER``, ...)."""
+    if name not in _APM_MODES:
+        raise ValueError(f"no ArduPilot Copter mode {name!r}; the modes are {sorted(_APM_MODES)}")
+    return _APM_MODES[name]
+
+
+def apm_mode_name(custom_mode: int) -> str:
+    """The name of an ArduPilot Copter mode number; ``APM(n)`` for one pymavlink does not know."""
+    return str(mavutil.mode_mapping_acm.get(custom_mode, f"APM({custom_mode})"))
+
+
+# -- MAVLink enum values the two sides use, under their MAVLink names --------------------
+MAV_AUTOPILOT_INVALID: Final[int] = mav.MAV_AUTOPILOT_INVALID
+MAV_AUTOPILOT_PX4: Final[int] = mav.MAV_AUTOPILOT_PX4
+MAV_AUTOPILOT_ARDUPILOTMEGA: Final[int] = mav.MAV_AUTOPILOT_ARDUPILOTMEGA
+MAV_TYPE_QUADROTOR: Final[int] = mav.MAV_TYPE_QUADROTOR
+MAV_TYPE_ONBOARD_CONTROLLER: Final[int] = mav.MAV_TYPE_ONBOARD_CONTROLLER
+MAV_STATE_STANDBY: Final[int] = mav.MAV_STATE_STANDBY
+MAV_STATE_ACTIVE: Final[int] = mav.MAV_STATE_ACTIVE
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: Final[int] = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+MAV_MODE_FLAG_GUIDED_ENABLED: Final[int] = mav.MAV_MODE_FLAG_GUIDED_ENABLED
+MAV_MODE_FLAG_STABILIZE_ENABLED: Final[int] = mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+MAV_MODE_FLAG_MANUAL_INPUT_ENABLED: Final[int] = mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+MAV_MODE_FLAG_SAFETY_ARMED: Final[int] = mav.MAV_MODE_FLAG_SAFETY_ARMED
+MAV_CMD_COMPONENT_ARM_DISARM: Final[int] = mav.MAV_CMD_COMPONENT_ARM_DISARM
+MAV_CMD_DO_SET_MODE: Final[int] = mav.MAV_CMD_DO_SET_MODE
+MAV_CMD_NAV_TAKEOFF: Final[int] = mav.MAV_CMD_NAV_TAKEOFF
+MAV_CMD_NAV_LAND: Final[int] = mav.MAV_CMD_NAV_LAND
+MAV_CMD_SET_MESSAGE_INTERVAL: Final[int] = mav.MAV_CMD_SET_MESSAGE_INTERVAL
+MAV_CMD_REQUEST_MESSAGE: Final[int] = mav.MAV_CMD_REQUEST_MESSAGE
+MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: Final[int] = mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+MAV_RESULT_ACCEPTED: Final[int] = mav.MAV_RESULT_ACCEPTED
+MAV_RESULT_TEMPORARILY_REJECTED: Final[int] = mav.MAV_RESULT_TEMPORARILY_REJECTED
+MAV_RESULT_DENIED: Final[int] = mav.MAV_RESULT_DENIED
+MAV_RESULT_UNSUPPORTED: Final[int] = mav.MAV_RESULT_UNSUPPORTED
+MAV_RESULT_FAILED: Final[int] = mav.MAV_RESULT_FAILED
+MAV_PARAM_TYPE_REAL32: Final[int] = mav.MAV_PARAM_TYPE_REAL32
+MAV_PARAM_TYPE_INT32: Final[int] = mav.MAV_PARAM_TYPE_INT32
+MAV_PARAM_TYPE_INT16: Final[int] = mav.MAV_PARAM_TYPE_INT16
+MAV_LANDED_STATE_ON_GROUND: Final[int] = mav.MAV_LANDED_STATE_ON_GROUND
+MAV_LANDED_STATE_IN_AIR: Final[int] = mav.MAV_LANDED_STATE_IN_AIR
+MAV_LANDED_STATE_TAKEOFF: Final[int] = mav.MAV_LANDED_STATE_TAKEOFF
+MAV_LANDED_STATE_LANDING: Final[int] = mav.MAV_LANDED_STATE_LANDING
+MAV_VTOL_STATE_UNDEFINED: Final[int] = mav.MAV_VTOL_STATE_UNDEFINED
+MAV_SYS_STATUS_SENSOR_3D_GYRO: Final[int] = mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
+MAV_SYS_STATUS_SENSOR_3D_ACCEL: Final[int] = mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+MAV_SYS_STATUS_SENSOR_3D_MAG: Final[int] = mav.MAV_SYS_STATUS_SENSOR_3D_MAG
+MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE: Final[int] = mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+MAV_SYS_STATUS_SENSOR_GPS: Final[int] = mav.MAV_SYS_STATUS_SENSOR_GPS
+MAV_SYS_STATUS_PREARM_CHECK: Final[int] = mav.MAV_SYS_STATUS_PREARM_CHECK
+MAV_PROTOCOL_CAPABILITY_MAVLINK2: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+MAV_PROTOCOL_CAPABILITY_COMMAND_INT: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+MAV_DISTANCE_SENSOR_LASER: Final[int] = mav.MAV_DISTANCE_SENSOR_LASER
+MAV_SENSOR_ROTATION_PITCH_270: Final[int] = mav.MAV_SENSOR_ROTATION_PITCH_270  # facing down
+MAVLINK_MSG_ID_HEARTBEAT: Final[int] = mav.MAVLINK_MSG_ID_HEARTBEAT
+MAVLINK_MSG_ID_SET_MODE: Final[int] = mav.MAVLINK_MSG_ID_SET_MODE
+MAVLINK_MSG_ID_AUTOPILOT_VERSION: Final[int] = mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+
+
+def message_id(name: str) -> int:
+    """The MAVLink message id of a message name (``"EXTENDED_SYS_STATE"`` -> 245)."""
+    msg_id = getattr(mav, f"MAVLINK_MSG_ID_{name}", None)
+    if not isinstance(msg_id, int):
+        raise ValueError(f"no MAVLink message {name!r} in the common dialect")
+    return msg_id
+
+
+# -- the messages the two sides send (fields: MAVLink names and units, in MAVLink's order) --
+def heartbeat(
+    mav_type: int, autopilot: int, base_mode: int, custom_mode: int, system_status: int, mavlink_version: int = 3
+) -> MavMessage:
+    """HEARTBEAT (#0); ``mav_type`` is its ``type`` field (MAV_TYPE)."""
+    return mav.MAVLink_heartbeat_message(mav_type, autopilot, base_mode, custom_mode, system_status, mavlink_version)
+
+
+def command_long(target_system: int, target_component: int, command: int, *params: float, confirmation: int = 0) -> MavMessage:
+    """COMMAND_LONG (#76): ``params`` are param1.. (up to 7; the rest are 0)."""
+    if len(params) > 7:
+        raise ValueError(f"COMMAND_LONG has 7 params, got {len(params)}")
+    p = (*params, *(0.0,) * (7 - len(params)))
+    return mav.MAVLink_command_long_message(target_system, target_component, command, confirmation, *p)
+
+
+def command_ack(
+    command: int, result: int, target_system: int, target_component: int, progress: int = 0, result_param2: int = 0
+) -> MavMessage:
+    """COMMAND_ACK (#77) to the sender of ``command``."""
+    return mav.MAVLink_command_ack_message(command, result, progress, result_param2, target_system, target_component)
+
+
+def param_request_read(target_system: int, target_component: int, param_id: str, param_index: int = -1) -> MavMessage:
+    """PARAM_REQUEST_READ (#20): by ``param_id`` when ``param_index`` is -1."""
+    return mav.MAVLink_param_request_read_message(target_system, target_component, param_id.encode(), param_index)
+
+
+def param_set(target_system: int, target_component: int, param_id: str, param_value: float, param_type: int) -> MavMessage:
+    """PARAM_SET (#23); ``param_type`` a MAV_PARAM_TYPE (PX4 integers travel bit-cast in the float)."""
+    return mav.MAVLink_param_set_message(target_system, target_component, param_id.encode(), param_value, param_type)
+
+
+def param_value(param_id: str, param_value: float, param_type: int, param_count: int, param_index: int) -> MavMessage:
+    """PARAM_VALUE (#22)."""
+    return mav.MAVLink_param_value_message(param_id.encode(), param_value, param_type, param_count, param_index)
+
+
+def ping(time_usec: int, seq: int, target_system: int, target_component: int) -> MavMessage:
+    """PING (#4): a request has target 0/0; the reply goes to the requester."""
+    return mav.MAVLink_ping_message(time_usec, seq, target_system, target_component)
+
+
+def timesync(tc1: int, ts1: int) -> MavMessage:
+    """TIMESYNC (#111), times in ns: a request has ``tc1`` 0."""
+    return mav.MAVLink_timesync_message(tc1, ts1)
+
+
+def autopilot_version(capabilities: int, flight_sw_version: int, uid: int) -> MavMessage:
+    """AUTOPILOT_VERSION (#148): MAV_PROTOCOL_CAPABILITY bits, the version and a unique id; no other
+    versions, no custom version hashes, no vendor or product id."""
+    none = [0] * 8
+    return mav.MAVLink_autopilot_version_message(capabilities, flight_sw_version, 0, 0, 0, none, none, none, 0, 0, uid)
+
+
+def attitude(
+    time_boot_ms: int, roll: float, pitch: float, yaw: float, rollspeed: float, pitchspeed: float, yawspeed: float
+) -> MavMessage:
+    """ATTITUDE (#30): rad and rad/s."""
+    return mav.MAVLink_attitude_message(time_boot_ms, roll, pitch, yaw, rollspeed, pitchspeed, yawspeed)
+
+
+def local_position_ned(time_boot_ms: int, x: float, y: float, z: float, vx: float, vy: float, vz: float) -> MavMessage:
+    """LOCAL_POSITION_NED (#32): m and m/s, north-east-down."""
+    return mav.MAVLink_local_position_ned_message(time_boot_ms, x, y, z, vx, vy, vz)
+
+
+def global_position_int(
+    time_boot_ms: int, lat: int, lon: int, alt: int, relative_alt: int, vx: int, vy: int, vz: int, hdg: int
+) -> MavMessage:
+    """GLOBAL_POSITION_INT (#33): degE7, mm (AMSL and above home), cm/s north-east-down, cdeg."""
+    return mav.MAVLink_global_position_int_message(time_boot_ms, lat, lon, alt, relative_alt, vx, vy, vz, hdg)
+
+
+def altitude(
+    time_usec: int,
+    altitude_monotonic: float,
+    altitude_amsl: float,
+    altitude_local: float,
+    altitude_relative: float,
+    altitude_terrain: float,
+    bottom_clearance: float,
+) -> MavMessage:
+    """ALTITUDE (#141): m."""
+    return mav.MAVLink_altitude_message(
+        time_usec, altitude_monotonic, altitude_amsl, altitude_local, altitude_relative, altitude_terrain, bottom_clearance
+    )
+
+
+def sys_status(
+    onboard_control_sensors_present: int,
+    onboard_control_sensors_enabled: int,
+    onboard_control_sensors_health: int,
+    load: int,
+    voltage_battery: int,
+    current_battery: int,
+    battery_remaining: int,
+) -> MavMessage:
+    """SYS_STATUS (#1): sensor bits (MAV_SYS_STATUS_SENSOR), load in d%, mV, cA, %; no comm errors."""
+    return mav.MAVLink_sys_status_message(
+        onboard_control_sensors_present, onboard_control_sensors_enabled, onboard_control_sensors_health, load,
+        voltage_battery, current_battery, battery_remaining, *(0,) * 6,
+    )  # fmt: skip
+
+
+def extended_sys_state(vtol_state: int, landed_state: int) -> MavMessage:
+    """EXTENDED_SYS_STATE (#245): MAV_VTOL_STATE, MAV_LANDED_STATE."""
+    return mav.MAVLink_extended_sys_state_message(vtol_state, landed_state)
+
+
+def distance_sensor(
+    time_boot_ms: int,
+    min_distance: int,
+    max_distance: int,
+    current_distance: int,
+    sensor_type: int,
+    sensor_id: int,
+    orientation: int,
+    covariance: int,
+    signal_quality: int = 0,
+) -> MavMessage:
+    """DISTANCE_SENSOR (#132): cm; ``sensor_type`` and ``sensor_id`` are its ``type`` and ``id``."""
+    return mav.MAVLink_distance_sensor_message(
+        time_boot_ms,
+        min_distance,
+        max_distance,
+        current_distance,
+        sensor_type,
+        sensor_id,
+        orientation,
+        covariance,
+        signal_quality=signal_quality,
+    )
+
+
+def home_position(
+    latitude: int,
+    longitude: int,
+    altitude: int,
+    x: float,
+    y: float,
+    z: float,
+    q: Sequence[float],
+    approach_x: float,
+    approach_y: float,
+    approach_z: float,
+    time_usec: int = 0,
+) -> MavMessage:
+    """HOME_POSITION (#242): degE7 and mm AMSL; local x, y, z in m; q (w, x, y, z)."""
+    return mav.MAVLink_home_position_message(
+        latitude, longitude, altitude, x, y, z, list(q), approach_x, approach_y, approach_z, time_usec
+    )
 
 
 def load_key(path: str | Path) -> bytes:
@@ -139,7 +420,7 @@ class Wire:
     def signed(self) -> bool:
         return self.mav.signing.secret_key is not None
 
-    def pack(self, msg: Any) -> bytes:
+    def pack(self, msg: MavMessage) -> bytes:
         self.mav.send(msg)
         return self._sink.data
 
@@ -150,14 +431,14 @@ class Wire:
         m.expected_length = mav.HEADER_LEN_V1 + 2
         m.have_prefix_error = False
 
-    def parse(self, data: bytes, datagram: bool = False) -> list[Any]:
+    def parse(self, data: bytes, datagram: bool = False) -> list[MavMessage]:
         """Messages in ``data``; garbage is counted and dropped.
 
         ``datagram``: ``data`` is one whole UDP datagram, so whatever is left over after
         its last message is garbage too (a bogus length must not swallow the next datagram).
         A stream (TCP, serial) keeps partial messages for the next chunk.
         """
-        out = []
+        out: list[MavMessage] = []
         before = self.mav.signing.reject_count + self.mav.signing.badsig_count
         try:
             msgs = self.mav.parse_buffer(data) or []
@@ -189,7 +470,7 @@ class _Transport:
         if self.tlog is not None:
             self.tlog.write(data)
 
-    def _parsed(self, msgs: list[Any]) -> list[Any]:
+    def _parsed(self, msgs: list[MavMessage]) -> list[MavMessage]:
         self.received += len(msgs)
         if self.tlog is not None:
             for m in msgs:
@@ -212,7 +493,7 @@ class MavConnection(_Transport):
         self.sent = 0
         self.received = 0
 
-    def send(self, msg: Any) -> None:
+    def send(self, msg: MavMessage) -> None:
         data = self.wire.pack(msg)
         try:
             self._port.write(data)
@@ -220,9 +501,9 @@ class MavConnection(_Transport):
             return  # udpin: no peer yet; a closed peer: the next send may find it again
         self._sent_packet(data)
 
-    def poll(self, max_reads: int = 64) -> list[Any]:
+    def poll(self, max_reads: int = 64) -> list[MavMessage]:
         """All messages that have arrived (never blocks)."""
-        out: list[Any] = []
+        out: list[MavMessage] = []
         for _ in range(max_reads):
             try:
                 data = self._port.recv(65535)
@@ -251,7 +532,7 @@ class MemoryEndpoint(_Transport):
         self.sent = 0
         self.received = 0
 
-    def send(self, msg: Any) -> None:
+    def send(self, msg: MavMessage) -> None:
         data = self.wire.pack(msg)
         self._out.append(data)
         self._sent_packet(data)
@@ -260,8 +541,8 @@ class MemoryEndpoint(_Transport):
         """Raw bytes (for tests: garbage, forged packets)."""
         self._out.append(data)
 
-    def poll(self, max_reads: int = 1 << 30) -> list[Any]:
-        out: list[Any] = []
+    def poll(self, max_reads: int = 1 << 30) -> list[MavMessage]:
+        out: list[MavMessage] = []
         while self._in and max_reads > 0:
             out.extend(self._parsed(self.wire.parse(self._in.popleft(), datagram=True)))
             max_reads -= 1
@@ -295,7 +576,7 @@ class TlogWriter:
         self._lock = threading.Lock()  # MAVSDK's sender callback and our receiver thread both write
         self.records = 0
 
-    def write(self, packet: bytes, t_s: float | None = None) -> None:
+    def write(self, packet: bytes | bytearray, t_s: float | None = None) -> None:
         t = self._clock() if t_s is None else t_s
         with self._lock:
             if self._fh.closed:
@@ -340,7 +621,7 @@ def split_packets(data: bytes) -> list[bytes]:
     return out
 
 
-def read_tlog(path: str | Path) -> list[tuple[float, Any]]:
+def read_tlog(path: str | Path) -> list[tuple[float, MavMessage]]:
     """(time_s, message) of every record in a tlog, parsed with pymavlink's own reader."""
     conn = mavutil.mavlink_connection(str(path), dialect="common", notimestamps=False)
     out = []
@@ -356,5 +637,5 @@ def read_tlog(path: str | Path) -> list[tuple[float, Any]]:
     return out
 
 
-def message_names(msgs: Iterable[Any]) -> list[str]:
+def message_names(msgs: Iterable[MavMessage]) -> list[str]:
     return [m.get_type() for m in msgs]

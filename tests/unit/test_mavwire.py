@@ -6,13 +6,15 @@ import struct
 from pathlib import Path
 
 import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mav  # the real library, as a foreign peer would use it
 
+from avdm_common import mavwire
 from avdm_common.mavwire import (
     MemoryLink,
     TlogWriter,
     Wire,
     load_key,
-    mav,
     px4_custom_mode,
     px4_mode_parts,
     read_tlog,
@@ -85,6 +87,82 @@ def test_that_garbage_is_counted_and_does_not_break_parsing() -> None:
 def test_that_px4_modes_pack_main_and_sub() -> None:
     assert px4_custom_mode(6) == 6 << 16
     assert px4_mode_parts(px4_custom_mode(4, 3)) == (4, 3)
+
+
+def test_that_the_mode_numbers_are_pymavlinks_table_entries() -> None:
+    px4 = {name: (main, sub) for name, (_base, main, sub) in mavutil.px4_map.items()}
+    assert mavwire.PX4_MAIN_OFFBOARD == px4["OFFBOARD"][0] == 6
+    assert (mavwire.PX4_MAIN_AUTO, mavwire.PX4_SUB_AUTO_LOITER) == px4["LOITER"] == (4, 3)  # Hold
+    assert (mavwire.PX4_MAIN_AUTO, mavwire.PX4_SUB_AUTO_TAKEOFF) == px4["TAKEOFF"] == (4, 2)
+    assert (mavwire.PX4_MAIN_AUTO, mavwire.PX4_SUB_AUTO_LAND) == px4["LAND"] == (4, 6)
+    assert (mavwire.PX4_MAIN_MANUAL, mavwire.PX4_MAIN_ALTCTL, mavwire.PX4_MAIN_POSCTL) == (1, 2, 3)
+    acm = {name: number for number, name in mavutil.mode_mapping_acm.items()}
+    apm = (
+        mavwire.APM_STABILIZE,
+        mavwire.APM_ALT_HOLD,
+        mavwire.APM_GUIDED,
+        mavwire.APM_LOITER,
+        mavwire.APM_LAND,
+        mavwire.APM_BRAKE,
+    )
+    assert (
+        apm == (acm["STABILIZE"], acm["ALT_HOLD"], acm["GUIDED"], acm["LOITER"], acm["LAND"], acm["BRAKE"]) == (0, 2, 4, 5, 9, 17)
+    )
+
+
+def test_that_mode_names_come_from_pymavlinks_tables_with_px4s_hold() -> None:
+    assert mavwire.px4_mode_name(px4_custom_mode(6)) == "OFFBOARD"
+    assert mavwire.px4_mode_name(px4_custom_mode(4, 3)) == "HOLD"  # pymavlink's LOITER: PX4, QGC and MAVSDK say Hold
+    assert mavwire.px4_mode_name(px4_custom_mode(4, 6)) == "LAND" == mavutil.interpret_px4_mode(0, px4_custom_mode(4, 6))
+    assert mavwire.px4_mode_name(px4_custom_mode(4, 1)) == "PX4(4,1)"  # not in pymavlink's table
+    assert mavwire.px4_mode("HOLD") == px4_custom_mode(4, 3) and mavwire.px4_mode("OFFBOARD") == px4_custom_mode(6)
+    assert [mavwire.apm_mode_name(n) for n in (4, 5, 17, 12)] == ["GUIDED", "LOITER", "BRAKE", "APM(12)"]
+    assert mavwire.apm_mode("GUIDED") == 4
+    with pytest.raises(ValueError, match="OFFBOARD"):
+        mavwire.px4_mode("LOITER")  # named HOLD here; the error lists the names
+    with pytest.raises(ValueError, match="GUIDED"):
+        mavwire.apm_mode("OFFBOARD")
+
+
+def test_that_every_exported_mavlink_constant_is_pymavlinks() -> None:
+    names = [n for n in vars(mavwire) if n.startswith(("MAV_", "MAVLINK_MSG_ID_"))]
+    assert len(names) > 40
+    for name in names:
+        assert getattr(mavwire, name) == getattr(mav, name), name
+    assert mavwire.message_id("EXTENDED_SYS_STATE") == mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE == 245
+    with pytest.raises(ValueError, match="NO_SUCH"):
+        mavwire.message_id("NO_SUCH")
+    assert "mav" not in mavwire.__all__
+
+
+BUILT = [  # (builder call, the same message made with pymavlink's class)
+    (mavwire.heartbeat(2, 12, 29, 6 << 16, 4), mav.MAVLink_heartbeat_message(2, 12, 29, 6 << 16, 4, 3)),
+    (mavwire.command_long(1, 1, 176, 1.0, 6.0), mav.MAVLink_command_long_message(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)),
+    (mavwire.command_ack(400, 4, 245, 190), mav.MAVLink_command_ack_message(400, 4, 0, 0, 245, 190)),
+    (mavwire.param_request_read(1, 1, "GUID_OPTIONS"), mav.MAVLink_param_request_read_message(1, 1, b"GUID_OPTIONS", -1)),
+    (mavwire.param_set(1, 1, "GUID_OPTIONS", 8.0, 6), mav.MAVLink_param_set_message(1, 1, b"GUID_OPTIONS", 8.0, 6)),
+    (mavwire.param_value("COM_OF_LOSS_T", 1.0, 9, 4, 0), mav.MAVLink_param_value_message(b"COM_OF_LOSS_T", 1.0, 9, 4, 0)),
+    (mavwire.ping(123, 7, 245, 190), mav.MAVLink_ping_message(123, 7, 245, 190)),
+    (mavwire.timesync(5, 6), mav.MAVLink_timesync_message(5, 6)),
+    (mavwire.autopilot_version(1 << 2, 99, 42), mav.MAVLink_autopilot_version_message(4, 99, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 42)),
+    (mavwire.attitude(10, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6), mav.MAVLink_attitude_message(10, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)),
+    (mavwire.local_position_ned(10, 1, 2, -3, 4, 5, 6), mav.MAVLink_local_position_ned_message(10, 1, 2, -3, 4, 5, 6)),
+    (mavwire.global_position_int(10, 1, 2, 3, 4, 5, 6, 7, 8), mav.MAVLink_global_position_int_message(10, 1, 2, 3, 4, 5, 6, 7, 8)),
+    (mavwire.altitude(10, 1, 2, 3, 4, 5, 6), mav.MAVLink_altitude_message(10, 1, 2, 3, 4, 5, 6)),
+    (mavwire.sys_status(1, 2, 3, 100, 0xFFFF, -1, -1), mav.MAVLink_sys_status_message(1, 2, 3, 100, 0xFFFF, -1, -1, 0, 0, 0, 0, 0, 0)),
+    (mavwire.extended_sys_state(0, 2), mav.MAVLink_extended_sys_state_message(0, 2)),
+    (mavwire.distance_sensor(10, 0, 650, 425, 0, 0, 25, 0, signal_quality=100),
+     mav.MAVLink_distance_sensor_message(10, 0, 650, 425, 0, 0, 25, 0, signal_quality=100)),
+    (mavwire.home_position(1, 2, 3, 0, 0, 0, (1, 0, 0, 0), 0, 0, 0, 5000),
+     mav.MAVLink_home_position_message(1, 2, 3, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0, 5000)),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("built", "direct"), BUILT, ids=[d.get_type() for _, d in BUILT])
+def test_that_each_builder_gives_the_bytes_of_pymavlinks_own_message(built: mavwire.MavMessage, direct: object) -> None:
+    assert Wire(1, 1).pack(built) == Wire(1, 1).pack(direct)  # type: ignore[arg-type]
+    (parsed,) = Wire(2, 2).parse(Wire(1, 1).pack(built))
+    assert parsed.get_type() == built.get_type() and parsed.get_srcSystem() == 1
 
 
 def test_that_a_tlog_of_both_directions_reads_back_with_pymavlink(tmp_path: Path) -> None:
