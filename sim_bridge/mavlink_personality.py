@@ -14,21 +14,10 @@ import struct
 from dataclasses import dataclass, field
 from typing import Any
 
+from avdm_common import mavwire as mw
 from avdm_common.configio import require
 from avdm_common.errors import ConfigError
-from avdm_common.mavwire import (
-    APM_BRAKE,
-    APM_GUIDED,
-    APM_LAND,
-    APM_LOITER,
-    PX4_MAIN_AUTO,
-    PX4_MAIN_OFFBOARD,
-    PX4_SUB_AUTO_LAND,
-    PX4_SUB_AUTO_LOITER,
-    PX4_SUB_AUTO_TAKEOFF,
-    mav,
-    px4_custom_mode,
-)
+from avdm_common.mavwire import apm_mode, apm_mode_name, px4_mode, px4_mode_name
 
 __all__ = ["DEFAULT_RATES_HZ", "PROFILES", "STREAMS", "Act", "EndpointConfig", "Mode", "Param", "Personality", "Profile"]
 
@@ -43,7 +32,7 @@ DEFAULT_RATES_HZ = {
     "HOME_POSITION": 0.2,
 }
 STREAMS = tuple(DEFAULT_RATES_HZ)  # the telemetry messages the vehicle can stream
-APM_GUIDED_FLAGS = mav.MAV_MODE_FLAG_STABILIZE_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+APM_GUIDED_FLAGS = mw.MAV_MODE_FLAG_STABILIZE_ENABLED | mw.MAV_MODE_FLAG_GUIDED_ENABLED | mw.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
 
 
 class Personality(enum.StrEnum):
@@ -68,6 +57,18 @@ class Mode:
     user_takeoff: bool  # NAV_TAKEOFF is accepted in this mode
     base_flags: int = 0  # HEARTBEAT base_mode bits besides CUSTOM_MODE_ENABLED and SAFETY_ARMED
 
+    @classmethod
+    def px4(cls, name: str, act: Act, user_takeoff: bool) -> Mode:
+        """A PX4 mode by its name in pymavlink's table (``mavwire.px4_mode``: HOLD, OFFBOARD, ...)."""
+        custom_mode = px4_mode(name)
+        return cls(px4_mode_name(custom_mode), custom_mode, act, user_takeoff)
+
+    @classmethod
+    def ardupilot(cls, name: str, act: Act, user_takeoff: bool, base_flags: int) -> Mode:
+        """An ArduPilot Copter mode by its name in pymavlink's table (``mode_mapping_acm``)."""
+        number = apm_mode(name)
+        return cls(apm_mode_name(number), number, act, user_takeoff, base_flags)
+
 
 @dataclass(frozen=True)
 class Param:
@@ -79,7 +80,7 @@ class Param:
 
     @property
     def integer(self) -> bool:
-        return self.param_type != mav.MAV_PARAM_TYPE_REAL32
+        return self.param_type != mw.MAV_PARAM_TYPE_REAL32
 
     def accepts(self, value: Any) -> bool:
         return finite(value) and self.low <= value <= self.high and (not self.integer or float(value).is_integer())
@@ -103,7 +104,7 @@ class Profile:
 
     @property
     def px4(self) -> bool:
-        return self.autopilot == mav.MAV_AUTOPILOT_PX4
+        return self.autopilot == mw.MAV_AUTOPILOT_PX4
 
     def mode(self, name: str) -> Mode:
         return next(m for m in self.modes if m.name == name)
@@ -116,15 +117,15 @@ class Profile:
         return next(m for m in self.modes if m.act is Act.EXTERNAL)
 
 
-_REAL, _INT32, _INT16 = mav.MAV_PARAM_TYPE_REAL32, mav.MAV_PARAM_TYPE_INT32, mav.MAV_PARAM_TYPE_INT16
+_REAL, _INT32, _INT16 = mw.MAV_PARAM_TYPE_REAL32, mw.MAV_PARAM_TYPE_INT32, mw.MAV_PARAM_TYPE_INT16
 PROFILES = {
     Personality.PX4: Profile(
-        autopilot=mav.MAV_AUTOPILOT_PX4,
+        autopilot=mw.MAV_AUTOPILOT_PX4,
         modes=(
-            Mode("HOLD", px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER), Act.HOLD, True),
-            Mode("OFFBOARD", px4_custom_mode(PX4_MAIN_OFFBOARD), Act.EXTERNAL, True),
-            Mode("TAKEOFF", px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_TAKEOFF), Act.TAKEOFF, True),
-            Mode("LAND", px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND), Act.LAND, True),
+            Mode.px4("HOLD", Act.HOLD, True),  # AUTO/LOITER
+            Mode.px4("OFFBOARD", Act.EXTERNAL, True),
+            Mode.px4("TAKEOFF", Act.TAKEOFF, True),
+            Mode.px4("LAND", Act.LAND, True),
         ),
         hold="HOLD",
         params=(
@@ -138,18 +139,18 @@ PROFILES = {
         takeoff_m_s=1.5,  # MPC_TKO_SPEED
         land_m_s=0.7,  # MPC_LAND_SPEED
         bytewise_params=True,
-        mode_rejected=mav.MAV_RESULT_TEMPORARILY_REJECTED,  # PX4 Commander, for any denied transition
-        set_mode_ack=mav.MAV_CMD_DO_SET_MODE,  # PX4 turns SET_MODE into DO_SET_MODE
+        mode_rejected=mw.MAV_RESULT_TEMPORARILY_REJECTED,  # PX4 Commander, for any denied transition
+        set_mode_ack=mw.MAV_CMD_DO_SET_MODE,  # PX4 turns SET_MODE into DO_SET_MODE
         version=(1 << 24) | (14 << 16) | 255,
-        param_capability=mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+        param_capability=mw.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
     ),
     Personality.ARDUPILOT: Profile(
-        autopilot=mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        autopilot=mw.MAV_AUTOPILOT_ARDUPILOTMEGA,
         modes=(  # ArduCopter's base_mode: STABILIZE and MANUAL_INPUT always, GUIDED in the navigating modes
-            Mode("LOITER", APM_LOITER, Act.HOLD, True, APM_GUIDED_FLAGS),
-            Mode("GUIDED", APM_GUIDED, Act.EXTERNAL, True, APM_GUIDED_FLAGS),
-            Mode("LAND", APM_LAND, Act.LAND, False, APM_GUIDED_FLAGS & ~mav.MAV_MODE_FLAG_GUIDED_ENABLED),
-            Mode("BRAKE", APM_BRAKE, Act.HOLD, False, APM_GUIDED_FLAGS),
+            Mode.ardupilot("LOITER", Act.HOLD, True, APM_GUIDED_FLAGS),
+            Mode.ardupilot("GUIDED", Act.EXTERNAL, True, APM_GUIDED_FLAGS),
+            Mode.ardupilot("LAND", Act.LAND, False, APM_GUIDED_FLAGS & ~mw.MAV_MODE_FLAG_GUIDED_ENABLED),
+            Mode.ardupilot("BRAKE", Act.HOLD, False, APM_GUIDED_FLAGS),
         ),
         hold="LOITER",
         params=(
@@ -163,10 +164,10 @@ PROFILES = {
         takeoff_m_s=2.5,  # PILOT_SPEED_UP
         land_m_s=0.5,  # LAND_SPEED
         bytewise_params=False,
-        mode_rejected=mav.MAV_RESULT_FAILED,  # ArduPilot's answer when set_mode fails
-        set_mode_ack=mav.MAVLINK_MSG_ID_SET_MODE,  # ArduPilot acks SET_MODE with its message id (11)
+        mode_rejected=mw.MAV_RESULT_FAILED,  # ArduPilot's answer when set_mode fails
+        set_mode_ack=mw.MAVLINK_MSG_ID_SET_MODE,  # ArduPilot acks SET_MODE with its message id (11)
         version=(4 << 24) | (5 << 16) | 255,
-        param_capability=mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
+        param_capability=mw.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
     ),
 }
 

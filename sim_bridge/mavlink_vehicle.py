@@ -25,6 +25,10 @@ Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
   user takeoff (GUIDED, LOITER). Climb at MPC_TKO_SPEED 1.5 / 2.5 m/s, captured by the hold
   loop near the target; done within 0.1 m (PX4 then switches to Hold). Land descends at
   0.7 / 0.5 m/s and disarms at the first ground contact (no COM_DISARM_LAND delay).
+* Setpoints are decoded by ``avdm_common.setpoints.from_msg`` (its docstring lists the frames
+  and masks accepted) into typed setpoints with every axis they carry; only the vertical one
+  is flown: a velocity's ``down_m_s`` as a climb rate, a thrust clamped to 0..1 as thrust
+  (PX4, or ArduPilot with GUID_OPTIONS bit 3) or as ArduPilot's climb rate (0.5 = hold).
 * Unsupported and non-finite setpoints, and setpoints outside OFFBOARD/GUIDED, are counted
   in ``setpoints_ignored``; an event is logged when the reason changes, not for every one.
 * ``MPC_THR_HOVER`` / ``MOT_THST_HOVER`` report the autopilot's hover thrust (a property
@@ -44,9 +48,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from avdm_common.mavwire import GUID_OPTIONS_THRUST_BIT, mav, px4_custom_mode, px4_mode_parts
+from avdm_common import mavwire as mw
+from avdm_common.mavwire import GUID_OPTIONS_THRUST_BIT, MavMessage, px4_custom_mode, px4_mode_parts
+from avdm_common.setpoints import AttitudeSetpoint, Setpoint, SetpointRejected, from_msg
 from sim_bridge.autopilot import AutopilotMode, InnerController
 from sim_bridge.mavlink_personality import (
     PROFILES,
@@ -71,16 +77,13 @@ FORCE_MAGIC = 21196  # ARM_DISARM param2 that forces a disarm in the air
 TAKEOFF_ACCEPT_M = 0.1  # a takeoff is done this close to its height
 EPS_S = 1e-9
 RANGE_MAX_CM = 65000  # DISTANCE_SENSOR: the truth, clamped to what uint16 centimetres hold
-STREAM_IDS = {getattr(mav, f"MAVLINK_MSG_ID_{name}"): name for name in STREAMS}
-_S = mav.MAV_SYS_STATUS_SENSOR_3D_GYRO, mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL, mav.MAV_SYS_STATUS_SENSOR_3D_MAG
-SENSORS = sum(_S) | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_PREARM_CHECK
-_C = (
-    mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2,
-    mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
-    mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
-)
-CAPABILITIES = sum(_C) | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-VELOCITY_FRAMES = (mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_OFFSET_NED, mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED)
+STREAM_IDS = {mw.message_id(name): name for name in STREAMS}
+SENSORS = (mw.MAV_SYS_STATUS_SENSOR_3D_GYRO | mw.MAV_SYS_STATUS_SENSOR_3D_ACCEL | mw.MAV_SYS_STATUS_SENSOR_3D_MAG
+           | mw.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mw.MAV_SYS_STATUS_SENSOR_GPS | mw.MAV_SYS_STATUS_PREARM_CHECK)  # fmt: skip
+CAPABILITIES = (mw.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mw.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | mw.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mw.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | mw.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)  # fmt: skip
+Replies = list[MavMessage]
 
 
 @dataclass(frozen=True)
@@ -118,24 +121,24 @@ class VehicleEndpoint:
         self.setpoints_ignored = 0
         self.last_setpoint_s = math.nan  # time of the last usable setpoint (applied or not)
         self._stream_start_s = math.nan
-        self._latest: tuple[str, float] | None = None  # the last usable setpoint: ("climb" | "thrust", value)
+        self._latest: Setpoint | None = None  # the last usable setpoint, as decoded
         self._last_applied_s = math.nan
         self._stopped = True  # ArduPilot: GUIDED has no live setpoint (timed out or none yet)
         self._ignore_reason: str | None = None
-        self._handlers: dict[str, Callable[[Any, float, VehicleState], list[Any]]] = {
+        self._handlers: dict[str, Callable[[MavMessage, float, VehicleState], Replies]] = {
             "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command, "SET_MODE": self._on_set_mode,
-            "SET_POSITION_TARGET_LOCAL_NED": self._on_position_target, "SET_ATTITUDE_TARGET": self._on_attitude_target,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_setpoint, "SET_ATTITUDE_TARGET": self._on_setpoint,
             "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_REQUEST_READ": self._on_param_read, "PARAM_SET": self._on_param_set,
             "PING": self._on_ping, "TIMESYNC": self._on_timesync,
         }  # fmt: skip
-        self._commands: dict[int, Callable[[_Cmd, float, VehicleState], tuple[int, list[Any]]]] = {
-            mav.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm, mav.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
-            mav.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_interval, mav.MAV_CMD_REQUEST_MESSAGE: self._cmd_request,
-            mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda c, t, s: (mav.MAV_RESULT_ACCEPTED, [self._autopilot_version()]),
-            mav.MAV_CMD_NAV_TAKEOFF: lambda c, t, s: (self._takeoff(c.p[6], t, s), []),
-            mav.MAV_CMD_NAV_LAND: lambda c, t, s: (self._enter(self._profile.mode("LAND"), t, s), []),
+        self._commands: dict[int, Callable[[_Cmd, float, VehicleState], tuple[int, Replies]]] = {
+            mw.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm, mw.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
+            mw.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_interval, mw.MAV_CMD_REQUEST_MESSAGE: self._cmd_request,
+            mw.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda c, t, s: (mw.MAV_RESULT_ACCEPTED, [self._autopilot_version()]),
+            mw.MAV_CMD_NAV_TAKEOFF: lambda c, t, s: (self._takeoff(c.p[6], t, s), []),
+            mw.MAV_CMD_NAV_LAND: lambda c, t, s: (self._enter(self._profile.mode("LAND"), t, s), []),
         }  # fmt: skip
-        self._builders: dict[str, Callable[[int, VehicleState], Any]] = {
+        self._builders: dict[str, Callable[[int, VehicleState], MavMessage]] = {
             "ATTITUDE": self._attitude, "LOCAL_POSITION_NED": self._local_position, "GLOBAL_POSITION_INT": self._global_position,
             "ALTITUDE": self._altitude, "SYS_STATUS": self._sys_status, "EXTENDED_SYS_STATE": self._extended_sys_state,
             "DISTANCE_SENSOR": self._distance_sensor, "HOME_POSITION": self._home_position,
@@ -151,7 +154,12 @@ class VehicleEndpoint:
     def custom_mode(self) -> int:
         return self._mode.custom_mode
 
-    def handle(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+    @property
+    def latest_setpoint(self) -> Setpoint | None:
+        """The last usable setpoint as decoded, with every axis it carries (applied or not)."""
+        return self._latest
+
+    def handle(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         """Replies to one received message (nothing for messages not for us or not understood)."""
         self._clock(now_s)
         try:
@@ -163,12 +171,12 @@ class VehicleEndpoint:
             return []
         return handler(msg, now_s, state)
 
-    def tick(self, now_s: float, state: VehicleState) -> list[Any]:
+    def tick(self, now_s: float, state: VehicleState) -> Replies:
         """What is due at ``now_s``: takeoff/landing progress, failsafes, heartbeat, telemetry."""
         self._clock(now_s)
         self._progress(now_s, state)
         self._failsafes(now_s, state)
-        out = []
+        out: Replies = []
         if self._is_due("HEARTBEAT", self.config.heartbeat_hz, now_s):
             out.append(self._heartbeat())
         for name in STREAMS:
@@ -202,7 +210,7 @@ class VehicleEndpoint:
         if mode.act is Act.TAKEOFF:
             return self._takeoff(math.nan, now_s, state)
         if mode is self._mode:
-            return mav.MAV_RESULT_ACCEPTED
+            return mw.MAV_RESULT_ACCEPTED
         if mode.act is Act.EXTERNAL and self._profile.px4 and not self._offboard_ready(now_s):
             self._event(now_s, "offboard rejected: no setpoint stream")
             return self._profile.mode_rejected
@@ -220,7 +228,7 @@ class VehicleEndpoint:
         self._task = mode.act if mode.act in (Act.TAKEOFF, Act.LAND) else Act.HOLD
         if behave:
             self._behave(state)
-        return mav.MAV_RESULT_ACCEPTED
+        return mw.MAV_RESULT_ACCEPTED
 
     def _behave(self, state: VehicleState) -> None:
         """Set the autopilot to what the mode does now (on entering it, or on arming)."""
@@ -244,14 +252,14 @@ class VehicleEndpoint:
         ) if bad), None)  # fmt: skip
         if why is not None:
             self._event(now_s, f"takeoff denied: {why}")
-            return mav.MAV_RESULT_DENIED
+            return mw.MAV_RESULT_DENIED
         if self._profile.px4:
             self._enter(self._profile.mode("TAKEOFF"), now_s, state)  # ArduPilot takes off within GUIDED/LOITER
         self._task = Act.TAKEOFF
         self._takeoff_target_m = self._home_alt_m + height_m
         self.autopilot.set_climb_rate(self._profile.takeoff_m_s)
         self._event(now_s, f"takeoff to {height_m:g} m")
-        return mav.MAV_RESULT_ACCEPTED
+        return mw.MAV_RESULT_ACCEPTED
 
     def _progress(self, now_s: float, state: VehicleState) -> None:
         if self._task is Act.TAKEOFF:
@@ -287,7 +295,7 @@ class VehicleEndpoint:
         c = self.config
         return target_system in (0, c.system_id) and (target_component is None or target_component in (0, c.component_id))
 
-    def _on_command(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+    def _on_command(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         if not self._for_us(msg.target_system, msg.target_component):
             return []
         if msg.get_type() == "COMMAND_INT":
@@ -296,59 +304,57 @@ class VehicleEndpoint:
             p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
         cmd = _Cmd(msg.command, p, (msg.get_srcSystem(), msg.get_srcComponent()))
         run = self._commands.get(cmd.command)
-        result, extra = run(cmd, now_s, state) if run is not None else (mav.MAV_RESULT_UNSUPPORTED, [])
-        return [mav.MAVLink_command_ack_message(cmd.command, result, 0, 0, *cmd.src), *extra]
+        result, extra = run(cmd, now_s, state) if run is not None else (mw.MAV_RESULT_UNSUPPORTED, [])
+        return [mw.command_ack(cmd.command, result, *cmd.src), *extra]
 
-    def _cmd_arm(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, list[Any]]:
+    def _cmd_arm(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, Replies]:
         action = as_int(cmd.p[0])
         if action == 1:
             if not self.armed:
                 self.armed = True
                 self._event(now_s, "armed")
                 self._behave(state)
-            return mav.MAV_RESULT_ACCEPTED, []
+            return mw.MAV_RESULT_ACCEPTED, []
         if action != 0:
-            return mav.MAV_RESULT_DENIED, []
+            return mw.MAV_RESULT_DENIED, []
         if self.armed:
             if not state.ground_contact and as_int(cmd.p[1]) != FORCE_MAGIC:
                 self._event(now_s, "disarm denied: in the air")
-                return mav.MAV_RESULT_DENIED, []
+                return mw.MAV_RESULT_DENIED, []
             self.armed = False
             self._event(now_s, "disarmed")
             if self._task is Act.TAKEOFF:
                 self._task = Act.HOLD
                 if self._mode.act is Act.TAKEOFF:
                     self._enter(self._profile.mode(self._profile.hold), now_s, state)
-        return mav.MAV_RESULT_ACCEPTED, []
+        return mw.MAV_RESULT_ACCEPTED, []
 
-    def _cmd_set_mode(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, list[Any]]:
+    def _cmd_set_mode(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, Replies]:
         base, main, sub = as_int(cmd.p[0]), as_int(cmd.p[1]), as_int(cmd.p[2])
-        if base is None or not base & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or main is None or not 0 <= main <= 255:
-            return mav.MAV_RESULT_DENIED, []
+        if base is None or not base & mw.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or main is None or not 0 <= main <= 255:
+            return mw.MAV_RESULT_DENIED, []
         if self._profile.px4:
             custom = px4_custom_mode(main, sub if sub is not None and 0 <= sub <= 255 else 0)
         else:
             custom = main
         return self._request_mode(self._find_mode(custom), now_s, state), []
 
-    def _on_set_mode(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+    def _on_set_mode(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         if not self._for_us(msg.target_system):
             return []
-        if not msg.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            result = mav.MAV_RESULT_DENIED
+        if not msg.base_mode & mw.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            result = mw.MAV_RESULT_DENIED
         else:
             result = self._request_mode(self._find_mode(msg.custom_mode), now_s, state)
-        return [
-            mav.MAVLink_command_ack_message(self._profile.set_mode_ack, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
-        ]
+        return [mw.command_ack(self._profile.set_mode_ack, result, msg.get_srcSystem(), msg.get_srcComponent())]
 
-    def _cmd_interval(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, list[Any]]:
+    def _cmd_interval(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, Replies]:
         msg_id, interval_us = as_int(cmd.p[0]), cmd.p[1]
         name = STREAM_IDS.get(msg_id) if msg_id is not None else None
         if name is None:
-            return mav.MAV_RESULT_FAILED, []  # PX4 and ArduPilot: not a stream they have
+            return mw.MAV_RESULT_FAILED, []  # PX4 and ArduPilot: not a stream they have
         if not finite(interval_us):
-            return mav.MAV_RESULT_DENIED, []
+            return mw.MAV_RESULT_DENIED, []
         if interval_us < 0:
             rate_hz = 0.0
         elif interval_us == 0:
@@ -359,56 +365,38 @@ class VehicleEndpoint:
         if rate_hz > 0:
             self._due[name] = now_s + 1.0 / rate_hz
         self._event(now_s, f"{name} at {rate_hz:g} Hz")
-        return mav.MAV_RESULT_ACCEPTED, []
+        return mw.MAV_RESULT_ACCEPTED, []
 
-    def _cmd_request(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, list[Any]]:
+    def _cmd_request(self, cmd: _Cmd, now_s: float, state: VehicleState) -> tuple[int, Replies]:
         msg_id = as_int(cmd.p[0])
-        if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            return mav.MAV_RESULT_ACCEPTED, [self._autopilot_version()]
-        if msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT:
-            return mav.MAV_RESULT_ACCEPTED, [self._heartbeat()]
+        if msg_id == mw.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return mw.MAV_RESULT_ACCEPTED, [self._autopilot_version()]
+        if msg_id == mw.MAVLINK_MSG_ID_HEARTBEAT:
+            return mw.MAV_RESULT_ACCEPTED, [self._heartbeat()]
         if msg_id in STREAM_IDS:
-            return mav.MAV_RESULT_ACCEPTED, [self._telemetry(STREAM_IDS[msg_id], now_s, state)]
-        return mav.MAV_RESULT_DENIED, []
+            return mw.MAV_RESULT_ACCEPTED, [self._telemetry(STREAM_IDS[msg_id], now_s, state)]
+        return mw.MAV_RESULT_DENIED, []
 
     # -- setpoints -----------------------------------------------------------------------
 
-    def _on_position_target(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+    def _on_setpoint(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
+        """SET_POSITION_TARGET_LOCAL_NED or SET_ATTITUDE_TARGET, decoded by ``avdm_common.setpoints``:
+        what it does not accept (frame, type_mask, non-finite vz or thrust) is ignored with its reason."""
         if not self._for_us(msg.target_system, msg.target_component):
             return []
-        m = msg.type_mask
-        velocity_only = (m & 0b111 == 0b111 and m & 0b111000000 == 0b111000000 and not m & mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE
-                         and not m & mav.POSITION_TARGET_TYPEMASK_FORCE_SET)  # fmt: skip
-        if msg.coordinate_frame not in VELOCITY_FRAMES:
-            return self._reject(now_s, f"SET_POSITION_TARGET_LOCAL_NED frame {msg.coordinate_frame} not supported")
-        if not velocity_only:
-            return self._reject(now_s, f"SET_POSITION_TARGET_LOCAL_NED type_mask {m} not supported (velocity only)")
-        if not finite(msg.vz):
-            return self._reject(now_s, "SET_POSITION_TARGET_LOCAL_NED vz not finite")
-        return self._setpoint(("climb", -msg.vz), now_s)
+        sp = from_msg(msg)
+        if isinstance(sp, SetpointRejected):
+            return self._reject(now_s, sp.text)
+        return self._setpoint(sp, now_s)
 
-    def _on_attitude_target(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
-        if not self._for_us(msg.target_system, msg.target_component):
-            return []
-        if msg.type_mask & (mav.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE | 32):  # 32: thrust_body (not in this dialect)
-            return self._reject(now_s, f"SET_ATTITUDE_TARGET type_mask {msg.type_mask} not supported (needs thrust)")
-        if not finite(msg.thrust):
-            return self._reject(now_s, "SET_ATTITUDE_TARGET thrust not finite")
-        thrust = min(1.0, max(0.0, msg.thrust))
-        if self._profile.px4 or int(self._params["GUID_OPTIONS"]) & GUID_OPTIONS_THRUST_BIT:
-            return self._setpoint(("thrust", thrust), now_s)
-        c = self.autopilot.config  # ArduPilot: 0.5 = hold, 1 = max climb, 0 = max descent
-        climb = (thrust - 0.5) * 2.0 * (c.max_climb_m_s if thrust >= 0.5 else c.max_descent_m_s)
-        return self._setpoint(("climb", climb), now_s)
-
-    def _reject(self, now_s: float, reason: str) -> list[Any]:
+    def _reject(self, now_s: float, reason: str) -> Replies:
         self.setpoints_ignored += 1
         if reason != self._ignore_reason:
             self._event(now_s, f"setpoint ignored: {reason}")
             self._ignore_reason = reason
         return []
 
-    def _setpoint(self, sp: tuple[str, float], now_s: float) -> list[Any]:
+    def _setpoint(self, sp: Setpoint, now_s: float) -> Replies:
         if not now_s - self.last_setpoint_s <= 1.0 / self.config.offboard_min_rate_hz + EPS_S:
             self._stream_start_s = now_s  # a new stream (the first, or after a gap)
         self.last_setpoint_s = now_s
@@ -424,33 +412,40 @@ class VehicleEndpoint:
         self._ignore_reason = None
         return []
 
-    def _apply(self, sp: tuple[str, float]) -> None:
-        kind, value = sp
-        if kind == "thrust":
-            self.autopilot.set_thrust(value)
-        else:
-            self.autopilot.set_climb_rate(value)
+    def _apply(self, sp: Setpoint) -> None:
+        """Fly a setpoint: a velocity's vertical axis as a climb rate (the other axes are not flown
+        yet); a thrust clamped to 0..1, which ArduPilot without GUID_OPTIONS bit 3 takes as a
+        climb rate: 0.5 hold, 1 the maximum climb, 0 the maximum descent."""
+        if not isinstance(sp, AttitudeSetpoint):
+            self.autopilot.set_climb_rate(-sp.down_m_s)
+            return
+        thrust = min(1.0, max(0.0, sp.thrust_norm))
+        if self._profile.px4 or int(self._params["GUID_OPTIONS"]) & GUID_OPTIONS_THRUST_BIT:
+            self.autopilot.set_thrust(thrust)
+            return
+        c = self.autopilot.config
+        self.autopilot.set_climb_rate((thrust - 0.5) * 2.0 * (c.max_climb_m_s if thrust >= 0.5 else c.max_descent_m_s))
 
     # -- params, ping, timesync ----------------------------------------------------------
 
-    def _param_msg(self, index: int) -> Any:
+    def _param_msg(self, index: int) -> MavMessage:
         spec = self._profile.params[index]
         value = self._params[spec.name]
         wire = float_bits(int(value)) if spec.integer and self._profile.bytewise_params else float(value)
-        return mav.MAVLink_param_value_message(spec.name.encode(), wire, spec.param_type, len(self._profile.params), index)
+        return mw.param_value(spec.name, wire, spec.param_type, len(self._profile.params), index)
 
-    def _on_param_list(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+    def _on_param_list(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         if not self._for_us(msg.target_system, msg.target_component):
             return []
         return [self._param_msg(i) for i in range(len(self._profile.params))]
 
-    def _on_param_read(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+    def _on_param_read(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         if not self._for_us(msg.target_system, msg.target_component):
             return []
         index = msg.param_index if 0 <= msg.param_index < len(self._profile.params) else self._param_index.get(msg.param_id)
         return [] if index is None else [self._param_msg(index)]
 
-    def _on_param_set(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+    def _on_param_set(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         index = self._param_index.get(msg.param_id)
         if not self._for_us(msg.target_system, msg.target_component) or index is None:
             return []
@@ -467,15 +462,15 @@ class VehicleEndpoint:
             self._event(now_s, f"param {spec.name} rejected: {msg.param_value!r} (type {msg.param_type})")
         return [self._param_msg(index)]
 
-    def _on_ping(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+    def _on_ping(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         if msg.target_system != 0 or msg.target_component != 0:
             return []  # a reply to someone's ping, not a request
-        return [mav.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent())]
+        return [mw.ping(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent())]
 
-    def _on_timesync(self, msg: Any, now_s: float, state: VehicleState) -> list[Any]:
+    def _on_timesync(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         if msg.tc1 != 0:
             return []
-        return [mav.MAVLink_timesync_message(max(1, round(now_s * 1e9)), msg.ts1)]
+        return [mw.timesync(max(1, round(now_s * 1e9)), msg.ts1)]
 
     # -- outgoing messages ---------------------------------------------------------------
 
@@ -496,30 +491,25 @@ class VehicleEndpoint:
         self._due[name] = due if due > now_s else now_s + 1.0 / rate_hz  # a late caller gets no burst
         return True
 
-    def _heartbeat(self) -> Any:
-        base = (
-            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | self._mode.base_flags | (mav.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
-        )
-        status = mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY
-        return mav.MAVLink_heartbeat_message(
-            mav.MAV_TYPE_QUADROTOR, self._profile.autopilot, base, self._mode.custom_mode, status, 3
-        )
+    def _heartbeat(self) -> MavMessage:
+        armed = mw.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+        base = mw.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | self._mode.base_flags | armed
+        status = mw.MAV_STATE_ACTIVE if self.armed else mw.MAV_STATE_STANDBY
+        return mw.heartbeat(mw.MAV_TYPE_QUADROTOR, self._profile.autopilot, base, self._mode.custom_mode, status)
 
-    def _autopilot_version(self) -> Any:
+    def _autopilot_version(self) -> MavMessage:
         p = self._profile
         uid = (0x41564D44 << 32) | (p.autopilot << 8) | self.config.system_id  # "AVMD", autopilot, system id
-        return mav.MAVLink_autopilot_version_message(
-            CAPABILITIES | p.param_capability, p.version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid
-        )
+        return mw.autopilot_version(CAPABILITIES | p.param_capability, p.version, uid)
 
     def _landed_state(self, state: VehicleState) -> int:
         if self._task is Act.TAKEOFF:
-            return mav.MAV_LANDED_STATE_TAKEOFF
+            return mw.MAV_LANDED_STATE_TAKEOFF
         if self._task is Act.LAND and not state.ground_contact:
-            return mav.MAV_LANDED_STATE_LANDING
-        return mav.MAV_LANDED_STATE_ON_GROUND if state.ground_contact else mav.MAV_LANDED_STATE_IN_AIR
+            return mw.MAV_LANDED_STATE_LANDING
+        return mw.MAV_LANDED_STATE_ON_GROUND if state.ground_contact else mw.MAV_LANDED_STATE_IN_AIR
 
-    def _telemetry(self, name: str, now_s: float, state: VehicleState) -> Any:
+    def _telemetry(self, name: str, now_s: float, state: VehicleState) -> MavMessage:
         return self._builders[name](self._boot_ms(now_s), state)
 
     def _heights(self, s: VehicleState) -> tuple[float, float, float]:
@@ -527,44 +517,40 @@ class VehicleEndpoint:
         rel_m = s.altitude_m - self._home_alt_m
         return s.x_m - self._home_x_m, rel_m, self.config.home_amsl_m + rel_m
 
-    def _attitude(self, ms: int, s: VehicleState) -> Any:
-        return mav.MAVLink_attitude_message(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # level, heading north
+    def _attitude(self, ms: int, s: VehicleState) -> MavMessage:
+        return mw.attitude(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # level, heading north
 
-    def _local_position(self, ms: int, s: VehicleState) -> Any:
+    def _local_position(self, ms: int, s: VehicleState) -> MavMessage:
         north_m, rel_m, _ = self._heights(s)
-        return mav.MAVLink_local_position_ned_message(ms, north_m, 0.0, -rel_m, s.vx_m_s, 0.0, -s.vz_up_m_s)
+        return mw.local_position_ned(ms, north_m, 0.0, -rel_m, s.vx_m_s, 0.0, -s.vz_up_m_s)
 
-    def _global_position(self, ms: int, s: VehicleState) -> Any:
+    def _global_position(self, ms: int, s: VehicleState) -> MavMessage:
         c = self.config
         north_m, rel_m, amsl_m = self._heights(s)
         lat_e7 = round((c.home_lat_deg + math.degrees(north_m / EARTH_RADIUS_M)) * 1e7)
         vx_cm_s, vz_cm_s = (max(-32768, min(32767, round(v * 100.0))) for v in (s.vx_m_s, -s.vz_up_m_s))
-        return mav.MAVLink_global_position_int_message(
+        return mw.global_position_int(
             ms, lat_e7, round(c.home_lon_deg * 1e7), round(amsl_m * 1000.0), round(rel_m * 1000.0), vx_cm_s, 0, vz_cm_s, 0
         )
 
-    def _altitude(self, ms: int, s: VehicleState) -> Any:
+    def _altitude(self, ms: int, s: VehicleState) -> MavMessage:
         _, rel_m, amsl_m = self._heights(s)
         terrain_amsl_m = self.config.home_amsl_m + s.terrain_m - self._home_alt_m
-        return mav.MAVLink_altitude_message(ms * 1000, amsl_m, amsl_m, rel_m, rel_m, terrain_amsl_m, s.agl_m)
+        return mw.altitude(ms * 1000, amsl_m, amsl_m, rel_m, rel_m, terrain_amsl_m, s.agl_m)
 
-    def _sys_status(self, ms: int, s: VehicleState) -> Any:
+    def _sys_status(self, ms: int, s: VehicleState) -> MavMessage:
         unknown_mv, unknown_ca, unknown_pct = 0xFFFF, -1, -1  # no battery model
-        return mav.MAVLink_sys_status_message(
-            SENSORS, SENSORS, SENSORS, 100, unknown_mv, unknown_ca, unknown_pct, 0, 0, 0, 0, 0, 0
-        )
+        return mw.sys_status(SENSORS, SENSORS, SENSORS, 100, unknown_mv, unknown_ca, unknown_pct)
 
-    def _extended_sys_state(self, ms: int, s: VehicleState) -> Any:
-        return mav.MAVLink_extended_sys_state_message(mav.MAV_VTOL_STATE_UNDEFINED, self._landed_state(s))
+    def _extended_sys_state(self, ms: int, s: VehicleState) -> MavMessage:
+        return mw.extended_sys_state(mw.MAV_VTOL_STATE_UNDEFINED, self._landed_state(s))
 
-    def _distance_sensor(self, ms: int, s: VehicleState) -> Any:
+    def _distance_sensor(self, ms: int, s: VehicleState) -> MavMessage:
         agl_cm = max(0, min(RANGE_MAX_CM, round(s.agl_m * 100.0)))  # the truth: for logs and baselines
-        laser, down = mav.MAV_DISTANCE_SENSOR_LASER, mav.MAV_SENSOR_ROTATION_PITCH_270
-        return mav.MAVLink_distance_sensor_message(ms, 0, RANGE_MAX_CM, agl_cm, laser, 0, down, 0, signal_quality=100)
+        laser, down = mw.MAV_DISTANCE_SENSOR_LASER, mw.MAV_SENSOR_ROTATION_PITCH_270
+        return mw.distance_sensor(ms, 0, RANGE_MAX_CM, agl_cm, laser, 0, down, 0, signal_quality=100)
 
-    def _home_position(self, ms: int, s: VehicleState) -> Any:
+    def _home_position(self, ms: int, s: VehicleState) -> MavMessage:
         c = self.config
         lat_e7, lon_e7, alt_mm = round(c.home_lat_deg * 1e7), round(c.home_lon_deg * 1e7), round(c.home_amsl_m * 1000.0)
-        return mav.MAVLink_home_position_message(
-            lat_e7, lon_e7, alt_mm, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, ms * 1000
-        )
+        return mw.home_position(lat_e7, lon_e7, alt_mm, 0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, ms * 1000)

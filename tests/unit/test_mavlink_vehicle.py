@@ -12,6 +12,7 @@ import struct
 from typing import Any
 
 import pytest
+from pymavlink.dialects.v20 import common as mav  # the ground station's side: the real library
 
 from avdm_common.errors import ConfigError
 from avdm_common.mavwire import (
@@ -23,10 +24,10 @@ from avdm_common.mavwire import (
     PX4_SUB_AUTO_LOITER,
     MemoryLink,
     Wire,
-    mav,
     px4_custom_mode,
     px4_mode_parts,
 )
+from avdm_common.setpoints import AttitudeSetpoint, VelocityBodySetpoint, VelocityNedSetpoint
 from sim_bridge.autopilot import AutopilotConfig, AutopilotMode, InnerController
 from sim_bridge.jsbsim_vehicle import VehicleState
 from sim_bridge.mavlink_vehicle import EndpointConfig, Personality, VehicleEndpoint
@@ -321,6 +322,48 @@ def test_that_unsupported_and_non_finite_setpoints_are_ignored_with_an_event() -
     assert rig.autopilot.climb_rate_setpoint_m_s == before
     texts = [e for _, e in rig.ep.events if e.startswith("setpoint ignored")]
     assert any("type_mask" in e for e in texts) and any("frame" in e for e in texts) and any("finite" in e for e in texts)
+
+
+@pytest.mark.parametrize(
+    ("frame", "expected"),
+    [
+        (mav.MAV_FRAME_LOCAL_NED, VelocityNedSetpoint(2.0, -1.0, -0.75, 90.0, None)),
+        (mav.MAV_FRAME_BODY_OFFSET_NED, VelocityBodySetpoint(2.0, -1.0, -0.75, 90.0, None)),
+    ],
+)
+def test_that_a_velocity_setpoint_keeps_every_axis_and_flies_its_vertical_one(frame: int, expected: object) -> None:
+    rig = Rig(APM)
+    rig.set_mode(APM_GUIDED)
+    yaw_used = VELOCITY_MASK_MAVSDK  # 2503: velocity and yaw
+    rig.send(
+        mav.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, frame, yaw_used, 0, 0, 0, 2, -1, -0.75, 0, 0, 0, math.pi / 2, 0
+        )
+    )
+    latest = rig.ep.latest_setpoint
+    assert type(latest) is type(expected) and dataclasses.replace(latest, yaw_deg=90.0) == expected  # type: ignore[type-var]
+    assert latest.yaw_deg == pytest.approx(90.0)  # type: ignore[union-attr]  # through float32 radians
+    assert rig.autopilot.mode is AutopilotMode.CLIMB_RATE and rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.75)
+
+
+def test_that_a_non_finite_horizontal_velocity_is_not_controlled_and_the_climb_still_flies() -> None:
+    rig = Rig(APM)
+    rig.set_mode(APM_GUIDED)
+    rig.send(
+        mav.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 3527, 0, 0, 0, math.nan, math.inf, -0.4, 0, 0, 0, 0, 0)
+    )
+    assert rig.ep.setpoints_applied == 1 and rig.ep.latest_setpoint == VelocityNedSetpoint(None, None, -0.4000000059604645)
+    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.4)
+
+
+def test_that_the_latest_thrust_setpoint_is_kept_as_sent_and_clamped_when_flown() -> None:
+    rig = Rig(PX4)
+    for _ in range(6):
+        rig.thrust(1.5)
+        rig.t += 0.2
+    assert rig.ep.latest_setpoint == AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), 1.5)
+    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED  # entering OFFBOARD flies the latest
+    assert rig.autopilot.mode is AutopilotMode.THRUST and rig.autopilot.thrust_setpoint == 1.0
 
 
 def test_that_px4_falls_back_to_hold_after_com_of_loss_t_without_setpoints() -> None:
