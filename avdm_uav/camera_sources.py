@@ -19,15 +19,15 @@ from __future__ import annotations
 import math
 import re
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Protocol, Self, runtime_checkable
+from typing import Self
 
 import numpy as np
 
 from avdm_common import cv
 from avdm_common.errors import AVDMError
+from avdm_common.frames import EndOfSource, FrameSource, SourceFrame
 from avdm_common.framestream import EndOfStream, FrameSubscriber
 
 __all__ = [
@@ -55,29 +55,6 @@ _DEVICE_PATH = re.compile(r"/dev/video\d+")
 
 class SourceError(AVDMError, ValueError):
     """A frame source cannot be opened or read; the message names it and what is wrong."""
-
-
-class EndOfSource(Exception):  # an end, not an error: no "Error" suffix
-    """The source has no more frames."""
-
-
-@dataclass(frozen=True, slots=True)
-class SourceFrame:
-    frame: np.ndarray  # uint8 grey (rows, cols)
-    t_s: float  # stream: simulation time; file: the video's timestamps; folder: index / rate; device: monotonic since open
-    index: int  # 0, 1, 2 ... in the order read
-    seq: int | None = None  # the stream's sequence number, where there is one
-
-
-@runtime_checkable
-class FrameSource(Protocol):
-    frame_rate_hz: float | None  # nominal rate, None where unknown
-    shape: tuple[int, int] | None  # (rows, cols), None until known
-    description: str
-
-    def read(self, timeout_s: float = 1.0) -> SourceFrame | None: ...
-
-    def close(self) -> None: ...
 
 
 class _Closing:

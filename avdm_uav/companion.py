@@ -21,10 +21,10 @@ import numpy as np
 
 from avdm_common.configio import require
 from avdm_common.errors import FrameError
-from avdm_uav.control import Command, TerrainFollower
-from avdm_uav.detectors import Detector
+from avdm_uav.control import Command, ControllerConfig, TerrainFollower
+from avdm_uav.detectors import Detector, get_detector
 from avdm_uav.link.flight import FlightLink
-from avdm_uav.model import Estimate
+from avdm_uav.model import AVDMConfig, Estimate
 
 
 @dataclass(frozen=True)
@@ -73,6 +73,14 @@ class Companion:
         self.follower = follower
         self.crop = crop
 
+    @classmethod
+    def build(cls, model: AVDMConfig, companion: CompanionConfig, controller: ControllerConfig,
+              camera_shape: tuple[int, int]) -> Companion:  # fmt: skip
+        """The companion a flight flies with: ``model`` is the model config for the region of
+        interest (``load_settings`` gives it so); the detector by its registry name."""
+        roi = companion.roi_shape(*camera_shape)
+        return cls(get_detector(companion.detector, model, shape=roi), TerrainFollower(controller), CentreCrop(camera_shape, roi))
+
     def on_frame(self, frame: np.ndarray, t_s: float) -> tuple[Estimate, Command]:
         if self.crop is not None:
             frame = self.crop(frame)
@@ -80,7 +88,7 @@ class Companion:
         return est, self.follower.update(est, t_s)
 
 
-FOLLOWER_RESET = "follower reset: calibration starts"  # replay resets its controller here too
+FOLLOWER_RESET = "follower reset: calibration starts"  # the event logged when the controller is reset
 
 
 class OffboardPilot:

@@ -64,6 +64,11 @@ class FlightRecording:
             raise FlightLogError(f"cannot record the flight's MAVLink to {out_dir / TLOG_NAME}: {exc.strerror or exc}") from None
         self.out_dir = out_dir
 
+    @property
+    def recorder_pid(self) -> int:
+        """The recorder process (for its CPU time)."""
+        return self.mcap.pid
+
     def _now_ns(self) -> int:
         return int(self.clock_s() * 1e9)
 

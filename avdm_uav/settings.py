@@ -2,36 +2,31 @@
 region of interest, the controller and the setpoint rate.
 
 Loaded from a companion file (``configs/companion.yaml``) or from a SITL scenario file, whose
-camera, ``companion``, ``controller`` and ``setpoint_rate_hz`` sections are the same thing.
+``model``, ``setpoint_rate_hz``, ``companion`` and ``controller`` sections are the same thing
+and whose ``camera`` section gives the geometry. A scenario is read here without the
+simulator (no ``sim_bridge``, no JSBSim): its vehicle's sections are the simulator's to check;
+only the mass, gravity and hover thrust the controller must agree with are read from them.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from avdm_common.camera import CameraGeometry, geometry_from_section
 from avdm_common.configio import build, load_yaml, require
 from avdm_common.errors import ConfigError
 from avdm_uav.companion import CompanionConfig
 from avdm_uav.control import ControllerConfig
 from avdm_uav.model import AVDM, AVDMConfig
 
+__all__ = ["SCENARIO_KEYS", "CameraGeometry", "CompanionSettings", "Loaded", "load_settings", "replace_controller"]
+
 SCENARIO_KEYS = {"vehicle", "terrain", "texture", "autopilot", "physics_rate_hz", "start_agl_m"}
-
-
-@dataclass(frozen=True)
-class CameraGeometry:
-    """What the companion must know of its camera: the model's pitch and rate come from here."""
-
-    rows: int = 66  # image rows (along the flight direction; the image top looks forward)
-    cols: int = 60
-    pixel_pitch_deg: float = 2.0  # degrees between neighbouring pixels
-    frame_rate_hz: float = 200.0
-
-    def __post_init__(self) -> None:
-        require(self.rows >= 8 and self.cols >= 1, "rows", "need at least 8 x 1 pixels")
-        require(self.pixel_pitch_deg > 0, "pixel_pitch_deg", "must be > 0")
-        require(self.frame_rate_hz > 0, "frame_rate_hz", "must be > 0")
+COMPANION_KEYS = ("model", "setpoint_rate_hz", "companion", "controller")  # what a scenario holds for the companion
+SCENARIO_MODEL = Path("../avdm.yaml")  # a scenario's default model, relative to the scenario file
 
 
 @dataclass(frozen=True)
@@ -58,25 +53,47 @@ class Loaded:
         """The configured rate, at most one per frame."""
         return min(self.settings.setpoint_rate_hz, self.settings.camera.frame_rate_hz)
 
+    @property
+    def model_path(self) -> Path:
+        m = self.settings.model
+        return m if m.is_absolute() else self.path.parent / m
 
-def load_settings(path: str | Path) -> Loaded:
+
+def _controller_of_scenario(data: dict[str, Any]) -> dict[str, Any]:
+    """The controller knows the vehicle it flies: mass, g and hover thrust default to the
+    scenario's vehicle's and autopilot's; set explicitly, they must agree."""
+    ctrl = dict(data.get("controller") or {})
+    vehicle, autopilot = data.get("vehicle") or {}, data.get("autopilot") or {}
+    default = ControllerConfig()  # the simulator's vehicle defaults are the same (tested)
+    vehicle_side = {
+        "mass_kg": ("vehicle.mass_kg", vehicle.get("mass_kg", default.mass_kg)),
+        "gravity_m_s2": ("vehicle.gravity_m_s2", vehicle.get("gravity_m_s2", default.gravity_m_s2)),
+        "hover_thrust": ("autopilot.hover_thrust", autopilot.get("hover_thrust", default.hover_thrust)),
+    }
+    for key, (where, value) in vehicle_side.items():
+        if key in ctrl:
+            require(ctrl[key] == value, f"controller.{key}", f"must match {where} ({value}), got {ctrl[key]}")
+        ctrl[key] = value
+    return ctrl
+
+
+def _scenario_settings(data: dict[str, Any]) -> CompanionSettings:
+    sections: dict[str, Any] = {k: data[k] for k in COMPANION_KEYS if k in data}
+    sections.setdefault("model", str(SCENARIO_MODEL))
+    sections["controller"] = _controller_of_scenario(data)
+    settings = build(CompanionSettings, sections)
+    return dataclasses.replace(settings, camera=geometry_from_section(data.get("camera")))
+
+
+def load_settings(path: str | Path, detector: str | None = None) -> Loaded:
+    """The companion's settings from a companion file or a scenario file; ``detector``
+    overrides the configured one."""
     p = Path(path).resolve()
     data = load_yaml(p)
-    if SCENARIO_KEYS & set(data):
-        from sim_bridge.scenario import load_scenario  # a scenario file: take its companion side
-
-        s = load_scenario(p)
-        cam = s.config.camera
-        settings = CompanionSettings(
-            model=s.config.model,
-            camera=CameraGeometry(cam.rows, cam.cols, cam.effective_pixel_pitch_deg, cam.frame_rate_hz),
-            companion=s.config.companion,
-            controller=s.config.controller,
-            setpoint_rate_hz=s.config.setpoint_rate_hz,
-        )
-        return Loaded(settings, s.model, p)
     try:
-        settings = build(CompanionSettings, data)
+        settings = _scenario_settings(data) if SCENARIO_KEYS & set(data) else build(CompanionSettings, data)
+        if detector is not None:
+            settings = dataclasses.replace(settings, companion=dataclasses.replace(settings.companion, detector=detector))
         model_path = settings.model if settings.model.is_absolute() else p.parent / settings.model
         if not model_path.is_file():
             raise ConfigError(f"model: file not found: {model_path}")
@@ -87,3 +104,9 @@ def load_settings(path: str | Path) -> Loaded:
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None
     return Loaded(settings, model, p)
+
+
+def replace_controller(loaded: Loaded, **changes: Any) -> Loaded:
+    """The same settings with some controller settings changed (for sweeps and tests)."""
+    s = loaded.settings
+    return dataclasses.replace(loaded, settings=dataclasses.replace(s, controller=dataclasses.replace(s.controller, **changes)))

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from avdm_common import camera as geometry
 from avdm_common.configio import require
 from avdm_common.errors import ConfigError
 from sim_bridge import render_kernels as rk
@@ -51,20 +52,20 @@ LINE_SPAN = 8  # texels per sub-column the per-row blended line holds; rows spre
 
 
 class Projection(enum.StrEnum):
-    EQUIANGULAR = "equiangular"
-    PINHOLE = "pinhole"
+    EQUIANGULAR = geometry.EQUIANGULAR
+    PINHOLE = geometry.PINHOLE
 
 
 @dataclass(frozen=True)
 class CameraConfig:
     """The downward camera; see the module docstring for the geometry."""
 
-    rows: int = 66  # image rows lie along the flight direction; row 0 (image top) looks forward
-    cols: int = 60  # col 0 is to the left (-y), increasing to the right (+y)
+    rows: int = geometry.DEFAULT_ROWS  # image rows lie along the flight direction; row 0 (image top) looks forward
+    cols: int = geometry.DEFAULT_COLS  # col 0 is to the left (-y), increasing to the right (+y)
     projection: Projection = Projection.EQUIANGULAR
-    pixel_pitch_deg: float = 2.0  # equiangular: constant degrees per pixel in both axes (like an insect eye)
-    fov_deg: float = 100.0  # pinhole: field of view across the rows (square pixels)
-    frame_rate_hz: float = 200.0
+    pixel_pitch_deg: float = geometry.DEFAULT_PIXEL_PITCH_DEG  # equiangular: constant degrees per pixel in both axes (like an insect eye)
+    fov_deg: float = geometry.DEFAULT_FOV_DEG  # pinhole: field of view across the rows (square pixels)
+    frame_rate_hz: float = geometry.DEFAULT_FRAME_RATE_HZ
     tilt_deg: float = 0.0  # optical axis tilted forward from straight down (pitch only)
     acceptance_deg: float | None = None  # Gaussian FWHM; None: the pixel pitch; 0: point sampling
     supersample: int = 3  # sub-samples per pixel per axis integrating the acceptance function
@@ -118,9 +119,12 @@ class CameraConfig:
     @property
     def effective_pixel_pitch_deg(self) -> float:
         """Degrees per pixel along the rows: the pitch, or the pinhole's mean fov / rows."""
-        if self.projection is Projection.PINHOLE:
-            return self.fov_deg / self.rows
-        return float(self.pixel_pitch_deg)
+        return geometry.effective_pixel_pitch_deg(self.projection, self.pixel_pitch_deg, self.fov_deg, self.rows)
+
+    @property
+    def geometry(self) -> geometry.CameraGeometry:
+        """What the companion knows of this camera (the same as it reads from the scenario file)."""
+        return geometry.CameraGeometry(self.rows, self.cols, self.effective_pixel_pitch_deg, self.frame_rate_hz)
 
     @property
     def effective_acceptance_deg(self) -> float:

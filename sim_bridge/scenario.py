@@ -1,25 +1,25 @@
-"""A SITL scenario: the world, the vehicle, its camera, and the companion's settings.
+"""A SITL scenario, the vehicle's side of it: the world, the vehicle, its autopilot and camera.
 
 One YAML file (``configs/scenarios/*.yaml``), loaded once into frozen dataclasses; unknown
 keys and bad values stop the run before it flies, naming the key. File paths in a scenario
-(the model config, a terrain CSV, a texture image) are relative to the scenario file.
+(a terrain CSV, a texture image) are relative to the scenario file.
+
+The same file carries the companion's settings (``model``, ``setpoint_rate_hz``,
+``companion``, ``controller``: ``COMPANION_KEYS``). They are the companion's business:
+``avdm_uav.settings.load_settings`` reads and checks them, without this module; the
+simulator leaves them alone, so the vehicle process never loads the companion.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from avdm_common.configio import build, load_yaml, require
 from avdm_common.errors import ConfigError
-from avdm_uav.companion import CompanionConfig
-from avdm_uav.control import ControllerConfig
-from avdm_uav.model import AVDM, AVDMConfig
 from sim_bridge.autopilot import AutopilotConfig
 from sim_bridge.camera import CameraConfig
 from sim_bridge.jsbsim_vehicle import VehicleConfig
@@ -36,29 +36,23 @@ class ScenarioConfig:
     start_x_m: float = 0.0  # nominal start position along the track
     start_jitter_m: float = 0.5  # the seed moves the start by up to this much either way
     crash_agl_m: float = 0.02  # at or below this height above ground the run ends as crashed
-    setpoint_rate_hz: float = 20.0  # how often the companion sends setpoints (at most one per frame)
     physics_rate_hz: float = 1000.0  # JSBSim's fixed step
-    model: Path = Path("../avdm.yaml")  # the AVDM config, relative to this file
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     texture: TextureConfig = field(default_factory=TextureConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
-    companion: CompanionConfig = field(default_factory=CompanionConfig)
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
 
     def __post_init__(self) -> None:
         require(self.duration_s > 0 and math.isfinite(self.duration_s), "duration_s", f"must be > 0, got {self.duration_s}")
         require(self.start_agl_m > self.crash_agl_m, "start_agl_m", "must be above crash_agl_m")
         require(self.start_jitter_m >= 0, "start_jitter_m", "must be >= 0")
         require(self.crash_agl_m >= 0, "crash_agl_m", "must be >= 0")
-        require(self.setpoint_rate_hz > 0, "setpoint_rate_hz", "must be > 0")
         require(self.physics_rate_hz > 0, "physics_rate_hz", "must be > 0")
         steps = self.physics_rate_hz / self.camera.frame_rate_hz
         require(abs(steps - round(steps)) < 1e-9 and round(steps) >= 1, "camera.frame_rate_hz",
                 f"must divide physics_rate_hz ({self.physics_rate_hz} Hz) into whole steps")  # fmt: skip
         require(abs(self.vehicle.dt_s * self.physics_rate_hz - 1.0) < 1e-9, "vehicle.dt_s", "must be 1 / physics_rate_hz")
-        self.companion.roi_shape(self.camera.rows, self.camera.cols)  # the ROI must fit the camera
 
 
 @dataclass(frozen=True)
@@ -77,13 +71,15 @@ class Seeds:
         return Seeds(*ints)
 
 
+COMPANION_KEYS = frozenset({"model", "setpoint_rate_hz", "companion", "controller"})  # read by the companion
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """A loaded scenario: its config, its folder, and the model config it names."""
+    """A loaded scenario: its config and its folder."""
 
     config: ScenarioConfig
     path: Path
-    model: AVDMConfig
 
     @property
     def base_dir(self) -> Path:
@@ -104,25 +100,6 @@ class Scenario:
         return round(self.config.duration_s * self.config.camera.frame_rate_hz)
 
 
-def _inherit(data: dict[str, Any]) -> dict[str, Any]:
-    """The controller knows the vehicle it flies: mass, g and hover thrust default to the
-    vehicle's and the autopilot's; set explicitly, they must agree."""
-    data = dict(data)
-    ctrl = dict(data.get("controller") or {})
-    vehicle = data.get("vehicle") or {}
-    autopilot = data.get("autopilot") or {}
-    defaults = {
-        "mass_kg": vehicle.get("mass_kg", VehicleConfig().mass_kg),
-        "gravity_m_s2": vehicle.get("gravity_m_s2", VehicleConfig().gravity_m_s2),
-        "hover_thrust": autopilot.get("hover_thrust", AutopilotConfig().hover_thrust),
-    }
-    for key, value in defaults.items():
-        ctrl.setdefault(key, value)
-    if isinstance(data.get("controller"), dict) or ctrl:
-        data["controller"] = ctrl
-    return data
-
-
 def load_scenario(path: str | Path, seed: int | None = None, duration_s: float | None = None) -> Scenario:
     """Load and check a scenario; ``seed`` and ``duration_s`` override the file's."""
     p = Path(path).resolve()
@@ -132,27 +109,9 @@ def load_scenario(path: str | Path, seed: int | None = None, duration_s: float |
     if duration_s is not None:
         data["duration_s"] = duration_s
     data.setdefault("name", p.stem)
+    world = {k: v for k, v in data.items() if k not in COMPANION_KEYS}
     try:
-        config = build(ScenarioConfig, _inherit(data))
-        c = config.controller
-        for key, want in (("mass_kg", config.vehicle.mass_kg), ("gravity_m_s2", config.vehicle.gravity_m_s2),
-                          ("hover_thrust", config.autopilot.hover_thrust)):  # fmt: skip
-            require(getattr(c, key) == want, f"controller.{key}", f"must match the vehicle's ({want}), got {getattr(c, key)}")
-        model_path = config.model if config.model.is_absolute() else p.parent / config.model
-        if not model_path.is_file():
-            raise ConfigError(f"model: file not found: {model_path}")
-        model = AVDMConfig.from_yaml(model_path)
-        # One source of truth: the model sees through the scenario's camera (its ROI).
-        cam = config.camera
-        rows, cols = config.companion.roi_shape(cam.rows, cam.cols)
-        model = model.with_camera(cam.effective_pixel_pitch_deg, cam.frame_rate_hz, rows, cols)
-        AVDM(model)  # a decoder fitted for another camera stops the run here, before it flies
+        config = build(ScenarioConfig, world)
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None
-    return Scenario(config=config, path=p, model=model)
-
-
-def replace_controller(scenario: Scenario, **changes: Any) -> Scenario:
-    """The same scenario with some controller settings changed (for sweeps and tests)."""
-    cfg = dataclasses.replace(scenario.config, controller=dataclasses.replace(scenario.config.controller, **changes))
-    return dataclasses.replace(scenario, config=cfg)
+    return Scenario(config=config, path=p)

@@ -15,29 +15,16 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import numpy as np
 
 from avdm_common.framestream import FramePublisher
 from avdm_common.mavwire import MavConnection, TlogWriter, Wire, load_key
-from sim_bridge.lockstep import SimWorld
-from sim_bridge.mavlink_vehicle import EndpointConfig, Personality, VehicleEndpoint
+from sim_bridge.mavlink_vehicle import EndpointConfig, Personality
 from sim_bridge.scenario import Scenario
-
-TRUTH_COLUMNS = (
-    "seq",
-    "t_s",
-    "x_m",
-    "altitude_m",
-    "terrain_m",
-    "agl_m",
-    "vz_up_m_s",
-    "vx_m_s",
-    "omega_true_deg_s",
-    "lift_n",
-    "armed",
-)
+from sim_bridge.simvehicle import TRUTH_COLUMNS, SimulatedVehicle
 
 
 @dataclass
@@ -55,69 +42,56 @@ class ServeOptions:
     quiet: bool = False
 
 
+class _Stop:
+    """Set by SIGINT / SIGTERM: the run ends after the frame in progress."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, _signum: int, _frame: FrameType | None) -> None:
+        self.requested = True
+
+
 def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
     if not opts.speed > 0:
         raise ValueError(f"speed must be > 0, got {opts.speed}")
     c = scenario.config
     duration = opts.duration_s if opts.duration_s is not None else c.duration_s
     key = load_key(opts.signing_key) if opts.signing_key is not None else None
-    holder: dict[str, VehicleEndpoint] = {}
-    world = SimWorld(scenario, lift=lambda s, dt: holder["ep"].lift_n(s, dt), on_ground=not opts.start_armed)
-    ep = VehicleEndpoint(EndpointConfig(personality=opts.autopilot, start_armed=opts.start_armed), world.autopilot, world.state)
-    holder["ep"] = ep
     tlog = TlogWriter(opts.tlog) if opts.tlog is not None else None
     conn = MavConnection(opts.mavlink, Wire(1, 1, key=key), tlog=tlog)
+    endpoint = EndpointConfig(personality=opts.autopilot, start_armed=opts.start_armed)
+    vehicle = SimulatedVehicle(scenario, conn, endpoint, frames=round(duration * c.camera.frame_rate_hz))
     pub = FramePublisher(opts.frames)
-    stop = {"flag": False}
-
-    def on_signal(_n: int, _f: object) -> None:
-        stop["flag"] = True
-
-    old = _install(on_signal)
-    n_frames = round(duration * c.camera.frame_rate_hz)
+    stop = _Stop()
+    old = _install(stop)
     frame_dt = 1.0 / c.camera.frame_rate_hz
-    truth = np.full((n_frames, len(TRUTH_COLUMNS)), np.nan)
-    crashed = False
-    airborne = world.state.agl_m > 0.1  # a ground start is not a crash until it has flown
-    frames = 0
     late = 0
     t0 = time.monotonic()
-    world.render(0)  # warm up (compiled kernels, caches) so the first real-time frames are not late
+    s0 = vehicle.world.state
+    vehicle.world.camera.render(s0.x_m, 0.0, s0.altitude_m, 0)  # warm up (compiled kernels, caches): no late first frames
     if not opts.quiet:  # after the warm-up: from this line on the vehicle is on the air
         print(f"avdm-sim: {c.name} ({opts.autopilot}) on {opts.mavlink}, frames on {pub.address}, "
               f"{opts.speed:g}x real time, {duration:g} s", flush=True)  # fmt: skip
     try:
-        pre = 0.0  # the endpoint's clock runs through the wait; the simulation's starts after it
-        if opts.wait_for_companion_s > 0:
-            pre = _wait_for_companion(conn, ep, world, opts.wait_for_companion_s, stop)
+        if opts.wait_for_companion_s > 0:  # the personality's clock runs through the wait; the simulation's starts after it
+            pre = _wait_for_companion(vehicle, opts.wait_for_companion_s, stop)
             if pre < 0:
                 raise TimeoutError(f"no companion heartbeat on {opts.mavlink} within {opts.wait_for_companion_s:g} s")
+            vehicle.clock_offset_s = pre
         t0 = time.monotonic()
-        for k in range(n_frames):
-            if stop["flag"]:
-                break
-            t_sim = (k + 1) * frame_dt
-            wall_due = t0 + t_sim / opts.speed
+        while not vehicle.done and not stop.requested:
+            wall_due = t0 + (vehicle.world.t_s + frame_dt) / opts.speed
             while True:  # serve MAVLink while waiting for the frame's time
-                _io(conn, ep, pre + t_sim - frame_dt, world)
+                vehicle.receive()
                 slack = wall_due - time.monotonic()
                 if slack <= 0:
                     break
                 time.sleep(min(slack, 0.001))
             if time.monotonic() - wall_due > frame_dt:
                 late += 1
-            s = world.advance_frame()
-            frame = world.render(k)
-            pub.publish(k, t_sim, frame)
-            frames += 1
-            truth[k] = (k, t_sim, s.x_m, s.altitude_m, s.terrain_m, s.agl_m, s.vz_up_m_s, s.vx_m_s, world.true_omega_deg_s(),
-                        world.lift_n, float(ep.armed))  # fmt: skip
-            for m in ep.tick(pre + t_sim, s):
-                conn.send(m)
-            airborne = airborne or s.agl_m > 0.1
-            if airborne and (s.agl_m <= c.crash_agl_m or s.ground_contact) and not _on_purpose(ep):
-                crashed = True
-                break
+            f = vehicle.step()
+            pub.publish(f.seq, f.t_s, f.frame)
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
@@ -126,11 +100,13 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
         if tlog is not None:
             tlog.close()
     wall = time.monotonic() - t0
+    ep = vehicle.endpoint
+    frames = vehicle.world.frames
     summary = {
         "scenario": c.name,
         "autopilot": str(opts.autopilot),
         "frames_sent": frames,
-        "crashed": crashed,
+        "crashed": vehicle.crashed,
         "sim_s": frames * frame_dt,
         "wall_s": round(wall, 3),
         "speed": opts.speed,
@@ -142,50 +118,30 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
     }
     if opts.out is not None:
         opts.out.mkdir(parents=True, exist_ok=True)
-        np.savez(opts.out / "truth.npz", columns=np.array(TRUTH_COLUMNS), data=truth[:frames])
+        np.savez(opts.out / "truth.npz", columns=np.array(TRUTH_COLUMNS), data=vehicle.truth_table())
         (opts.out / "serve_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if not opts.quiet:
-        print(f"avdm-sim: {frames} frames in {wall:.1f} s, {'CRASHED' if crashed else 'no crash'}, "
+        print(f"avdm-sim: {frames} frames in {wall:.1f} s, {'CRASHED' if vehicle.crashed else 'no crash'}, "
               f"{ep.setpoints_applied} setpoints applied, {late} frames late")  # fmt: skip
     return summary
 
 
-def _install(handler: object) -> dict:
+def _install(handler: _Stop) -> dict[int, Any]:
     """SIGINT/SIGTERM handlers, from the main thread only (a thread cannot install them)."""
     if threading.current_thread() is not threading.main_thread():
         return {}
     return {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
 
 
-def _on_purpose(ep: VehicleEndpoint) -> bool:
-    """Touching the ground while landing is not a crash."""
-    return ep.mode_name == "LAND"
-
-
-def _io(conn: MavConnection, ep: VehicleEndpoint, t_sim: float, world: SimWorld) -> bool:
-    """Handle what arrived; True if a companion's (non-autopilot) heartbeat was among it."""
-    heard = False
-    for msg in conn.poll():
-        if msg.get_type() == "HEARTBEAT" and (msg.get_srcSystem(), msg.get_srcComponent()) != (
-            ep.config.system_id,
-            ep.config.component_id,
-        ):
-            heard = True  # MAVSDK's companion uses system id 1 too, so tell it apart by (system, component)
-        for reply in ep.handle(msg, t_sim, world.state):
-            conn.send(reply)
-    return heard
-
-
-def _wait_for_companion(conn: MavConnection, ep: VehicleEndpoint, world: SimWorld, timeout_s: float, stop: dict) -> float:
+def _wait_for_companion(vehicle: SimulatedVehicle, timeout_s: float, stop: _Stop) -> float:
     """Before the clock starts: heartbeats out (udpout speaks first), listen for the companion.
 
     Returns the seconds waited, or -1 if no companion came.
     """
     t0 = time.monotonic()
-    while (now := time.monotonic() - t0) < timeout_s and not stop["flag"]:
-        for m in ep.tick(now, world.state):
-            conn.send(m)
-        if _io(conn, ep, now, world):
+    while (now := time.monotonic() - t0) < timeout_s and not stop.requested:
+        vehicle.tick(now)
+        if vehicle.receive(now):
             return now
         time.sleep(0.01)
     return -1.0

@@ -11,11 +11,35 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from sim_bridge.lockstep import FlightResult
+from sim_bridge.scenario import Scenario
+
+
+@dataclass
+class FlightResult:
+    """A SITL flight, lockstep or real time: the vehicle's truth joined with the companion's
+    trace frame by frame (``trace``: columns by name), and what became of it."""
+
+    scenario: Scenario
+    detector: str
+    trace: dict[str, np.ndarray]
+    reasons: list[str | None]  # per frame: why the estimate was invalid (None: valid)
+    crashed: bool
+    setpoints: int
+    setpoint_rate_hz: float  # the companion's configured rate
+    omega_set_deg_s: float
+    calibrated_at_s: float
+    wall_s: float
+    aborted: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def frames(self) -> int:
+        return len(self.trace["t_s"])
 
 
 def _rel_rms(agl: np.ndarray) -> float:
@@ -66,7 +90,7 @@ def summarise(result: FlightResult) -> dict[str, Any]:
         "camera_rate_hz": c.camera.frame_rate_hz,
         "frames": frames,
         "setpoints": result.setpoints,
-        "setpoint_rate_hz": c.setpoint_rate_hz,
+        "setpoint_rate_hz": result.setpoint_rate_hz,
         "valid_fraction": float(np.mean(valid)) if valid.size else math.nan,
         "invalid_reasons": dict(reasons.most_common()),
         "omega_bias_deg_s": float(np.nanmean(err)) if err.size and np.isfinite(err).any() else math.nan,

@@ -1,8 +1,11 @@
-"""Companion latency: from a frame's reception to its setpoint leaving, in a real-time SITL.
+"""The flight loop's cost: latency from a frame's reception to its setpoint leaving, and CPU.
 
 Runs ``avdm-uav sitl --realtime`` (simulator and companion as two processes on loopback,
 66 x 60 frames at 200 Hz) for each backend and prints the median and 99th percentile of the
-companion's frame-to-setpoint latency, the frames dropped and the setpoint rate achieved.
+companion's frame-to-setpoint latency, the frames dropped, the setpoint rate achieved, and
+the CPU time the companion process (every thread) and its recorder process spent from the
+first frame to the last, as a share of one core and per frame (``fly_summary.json``'s
+``cpu``). Targets: companion <= 5 % and recorder <= 5 % of a core, latency p99 <= 1 ms.
 
     python tools/bench_latency.py [--duration 20] [--backends pymavlink mavsdk] [--json PATH]
 """
@@ -35,13 +38,17 @@ def main() -> None:
             "backend": backend, "latency_median_ms": s["latency_median_ms"], "latency_p99_ms": s["latency_p99_ms"],
             "frames": s["frames"], "frames_dropped": s["frames_dropped"], "setpoints": s["setpoints"],
             "setpoint_rate_hz": s["setpoint_rate_hz"], "following_ratio": s["following_ratio"], "crashed": s["crashed"],
-            "active_s": active,
+            "active_s": active, **{f"cpu_{k}": v for k, v in (s.get("cpu") or {}).items()},
         })  # fmt: skip
-    print("companion latency, frame reception -> setpoint sent (real-time SITL, 66 x 60 at 200 Hz, two processes)")
-    print(f"{'backend':<10} {'median':>8} {'p99':>8} {'frames':>7} {'dropped':>8} {'setpoints':>9} {'ratio':>6}")
+    print("the loop's cost in a real-time SITL (66 x 60 at 200 Hz, two processes): frame reception -> setpoint sent, and CPU")
+    print(f"{'backend':<10} {'median':>8} {'p99':>8} {'frames':>7} {'dropped':>8} {'setpoints':>9} {'ratio':>6} "
+          f"{'companion':>10} {'recorder':>9} {'us/frame':>9}")  # fmt: skip
     for r in rows:
         print(f"{r['backend']:<10} {r['latency_median_ms']:>6.2f}ms {r['latency_p99_ms']:>6.2f}ms {r['frames']:>7} "
-              f"{r['frames_dropped']:>8} {r['setpoints']:>9} {r['following_ratio']:>6.3f}")  # fmt: skip
+              f"{r['frames_dropped']:>8} {r['setpoints']:>9} {r['following_ratio']:>6.3f} "
+              f"{r.get('cpu_companion_core_pct', float('nan')):>9.1f}% {r.get('cpu_recorder_core_pct', float('nan')):>8.1f}% "
+              f"{r.get('cpu_companion_us_per_frame', float('nan')):>9.0f}")  # fmt: skip
+    print("targets: companion <= 5 % and recorder <= 5 % of one core, latency p99 <= 1 ms")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
 

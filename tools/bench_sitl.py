@@ -3,7 +3,7 @@
 
     .venv/bin/python tools/bench_sitl.py [--duration 60] [--rounds 2] [--json runs/bench_sitl.json]
 
-"flight" is ``run_lockstep``'s own wall time (world construction, kernels loaded from the
+"flight" is ``fly_lockstep``'s own wall time (world construction, kernels loaded from the
 numba cache, 12,000 frames), what ``summary.json`` reports as ``wall_s``; "command" adds
 opening and closing the log (the recorder process starting and catching up), the trace,
 the figure: the whole ``avdm-uav sitl`` after its imports. Best of ``--rounds``.
@@ -23,8 +23,7 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from avdm_uav.commands import sitl
-from sim_bridge.lockstep import run_lockstep
-from sim_bridge.scenario import load_scenario
+from avdm_uav.commands.simflight import fly_lockstep, load_flight
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = ("grating_hills", "mountain", "snow_mountain", "flat")
@@ -35,8 +34,8 @@ TARGET_S = 4.0
 class SitlBenchRow:
     scenario: str
     duration_s: float
-    unrecorded_flight_s: float  # run_lockstep without a log
-    recorded_flight_s: float  # run_lockstep recording flight.mcap and flight.tlog (summary.json's wall_s)
+    unrecorded_flight_s: float  # fly_lockstep without a log
+    recorded_flight_s: float  # fly_lockstep recording flight.mcap and flight.tlog (summary.json's wall_s)
     recorded_command_s: float  # the whole `avdm-uav sitl` after its imports
     realtime_factor: float  # duration over the recorded flight's wall time
     target_met: bool  # recorded flight <= 4 s per 60 s of flight
@@ -46,7 +45,7 @@ def bench(name: str, duration_s: float, rounds: int) -> SitlBenchRow:
     path = REPO / "configs" / "scenarios" / f"{name}.yaml"
     plain, recorded, command = [], [], []
     for _ in range(rounds):
-        plain.append(run_lockstep(load_scenario(path, duration_s=duration_s)).wall_s)
+        plain.append(fly_lockstep(load_flight(path, duration_s=duration_s)).wall_s)
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             summary = sitl.run(path, Path(tmp) / "out", duration_s=duration_s, quiet=True)
@@ -65,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     parser.add_argument("--json", type=Path, help="also write the rows here")
     args = parser.parse_args(argv)
-    run_lockstep(load_scenario(REPO / "configs" / "scenarios" / "flat.yaml", duration_s=0.5))  # load the kernels once
+    fly_lockstep(load_flight(REPO / "configs" / "scenarios" / "flat.yaml", duration_s=0.5))  # load the kernels once
     rows = []
     print(f"{'scenario':<15}{'no log':>9}{'with log':>10}{'command':>9}{'x real':>8}  target <= {TARGET_S:g} s / 60 s")
     for name in args.scenarios:

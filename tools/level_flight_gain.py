@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from avdm_uav.model import AVDM
+from avdm_uav.settings import load_settings
 from sim_bridge.camera import Camera
 from sim_bridge.scenario import load_scenario
 from sim_bridge.terrain import Terrain
@@ -29,6 +30,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def measure(scenario_path: Path, rows_list: list[int], seconds: float = 12.0, altitude_agl_m: float | None = None) -> list[dict]:
     s = load_scenario(scenario_path)
+    model_config = load_settings(scenario_path).model
     c = s.config
     terrain = Terrain(c.terrain, seed=s.seeds.terrain, base_dir=s.base_dir)
     texture = GroundTexture(c.texture, seed=s.seeds.texture, base_dir=s.base_dir)
@@ -43,7 +45,7 @@ def measure(scenario_path: Path, rows_list: list[int], seconds: float = 12.0, al
     out = []
     for rows in rows_list:
         r0 = (c.camera.rows - rows) // 2
-        model = AVDM(dataclasses.replace(s.model, rows=rows), (rows, c.camera.cols))
+        model = AVDM(dataclasses.replace(model_config, rows=rows), (rows, c.camera.cols))
         est = np.array(
             [model.step(np.ascontiguousarray(f[r0 : r0 + rows]), (k + 1) / rate).omega_deg_s for k, f in enumerate(frames)]
         )

@@ -16,8 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from avdm_uav.commands.simflight import fly_lockstep, load_flight
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.sweep import map_jobs
+from sim_bridge.summary import summarise
 
 
 @dataclass(frozen=True)
@@ -29,12 +31,8 @@ class Job:
 
 
 def fly_one(job: Job) -> dict[str, Any]:
-    from sim_bridge.lockstep import run_lockstep
-    from sim_bridge.scenario import load_scenario
-    from sim_bridge.summary import summarise
-
-    scenario = load_scenario(job.scenario, seed=job.seed, duration_s=job.duration_s)
-    return summarise(run_lockstep(scenario, job.detector))
+    flight = load_flight(job.scenario, seed=job.seed, duration_s=job.duration_s, detector=job.detector)
+    return summarise(fly_lockstep(flight))
 
 
 def table(summaries: Sequence[dict[str, Any]], detectors: Sequence[str]) -> tuple[str, list[dict[str, Any]]]:

@@ -8,7 +8,7 @@ Ctrl-C or SIGTERM hands control back (Hold / Loiter) and prints a summary.
 
 from __future__ import annotations
 
-import csv
+import dataclasses
 import json
 import math
 import signal
@@ -17,23 +17,25 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import numpy as np
 
 from avdm_common.mavwire import load_key
-from avdm_uav.camera_sources import EndOfSource, open_source
-from avdm_uav.companion import CentreCrop, Companion, OffboardPilot
-from avdm_uav.control import ControlLaw, TerrainFollower, level_command
-from avdm_uav.detectors import get_detector
+from avdm_uav.camera_sources import open_source
+from avdm_uav.companion import Companion, OffboardPilot
+from avdm_uav.control import ControlLaw, level_command
+from avdm_uav.cpu import reaped_children_cpu_s
+from avdm_uav.flightloop import FlightLoop, LoopOutcome, StopFlag, WallClock
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.link.flight import FlightLink, open_link
-from avdm_uav.link.session import SessionConfig, State
+from avdm_uav.link.session import SessionConfig
 from avdm_uav.recording import FlightRecording, attachments_for, camera_doc, flight_config
 from avdm_uav.settings import Loaded, load_settings
+from avdm_uav.tracefile import write_csv
 
-COLUMNS = ("seq", "t_s", "arrival_s", "omega_est_deg_s", "valid", "contrast", "omega_used_deg_s", "omega_set_deg_s",
-           "climb_sp_m_s", "thrust_sp", "phase", "sent", "latency_s", "agl_m")  # fmt: skip
+TRACE_NAME = "fly_trace.csv"  # the companion's trace, one row per frame (flightloop.COMPANION_COLUMNS)
 
 
 @dataclass
@@ -55,17 +57,7 @@ class FlyOptions:
 @dataclass
 class FlyResult:
     summary: dict[str, Any]
-    rows: list[tuple] = field(default_factory=list)
-
-
-class _Stop:
-    def __init__(self) -> None:
-        self.requested = False
-        self.signal_name: str | None = None
-
-    def __call__(self, signum: int, _frame: object) -> None:
-        self.requested = True
-        self.signal_name = signal.Signals(signum).name
+    trace: dict[str, np.ndarray] = field(default_factory=dict)  # the companion's trace (COMPANION_COLUMNS)
 
 
 def default_out_dir() -> Path:
@@ -79,13 +71,10 @@ def open_fly_recording(out: Path, loaded: Loaded, controller: Any, opts: FlyOpti
         loaded.model, loaded.settings.companion, controller, camera_doc(cam.rows, cam.cols, cam.pixel_pitch_deg, cam.frame_rate_hz),
         {"mode": "fly", "backend": opts.backend, "connect": opts.connect, "camera_source": opts.camera},
     )  # fmt: skip
-    model_path = loaded.settings.model if loaded.settings.model.is_absolute() else loaded.path.parent / loaded.settings.model
-    return FlightRecording(out, doc, attachments_for(loaded.path, model_path), realtime=True)
+    return FlightRecording(out, doc, attachments_for(loaded.path, loaded.model_path), realtime=True)
 
 
 def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
-    import dataclasses
-
     loaded = loaded if loaded is not None else load_settings(opts.config)
     settings = loaded.settings
     controller = settings.controller
@@ -102,103 +91,50 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     except Exception:
         recording.close()
         raise
-    roi = settings.companion.roi_shape(cam.rows, cam.cols)
-    detector = get_detector(settings.companion.detector, loaded.model, shape=roi)
-    follower = TerrainFollower(controller)
-    companion = Companion(detector, follower, CentreCrop((cam.rows, cam.cols), roi))
+    companion = Companion.build(loaded.model, settings.companion, controller, cam.shape)
     neutral = level_command(law, controller.hover_thrust)
     session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm, connect_timeout_s=opts.connect_timeout_s)
-    telemetry_counts: dict[str, int] = {}
-
-    def on_message(msg: Any, _t: float) -> None:
-        name = msg.get_type()
-        telemetry_counts[name] = telemetry_counts.get(name, 0) + 1
-        recording.message(msg)
-
+    telemetry = TelemetryCounter(recording)
     try:
-        link: FlightLink = open_link(opts.backend, opts.connect, law, neutral, session, key=key, on_message=on_message,
+        link: FlightLink = open_link(opts.backend, opts.connect, law, neutral, session, key=key, on_message=telemetry.on_message,
                                      tlog=recording.tlog)  # fmt: skip
     except Exception:
         recording.close()
         source.close()
         raise
-    stop = _Stop()
+    stop = StopFlag()
+    on_signal = _SignalStop(stop)
     old = (
-        {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         if threading.current_thread() is threading.main_thread()
         else {}
     )
-    rows: list[tuple] = []
-    latencies: list[float] = []
-    t0 = time.monotonic()
-    frames = 0
-    first_seq: int | None = None
-    last_seq: int | None = None
-    end_reason = "duration reached"
+    clock = WallClock()
     pilot = OffboardPilot(companion, link, neutral, on_event=recording.event)
+    loop = FlightLoop(pilot, source, clock, recording, duration_s=opts.duration_s, stop=stop)
     try:
-        link.begin(0.0)
         if not opts.quiet:
             print(f"fly: {opts.backend} link on {opts.connect}; camera {source.description}; {law} law; setpoints at {rate:g} Hz")
-        while True:
-            now = time.monotonic() - t0
-            if stop.requested:
-                end_reason = f"stopped by {stop.signal_name}"
-                break
-            if opts.duration_s is not None and now >= opts.duration_s:
-                break
-            if link.state is State.FAILED:
-                end_reason = f"link failed: {link.reason}"
-                break
-            try:
-                f = source.read(timeout_s=0.01)
-            except EndOfSource:
-                end_reason = "the camera stream ended"
-                break
-            if f is None:
-                pilot.idle(time.monotonic() - t0)
-                continue
-            arrival = time.monotonic() - t0
-            frames += 1
-            if f.seq is not None:
-                first_seq = f.seq if first_seq is None else first_seq
-                last_seq = f.seq
-            est, cmd, sent = pilot.on_frame(f.frame, f.t_s, arrival)
-            latency = time.monotonic() - t0 - arrival if sent else math.nan
-            seq = f.seq if f.seq is not None else f.index
-            recording.frame(seq, f.t_s, f.frame, est, cmd, sent)
-            if sent and link.active:
-                latencies.append(latency)
-            agl = link.vehicle.agl_m
-            rows.append((seq, f.t_s, arrival, est.omega_deg_s, int(est.valid), est.contrast,
-                         cmd.omega_deg_s, cmd.omega_set_deg_s, cmd.climb_rate_m_s, cmd.thrust_norm, str(cmd.phase) if link.active else "waiting",
-                         int(sent), latency, agl))  # fmt: skip
-        # Hand control back.
-        t_leave = time.monotonic()
-        link.leave(time.monotonic() - t0)
-        while link.state not in (State.DONE, State.FAILED) and time.monotonic() - t_leave < 3.0:
-            link.service(time.monotonic() - t0)
-            time.sleep(0.01)
+        outcome = loop.run()
     finally:
         for s, h in old.items():
             signal.signal(s, h)
         source.close()
         link.close()
         rec = recording.close()
-    wall = time.monotonic() - t0
-    dropped = (last_seq - first_seq + 1 - frames) if first_seq is not None and last_seq is not None else 0
-    lat = sorted(latencies)
+    follower = companion.follower
+    lat = sorted(outcome.latencies_s)
     summary = {
         "backend": opts.backend,
         "connect": opts.connect,
         "camera": source.description,
         "law": str(law),
-        "end": end_reason,
+        "end": outcome.end,
         "link_state": str(link.state),
         "link_reason": link.reason,
         "autopilot": str(link.vehicle.autopilot),
-        "frames": frames,
-        "frames_dropped": max(0, dropped),
+        "frames": outcome.frames,
+        "frames_dropped": outcome.frames_dropped,
         "setpoints": link.setpoints_sent,
         "setpoint_rate_hz": rate,
         "omega_set_deg_s": follower.omega_set_deg_s,
@@ -207,23 +143,62 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "invalid_reasons": dict(follower.invalid_reasons),
         "latency_median_ms": 1000 * statistics.median(lat) if lat else math.nan,
         "latency_p99_ms": 1000 * float(np.percentile(lat, 99)) if lat else math.nan,
-        "telemetry_received": telemetry_counts,
+        "telemetry_received": telemetry.counts,
         "events": [f"{t:.2f}s {e}" for t, e in link.events],
-        "wall_s": round(wall, 3),
+        "wall_s": round(clock.now_s(), 3),
         "discovered_after_s": link.discovered_after_s,
         "recording": rec,
+        "cpu": cpu_use(outcome, reaped_children_cpu_s()),
     }
     summary = json_safe(summary)  # NaN (not measured) is None, in the file and for callers
     (out / "fly_summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    with (out / "fly_trace.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(COLUMNS)
-        for r in rows:
-            w.writerow(["" if isinstance(v, float) and not math.isfinite(v) else v for v in r])
+    trace = loop.trace.columns()
+    write_csv(out / TRACE_NAME, trace)
     if not opts.quiet:
         print(one_paragraph(summary))
         print(f"recorded {rec['mcap']} and {rec['tlog']}" + (f"; {rec['error']}" if rec["error"] else ""))
-    return FlyResult(summary, rows)
+    return FlyResult(summary, trace)
+
+
+def cpu_use(outcome: LoopOutcome, recorder_total_cpu_s: float) -> dict[str, float]:
+    """What the flight cost the computer from its first frame to its last: the companion (this
+    process, every thread) and its recorder process, as a share of one core and per frame."""
+    wall_s = outcome.last_frame_s - outcome.first_frame_s
+    recorder_s = recorder_total_cpu_s - outcome.recorder_cpu_at_first_frame_s  # its start-up (imports) is not the flight's
+    n = max(outcome.frames, 1)
+    return {
+        "frames": outcome.frames,
+        "wall_s": wall_s,
+        "companion_cpu_s": outcome.cpu_s,
+        "recorder_cpu_s": recorder_s,
+        "companion_core_pct": 100.0 * outcome.cpu_s / wall_s if wall_s > 0 else math.nan,
+        "recorder_core_pct": 100.0 * recorder_s / wall_s if wall_s > 0 else math.nan,
+        "companion_us_per_frame": 1e6 * outcome.cpu_s / n,
+        "recorder_us_per_frame": 1e6 * recorder_s / n,
+    }
+
+
+class TelemetryCounter:
+    """What the link received, counted by message name and recorded."""
+
+    def __init__(self, recording: FlightRecording) -> None:
+        self.recording = recording
+        self.counts: dict[str, int] = {}
+
+    def on_message(self, msg: Any, _t: float) -> None:
+        name = msg.get_type()
+        self.counts[name] = self.counts.get(name, 0) + 1
+        self.recording.message(msg)
+
+
+class _SignalStop:
+    """SIGINT / SIGTERM: the flight loop stops after the frame in progress and hands back."""
+
+    def __init__(self, stop: StopFlag) -> None:
+        self.stop = stop
+
+    def __call__(self, signum: int, _frame: FrameType | None) -> None:
+        self.stop.request(f"stopped by {signal.Signals(signum).name}")
 
 
 def one_paragraph(s: dict[str, Any]) -> str:

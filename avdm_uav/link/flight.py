@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, Protocol
 
+from avdm_common.mavwire import MavConnection, Wire
 from avdm_uav.control import Command, ControlLaw
 from avdm_uav.link.session import Autopilot, OffboardSession, SessionConfig, State, VehicleView
 
@@ -150,8 +151,6 @@ def open_link(
     no autopilot is heard within ``session.connect_timeout_s``.
     """
     if backend == "pymavlink":
-        from avdm_common.mavwire import MavConnection, Wire
-
         wire = Wire(session.system_id, session.component_id, key=key)
         return MavlinkFlightLink(
             OffboardSession(session, law, neutral, peer=url), MavConnection(url, wire, tlog=tlog), on_message

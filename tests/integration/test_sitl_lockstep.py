@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from avdm_uav.cli import main
-from sim_bridge.lockstep import run_lockstep
-from sim_bridge.scenario import load_scenario
+from avdm_uav.commands.simflight import fly_lockstep, load_flight
 from sim_bridge.summary import summarise
 from tests.conftest import CONFIGS
 
@@ -21,7 +20,7 @@ HILLS = CONFIGS / "scenarios" / "grating_hills.yaml"
 
 @pytest.mark.slow
 def test_that_a_short_flight_over_hills_follows_the_terrain_without_crashing() -> None:
-    s = summarise(run_lockstep(load_scenario(HILLS, duration_s=12.0)))
+    s = summarise(fly_lockstep(load_flight(HILLS, duration_s=12.0)))
     assert not s["crashed"] and s["aborted"] is None
     assert s["frames"] == 2400
     assert s["following_ratio"] < 0.5  # clearly better than flying level
@@ -30,9 +29,9 @@ def test_that_a_short_flight_over_hills_follows_the_terrain_without_crashing() -
 
 @pytest.mark.slow
 def test_that_the_same_seed_gives_the_same_flight_bit_for_bit() -> None:
-    a = run_lockstep(load_scenario(HILLS, seed=3, duration_s=4.0))
-    b = run_lockstep(load_scenario(HILLS, seed=3, duration_s=4.0))
-    c = run_lockstep(load_scenario(HILLS, seed=4, duration_s=4.0))
+    a = fly_lockstep(load_flight(HILLS, seed=3, duration_s=4.0))
+    b = fly_lockstep(load_flight(HILLS, seed=3, duration_s=4.0))
+    c = fly_lockstep(load_flight(HILLS, seed=4, duration_s=4.0))
     for k in a.trace:
         assert np.array_equal(a.trace[k], b.trace[k], equal_nan=True), k
     assert not np.array_equal(a.trace["omega_est_deg_s"], c.trace["omega_est_deg_s"], equal_nan=True)
@@ -40,7 +39,7 @@ def test_that_the_same_seed_gives_the_same_flight_bit_for_bit() -> None:
 
 @pytest.mark.slow
 def test_that_flat_ground_is_flown_at_the_calibrated_height() -> None:
-    s = summarise(run_lockstep(load_scenario(CONFIGS / "scenarios" / "flat.yaml", duration_s=8.0)))
+    s = summarise(fly_lockstep(load_flight(CONFIGS / "scenarios" / "flat.yaml", duration_s=8.0)))
     assert not s["crashed"]
     assert abs(s["agl_mean_m"] - 0.75) < 0.03
     assert s["agl_rel_rms"] < 0.02
@@ -48,7 +47,7 @@ def test_that_flat_ground_is_flown_at_the_calibrated_height() -> None:
 
 @pytest.mark.slow
 def test_that_the_oracle_regulates_the_true_v_over_h(tmp_path: Path) -> None:
-    r = run_lockstep(load_scenario(HILLS, duration_s=6.0), "oracle")
+    r = fly_lockstep(load_flight(HILLS, duration_s=6.0, detector="oracle"))
     assert r.omega_set_deg_s == pytest.approx(3.0 / 0.75 * 180 / math.pi, rel=0.01)
 
 
@@ -82,11 +81,7 @@ def test_that_the_sitl_command_writes_summary_trace_and_figure(tmp_path: Path, c
 
 @pytest.mark.slow
 def test_that_the_thrust_law_flies_too() -> None:
-    from avdm_uav.control import ControlLaw
-    from sim_bridge.scenario import replace_controller
-
-    s = replace_controller(load_scenario(CONFIGS / "scenarios" / "flat.yaml", duration_s=6.0), law=ControlLaw.THRUST)
-    r = summarise(run_lockstep(s))
+    r = summarise(fly_lockstep(load_flight(CONFIGS / "scenarios" / "flat.yaml", duration_s=6.0, law="thrust")))
     assert not r["crashed"] and math.isfinite(r["omega_set_deg_s"])
 
 
@@ -100,7 +95,7 @@ def test_that_a_scenario_error_is_reported_before_flying(tmp_path: Path, capsys:
 
 @pytest.mark.slow
 def test_that_lockstep_setpoints_go_through_mavlink_to_the_autopilot() -> None:
-    r = run_lockstep(load_scenario(HILLS, duration_s=4.0))
+    r = fly_lockstep(load_flight(HILLS, duration_s=4.0))
     assert 1.2 <= r.extra["offboard_at_s"] <= 2.0  # streamed, then OFFBOARD, as over UDP
     # Setpoints sent after the companion saw OFFBOARD (50 Hz); the vehicle switched up to one
     # heartbeat (0.5 s) before the companion saw it, and applied those too.
@@ -114,5 +109,5 @@ def test_that_lockstep_setpoints_go_through_mavlink_to_the_autopilot() -> None:
 def test_that_lockstep_flies_the_ardupilot_personality_too() -> None:
     from sim_bridge.mavlink_vehicle import Personality
 
-    s = summarise(run_lockstep(load_scenario(HILLS, duration_s=8.0), personality=Personality.ARDUPILOT))
+    s = summarise(fly_lockstep(load_flight(HILLS, duration_s=8.0), personality=Personality.ARDUPILOT))
     assert not s["crashed"] and s["aborted"] is None and s["following_ratio"] < 0.6

@@ -6,8 +6,16 @@ from pathlib import Path
 
 import pytest
 
+from avdm_common.camera import CameraGeometry
 from avdm_common.errors import ConfigError
+from avdm_uav.commands.simflight import load_flight
+from avdm_uav.control import ControllerConfig
+from avdm_uav.settings import load_settings
+from sim_bridge.autopilot import AutopilotConfig
+from sim_bridge.camera import CameraConfig
+from sim_bridge.jsbsim_vehicle import VehicleConfig
 from sim_bridge.scenario import Seeds, load_scenario
+from sim_bridge.world import SimWorld
 from tests.conftest import CONFIGS
 
 SCENARIOS = sorted((CONFIGS / "scenarios").glob("*.yaml"))
@@ -18,13 +26,38 @@ def test_that_the_four_paper_scenarios_are_shipped() -> None:
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
-def test_that_every_shipped_scenario_loads(path: Path) -> None:
+def test_that_every_shipped_scenario_loads_on_both_sides(path: Path) -> None:
     s = load_scenario(path)
     assert s.config.name == path.stem
+    c = load_settings(path)  # the companion's side of the same file, read without the simulator
     # One source of truth: the model's pitch and rate come from the camera (and its ROI).
-    assert s.model.pixel_pitch_deg == s.config.camera.effective_pixel_pitch_deg
-    assert s.model.frame_rate_hz == s.config.camera.frame_rate_hz
-    assert s.model.rows == (s.config.companion.roi_rows or s.config.camera.rows)
+    assert c.settings.camera == s.config.camera.geometry
+    assert c.model.pixel_pitch_deg == s.config.camera.effective_pixel_pitch_deg
+    assert c.model.frame_rate_hz == s.config.camera.frame_rate_hz
+    assert c.model.rows == (c.settings.companion.roi_rows or s.config.camera.rows)
+    ctrl = c.settings.controller  # the controller knows the vehicle it flies
+    assert (ctrl.mass_kg, ctrl.gravity_m_s2) == (s.config.vehicle.mass_kg, s.config.vehicle.gravity_m_s2)
+    assert ctrl.hover_thrust == s.config.autopilot.hover_thrust
+
+
+def test_that_the_controllers_defaults_are_the_simulated_vehicles() -> None:
+    """A scenario that sets neither the vehicle's mass nor the controller's gives both the same."""
+    ctrl, vehicle, autopilot = ControllerConfig(), VehicleConfig(), AutopilotConfig()
+    assert (ctrl.mass_kg, ctrl.gravity_m_s2, ctrl.hover_thrust) == (vehicle.mass_kg, vehicle.gravity_m_s2, autopilot.hover_thrust)
+    assert CameraGeometry() == CameraConfig().geometry
+
+
+def test_that_a_pinhole_cameras_pitch_reaches_the_companion(tmp_path: Path) -> None:
+    p = _bad(tmp_path, "camera:\n  projection: pinhole\n  fov_deg: 132\n")
+    assert load_settings(p).settings.camera.pixel_pitch_deg == load_scenario(p).config.camera.effective_pixel_pitch_deg == 2.0
+
+
+def test_that_the_companion_takes_the_vehicles_mass_into_its_controller(tmp_path: Path) -> None:
+    p = _bad(tmp_path, "vehicle:\n  mass_kg: 1.5\nautopilot:\n  hover_thrust: 0.4\n")
+    ctrl = load_settings(p).settings.controller
+    assert (ctrl.mass_kg, ctrl.hover_thrust) == (1.5, 0.4)
+    with pytest.raises(ConfigError, match=r"controller\.mass_kg: must match vehicle\.mass_kg"):
+        load_settings(_bad(tmp_path, "vehicle:\n  mass_kg: 1.5\ncontroller:\n  mass_kg: 1.0\n"))
 
 
 def test_that_hills_and_mountains_meet_the_papers_geometry() -> None:
@@ -51,7 +84,7 @@ def test_that_the_seed_varies_every_seeded_part() -> None:
 def _bad(tmp_path: Path, text: str) -> Path:
     (tmp_path / "avdm.yaml").write_text((CONFIGS / "avdm.yaml").read_text())
     p = tmp_path / "bad.yaml"
-    p.write_text("model: avdm.yaml\n" + text)
+    p.write_text("model: avdm.yaml\nphysics_rate_hz: 1000.0\n" + text)  # a scenario (a vehicle-side key)
     return p
 
 
@@ -72,23 +105,21 @@ def _bad(tmp_path: Path, text: str) -> Path:
 )
 def test_that_a_bad_scenario_is_refused_naming_the_key(tmp_path: Path, text: str, key: str) -> None:
     with pytest.raises(ConfigError, match=key):
-        s = load_scenario(_bad(tmp_path, text))
-        # Files named in the scenario are read when the world is built.
-        from sim_bridge.lockstep import SimWorld
-
-        SimWorld(s)
+        flight = load_flight(_bad(tmp_path, text))  # both sides: the world's and the companion's
+        SimWorld(flight.scenario)  # files named in the scenario are read when the world is built
 
 
 def test_that_a_missing_model_file_is_named(tmp_path: Path) -> None:
     p = tmp_path / "s.yaml"
     p.write_text("model: no_such_model.yaml\n")
     with pytest.raises(ConfigError, match="model: file not found"):
-        load_scenario(p)
+        load_settings(p)
+    load_scenario(p)  # the vehicle's side has no model to find
 
 
 def test_that_a_camera_the_decoder_was_not_fitted_for_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="refit"):
-        load_scenario(_bad(tmp_path, "camera:\n  pixel_pitch_deg: 1.5\n"))
+        load_settings(_bad(tmp_path, "camera:\n  pixel_pitch_deg: 1.5\n"))
 
 
 def test_that_paths_are_relative_to_the_scenario_file(tmp_path: Path) -> None:
@@ -97,7 +128,6 @@ def test_that_paths_are_relative_to_the_scenario_file(tmp_path: Path) -> None:
     (tmp_path / "sub" / "ground.csv").write_text("distance_m,height_m\n0,0\n10,0.5\n400,0.5\n")
     p = tmp_path / "sub" / "s.yaml"
     p.write_text("model: avdm.yaml\nterrain:\n  kind: file\n  file: ground.csv\n")
-    from sim_bridge.lockstep import SimWorld
-
     world = SimWorld(load_scenario(p))
+    assert load_settings(p).model_path == tmp_path / "sub" / "avdm.yaml"
     assert world.terrain.height_m(5.0) == pytest.approx(0.25)

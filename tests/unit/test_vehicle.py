@@ -11,7 +11,7 @@ import math
 import pytest
 
 from avdm_common.errors import ConfigError
-from sim_bridge.jsbsim_vehicle import JSBSimVehicle, VehicleConfig
+from sim_bridge.jsbsim_vehicle import JSBSimVehicle, VehicleConfig, VehicleState
 
 G = 9.81
 DT = 0.001
@@ -161,17 +161,27 @@ def test_that_ground_contact_starts_at_touchdown_not_before() -> None:
     assert vehicle.reset(0.0, flat(0.0) + vehicle.skid_depth_m - 1e-5, 0.0, 0.0).ground_contact
 
 
+class _Lift:
+    """Motors that give a constant lift."""
+
+    def __init__(self, lift_n: float) -> None:
+        self.lift = lift_n
+
+    def lift_n(self, state: VehicleState, dt_s: float) -> float:
+        return self.lift
+
+
 def test_that_a_world_started_on_the_ground_is_on_the_ground_from_its_first_state() -> None:
     """avdm-sim serve --ground-start: SimWorld(on_ground=True), motors off (zero lift)."""
-    from sim_bridge.lockstep import SimWorld
     from sim_bridge.scenario import load_scenario
+    from sim_bridge.world import SimWorld
     from tests.conftest import CONFIGS
 
-    world = SimWorld(load_scenario(CONFIGS / "scenarios" / "flat.yaml"), lift=lambda s, dt: 0.0, on_ground=True)
+    world = SimWorld(load_scenario(CONFIGS / "scenarios" / "flat.yaml"), on_ground=True)
     rest_agl_m = world.vehicle.rest_agl_m
     assert world.state.t_s == 0.0 and world.state.ground_contact
     assert world.state.agl_m == pytest.approx(rest_agl_m, abs=1e-8)
-    states = [world.advance_frame() for _ in range(round(1.0 * world.scenario.config.camera.frame_rate_hz))]
+    states = [world.step(_Lift(0.0))[0] for _ in range(round(1.0 * world.scenario.config.camera.frame_rate_hz))]
     assert states[-1].t_s == pytest.approx(1.0, abs=0.05)
     assert all(s.ground_contact for s in states)
     assert max(abs(s.agl_m - rest_agl_m) for s in states) < 1e-6
@@ -181,13 +191,14 @@ def test_that_a_world_started_on_the_ground_is_on_the_ground_from_its_first_stat
 
 
 def test_that_a_world_taking_off_from_the_ground_cruises_once_airborne() -> None:
-    from sim_bridge.lockstep import SimWorld
     from sim_bridge.scenario import load_scenario
+    from sim_bridge.world import SimWorld
     from tests.conftest import CONFIGS
 
     scenario = load_scenario(CONFIGS / "scenarios" / "flat.yaml")
-    world = SimWorld(scenario, lift=lambda s, dt: 1.2 * world.vehicle.hover_lift_n, on_ground=True)
-    states = [world.advance_frame() for _ in range(round(2.0 * scenario.config.camera.frame_rate_hz))]
+    world = SimWorld(scenario, on_ground=True)
+    motors = _Lift(1.2 * world.vehicle.hover_lift_n)
+    states = [world.step(motors)[0] for _ in range(round(2.0 * scenario.config.camera.frame_rate_hz))]
     lifted = next(i for i, s in enumerate(states) if not s.ground_contact)
     assert all(abs(s.vx_m_s) < 1e-9 for s in states[:lifted])  # on the skids until it lifts off
     assert states[-1].vx_m_s == pytest.approx(scenario.config.vehicle.forward_speed_m_s, rel=0.01)

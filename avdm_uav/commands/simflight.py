@@ -1,0 +1,324 @@
+"""A SITL flight: the simulated vehicle (``sim_bridge``) and the companion (``avdm_uav``) together.
+
+The one place, with the command modules that call it (``sitl``, ``compare``), where the
+companion meets the simulator. The vehicle's side is read from the scenario file by
+``sim_bridge.scenario`` and the companion's side from the same file by
+``avdm_uav.settings``; neither side reads the other's sections.
+
+- ``fly_lockstep``: both sides in this process, deterministic. The companion runs its one
+  ``FlightLoop`` with the simulated vehicle as its camera and clock
+  (``sim_bridge.simvehicle.LockstepCamera``) and in-memory MAVLink as its link; the same
+  seed gives the same flight, bit for bit.
+- ``fly_realtime``: the same flight as two processes, ``avdm-sim serve`` and ``avdm-uav fly``,
+  over loopback UDP and the frame stream.
+
+Either way the vehicle records its truth (``TRUTH_COLUMNS``) and the companion its trace
+(``COMPANION_COLUMNS``); ``merge_traces`` joins them by frame ``seq`` into the one trace a
+summary (``sim_bridge.summary.summarise``), ``trace.csv`` and the figure are made from.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import math
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from avdm_common.mavwire import MemoryEndpoint, Wire
+from avdm_uav.companion import Companion, OffboardPilot
+from avdm_uav.control import ControlLaw, Phase, TerrainFollower, level_command
+from avdm_uav.flightloop import ABORTED, COMPANION_COLUMNS, NOT_PROCESSED, REASON_CODES, REASONS, FlightLoop
+from avdm_uav.link.flight import MavlinkFlightLink
+from avdm_uav.link.session import OffboardSession, SessionConfig, State
+from avdm_uav.model import Estimate
+from avdm_uav.progress import Progress
+from avdm_uav.recording import MCAP_NAME, TLOG_NAME, FlightRecording
+from avdm_uav.settings import Loaded, load_settings, replace_controller
+from avdm_uav.tracefile import read_csv
+from sim_bridge.mavlink_vehicle import EndpointConfig, Personality
+from sim_bridge.scenario import Scenario, load_scenario
+from sim_bridge.serve import load_truth
+from sim_bridge.simvehicle import TRUTH_COLUMNS, LockstepCamera, SimulatedVehicle
+from sim_bridge.summary import FlightResult
+
+ORACLE = "oracle"
+TRACE_COLUMNS = TRUTH_COLUMNS + tuple(c for c in COMPANION_COLUMNS if c not in ("seq", "t_s"))  # the one trace schema
+
+
+@dataclass(frozen=True)
+class SitlFlight:
+    """Both sides of a scenario: the world and the companion's settings, and the detector flown."""
+
+    scenario: Scenario
+    settings: Loaded
+    detector: str  # a registry name, or "oracle" (the true v/h)
+
+
+def load_flight(path: str | Path, seed: int | None = None, duration_s: float | None = None, detector: str | None = None,
+                law: ControlLaw | str | None = None) -> SitlFlight:  # fmt: skip
+    """Load a scenario's both sides; ``detector`` and ``law`` override the file's."""
+    scenario = load_scenario(path, seed=seed, duration_s=duration_s)
+    settings = load_settings(path, detector=None if detector == ORACLE else detector)
+    if law is not None:
+        settings = replace_controller(settings, law=ControlLaw(law))
+    return SitlFlight(scenario, settings, detector or settings.settings.companion.detector)
+
+
+class OracleDetector:
+    """An 'estimate' that is the truth, for the baseline that regulates the true v/h."""
+
+    name = ORACLE
+
+    def __init__(self, vehicle: SimulatedVehicle) -> None:
+        self.vehicle = vehicle
+        cam = vehicle.scenario.config.camera
+        self.shape = (cam.rows, cam.cols)
+        self._i = -1
+
+    def reset(self) -> None:
+        self._i = -1
+
+    def step(self, frame: np.ndarray, t_s: float | None = None) -> Estimate:
+        self._i += 1
+        w = self.vehicle.world.true_omega_deg_s()
+        if not math.isfinite(w):
+            return Estimate(math.nan, False, None, math.nan, math.nan, math.nan, t_s, self._i)
+        return Estimate(w, True, None, math.nan, math.nan, math.nan, t_s, self._i)
+
+
+def make_companion(flight: SitlFlight, vehicle: SimulatedVehicle) -> Companion:
+    s = flight.settings.settings
+    if flight.detector == ORACLE:
+        return Companion(OracleDetector(vehicle), TerrainFollower(s.controller))
+    return Companion.build(flight.settings.model, s.companion, s.controller, s.camera.shape)
+
+
+class _SimulationTime:
+    """Log times of a lockstep flight: the simulation's clock from a wall-clock start."""
+
+    def __init__(self, camera: LockstepCamera) -> None:
+        self.camera = camera
+        self.base_s = time.time()
+
+    def __call__(self) -> float:
+        return self.base_s + self.camera.now_s()
+
+
+class _Progress:
+    """The lockstep camera, reporting progress every 200 frames."""
+
+    def __init__(self, camera: LockstepCamera, progress: Callable[[int, int], None]) -> None:
+        self.camera = camera
+        self.progress = progress
+        self.frame_rate_hz, self.shape, self.description = camera.frame_rate_hz, camera.shape, camera.description
+
+    def read(self, timeout_s: float = 0.0) -> Any:
+        f = self.camera.read(timeout_s)
+        if f.index % 200 == 0:
+            self.progress(f.index, self.camera.vehicle.frames)
+        return f
+
+    def close(self) -> None:
+        self.camera.close()
+
+
+def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None = None,
+                 recording: Callable[[Callable[[], float]], FlightRecording] | None = None,
+                 personality: Personality = Personality.PX4) -> FlightResult:  # fmt: skip
+    """Fly a scenario in lockstep and return the joined trace.
+
+    The companion flies exactly as ``avdm-uav fly`` does (the same ``FlightLoop``): its
+    setpoints are MAVLink messages, encoded, carried in memory and decoded by the simulated
+    autopilot's personality, which must first be put in OFFBOARD; only the camera, the clock
+    and the transport differ. ``recording`` opens the flight log given its clock.
+    """
+    t_wall = time.perf_counter()
+    loaded = flight.settings
+    settings = loaded.settings
+    to_vehicle: collections.deque[bytes] = collections.deque()
+    to_companion: collections.deque[bytes] = collections.deque()
+    vehicle = SimulatedVehicle(flight.scenario, MemoryEndpoint(Wire(1, 1), to_companion, to_vehicle),
+                               EndpointConfig(personality=personality))  # fmt: skip
+    camera = LockstepCamera(vehicle)
+    rec = recording(_SimulationTime(camera)) if recording is not None else None
+    session_cfg = SessionConfig(setpoint_rate_hz=loaded.setpoint_rate_hz)
+    port = MemoryEndpoint(Wire(session_cfg.system_id, session_cfg.component_id), to_vehicle, to_companion,
+                          tlog=rec.tlog if rec is not None else None)  # fmt: skip
+    law = settings.controller.law
+    neutral = level_command(law, settings.controller.hover_thrust)
+    link = MavlinkFlightLink(OffboardSession(session_cfg, law, neutral), port, rec.message if rec is not None else None)
+    companion = make_companion(flight, vehicle)
+    pilot = OffboardPilot(companion, link, neutral, rec.event if rec is not None else None)
+    source = _Progress(camera, progress) if progress is not None else camera
+    loop = FlightLoop(pilot, source, camera, rec, hand_back_s=0.0, trace_capacity=vehicle.frames)
+    try:
+        loop.run()
+    finally:
+        if progress is not None:
+            progress(vehicle.frames, vehicle.frames)
+        record = rec.close() if rec is not None else None
+    trace, reasons = merge_traces(vehicle.truth(), loop.trace.columns())
+    f = companion.follower
+    return FlightResult(
+        scenario=flight.scenario,
+        detector=companion.detector.name,
+        trace=trace,
+        reasons=reasons,
+        crashed=vehicle.crashed,
+        setpoints=link.setpoints_sent,
+        setpoint_rate_hz=settings.setpoint_rate_hz,
+        omega_set_deg_s=f.omega_set_deg_s,
+        calibrated_at_s=f.calibrated_at_s,
+        wall_s=time.perf_counter() - t_wall,
+        aborted=_aborted(f.phase is Phase.ABORTED, link.state is State.FAILED, link.reason, link.activated_at_s),
+        extra={
+            "offboard_at_s": link.activated_at_s,
+            "setpoints_applied": float(vehicle.endpoint.setpoints_applied),
+            **({"recording": record} if record is not None else {}),
+        },
+    )
+
+
+def _aborted(calibration_failed: bool, link_failed: bool, link_reason: str | None, offboard_at_s: float | None) -> str | None:
+    """Why the companion never flew the vehicle, if it did not (leaving at the end is fine)."""
+    if calibration_failed:
+        return ABORTED
+    if link_failed:
+        return f"MAVLink: {link_reason}"
+    if offboard_at_s is None or math.isnan(offboard_at_s):
+        return "the vehicle never entered OFFBOARD"
+    return None
+
+
+def merge_traces(
+    truth: dict[str, np.ndarray], companion: dict[str, np.ndarray]
+) -> tuple[dict[str, np.ndarray], list[str | None]]:
+    """The vehicle's truth joined with the companion's trace by frame ``seq`` (``TRACE_COLUMNS``),
+    and each frame's invalid reason. A frame the companion never processed has NaN in its
+    columns, ``valid`` and ``sent`` 0 and the reason ``frame-not-processed``."""
+    n = len(truth["seq"])
+    index = {int(s): i for i, s in enumerate(companion["seq"])}
+    rows = np.array([index.get(int(s), -1) for s in truth["seq"]], dtype=np.int64)
+    seen = rows >= 0
+    trace = {c: truth[c] for c in TRUTH_COLUMNS}
+    for c in TRACE_COLUMNS[len(TRUTH_COLUMNS) :]:
+        col = np.full(n, 0.0 if c in ("valid", "sent", "active") else np.nan)
+        col[seen] = companion[c][rows[seen]]
+        trace[c] = col
+    trace["reason"][~seen] = REASON_CODES[NOT_PROCESSED]
+    reasons = [REASONS.get(int(code)) for code in trace["reason"]]
+    return trace, reasons
+
+
+# -- real time: two processes ---------------------------------------------------------------
+
+
+def _free_port(kind: int) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", autopilot: str = "px4", speed: float = 1.0,
+                 quiet: bool = False) -> FlightResult:  # fmt: skip
+    """The same flight as two processes: ``avdm-sim serve`` and ``avdm-uav fly`` over loopback.
+
+    The vehicle writes its truth to ``out/sim``, the companion its trace and recording to
+    ``out/companion``; the result joins them as a lockstep flight's does.
+    """
+    scenario = flight.scenario
+    duration = scenario.config.duration_s
+    udp = _free_port(socket.SOCK_DGRAM)
+    tcp = _free_port(socket.SOCK_STREAM)
+    frames_addr = f"tcp://127.0.0.1:{tcp}"
+    connect = f"udpin://127.0.0.1:{udp}" if backend == "mavsdk" else f"udpin:127.0.0.1:{udp}"
+    py = sys.executable
+    fly_cmd = [py, "-m", "avdm_uav.cli", "fly", "--connect", connect, "--camera", frames_addr, "--config", str(scenario.path),
+               "--backend", backend, "--out", str(out / "companion"), "--duration", str(duration / speed + 30.0)]  # fmt: skip
+    if flight.detector != flight.settings.settings.companion.detector:
+        raise ValueError(f"a real-time flight flies the scenario's detector ({flight.settings.settings.companion.detector})")
+    sim_cmd = [py, "-m", "sim_bridge.cli", "serve", str(scenario.path), "--mavlink", f"udpout:127.0.0.1:{udp}", "--frames",
+               frames_addr, "--autopilot", autopilot, "--speed", str(speed), "--duration", str(duration),
+               "--seed", str(scenario.config.seed), "--out", str(out / "sim"), "--wait-for-companion", "20"]  # fmt: skip
+    t0 = time.perf_counter()
+    logs = {n: (out / f"{n}.log").open("w") for n in ("companion", "sim")}
+    fly = subprocess.Popen(fly_cmd, stdout=logs["companion"], stderr=subprocess.STDOUT)
+    sim = subprocess.Popen(sim_cmd, stdout=logs["sim"], stderr=subprocess.STDOUT)
+    bar = Progress(f"sitl --realtime {scenario.config.name}", stream=None if quiet else sys.stderr)
+    try:
+        while sim.poll() is None:
+            if fly.poll() is not None and not (out / "companion" / "fly_summary.json").is_file():
+                sim.terminate()  # the companion died before flying: no need to wait for the vehicle's timeout
+                break
+            bar.update(min(time.perf_counter() - t0, duration / speed), duration / speed)
+            time.sleep(0.2)
+        fly.wait(timeout=30)
+        sim.wait(timeout=30)
+    except BaseException:
+        for p in (sim, fly):
+            if p.poll() is None:
+                p.terminate()
+        raise
+    finally:
+        for fh in logs.values():
+            fh.close()
+        bar.close()
+    wall = time.perf_counter() - t0
+    truth_path, comp_path = out / "sim" / "truth.npz", out / "companion" / "fly_trace.csv"
+    if not truth_path.is_file() or not comp_path.is_file():
+        raise RuntimeError(f"the realtime run failed: see {out / 'sim.log'} and {out / 'companion.log'}")
+    fly_summary = json.loads((out / "companion" / "fly_summary.json").read_text())
+    sim_summary = json.loads((out / "sim" / "serve_summary.json").read_text())
+    trace, reasons = merge_traces(load_truth(truth_path), read_csv(comp_path))
+    processed = sum(r != NOT_PROCESSED for r in reasons)
+
+    def num(key: str) -> float:
+        v = fly_summary[key]
+        return float(v) if v is not None else math.nan
+
+    rec = dict(fly_summary.get("recording") or {})
+    for key, name in (("mcap", MCAP_NAME), ("tlog", TLOG_NAME)):  # the companion's recording, where lockstep puts its own
+        src = out / "companion" / name
+        if src.is_file():
+            src.replace(out / name)
+            rec[key] = str(out / name)
+    return FlightResult(
+        scenario=scenario,
+        detector=flight.detector,
+        trace=trace,
+        reasons=reasons,
+        crashed=bool(sim_summary["crashed"]),
+        setpoints=int(fly_summary["setpoints"]),
+        setpoint_rate_hz=flight.settings.settings.setpoint_rate_hz,
+        omega_set_deg_s=num("omega_set_deg_s"),
+        calibrated_at_s=num("calibrated_at_s"),
+        wall_s=wall,
+        aborted=_aborted(
+            fly_summary["end"] == ABORTED,
+            fly_summary["link_state"] == "failed",
+            fly_summary["link_reason"],
+            fly_summary["offboard_at_s"],
+        ),
+        extra={
+            "frames_processed": processed,
+            "frames_dropped": len(reasons) - processed,
+            "latency_median_ms": fly_summary["latency_median_ms"],
+            "latency_p99_ms": fly_summary["latency_p99_ms"],
+            "setpoints_applied": sim_summary["setpoints_applied"],
+            "late_frames": sim_summary["late_frames"],
+            "cpu": fly_summary.get("cpu"),
+            "recording": rec,
+        },
+    )
+
+
+__all__ = ["ORACLE", "TRACE_COLUMNS", "FlightResult", "SitlFlight", "fly_lockstep", "fly_realtime", "load_flight", "merge_traces"]

@@ -1,0 +1,158 @@
+"""The simulated vehicle on a MAVLink port: the world and its autopilot personality, one frame a step.
+
+The same object runs the vehicle process (``avdm-sim serve``: a UDP port, paced by the wall
+clock, frames published on the frame stream) and the vehicle's side of a lockstep flight
+(an in-memory port, stepped by the companion's reads through ``LockstepCamera``). Either way
+one frame is:
+
+1. ``receive()``: the personality handles what arrived, at the time of the last frame and
+   with the vehicle's state then (modes, arming, setpoints; its replies go out at once);
+2. ``step()``: the world's physics up to the next frame's time under the autopilot's loops,
+   the frame rendered, its truth recorded (``TRUTH_COLUMNS``), the telemetry that is due sent,
+   and a crash detected.
+
+Times: the simulation's clock starts at 0 and frame ``k`` is at ``(k + 1) / frame_rate_hz``.
+The personality's clock (time since boot in its telemetry) runs ``clock_offset_s`` ahead of
+it: a vehicle process that waits for its companion before the simulation starts keeps
+answering meanwhile.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from avdm_common.frames import EndOfSource, SourceFrame
+from sim_bridge.jsbsim_vehicle import VehicleState
+from sim_bridge.mavlink_vehicle import EndpointConfig, VehicleEndpoint
+from sim_bridge.scenario import Scenario
+from sim_bridge.world import SimWorld
+
+__all__ = ["TRUTH_COLUMNS", "LockstepCamera", "SimFrame", "SimulatedVehicle"]
+
+TRUTH_COLUMNS = (
+    "seq", "t_s", "x_m", "altitude_m", "terrain_m", "agl_m", "vz_up_m_s", "vx_m_s", "omega_true_deg_s", "lift_n", "armed",
+)  # fmt: skip
+AIRBORNE_AGL_M = 0.1  # a ground start is not a crash until it has been this high
+
+
+class Port(Protocol):
+    def send(self, msg: Any) -> None: ...
+    def poll(self, max_reads: int = ...) -> list[Any]: ...
+
+
+@dataclass(frozen=True, slots=True)
+class SimFrame:
+    seq: int  # the frame's index, 0, 1, 2 ...
+    t_s: float  # its exposure time on the simulation's clock
+    frame: NDArray[np.uint8]  # (rows, cols) grey
+    state: VehicleState  # the vehicle when it was taken
+
+
+class SimulatedVehicle:
+    """The world and its MAVLink personality on a port; ``frames``: how many frames the run has
+    (default: the scenario's duration)."""
+
+    def __init__(self, scenario: Scenario, port: Port, endpoint: EndpointConfig | None = None, frames: int | None = None) -> None:
+        endpoint = endpoint if endpoint is not None else EndpointConfig()
+        self.scenario = scenario
+        self.world = SimWorld(scenario, on_ground=not endpoint.start_armed)
+        self.endpoint = VehicleEndpoint(endpoint, self.world.autopilot, self.world.state)
+        self.port = port
+        self.clock_offset_s = 0.0
+        self.frames = scenario.frames if frames is None else frames
+        self.crashed = False
+        self._airborne = self.world.state.agl_m > AIRBORNE_AGL_M
+        self._truth = np.full((self.frames, len(TRUTH_COLUMNS)), np.nan)
+
+    @property
+    def now_s(self) -> float:
+        """The personality's clock at the last frame."""
+        return self.clock_offset_s + self.world.t_s
+
+    @property
+    def done(self) -> bool:
+        """Crashed, or every frame of the run taken."""
+        return self.crashed or self.world.frames >= self.frames
+
+    def receive(self, now_s: float | None = None) -> bool:
+        """Handle what arrived (at ``now_s``, default the last frame's time); True if a
+        companion's heartbeat was among it."""
+        now = self.now_s if now_s is None else now_s
+        ep, state = self.endpoint, self.world.state
+        heard = False
+        for msg in self.port.poll():
+            if msg.get_type() == "HEARTBEAT" and (msg.get_srcSystem(), msg.get_srcComponent()) != (
+                ep.config.system_id,
+                ep.config.component_id,
+            ):
+                heard = True  # MAVSDK's companion uses system id 1 too, so tell it apart by (system, component)
+            for reply in ep.handle(msg, now, state):
+                self.port.send(reply)
+        return heard
+
+    def tick(self, now_s: float) -> None:
+        """What the personality has due at ``now_s`` (heartbeat, telemetry), without moving the world."""
+        for msg in self.endpoint.tick(now_s, self.world.state):
+            self.port.send(msg)
+
+    def step(self) -> SimFrame:
+        """The next frame: physics, camera, truth, telemetry, crash check."""
+        if self.done:
+            raise RuntimeError("the run is over: every frame taken, or crashed")
+        w = self.world
+        s, frame = w.step(self.endpoint)
+        k, t = w.frames - 1, w.t_s
+        self._truth[k] = (k, t, s.x_m, s.altitude_m, s.terrain_m, s.agl_m, s.vz_up_m_s, s.vx_m_s, w.true_omega_deg_s(),
+                          w.lift_n, float(self.endpoint.armed))  # fmt: skip
+        self.tick(self.clock_offset_s + t)
+        self._airborne = self._airborne or s.agl_m > AIRBORNE_AGL_M
+        touched = s.agl_m <= self.scenario.config.crash_agl_m or s.ground_contact
+        if self._airborne and touched and self.endpoint.mode_name != "LAND":  # touching down while landing is no crash
+            self.crashed = True
+        return SimFrame(k, t, frame, s)
+
+    def truth(self) -> dict[str, np.ndarray]:
+        """The truth of every frame taken so far, by column."""
+        n = self.world.frames
+        return {name: self._truth[:n, j].copy() for j, name in enumerate(TRUTH_COLUMNS)}
+
+    def truth_table(self) -> np.ndarray:
+        return self._truth[: self.world.frames].copy()
+
+
+class LockstepCamera:
+    """The simulated vehicle as the companion's camera in a lockstep flight.
+
+    A ``FrameSource`` (and the companion's clock): each ``read`` lets the vehicle handle what
+    the companion sent, steps the world one frame and returns that frame; ``now_s`` is the
+    simulation's time. After the last frame, or a crash, ``read`` raises ``EndOfSource``.
+    """
+
+    def __init__(self, vehicle: SimulatedVehicle) -> None:
+        self.vehicle = vehicle
+        cam = vehicle.scenario.config.camera
+        self.frame_rate_hz: float | None = cam.frame_rate_hz
+        self.shape: tuple[int, int] | None = (cam.rows, cam.cols)
+        self.description = f"the simulated camera of {vehicle.scenario.config.name} (lockstep)"
+
+    def read(self, timeout_s: float = 0.0) -> SourceFrame:
+        v = self.vehicle
+        if v.done:
+            raise EndOfSource("the vehicle crashed" if v.crashed else "the simulation ended")
+        v.receive()
+        f = v.step()
+        return SourceFrame(f.frame, f.t_s, f.seq, f.seq)
+
+    def now_s(self) -> float:
+        return self.vehicle.world.t_s
+
+    def sleep(self, seconds: float) -> None:
+        """Nothing moves between frames in lockstep."""
+
+    def close(self) -> None:
+        pass
+
