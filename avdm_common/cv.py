@@ -103,7 +103,7 @@ class VideoWriter:
     """A lossless-enough grey video for tests and exports (MJPG in AVI, or FFV1)."""
 
     def __init__(self, path: Path, fps: float, size_wh: tuple[int, int], fourcc: str = "MJPG") -> None:
-        self._w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, size_wh, isColor=False)
+        self._w = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*fourcc), fps, size_wh, isColor=False)
         if not self._w.isOpened():
             raise OSError(f"{path}: OpenCV could not open a {fourcc} video writer")
 

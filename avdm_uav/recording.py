@@ -58,7 +58,7 @@ class FlightRecording:
         self.mcap = RecorderProcess(out_dir / MCAP_NAME, config, attachments, start_log_time_ns=self._now_ns(),
                                     drop_when_behind=realtime)  # fmt: skip
         try:
-            self.tlog = TlogWriter(out_dir / TLOG_NAME, clock=lambda: self.clock_s())  # clock_s may be replaced later
+            self.tlog = TlogWriter(out_dir / TLOG_NAME, clock=self.clock_s)
         except OSError as exc:
             self.mcap.close()
             raise FlightLogError(f"cannot record the flight's MAVLink to {out_dir / TLOG_NAME}: {exc.strerror or exc}") from None

@@ -69,11 +69,11 @@ def load_frames(source: str | Path, frame_rate_hz: float | None = None, pixel_pi
     p = Path(source)
     if p.is_file() and p.suffix.lower() == ".mcap":
         log = read_flight(p)
-        frames = [(f.seq, f.t_s, np.ascontiguousarray(f.frame)) for f in log.frames]
-        if not frames:
+        logged = [(f.seq, f.t_s, np.ascontiguousarray(f.frame)) for f in log.frames]
+        if not logged:
             raise ConfigError(f"{p}: the flight log holds no camera frames" + (f" ({log.problem})" if log.problem else ""))
         rate = log.config.get("camera", {}).get("frame_rate_hz")
-        return ReplayFrames("mcap", f"flight log {p}", frames, rate, log, log.problem if log.recovered else None)
+        return ReplayFrames("mcap", f"flight log {p}", logged, rate, log, log.problem if log.recovered else None)
     src = open_source(str(p), frame_rate_hz)
     kind = "folder" if p.is_dir() else "video"
     frames: list[tuple[int, float, np.ndarray]] = []

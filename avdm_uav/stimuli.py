@@ -118,7 +118,7 @@ def grating_frames(
             grating.period_deg / 2.0, grating.omega_deg_s, eye, n_frames, grating.contrast,
             grating.direction, start_frame, dtype, grating.phase_deg,
         )  # fmt: skip
-    prof = grating_profiles(grating, eye, n_frames, start_frame).astype(dtype)
+    prof: np.ndarray = grating_profiles(grating, eye, n_frames, start_frame).astype(dtype)
     return np.ascontiguousarray(np.broadcast_to(prof[:, :, None], (n_frames, eye.rows, eye.cols)))
 
 

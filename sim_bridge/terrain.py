@@ -29,7 +29,7 @@ import enum
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
+from typing import TypeVar, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -115,6 +115,10 @@ class Terrain:
         self.min_height_m = float(self.heights_m.min())
         self.max_height_m = float(self.heights_m.max())
 
+    @overload
+    def height_m(self, x_m: float) -> float: ...
+    @overload
+    def height_m(self, x_m: np.ndarray) -> np.ndarray: ...
     def height_m(self, x_m: float | np.ndarray) -> float | np.ndarray:
         """Ground height at x: linear interpolation of the samples, end values held beyond."""
         if isinstance(x_m, (float, int)) or np.ndim(x_m) == 0:
@@ -126,10 +130,10 @@ class Terrain:
             h0 = heights[i]
             return h0 + (u - i) * (heights[i + 1] - h0)
         last = self.heights_m.size - 1
-        u = np.clip((np.asarray(x_m, np.float64) - self.x0_m) / self.dx_m, 0.0, last)
-        i = np.minimum(u.astype(np.int64), last - 1)
+        ua = np.clip((np.asarray(x_m, np.float64) - self.x0_m) / self.dx_m, 0.0, last)
+        ia = np.minimum(ua.astype(np.int64), last - 1)
         h = self.heights_m
-        return h[i] + (u - i) * (h[i + 1] - h[i])
+        return h[ia] + (ua - ia) * (h[ia + 1] - h[ia])
 
 
 def _flat(config: TerrainConfig, xs: np.ndarray, seed: int, base_dir: Path | None) -> np.ndarray:

@@ -64,7 +64,7 @@ def run(
         print(
             f"eq 9 (a, b) = ({result.decoder.a:.6g}, {result.decoder.b:.6g}); rms relative error {100 * result.paper_rms_rel_error:.1f}% on sine gratings"
         )
-        if reach:
+        if t is not None and reach:
             print(
                 f"calibrated table: {len(t.period_nodes_deg)} periods x {len(t.omega_nodes_deg_s)} speeds; "
                 f"decodable up to {min(reach):.0f}-{max(reach):.0f} deg/s depending on period"

@@ -73,7 +73,7 @@ class PeerDetector:
         response = self._update(img, first=self._since == 0)
         self._since += 1
         if self._since <= self.warm_up_frames:
-            return Estimate.invalid(reason if timing is Timing.GAP else Invalid.WARMING_UP, index, t_s, contrast)
+            return Estimate.invalid(Invalid.GAP if timing is Timing.GAP else Invalid.WARMING_UP, index, t_s, contrast)
         if timing is Timing.FAST:
             return Estimate.invalid(Invalid.RATE_MISMATCH, index, t_s, contrast, response=response)
         gate = contrast_gate(contrast, self.eye.min_contrast)

@@ -41,7 +41,7 @@ class SweepSpec:
         """Every grating of the sweep; one random phase per (waveform, period, speed), shared
         by its contrasts and directions so that those compare like with like."""
         rng = np.random.default_rng(self.seed)
-        out = []
+        out: list[Grating] = []
         for wf in self.waveforms:
             for lam in self.periods_deg:
                 for om in self.omegas_deg_s:
