@@ -18,7 +18,14 @@ it without our code. Before the first chunk: the header, one metadata record ``"
     /avdm/event        avdm_uav.Event     t_s, text
     /mavlink/<NAME>    mavlink.<NAME>     the message's fields, one topic per message type
 
-NaN and inf become JSON null; other floats round-trip exactly (``json`` writes ``repr``).
+Every schema is one Foxglove's JSON Schema parser accepts (see ``foxglove_schemas``): objects
+with properties of one type each, never null. So a field whose value is NaN, inf or None is
+left out of its message (format 2; format 1 wrote null), and ``read_flight`` gives every
+property of the channel's schema that a message lacks as None, for logs of either format.
+Other floats round-trip exactly (``json`` writes ``repr``). The estimate and command fields
+are tables here (``ESTIMATE_FIELDS``, ``COMMAND_FIELDS``): schema and values both come from
+them. A MAVLink channel's schema comes from its first message: from the message's own
+description when the caller passes it (``properties``), else from the types of its values.
 
 Durability: the recorder's flusher thread finalises the chunk in progress and flushes the
 stream to the OS every ``flush_interval_s`` when anything new was written, so a process
@@ -66,6 +73,18 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from avdm_common.errors import AVDMError, ConfigError, check_mono8
 from avdm_uav import __version__
+from avdm_uav.foxglove_schemas import (
+    RAW_IMAGE,
+    Field,
+    JsonSchema,
+    Kind,
+    fields_schema,
+    infer_properties,
+    json_object,
+    object_schema,
+    values_reader,
+    without_nulls,
+)
 from avdm_uav.jsonsafe import finite_or_none, json_safe
 
 if TYPE_CHECKING:  # only for the annotations: the recorder needs neither the model nor the controller
@@ -93,7 +112,7 @@ MAVLINK_TOPIC_PREFIX = "/mavlink/"
 
 METADATA_NAME = "avdm-uav"
 RECORDER = "avdm-uav"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 1 wrote null where 2 leaves the field out; read_flight reads both
 CHUNK_SIZE = 256 * 1024  # bytes of uncompressed records per chunk
 FRAME_ID = "camera"
 _RESERVED_KEYS = ("format_version", "recorder")
@@ -107,42 +126,54 @@ class FlightLogError(AVDMError, OSError):
 
 
 # -- schemas -----------------------------------------------------------------------------
-_NUM = {"type": ["number", "null"]}  # null where the value was NaN or inf
-_INT = {"type": "integer"}
-_STR_OR_NULL = {"type": ["string", "null"]}
-
-
-def _schema(title: str, description: str, properties: dict[str, Any]) -> bytes:
-    return json.dumps({"title": title, "description": description, "type": "object", "properties": properties}).encode()
-
-
-_RAW_IMAGE = {  # Foxglove's foxglove.RawImage JSON schema, plus our seq and t_s
-    "timestamp": {
-        "type": "object",
-        "title": "time",
-        "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
-        "description": "Timestamp of image",
-    },
-    "frame_id": {"type": "string", "description": "Frame of reference for the image"},
-    "width": {"type": "integer", "minimum": 0, "description": "Image width"},
-    "height": {"type": "integer", "minimum": 0, "description": "Image height"},
-    "encoding": {"type": "string", "description": "Encoding of the raw image data"},
-    "step": {"type": "integer", "minimum": 0, "description": "Byte length of a single row"},
-    "data": {"type": "string", "contentEncoding": "base64", "description": "Raw image data"},
-    "seq": {"type": "integer", "description": "avdm-uav: the frame's sequence number"},
-    "t_s": {**_NUM, "description": "avdm-uav: the frame's own time, s"},
+# One table per channel: its schema and the values written both come from it. Estimate and
+# command fields are read from the model's Estimate and the controller's Command by name, so
+# logging a new attribute is one line here.
+_SEQ = Field("seq", Kind.INTEGER, "the frame's sequence number")
+_T_S = Field("t_s", Kind.NUMBER, "the frame's own time, s")
+ESTIMATE_FIELDS = (  # attributes of avdm_uav.model.Estimate
+    Field("omega_deg_s", Kind.NUMBER, "angular velocity of the image motion, deg/s (absent when not valid)"),
+    Field("valid", Kind.BOOLEAN, "the estimate is valid"),
+    Field("reason", Kind.STRING, "why it is not valid (absent when valid)"),
+    Field("contrast", Kind.NUMBER, "texture contrast over the model's window (absent where undefined)"),
+    Field("period_deg", Kind.NUMBER, "texture period over the model's window, deg (absent where undefined)"),
+    Field("response", Kind.NUMBER, "motion response over the model's window (absent where undefined)"),
+    Field("frame_index", Kind.INTEGER, "the model's frame count"),
+)
+COMMAND_FIELDS = (  # attributes of avdm_uav.control.Command
+    Field("law", Kind.STRING, "control law: climb-rate or thrust"),
+    Field("climb_rate_m_s", Kind.NUMBER, "climb-rate setpoint, up positive, m/s (absent under the thrust law)"),
+    Field("thrust_norm", Kind.NUMBER, "normalised collective thrust (absent under the climb-rate law)"),
+    Field("phase", Kind.STRING, "the controller's phase"),
+    Field("omega_deg_s", Kind.NUMBER, "the (smoothed) estimate the command came from, deg/s (absent if none)"),
+    Field("omega_set_deg_s", Kind.NUMBER, "the angular velocity held, deg/s (absent until calibrated)"),
+    Field("error_deg_s", Kind.NUMBER, "omega - omega_set, deg/s (absent when not following)"),
+    Field("reason", Kind.STRING, "why the estimate was invalid, when holding or level"),
+)
+_SENT = Field("sent", Kind.BOOLEAN, "it went out to the autopilot as a setpoint")
+_ESTIMATE_MESSAGE = (_SEQ, _T_S, *ESTIMATE_FIELDS)
+_COMMAND_MESSAGE = (_SEQ, _T_S, *COMMAND_FIELDS, _SENT)
+_EVENT_MESSAGE = (Field("t_s", Kind.NUMBER, "the flight's time, s"), Field("text", Kind.STRING, "what happened"))
+_FRAME_EXTRA = {  # ours, beside Foxglove's RawImage ("timestamp" is the message's log time)
+    "seq": _SEQ.property() | {"description": "avdm-uav: the frame's sequence number"},
+    "t_s": _T_S.property() | {"description": "avdm-uav: the frame's own time, s (absent if not finite)"},
 }
-_SCHEMAS: dict[str, tuple[str, bytes]] = {  # topic -> (schema name, JSON schema)
-    FRAME_TOPIC: ("foxglove.RawImage", _schema("foxglove.RawImage", "A raw image", _RAW_IMAGE)),
-    ESTIMATE_TOPIC: ("avdm_uav.Estimate", _schema("avdm_uav.Estimate", "One frame's AVDM estimate", {
-        "seq": _INT, "t_s": _NUM, "omega_deg_s": _NUM, "valid": {"type": "boolean"}, "reason": _STR_OR_NULL,
-        "contrast": _NUM, "period_deg": _NUM, "response": _NUM, "frame_index": _INT})),
-    COMMAND_TOPIC: ("avdm_uav.Command", _schema("avdm_uav.Command", "A vertical command; sent: it went out as a setpoint", {
-        "seq": _INT, "t_s": _NUM, "law": {"type": "string"}, "climb_rate_m_s": _NUM, "thrust_norm": _NUM,
-        "phase": {"type": "string"}, "omega_deg_s": _NUM, "omega_set_deg_s": _NUM, "error_deg_s": _NUM,
-        "reason": _STR_OR_NULL, "sent": {"type": "boolean"}})),
-    EVENT_TOPIC: ("avdm_uav.Event", _schema("avdm_uav.Event", "Something that happened", {"t_s": _NUM, "text": {"type": "string"}})),
-}  # fmt: skip
+_SCHEMAS: dict[str, tuple[str, JsonSchema]] = {  # topic -> (schema name, JSON schema)
+    FRAME_TOPIC: ("foxglove.RawImage", object_schema("foxglove.RawImage", "A raw image", {**RAW_IMAGE, **_FRAME_EXTRA})),
+    ESTIMATE_TOPIC: ("avdm_uav.Estimate", fields_schema("avdm_uav.Estimate", "One frame's AVDM estimate", _ESTIMATE_MESSAGE)),
+    COMMAND_TOPIC: ("avdm_uav.Command", fields_schema("avdm_uav.Command", "A vertical command", _COMMAND_MESSAGE)),
+    EVENT_TOPIC: ("avdm_uav.Event", fields_schema("avdm_uav.Event", "Something that happened", _EVENT_MESSAGE)),
+}
+
+
+estimate_values: Callable[[Estimate], tuple] = values_reader(ESTIMATE_FIELDS)  # an Estimate's logged fields, plain
+command_values: Callable[[Command], tuple] = values_reader(COMMAND_FIELDS)  # a Command's logged fields, plain
+
+
+def mavlink_schema(name: str, properties: Mapping[str, JsonSchema]) -> JsonSchema:
+    return object_schema(f"mavlink.{name}", "A MAVLink message as received: its fields (absent where NaN)", properties)
+
+
 _MEDIA_TYPES = {".yaml": "application/yaml", ".yml": "application/yaml", ".json": "application/json", ".txt": "text/plain"}
 
 
@@ -234,6 +265,7 @@ class FlightRecorder:
         self._file = _create(self.path, min_free_bytes)
         self._lock = threading.Lock()
         self._channels: dict[str, int] = {}
+        self._mavlink_properties: dict[str, dict[str, JsonSchema]] = {}  # by message name, until registered
         self._dirty = False
         self._closed = False
         writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
@@ -241,7 +273,8 @@ class FlightRecorder:
             writer.start(profile="", library=f"avdm-uav {__version__} flightlog v{FORMAT_VERSION}; {LIBRARY_IDENTIFIER}")
             self._writer: Writer | None = writer
             for topic, (name, schema) in _SCHEMAS.items():
-                self._channels[topic] = writer.register_channel(topic, "json", writer.register_schema(name, "jsonschema", schema))
+                schema_id = writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
+                self._channels[topic] = writer.register_channel(topic, "json", schema_id)
             writer.add_metadata(METADATA_NAME, metadata)
             now = self._clock()
             for name, data in (attachments or {}).items():
@@ -265,34 +298,42 @@ class FlightRecorder:
         if self._writer is None:
             return  # not recording: skip the encoding
         rows, cols = frame.shape
-        head = _dumps({"timestamp": {"sec": log_time // 1_000_000_000, "nsec": log_time % 1_000_000_000}, "frame_id": FRAME_ID,
-                       "width": cols, "height": rows, "encoding": "mono8", "step": cols, "seq": int(seq), "t_s": finite_or_none(t_s)})  # fmt: skip
+        head = {"timestamp": {"sec": log_time // 1_000_000_000, "nsec": log_time % 1_000_000_000}, "frame_id": FRAME_ID,
+                "width": cols, "height": rows, "encoding": "mono8", "step": cols, "seq": int(seq)}  # fmt: skip
+        if (t := finite_or_none(t_s)) is not None:
+            head["t_s"] = t
         # base64 never needs JSON escaping: splicing it in saves json's scan of ~5 kB per frame
-        data = b"".join((head[:-1], b',"data":"', base64.b64encode(np.ascontiguousarray(frame).tobytes()), b'"}'))
+        data = b"".join((_dumps(head)[:-1], b',"data":"', base64.b64encode(np.ascontiguousarray(frame).tobytes()), b'"}'))
         self._write(FRAME_TOPIC, log_time, data, int(seq))
 
-    def estimate(self, seq: int, t_s: float, est: Estimate, log_time_ns: int | None = None) -> None:
-        reason = None if est.reason is None else str(est.reason)
-        message = {"seq": int(seq), "t_s": finite_or_none(t_s), "omega_deg_s": finite_or_none(est.omega_deg_s), "valid": bool(est.valid),
-                   "reason": reason, "contrast": finite_or_none(est.contrast), "period_deg": finite_or_none(est.period_deg),
-                   "response": finite_or_none(est.response), "frame_index": int(est.frame_index)}  # fmt: skip
+    def estimate(self, seq: int, t_s: float, est: Estimate | tuple, log_time_ns: int | None = None) -> None:
+        """One frame's estimate: an Estimate, or its ``estimate_values`` (from a recorder process)."""
+        values = est if isinstance(est, tuple) else estimate_values(est)
+        message = json_object(_ESTIMATE_MESSAGE, (seq, t_s, *values))
         self._write(ESTIMATE_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
-    def command(self, seq: int, t_s: float, cmd: Command, sent: bool, log_time_ns: int | None = None) -> None:
-        """One controller command; ``sent``: it went out to the autopilot as a setpoint."""
-        message = {"seq": int(seq), "t_s": finite_or_none(t_s), "law": str(cmd.law), "climb_rate_m_s": finite_or_none(cmd.climb_rate_m_s),
-                   "thrust_norm": finite_or_none(cmd.thrust_norm), "phase": str(cmd.phase), "omega_deg_s": finite_or_none(cmd.omega_deg_s),
-                   "omega_set_deg_s": finite_or_none(cmd.omega_set_deg_s), "error_deg_s": finite_or_none(cmd.error_deg_s),
-                   "reason": None if cmd.reason is None else str(cmd.reason), "sent": bool(sent)}  # fmt: skip
+    def command(self, seq: int, t_s: float, cmd: Command | tuple, sent: bool, log_time_ns: int | None = None) -> None:
+        """One controller command, or its ``command_values``; ``sent``: it went out to the
+        autopilot as a setpoint."""
+        values = cmd if isinstance(cmd, tuple) else command_values(cmd)
+        message = json_object(_COMMAND_MESSAGE, (seq, t_s, *values, sent))
         self._write(COMMAND_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
     def event(self, t_s: float, text: str, log_time_ns: int | None = None) -> None:
-        self._write(EVENT_TOPIC, self._log_time(log_time_ns), {"t_s": finite_or_none(t_s), "text": str(text)})
+        self._write(EVENT_TOPIC, self._log_time(log_time_ns), json_object(_EVENT_MESSAGE, (t_s, text)))
 
-    def mavlink(self, name: str, fields: dict, log_time_ns: int | None = None) -> None:
-        """A received MAVLink message ``name`` (e.g. ``"HEARTBEAT"``) as a dict of its fields."""
+    def mavlink(self, name: str, fields: Mapping[str, Any], log_time_ns: int | None = None,
+                properties: Mapping[str, JsonSchema] | None = None) -> None:  # fmt: skip
+        """A received MAVLink message ``name`` (e.g. ``"HEARTBEAT"``) as a dict of its fields.
+        The first message of a type makes its channel's schema: from ``properties`` (the
+        message's own description, ``foxglove_schemas.mavlink_properties``) or else from the
+        types of ``fields``; later ones ignore ``properties``."""
         check_mavlink_name(name)
-        self._write(MAVLINK_TOPIC_PREFIX + name, self._log_time(log_time_ns), json_safe(fields))
+        topic = MAVLINK_TOPIC_PREFIX + name
+        if self._writer is not None and topic not in self._channels:
+            with self._lock:
+                self._mavlink_properties.setdefault(name, dict(properties or infer_properties(fields)))
+        self._write(topic, self._log_time(log_time_ns), without_nulls(json_safe(fields)))
 
     # -- writing -----------------------------------------------------------------------
     def _log_time(self, log_time_ns: int | None) -> int:
@@ -322,11 +363,10 @@ class FlightRecorder:
 
     def _register(self, topic: str) -> int:
         assert self._writer is not None and topic.startswith(MAVLINK_TOPIC_PREFIX)
-        name = "mavlink." + topic.removeprefix(MAVLINK_TOPIC_PREFIX)
-        schema = json.dumps({"title": name, "description": "A MAVLink message as received: its fields (NaN -> null)",
-                             "type": "object"}).encode()  # fmt: skip
+        name = topic.removeprefix(MAVLINK_TOPIC_PREFIX)
+        schema = mavlink_schema(name, self._mavlink_properties.pop(name, {}))
         self._channels[topic] = self._writer.register_channel(
-            topic, "json", self._writer.register_schema(name, "jsonschema", schema)
+            topic, "json", self._writer.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
         )
         return self._channels[topic]
 
@@ -428,6 +468,7 @@ class _Collector:
     attachments: dict[str, bytes] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
     schemas: dict[str, str] = field(default_factory=dict)
+    templates: dict[str, _Template] = field(default_factory=dict)  # topic -> its schema's properties
     lists: dict[str, list[tuple[int, Any]]] = field(default_factory=dict)  # topic -> (log time, item)
 
     def add_metadata(self, record: Metadata) -> None:
@@ -437,6 +478,7 @@ class _Collector:
     def add_channel(self, channel: Channel, schema: Schema | None) -> None:
         self.counts.setdefault(channel.topic, 0)
         self.schemas[channel.topic] = schema.name if schema is not None else ""
+        self.templates[channel.topic] = _template(schema)
 
     def is_avdm(self) -> bool:
         return self.metadata is not None or self.schemas.get(FRAME_TOPIC) == _SCHEMAS[FRAME_TOPIC][0]
@@ -449,7 +491,14 @@ class _Collector:
             return
         try:
             obj = json.loads(message.data)
-            item = _decode_frame(obj, message.log_time) if topic == FRAME_TOPIC else {**obj, "log_time_ns": message.log_time}
+            if not isinstance(obj, dict):
+                raise TypeError(f"a JSON {type(obj).__name__}, not an object")
+            item: LoggedFrame | dict
+            if topic == FRAME_TOPIC:
+                item = _decode_frame(obj, message.log_time)
+            else:
+                item = _filled(obj, self.templates.get(topic, {}))
+                item["log_time_ns"] = message.log_time
         except (ValueError, KeyError, TypeError) as exc:
             raise FlightLogError(f"{self.path}: a {topic} message (log time {message.log_time} ns) is malformed: {exc}") from exc
         self.lists.setdefault(topic, []).append((message.log_time, item))
@@ -471,6 +520,37 @@ class _Collector:
         return FlightLog(self.path, config, self.attachments, by_topic.get(FRAME_TOPIC, []), by_topic.get(ESTIMATE_TOPIC, []),
                          by_topic.get(COMMAND_TOPIC, []), by_topic.get(EVENT_TOPIC, []), mavlink, self.counts,
                          self.schemas, recovered, problem)  # fmt: skip
+
+
+_Template = dict[str, "_Template | None"]  # a schema's property names; nested objects' properties
+
+
+def _template(schema: Schema | None) -> _Template:
+    """The properties of a channel's JSON schema ({} for none, or one that is not JSON)."""
+    try:
+        return _properties(json.loads(schema.data)) if schema is not None and schema.encoding == "jsonschema" else {}
+    except ValueError:
+        return {}
+
+
+def _properties(schema: Any) -> _Template:
+    props = schema.get("properties") if isinstance(schema, dict) else None
+    if not isinstance(props, dict):
+        return {}
+    return {str(k): _properties(v) if isinstance(v, dict) and v.get("type") == "object" else None for k, v in props.items()}
+
+
+def _filled(obj: dict, template: _Template) -> dict:
+    """``obj`` with every property of ``template`` it lacks as None (written as null by format
+    1, left out by format 2), in the schema's order, then any it has beyond the schema."""
+    if not template:
+        return dict(obj)
+    out: dict[str, Any] = dict.fromkeys(template)
+    out.update(obj)
+    for key, nested in template.items():
+        if nested and isinstance(out[key], dict):
+            out[key] = _filled(out[key], nested)
+    return out
 
 
 def _decode_frame(obj: dict, log_time: int) -> LoggedFrame:

@@ -40,7 +40,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 
@@ -51,7 +51,10 @@ from avdm_uav.flightlog import (
     check_flush_interval_s,
     check_log_time_ns,
     check_mavlink_name,
+    command_values,
+    estimate_values,
 )
+from avdm_uav.foxglove_schemas import JsonSchema, mavlink_properties
 
 if TYPE_CHECKING:
     from avdm_uav.control.follower import Command
@@ -67,42 +70,6 @@ BATCH_BYTES = 32 * 1024  # records are written to the pipe in batches of about t
 BATCH_S = 0.02  # ... or this age, whichever comes first (one write per ~8 frames instead of 3 per frame)
 _LEN = struct.Struct("<I")
 _log = logging.getLogger(__name__)
-
-
-class EstimateRecord(NamedTuple):
-    """The fields of an Estimate the log keeps, as plain values (the child needs no model)."""
-
-    omega_deg_s: float
-    valid: bool
-    reason: str | None
-    contrast: float
-    period_deg: float
-    response: float
-    frame_index: int
-
-
-class CommandRecord(NamedTuple):
-    law: str
-    climb_rate_m_s: float
-    thrust_norm: float
-    phase: str
-    omega_deg_s: float
-    omega_set_deg_s: float
-    error_deg_s: float
-    reason: str | None
-
-
-def _estimate_record(e: Estimate) -> tuple:
-    """The fields of ``EstimateRecord``, as a plain tuple (it pickles in a microsecond)."""
-    reason = None if e.reason is None else str(e.reason)
-    return (e.omega_deg_s, bool(e.valid), reason, e.contrast, e.period_deg, e.response, int(e.frame_index))
-
-
-def _command_record(c: Command) -> tuple:
-    """The fields of ``CommandRecord``, as a plain tuple."""
-    reason = None if c.reason is None else str(c.reason)
-    return (str(c.law), c.climb_rate_m_s, c.thrust_norm, str(c.phase), c.omega_deg_s, c.omega_set_deg_s,
-            c.error_deg_s, reason)  # fmt: skip
 
 
 class RecorderProcess:
@@ -128,6 +95,7 @@ class RecorderProcess:
         self.counts: dict[str, int] = {}
         self.error: str | None = None
         self.dropped = 0
+        self._described: set[str] = set()  # MAVLink message types whose properties went to the child
         self._lock = threading.Lock()
         self._closed = False
         self._batch: list[bytes] = []  # framed records not yet written
@@ -166,12 +134,25 @@ class RecorderProcess:
         """One frame as it entered the model, (H, W) uint8, with its estimate and command."""
         check_mono8(frame, "a recorded frame")
         ns = check_log_time_ns(log_time_ns)  # raised here: the child could only note it
-        e, c = _estimate_record(est), _command_record(cmd)
+        e, c = estimate_values(est), command_values(cmd)  # plain values: the child needs no model or controller
         self._send(("f", int(seq), t_s, frame.tobytes(), frame.shape, e, c, bool(sent), ns))
 
-    def mavlink(self, name: str, fields: dict, log_time_ns: int) -> None:
+    def mavlink(self, name: str, fields: dict, log_time_ns: int, properties: dict[str, JsonSchema] | None = None) -> None:
+        """A received MAVLink message as a dict of its fields; see ``FlightRecorder.mavlink``."""
         check_mavlink_name(name)
-        self._send(("m", name, fields, check_log_time_ns(log_time_ns)))
+        self._send(("m", name, fields, check_log_time_ns(log_time_ns), properties))
+
+    def mavlink_message(self, msg: Any, log_time_ns: int) -> None:
+        """A received pymavlink message: its fields, and with the first of each type the
+        schema properties its own description gives (C types, array lengths, units)."""
+        name = msg.get_type()
+        fields = msg.to_dict()
+        fields.pop("mavpackettype", None)
+        properties = None
+        if name not in self._described:
+            self._described.add(name)
+            properties = mavlink_properties(msg)
+        self.mavlink(name, fields, log_time_ns, properties)
 
     def event(self, t_s: float, text: str, log_time_ns: int) -> None:
         self._send(("e", t_s, str(text), check_log_time_ns(log_time_ns)))
@@ -357,10 +338,10 @@ def serve(records: BinaryIO, replies: BinaryIO) -> int:
             if kind == "f":
                 _, seq, t_s, pixels, shape, est, cmd, sent, ns = record
                 rec.frame(seq, t_s, np.frombuffer(pixels, np.uint8).reshape(shape), ns)
-                rec.estimate(seq, t_s, EstimateRecord(*est), ns)
-                rec.command(seq, t_s, CommandRecord(*cmd), sent, ns)
+                rec.estimate(seq, t_s, est, ns)
+                rec.command(seq, t_s, cmd, sent, ns)
             elif kind == "m":
-                rec.mavlink(record[1], record[2], record[3])
+                rec.mavlink(record[1], record[2], record[3], record[4])
             elif kind == "e":
                 rec.event(record[1], record[2], record[3])
         except Exception as exc:  # one bad record must not lose the rest of the flight

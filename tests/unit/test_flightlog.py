@@ -23,6 +23,7 @@ from avdm_uav.control.config import ControlLaw
 from avdm_uav.control.follower import Command, Phase
 from avdm_uav.flightlog import (
     COMMAND_TOPIC,
+    ESTIMATE_FIELDS,
     ESTIMATE_TOPIC,
     EVENT_TOPIC,
     FRAME_TOPIC,
@@ -87,8 +88,9 @@ def test_that_frames_estimates_commands_events_and_mavlink_round_trip_exactly(tm
     mav_in = {"type": np.uint8(2), "custom_mode": np.int64(393216), "alt": np.float32(0.5), "vx": math.nan,
               "text": b"PreArm: ok\0\0\0", "raw": b"\xff\x00\x01", "q": np.array([1.0, 0.0, np.inf]), "ok": np.bool_(True),
               "nested": {"a": [1, 2.5, math.nan]}}  # fmt: skip
+    # NaN and inf are left out of the file, an array holding one as a whole; read back as None
     mav_out = {"type": 2, "custom_mode": 393216, "alt": 0.5, "vx": None, "text": "PreArm: ok", "raw": [255, 0, 1],
-               "q": [1.0, 0.0, None], "ok": True, "nested": {"a": [1, 2.5, None]}}  # fmt: skip
+               "q": None, "ok": True, "nested": {"a": None}}  # fmt: skip
     with FlightRecorder(path, CONFIG, ATTACHMENTS) as rec:
         for seq, frame in enumerate(frames):
             rec.frame(seq, AWKWARD[seq], frame, log_time_ns=1000 + seq)
@@ -127,7 +129,8 @@ def test_that_frames_estimates_commands_events_and_mavlink_round_trip_exactly(tm
             assert same_float(got[key], getattr(want, key)), key
 
     assert [(e["t_s"], e["text"]) for e in log.events] == [(3.25, "link lost")]
-    assert [{k: v for k, v in m.items() if k != "log_time_ns"} for m in log.mavlink["HEARTBEAT"]] == [mav_out, {"type": 6}]
+    later = {k: None for k in mav_out} | {"type": 6}  # the schema is the first message's
+    assert [{k: v for k, v in m.items() if k != "log_time_ns"} for m in log.mavlink["HEARTBEAT"]] == [mav_out, later]
     assert log.mavlink["ATTITUDE"][0]["roll"] == AWKWARD[1]
     assert log.config == CONFIG
     assert log.attachments == ATTACHMENTS
@@ -135,6 +138,48 @@ def test_that_frames_estimates_commands_events_and_mavlink_round_trip_exactly(tm
                           "/mavlink/HEARTBEAT": 2, "/mavlink/ATTITUDE": 1}  # fmt: skip
     assert log.counts == rec.counts
     assert log.schemas["/mavlink/HEARTBEAT"] == "mavlink.HEARTBEAT" and log.schemas[COMMAND_TOPIC] == "avdm_uav.Command"
+
+
+def test_that_a_format_1_log_with_nulls_reads_as_before(tmp_path: Path) -> None:
+    """Format 1 wrote null for NaN under union-typed schemas (and MAVLink schemas without
+    properties); format 2 leaves such fields out. Both read the same."""
+    num = {"type": ["number", "null"]}
+    schemas = {FRAME_TOPIC: ("foxglove.RawImage", {"type": "object", "properties": {"seq": {"type": "integer"}, "t_s": num}}),
+               ESTIMATE_TOPIC: ("avdm_uav.Estimate", {"type": "object", "properties": {"omega_deg_s": num}}),
+               "/mavlink/HEARTBEAT": ("mavlink.HEARTBEAT", {"type": "object"})}  # fmt: skip
+    frame = frame_for(0, (2, 3))
+    image = {"width": 3, "height": 2, "encoding": "mono8", "step": 3, "data": base64.b64encode(frame.tobytes()).decode(),
+             "seq": 0, "t_s": None}  # fmt: skip
+    messages = [(FRAME_TOPIC, image), (ESTIMATE_TOPIC, {"seq": 0, "t_s": None, "omega_deg_s": None, "reason": "warming-up"}),
+                ("/mavlink/HEARTBEAT", {"type": 2, "vx": None})]  # fmt: skip
+    path = tmp_path / "v1.mcap"
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        w.start(library="avdm-uav 0.1 flightlog v1")
+        w.add_metadata("avdm-uav", {"format_version": "1", "recorder": "avdm-uav", "seed": "7"})
+        channels = {t: w.register_channel(t, "json", w.register_schema(n, "jsonschema", json.dumps(s).encode()))
+                    for t, (n, s) in schemas.items()}  # fmt: skip
+        for t, obj in messages:
+            w.add_message(channels[t], 10, json.dumps(obj).encode(), 10)
+        w.finish()
+    log = read_flight(path)
+    assert log.config == {"seed": 7} and math.isnan(log.frames[0].t_s) and log.frames[0].frame.tobytes() == frame.tobytes()
+    assert log.estimates == [{"seq": 0, "t_s": None, "omega_deg_s": None, "reason": "warming-up", "log_time_ns": 10}]
+    assert log.mavlink["HEARTBEAT"] == [{"type": 2, "vx": None, "log_time_ns": 10}]
+
+
+def test_that_fields_left_out_for_nan_read_back_as_none_in_schema_order(tmp_path: Path) -> None:
+    est = Estimate.invalid(Invalid.WARMING_UP, 4)
+    with FlightRecorder(tmp_path / "f.mcap", {}) as rec:
+        rec.estimate(4, math.inf, est, log_time_ns=1)
+    with (tmp_path / "f.mcap").open("rb") as fh:
+        ((_, _, message),) = make_reader(fh).iter_messages(topics=[ESTIMATE_TOPIC])
+    assert b"null" not in message.data
+    assert json.loads(message.data) == {"seq": 4, "valid": False, "reason": "warming-up", "frame_index": 4}
+    (got,) = read_flight(tmp_path / "f.mcap").estimates
+    assert got == {"seq": 4, "t_s": None, "omega_deg_s": None, "valid": False, "reason": "warming-up", "contrast": None,
+                   "period_deg": None, "response": None, "frame_index": 4, "log_time_ns": 1}  # fmt: skip
+    assert list(got) == ["seq", "t_s", *(f.name for f in ESTIMATE_FIELDS), "log_time_ns"]
 
 
 def test_that_records_without_a_time_take_the_clock(tmp_path: Path) -> None:
@@ -207,7 +252,7 @@ def test_that_the_mcap_reader_alone_sees_our_schemas_counts_and_a_foxglove_raw_i
 
         (metadata,) = list(reader.iter_metadata())
         assert metadata.name == "avdm-uav" and all(isinstance(v, str) for v in metadata.metadata.values())
-        assert metadata.metadata["recorder"] == "avdm-uav" and metadata.metadata["format_version"] == "1"
+        assert metadata.metadata["recorder"] == "avdm-uav" and metadata.metadata["format_version"] == "2"
         assert json.loads(metadata.metadata["model"]) == CONFIG["model"]
         assert {a.name: (a.media_type, a.data) for a in reader.iter_attachments()} == {
             name: ("application/yaml", data) for name, data in ATTACHMENTS.items()
