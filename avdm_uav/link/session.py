@@ -16,15 +16,21 @@ UDP in real time (``avdm-uav fly``) and over an in-memory link in the lockstep S
 - ARMING (only when asked to arm and the vehicle is not armed): ARM_DISARM until armed.
 - ACTIVE: the controller's commands go out at the setpoint rate.
 - LEAVING: DO_SET_MODE Hold (PX4) / Loiter (ArduPilot) until the heartbeat shows it.
+
+``tick`` sends the heartbeat and, from STREAMING to ACTIVE, the setpoint when due, then runs
+the state's own step (``_tick_wait_heartbeat`` ... ``_tick_leaving``, each saying what it
+sends and when it moves on). A command becomes a setpoint through ``setpoint_for``, which the
+MAVSDK backend uses too, and goes on the wire through ``avdm_common.setpoints.to_msg``.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
+from avdm_common import mavwire as mw
 from avdm_common.mavwire import (
     APM_GUIDED,
     APM_LOITER,
@@ -32,14 +38,25 @@ from avdm_common.mavwire import (
     PX4_MAIN_AUTO,
     PX4_MAIN_OFFBOARD,
     PX4_SUB_AUTO_LOITER,
-    mav,
+    MavMessage,
+    apm_mode_name,
+    px4_mode_name,
     px4_mode_parts,
 )
+from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityNedSetpoint, to_msg
 from avdm_uav.control import Command, ControlLaw
 
-# SET_POSITION_TARGET_LOCAL_NED: use vx, vy, vz only (ignore position, acceleration, yaw, yaw rate).
-VELOCITY_TYPE_MASK = 0b110111000111  # 3527, as ArduPilot documents; PX4 accepts it too
-ATTITUDE_TYPE_MASK = 0b00000111  # SET_ATTITUDE_TARGET: ignore body rates, use attitude + thrust
+
+def setpoint_for(command: Command) -> Setpoint:
+    """The setpoint of a controller command, for either link (this session, MAVSDK's).
+
+    The climb-rate law: a velocity of 0 north and 0 east (hold the horizontal position) and
+    ``-climb_rate_m_s`` down, yaw and yaw rate not controlled. The thrust law: level (the
+    identity quaternion) at ``thrust_norm``, body rates not controlled.
+    """
+    if command.law is ControlLaw.CLIMB_RATE:
+        return VelocityNedSetpoint(0.0, 0.0, -command.climb_rate_m_s)
+    return AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), command.thrust_norm)
 
 
 class Autopilot(enum.StrEnum):
@@ -89,15 +106,11 @@ class VehicleView:
 
     @property
     def mode_name(self) -> str:
+        """The mode's name from pymavlink's tables (``mavwire.px4_mode_name``, ``apm_mode_name``)."""
         if self.autopilot is Autopilot.PX4:
-            main, sub = px4_mode_parts(self.custom_mode)
-            if main == PX4_MAIN_OFFBOARD:
-                return "OFFBOARD"
-            if main == PX4_MAIN_AUTO and sub == PX4_SUB_AUTO_LOITER:
-                return "HOLD"
-            return f"PX4({main},{sub})"
+            return px4_mode_name(self.custom_mode)
         if self.autopilot is Autopilot.ARDUPILOT:
-            return {APM_GUIDED: "GUIDED", APM_LOITER: "LOITER"}.get(self.custom_mode, f"APM({self.custom_mode})")
+            return apm_mode_name(self.custom_mode)
         return "unknown"
 
 
@@ -106,6 +119,13 @@ def _next_due(due_s: float, now_s: float, period_s: float) -> float:
     calls), restarting from now if more than a period behind."""
     nxt = due_s + period_s
     return nxt if now_s - nxt < period_s else now_s + period_s
+
+
+_STREAMING = frozenset({State.STREAMING, State.REQUESTING_MODE, State.ARMING, State.ACTIVE})  # setpoints go out
+# States whose first step is taken in the tick that enters them: the first mode request goes out
+# in the tick that ends the stream, the arming request in the tick that sees the mode, and a
+# vehicle gone from the mode by then is noticed at once. STREAMING starts on the next tick.
+_STEP_ON_ENTRY = frozenset({State.REQUESTING_MODE, State.ARMING, State.ACTIVE})
 
 
 class OffboardSession:
@@ -126,6 +146,14 @@ class OffboardSession:
         self.setpoints_sent = 0
         self.activated_at_s = math.nan
         self.events: list[tuple[float, str]] = []
+        self._steps: dict[State, Callable[[float], list[MavMessage]]] = {
+            State.WAIT_HEARTBEAT: self._tick_wait_heartbeat,
+            State.STREAMING: self._tick_streaming,
+            State.REQUESTING_MODE: self._tick_requesting_mode,
+            State.ARMING: self._tick_arming,
+            State.ACTIVE: self._tick_active,
+            State.LEAVING: self._tick_leaving,
+        }  # DONE and FAILED: nothing to do
 
     # -- inputs -----------------------------------------------------------------------
     def set_command(self, command: Command) -> None:
@@ -141,17 +169,17 @@ class OffboardSession:
             return
         self._to(State.LEAVING, now_s)
 
-    def handle(self, msg: Any, now_s: float) -> None:
+    def handle(self, msg: MavMessage, now_s: float) -> None:
         t = msg.get_type()
         v = self.vehicle
         if t == "HEARTBEAT":
-            if msg.get_srcComponent() != 1 or msg.autopilot not in (mav.MAV_AUTOPILOT_PX4, mav.MAV_AUTOPILOT_ARDUPILOTMEGA):
+            if msg.get_srcComponent() != 1 or msg.autopilot not in (mw.MAV_AUTOPILOT_PX4, mw.MAV_AUTOPILOT_ARDUPILOTMEGA):
                 return
             if v.system_id and msg.get_srcSystem() != v.system_id:
                 return  # another vehicle
             v.system_id = msg.get_srcSystem()
-            v.autopilot = Autopilot.PX4 if msg.autopilot == mav.MAV_AUTOPILOT_PX4 else Autopilot.ARDUPILOT
-            v.armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+            v.autopilot = Autopilot.PX4 if msg.autopilot == mw.MAV_AUTOPILOT_PX4 else Autopilot.ARDUPILOT
+            v.armed = bool(msg.base_mode & mw.MAV_MODE_FLAG_SAFETY_ARMED)
             v.custom_mode = msg.custom_mode
             v.last_heartbeat_s = now_s
             if math.isnan(v.first_heartbeat_s):
@@ -163,9 +191,9 @@ class OffboardSession:
             v.acks.append((now_s, msg.command, msg.result))
         elif t == "EXTENDED_SYS_STATE":
             v.in_air = msg.landed_state in (
-                mav.MAV_LANDED_STATE_IN_AIR,
-                mav.MAV_LANDED_STATE_TAKEOFF,
-                mav.MAV_LANDED_STATE_LANDING,
+                mw.MAV_LANDED_STATE_IN_AIR,
+                mw.MAV_LANDED_STATE_TAKEOFF,
+                mw.MAV_LANDED_STATE_LANDING,
             )
         elif t == "DISTANCE_SENSOR":
             v.agl_m = msg.current_distance / 100.0
@@ -177,63 +205,109 @@ class OffboardSession:
             v.texts.append((now_s, text.rstrip("\x00")))
 
     # -- outputs ----------------------------------------------------------------------
-    def tick(self, now_s: float) -> list[Any]:
-        out: list[Any] = []
-        c = self.config
-        if now_s - self._last_heartbeat_sent_s >= 1.0 / c.heartbeat_hz:
-            out.append(
-                mav.MAVLink_heartbeat_message(
-                    mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE, 3
-                )
-            )
+    def tick(self, now_s: float) -> list[MavMessage]:
+        """What to send at ``now_s``: our heartbeat when due (in every state), the setpoint when
+        due (STREAMING to ACTIVE: the neutral one until ACTIVE, then the controller's), then what
+        the state's step sends. A step that moves on hands over to the next state's step in the
+        same tick for the states in ``_STEP_ON_ENTRY``."""
+        out = self._heartbeat_due(now_s)
+        state = self.state
+        if state in _STREAMING:
+            out.extend(self._setpoint_due(now_s))
+        while (step := self._steps.get(state)) is not None:
+            out.extend(step(now_s))
+            if self.state is state or self.state not in _STEP_ON_ENTRY:
+                break
+            state = self.state
+        return out
+
+    def _heartbeat_due(self, now_s: float) -> list[MavMessage]:
+        """HEARTBEAT at ``heartbeat_hz``, as an onboard controller, so the autopilot sees its companion."""
+        if now_s - self._last_heartbeat_sent_s >= 1.0 / self.config.heartbeat_hz:
             self._last_heartbeat_sent_s = now_s
-        v = self.vehicle
-        if self.state is State.WAIT_HEARTBEAT:
-            if v.autopilot is not None:
-                self._want_guid_options = v.autopilot is Autopilot.ARDUPILOT and self.law is ControlLaw.THRUST
-                self._to(State.STREAMING, now_s)
-            elif now_s - self._t_state > c.connect_timeout_s:
-                where = f" on {self.peer}" if self.peer else ""
-                self._fail(now_s, f"no autopilot heartbeat{where} within {c.connect_timeout_s:g} s")
-            return out
-        if self.state in (State.DONE, State.FAILED):
-            return out
-        streaming = self.state in (State.STREAMING, State.REQUESTING_MODE, State.ARMING, State.ACTIVE)
-        if streaming and now_s >= self._next_setpoint_s - 1e-9:
-            out.append(self._setpoint(self.command if self.state is State.ACTIVE else self._neutral))
+            return [mw.heartbeat(mw.MAV_TYPE_ONBOARD_CONTROLLER, mw.MAV_AUTOPILOT_INVALID, 0, 0, mw.MAV_STATE_ACTIVE)]
+        return []
+
+    def _setpoint_due(self, now_s: float) -> list[MavMessage]:
+        """The setpoint at ``setpoint_rate_hz`` on a fixed grid: the controller's in ACTIVE, else the neutral one."""
+        if now_s >= self._next_setpoint_s - 1e-9:
+            v = self.vehicle
+            command = self.command if self.state is State.ACTIVE else self._neutral
             self.setpoints_sent += 1
-            self._next_setpoint_s = _next_due(self._next_setpoint_s, now_s, 1.0 / c.setpoint_rate_hz)
-        if self.state is State.STREAMING:
-            if self._want_guid_options:
-                out.extend(self._guid_options(now_s))
-            elif now_s - self._t_state >= c.stream_s:
-                self._to(State.REQUESTING_MODE, now_s)
-        if self.state is State.REQUESTING_MODE:
-            if self._in_offboard():
-                self._to(State.ARMING if c.arm and not v.armed else State.ACTIVE, now_s)
-            elif now_s - self._t_state > c.mode_timeout_s:
-                self._fail(now_s, f"the autopilot did not enter {self._offboard_name()} (last acks: {v.acks[-3:]})")
-            elif now_s - self._last_request_s >= 1.0:
-                out.append(self._set_mode(offboard=True))
-                self._last_request_s = now_s
-        if self.state is State.ARMING:
-            if v.armed:
-                self._to(State.ACTIVE, now_s)
-            elif now_s - self._t_state > c.mode_timeout_s:
-                self._fail(now_s, "the autopilot did not arm")
-            elif now_s - self._last_request_s >= 1.0:
-                out.append(self._command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0))
-                self._last_request_s = now_s
-        if self.state is State.ACTIVE and not self._in_offboard():
+            self._next_setpoint_s = _next_due(self._next_setpoint_s, now_s, 1.0 / self.config.setpoint_rate_hz)
+            return [to_msg(setpoint_for(command), v.system_id, v.component_id)]
+        return []
+
+    def _tick_wait_heartbeat(self, now_s: float) -> list[MavMessage]:
+        """Sends nothing. Moves on to STREAMING at the autopilot's first heartbeat (PX4 or
+        ArduPilot, which tells whether the thrust law needs ArduPilot's GUID_OPTIONS bit 3);
+        fails when none has come ``connect_timeout_s`` after time 0 of the session's clock."""
+        c, v = self.config, self.vehicle
+        if v.autopilot is not None:
+            self._want_guid_options = v.autopilot is Autopilot.ARDUPILOT and self.law is ControlLaw.THRUST
+            self._to(State.STREAMING, now_s)
+        elif now_s - self._t_state > c.connect_timeout_s:
+            where = f" on {self.peer}" if self.peer else ""
+            self._fail(now_s, f"no autopilot heartbeat{where} within {c.connect_timeout_s:g} s")
+        return []
+
+    def _tick_streaming(self, now_s: float) -> list[MavMessage]:
+        """Sends, besides the neutral setpoints, ArduPilot's GUID_OPTIONS read and set (every
+        0.5 s) until bit 3 shows, when the thrust law needs it, so that SET_ATTITUDE_TARGET
+        thrust means thrust and not a climb rate. Then, ``stream_s`` after streaming began,
+        moves on to REQUESTING_MODE: PX4 refuses OFFBOARD unless setpoints already stream."""
+        if self._want_guid_options:
+            return self._guid_options(now_s)
+        if now_s - self._t_state >= self.config.stream_s:
+            self._to(State.REQUESTING_MODE, now_s)
+        return []
+
+    def _tick_requesting_mode(self, now_s: float) -> list[MavMessage]:
+        """Sends DO_SET_MODE OFFBOARD (PX4) / GUIDED (ArduPilot) once a second, as an ack may be
+        lost and a busy autopilot may refuse. Moves on when the heartbeat shows the mode: to
+        ARMING when asked to arm a disarmed vehicle, else to ACTIVE. Fails after
+        ``mode_timeout_s`` (with the last acks, which say why)."""
+        c, v = self.config, self.vehicle
+        if self._in_offboard():
+            self._to(State.ARMING if c.arm and not v.armed else State.ACTIVE, now_s)
+        elif now_s - self._t_state > c.mode_timeout_s:
+            self._fail(now_s, f"the autopilot did not enter {self._offboard_name()} (last acks: {v.acks[-3:]})")
+        elif now_s - self._last_request_s >= 1.0:
+            self._last_request_s = now_s
+            return [self._set_mode(offboard=True)]
+        return []
+
+    def _tick_arming(self, now_s: float) -> list[MavMessage]:
+        """Sends ARM_DISARM (arm) once a second. Moves on to ACTIVE when the heartbeat shows the
+        vehicle armed; fails after ``mode_timeout_s``."""
+        if self.vehicle.armed:
+            self._to(State.ACTIVE, now_s)
+        elif now_s - self._t_state > self.config.mode_timeout_s:
+            self._fail(now_s, "the autopilot did not arm")
+        elif now_s - self._last_request_s >= 1.0:
+            self._last_request_s = now_s
+            return [self._command(mw.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)]
+        return []
+
+    def _tick_active(self, now_s: float) -> list[MavMessage]:
+        """Sends nothing besides the controller's setpoints. Fails as soon as the heartbeat shows
+        the vehicle out of OFFBOARD / GUIDED (a failsafe, a pilot): it no longer flies them."""
+        if not self._in_offboard():
+            v = self.vehicle
             self.events.append((now_s, f"the vehicle left {self._offboard_name()} for {v.mode_name}"))
             self._fail(now_s, f"the vehicle left {self._offboard_name()} (now {v.mode_name})")
-        if self.state is State.LEAVING:
-            if not self._in_offboard() or now_s - self._t_state > c.mode_timeout_s:
-                self._to(State.DONE, now_s)
-            elif now_s - self._last_request_s >= 0.5:
-                out.append(self._set_mode(offboard=False))
-                self._last_request_s = now_s
-        return out
+        return []
+
+    def _tick_leaving(self, now_s: float) -> list[MavMessage]:
+        """Sends no setpoints, and DO_SET_MODE Hold (PX4) / Loiter (ArduPilot) every 0.5 s. DONE
+        when the heartbeat shows the vehicle out of OFFBOARD / GUIDED, or after ``mode_timeout_s``
+        (handed back as far as the companion can)."""
+        if not self._in_offboard() or now_s - self._t_state > self.config.mode_timeout_s:
+            self._to(State.DONE, now_s)
+        elif now_s - self._last_request_s >= 0.5:
+            self._last_request_s = now_s
+            return [self._set_mode(offboard=False)]
+        return []
 
     # -- helpers ----------------------------------------------------------------------
     @property
@@ -261,19 +335,19 @@ class OffboardSession:
             return px4_mode_parts(v.custom_mode)[0] == PX4_MAIN_OFFBOARD
         return v.custom_mode == APM_GUIDED
 
-    def _command(self, command: int, p1: float = 0.0, p2: float = 0.0, p3: float = 0.0) -> Any:
+    def _command(self, command: int, *params: float) -> MavMessage:
         v = self.vehicle
-        return mav.MAVLink_command_long_message(v.system_id, v.component_id, command, 0, p1, p2, p3, 0.0, 0.0, 0.0, 0.0)
+        return mw.command_long(v.system_id, v.component_id, command, *params)
 
-    def _set_mode(self, offboard: bool) -> Any:
-        base = float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+    def _set_mode(self, offboard: bool) -> MavMessage:
+        base = float(mw.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
         if self.vehicle.autopilot is Autopilot.PX4:
             if offboard:
-                return self._command(mav.MAV_CMD_DO_SET_MODE, base, float(PX4_MAIN_OFFBOARD), 0.0)
-            return self._command(mav.MAV_CMD_DO_SET_MODE, base, float(PX4_MAIN_AUTO), float(PX4_SUB_AUTO_LOITER))
-        return self._command(mav.MAV_CMD_DO_SET_MODE, base, float(APM_GUIDED if offboard else APM_LOITER))
+                return self._command(mw.MAV_CMD_DO_SET_MODE, base, float(PX4_MAIN_OFFBOARD), 0.0)
+            return self._command(mw.MAV_CMD_DO_SET_MODE, base, float(PX4_MAIN_AUTO), float(PX4_SUB_AUTO_LOITER))
+        return self._command(mw.MAV_CMD_DO_SET_MODE, base, float(APM_GUIDED if offboard else APM_LOITER))
 
-    def _guid_options(self, now_s: float) -> list[Any]:
+    def _guid_options(self, now_s: float) -> list[MavMessage]:
         v = self.vehicle
         current = v.params.get("GUID_OPTIONS")
         if current is not None and int(current) & GUID_OPTIONS_THRUST_BIT:
@@ -284,18 +358,6 @@ class OffboardSession:
             return []
         self._last_request_s = now_s
         if current is None:
-            return [mav.MAVLink_param_request_read_message(v.system_id, v.component_id, b"GUID_OPTIONS", -1)]
+            return [mw.param_request_read(v.system_id, v.component_id, "GUID_OPTIONS", -1)]
         value = float(int(current) | GUID_OPTIONS_THRUST_BIT)
-        return [mav.MAVLink_param_set_message(v.system_id, v.component_id, b"GUID_OPTIONS", value, mav.MAV_PARAM_TYPE_INT32)]
-
-    def _setpoint(self, cmd: Command) -> Any:
-        v = self.vehicle
-        if cmd.law is ControlLaw.CLIMB_RATE:
-            vz_down = -cmd.climb_rate_m_s
-            return mav.MAVLink_set_position_target_local_ned_message(
-                0, v.system_id, v.component_id, mav.MAV_FRAME_LOCAL_NED, VELOCITY_TYPE_MASK,
-                0.0, 0.0, 0.0, 0.0, 0.0, vz_down, 0.0, 0.0, 0.0, 0.0, 0.0,
-            )  # fmt: skip
-        return mav.MAVLink_set_attitude_target_message(
-            0, v.system_id, v.component_id, ATTITUDE_TYPE_MASK, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, cmd.thrust_norm
-        )
+        return [mw.param_set(v.system_id, v.component_id, "GUID_OPTIONS", value, mw.MAV_PARAM_TYPE_INT32)]

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
-import pytest
+from dataclasses import replace
+from typing import Any
 
-from avdm_common.mavwire import MemoryLink, Wire
+import pytest
+from pymavlink.dialects.v20 import common as mav  # the autopilot's side, made with the real library
+
+from avdm_common.mavwire import MemoryLink, Wire, px4_custom_mode
+from avdm_common.setpoints import AttitudeSetpoint, VelocityNedSetpoint
 from avdm_uav.control import ControlLaw, level_command
 from avdm_uav.link.flight import MavlinkFlightLink
-from avdm_uav.link.session import Autopilot, OffboardSession, SessionConfig, State
+from avdm_uav.link.session import Autopilot, OffboardSession, SessionConfig, State, VehicleView, setpoint_for
 from sim_bridge.autopilot import AutopilotConfig, InnerController
 from sim_bridge.jsbsim_vehicle import VehicleState
 from sim_bridge.mavlink_vehicle import EndpointConfig, Personality, VehicleEndpoint
@@ -57,8 +62,6 @@ def test_that_the_session_streams_then_switches_the_vehicle_into_offboard(person
 
 
 def test_that_the_controllers_commands_reach_the_autopilot() -> None:
-    from dataclasses import replace
-
     rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE).run(3.0)
     assert rig.ap.climb_rate_setpoint_m_s == 0.0  # the neutral setpoint so far
     rig.link.set_command(replace(level_command(ControlLaw.CLIMB_RATE, 0.5), climb_rate_m_s=0.6))
@@ -128,3 +131,69 @@ def test_that_a_heartbeat_within_the_connect_timeout_starts_the_handshake() -> N
     rig.link = MavlinkFlightLink(rig.session, rig.mem.b)
     rig.run(3.0)
     assert rig.session.state is State.ACTIVE and rig.session.reason is None
+
+
+def test_that_a_command_becomes_the_setpoint_of_its_law() -> None:
+    climb = replace(level_command(ControlLaw.CLIMB_RATE, 0.5), climb_rate_m_s=0.6)
+    thrust = replace(level_command(ControlLaw.THRUST, 0.5), thrust_norm=0.58)
+    assert setpoint_for(climb) == VelocityNedSetpoint(0.0, 0.0, -0.6, None, None)
+    assert setpoint_for(thrust) == AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), 0.58, None)
+
+
+def test_that_mode_names_come_from_pymavlinks_tables() -> None:
+    px4 = [
+        VehicleView(autopilot=Autopilot.PX4, custom_mode=px4_custom_mode(*mode)).mode_name
+        for mode in ((6, 0), (4, 3), (4, 6), (4, 1))
+    ]
+    assert px4 == ["OFFBOARD", "HOLD", "LAND", "PX4(4,1)"]
+    apm = [VehicleView(autopilot=Autopilot.ARDUPILOT, custom_mode=n).mode_name for n in (4, 5, 9, 17, 12)]
+    assert apm == ["GUIDED", "LOITER", "LAND", "BRAKE", "APM(12)"]
+    assert VehicleView().mode_name == "unknown"
+
+
+def px4_heartbeat(custom_mode: int, armed: bool) -> Any:
+    base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    msg = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, base, custom_mode, 4, 3)
+    (parsed,) = Wire(255, 191).parse(Wire(1, 1).pack(msg))
+    return parsed
+
+
+def test_that_each_tick_sends_its_messages_in_order_and_a_state_entered_takes_its_step_at_once() -> None:
+    law = ControlLaw.CLIMB_RATE
+    session = OffboardSession(SessionConfig(setpoint_rate_hz=20.0, stream_s=1.2, arm=True), law, level_command(law, 0.5))
+
+    def tick(t: float) -> list[tuple[str, Any]]:
+        return [(m.get_type(), getattr(m, "command", getattr(m, "vz", None))) for m in session.tick(t)]
+
+    hold, offboard = px4_custom_mode(4, 3), px4_custom_mode(6)
+    session.handle(px4_heartbeat(hold, armed=False), 0.0)
+    assert tick(0.0) == [("HEARTBEAT", None)] and session.state is State.STREAMING  # streaming starts next tick
+    assert tick(0.05) == [("SET_POSITION_TARGET_LOCAL_NED", 0.0)]
+    assert tick(1.25) == [("HEARTBEAT", None), ("SET_POSITION_TARGET_LOCAL_NED", 0.0), ("COMMAND_LONG", 176)]
+    assert session.state is State.REQUESTING_MODE  # the stream ended and the mode request went out in one tick
+    session.handle(px4_heartbeat(offboard, armed=False), 1.28)
+    assert tick(1.3) == [("SET_POSITION_TARGET_LOCAL_NED", 0.0), ("COMMAND_LONG", 400)] and session.state is State.ARMING
+    session.handle(px4_heartbeat(offboard, armed=True), 1.31)
+    assert tick(1.31) == [] and session.state is State.ACTIVE and session.activated_at_s == 1.31
+    session.set_command(replace(level_command(law, 0.5), climb_rate_m_s=0.5))
+    assert tick(1.35) == [("SET_POSITION_TARGET_LOCAL_NED", -0.5)]
+    session.handle(px4_heartbeat(hold, armed=True), 1.36)
+    assert tick(1.37) == [] and session.state is State.FAILED
+    assert session.reason == "the vehicle left OFFBOARD (now HOLD)"
+    assert [e for _, e in session.events] == [
+        "wait-heartbeat -> streaming", "streaming -> requesting-mode", "requesting-mode -> arming", "arming -> active",
+        "the vehicle left OFFBOARD for HOLD", "active -> failed",
+    ]  # fmt: skip
+    assert tick(2.5) == [("HEARTBEAT", None)]  # failed: only the heartbeat
+
+
+def test_that_leaving_asks_for_hold_every_half_second_without_setpoints() -> None:
+    law = ControlLaw.CLIMB_RATE
+    session = OffboardSession(SessionConfig(), law, level_command(law, 0.5))
+    session.handle(px4_heartbeat(px4_custom_mode(6), armed=True), 0.0)
+    session.tick(0.0)
+    session.leave(0.1)
+    sent = [(round(t, 2), [m.get_type() for m in session.tick(t)]) for t in (0.1, 0.3, 0.6, 0.7)]
+    assert sent == [(0.1, ["COMMAND_LONG"]), (0.3, []), (0.6, ["COMMAND_LONG"]), (0.7, [])]
+    session.handle(px4_heartbeat(px4_custom_mode(4, 3), armed=True), 0.8)
+    assert session.tick(0.8) == [] and session.state is State.DONE
