@@ -3,7 +3,8 @@ imports mavsdk.
 
 MAVSDK does the offboard handshake itself: ``first_autopilot`` discovers the vehicle from
 its heartbeat, ``Offboard.start`` needs a setpoint first and sends DO_SET_MODE, and the
-Offboard plugin re-sends the last setpoint at 20 Hz. Velocity setpoints go out as
+Offboard plugin re-sends the last setpoint at 20 Hz. A command becomes a setpoint through the
+session's ``setpoint_for`` and MAVSDK's object through ``to_mavsdk``: a velocity goes out as
 ``VelocityNedYaw`` (SET_POSITION_TARGET_LOCAL_NED), thrust as ``Attitude`` (SET_ATTITUDE_TARGET
 with a normalised thrust). MAVSDK has no MAVLink signing API: with this backend the link is
 unsigned. Connection URLs follow MAVSDK's conventions: ``udpin://0.0.0.0:14540``,
@@ -22,23 +23,64 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from typing import Any
 from urllib.parse import urlsplit
 
 from mavsdk import Autopilot as MavsdkAutopilot
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
 from mavsdk.plugins.action import Action
-from mavsdk.plugins.offboard import Attitude, Offboard, OffboardError, VelocityNedYaw
+from mavsdk.plugins.offboard import Attitude, Offboard, OffboardError, VelocityBodyYawspeed, VelocityNedYaw
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 from avdm_common.errors import AVDMError
-from avdm_common.mavwire import TlogWriter, Wire
-from avdm_uav.control import Command, ControlLaw
-from avdm_uav.link.session import Autopilot, SessionConfig, State, _next_due
+from avdm_common.mavwire import MavMessage, TlogWriter, Wire
+from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityBodySetpoint, VelocityNedSetpoint
+from avdm_uav.control import Command
+from avdm_uav.link.session import Autopilot, SessionConfig, State, _next_due, setpoint_for
 
 
 class MavsdkError(AVDMError, RuntimeError):
     """The MAVSDK handshake failed; the message says where."""
+
+
+def to_mavsdk(setpoint: Setpoint) -> VelocityNedYaw | VelocityBodyYawspeed | Attitude:
+    """MAVSDK's offboard object for a setpoint.
+
+    - ``VelocityNedSetpoint`` -> ``VelocityNedYaw`` (SET_POSITION_TARGET_LOCAL_NED, type_mask
+      2503): MAVSDK always sends a yaw with it, so no yaw goes out as 0 deg (north).
+    - ``VelocityBodySetpoint`` -> ``VelocityBodyYawspeed`` (body frame, yaw rate in deg/s; no yaw
+      rate: 0 deg/s).
+    - ``AttitudeSetpoint`` -> ``Attitude`` (roll, pitch, yaw in deg from the quaternion, ZYX;
+      MAVSDK turns them back into one; thrust 0..1).
+
+    What MAVSDK cannot send raises ``ValueError``: a horizontal axis left uncontrolled, a NED
+    velocity with a yaw rate, a body velocity with a yaw, an attitude not controlled or with
+    body rates.
+    """
+    if isinstance(setpoint, VelocityNedSetpoint):
+        sp = setpoint
+        if sp.north_m_s is None or sp.east_m_s is None or sp.yaw_rate_deg_s is not None:
+            raise ValueError(f"MAVSDK's VelocityNedYaw controls north, east, down and yaw only: {sp!r}")
+        return VelocityNedYaw(sp.north_m_s, sp.east_m_s, sp.down_m_s, 0.0 if sp.yaw_deg is None else sp.yaw_deg)
+    if isinstance(setpoint, VelocityBodySetpoint):
+        b = setpoint
+        if b.forward_m_s is None or b.right_m_s is None or b.yaw_deg is not None:
+            raise ValueError(f"MAVSDK's VelocityBodyYawspeed controls forward, right, down and the yaw rate only: {b!r}")
+        return VelocityBodyYawspeed(b.forward_m_s, b.right_m_s, b.down_m_s, b.yaw_rate_deg_s or 0.0)
+    if isinstance(setpoint, AttitudeSetpoint):
+        a = setpoint
+        if a.q_wxyz is None or a.body_rates_rad_s is not None:
+            raise ValueError(f"MAVSDK's Attitude is an attitude and a thrust, without body rates: {a!r}")
+        return Attitude(*_euler_deg(a.q_wxyz), a.thrust_norm)
+    raise TypeError(f"not a setpoint: {setpoint!r}")
+
+
+def _euler_deg(q_wxyz: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """Roll, pitch, yaw in degrees (aerospace ZYX) of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = q_wxyz
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
 
 
 class _RawUdp:
@@ -48,7 +90,7 @@ class _RawUdp:
     ``udpout://host:port`` sends to that address and listens on an ephemeral port.
     """
 
-    def __init__(self, url: str, tlog: TlogWriter, on_message: Callable[[Any, float], None] | None = None) -> None:
+    def __init__(self, url: str, tlog: TlogWriter, on_message: Callable[[MavMessage, float], None] | None = None) -> None:
         parts = urlsplit(url)
         if parts.scheme not in ("udpin", "udpout") or parts.hostname is None or parts.port is None:
             raise ValueError(f"a tlog through MAVSDK needs a udpin://host:port or udpout://host:port URL, got {url!r}")
@@ -144,7 +186,7 @@ class MavsdkLink:
 
     def __init__(self, url: str, neutral: Command, setpoint_rate_hz: float = 20.0, arm: bool = False, stream_s: float = 1.2,
                  connect_timeout_s: float = SessionConfig.connect_timeout_s, tlog: TlogWriter | None = None,
-                 on_message: Callable[[Any, float], None] | None = None) -> None:  # fmt: skip
+                 on_message: Callable[[MavMessage, float], None] | None = None) -> None:  # fmt: skip
         if "://" not in url:
             raise ValueError(f"MAVSDK connection URLs look like udpin://0.0.0.0:14540, got {url!r}")
         self.url = url
@@ -175,10 +217,13 @@ class MavsdkLink:
 
     def _setpoint(self, cmd: Command) -> None:
         assert self._offboard is not None
-        if cmd.law is ControlLaw.CLIMB_RATE:
-            self._offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, -cmd.climb_rate_m_s, 0.0))
+        target = to_mavsdk(setpoint_for(cmd))
+        if isinstance(target, Attitude):
+            self._offboard.set_attitude(target)
+        elif isinstance(target, VelocityBodyYawspeed):
+            self._offboard.set_velocity_body(target)
         else:
-            self._offboard.set_attitude(Attitude(0.0, 0.0, 0.0, cmd.thrust_norm))
+            self._offboard.set_velocity_ned(target)
         self.setpoints_sent += 1
 
     def begin(self, now_s: float) -> None:

@@ -197,3 +197,30 @@ def test_that_leaving_asks_for_hold_every_half_second_without_setpoints() -> Non
     assert sent == [(0.1, ["COMMAND_LONG"]), (0.3, []), (0.6, ["COMMAND_LONG"]), (0.7, [])]
     session.handle(px4_heartbeat(px4_custom_mode(4, 3), armed=True), 0.8)
     assert session.tick(0.8) == [] and session.state is State.DONE
+
+
+def test_that_mavsdk_is_given_the_setpoints_it_was_given_before_from_the_same_function() -> None:
+    pytest.importorskip("mavsdk")
+    from avdm_common.setpoints import VelocityBodySetpoint
+    from avdm_uav.link.mavsdk_backend import to_mavsdk
+
+    climb = to_mavsdk(setpoint_for(replace(level_command(ControlLaw.CLIMB_RATE, 0.5), climb_rate_m_s=0.6)))
+    assert type(climb).__name__ == "VelocityNedYaw"
+    assert (climb.north_m_s, climb.east_m_s, climb.down_m_s, climb.yaw_deg) == (0.0, 0.0, -0.6, 0.0)  # type: ignore[union-attr]
+    thrust = to_mavsdk(setpoint_for(replace(level_command(ControlLaw.THRUST, 0.5), thrust_norm=0.58)))
+    assert type(thrust).__name__ == "Attitude"
+    assert (thrust.roll_deg, thrust.pitch_deg, thrust.yaw_deg, thrust.thrust_value) == (0.0, 0.0, 0.0, 0.58)  # type: ignore[union-attr]
+    h = 0.5**0.5
+    turned = to_mavsdk(AttitudeSetpoint((h, 0.0, 0.0, h), 0.5))  # 90 deg about down
+    assert (turned.roll_deg, turned.pitch_deg, turned.yaw_deg) == pytest.approx((0.0, 0.0, 90.0))  # type: ignore[union-attr]
+    body = to_mavsdk(VelocityBodySetpoint(2.0, 0.0, -0.5, yaw_rate_deg_s=10.0))
+    assert (body.forward_m_s, body.right_m_s, body.down_m_s, body.yawspeed_deg_s) == (2.0, 0.0, -0.5, 10.0)  # type: ignore[union-attr]
+    for unsendable in (
+        VelocityNedSetpoint(None, 0.0, 0.5),
+        VelocityNedSetpoint(0.0, 0.0, 0.5, yaw_rate_deg_s=5.0),
+        VelocityBodySetpoint(1.0, 0.0, 0.0, yaw_deg=10.0),
+        AttitudeSetpoint(None, 0.5),
+        AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), 0.5, (0.1, 0.0, 0.0)),
+    ):
+        with pytest.raises(ValueError, match="MAVSDK"):
+            to_mavsdk(unsendable)
