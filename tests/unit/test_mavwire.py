@@ -215,3 +215,27 @@ def test_that_a_key_file_is_32_bytes_or_64_hex_digits(tmp_path: Path) -> None:
         load_key(tmp_path / "bad.key")
     with pytest.raises(ValueError, match="cannot read"):
         load_key(tmp_path / "missing.key")
+
+
+def test_that_only_the_wire_module_imports_pymavlink_and_only_the_setpoint_codecs_use_its_dialect() -> None:
+    import ast
+
+    root = Path(mavwire.__file__).resolve().parents[1]
+    offenders = []
+    for path in sorted(p for pkg in ("avdm_common", "avdm_uav", "sim_bridge") for p in (root / pkg).rglob("*.py")):
+        rel = path.relative_to(root).as_posix()
+        for node in ast.walk(ast.parse(path.read_text(), rel)):
+            if isinstance(node, ast.Import):
+                modules = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                modules = [node.module or ""]
+                if node.module == "avdm_common.mavwire" and "mav" in [a.name for a in node.names]:
+                    modules.append("mavwire.mav")
+            else:
+                continue
+            for m in modules:
+                if m.split(".")[0] == "pymavlink" and rel != "avdm_common/mavwire.py":
+                    offenders.append(f"{rel}: {m}")
+                if m == "mavwire.mav" and rel != "avdm_common/setpoints.py":
+                    offenders.append(f"{rel}: mav from avdm_common.mavwire")
+    assert offenders == []
