@@ -111,23 +111,25 @@ class OffboardPilot:
         if self.on_event is not None:
             self.on_event(t_s, text)
 
-    def on_frame(self, frame: np.ndarray, t_s: float, now_s: float) -> tuple[Estimate, Command, bool]:
-        """Process a frame; returns its estimate, the command, and whether a setpoint went out."""
+    def on_frame(self, frame: np.ndarray, t_s: float, now_s: float) -> tuple[Estimate, Command, bool, bool]:
+        """Process a frame; returns its estimate, the command, whether a setpoint went out, and
+        whether the command is the controller's (the vehicle was ours; else the neutral one)."""
         link = self.link
         if str(link.state) != self._link_state:
             self._event(t_s, f"link {self._link_state} -> {link.state}" + (f": {link.reason}" if link.reason else ""))
             self._link_state = str(link.state)
-        if link.active and not self.following:
+        active = link.active  # read once: MAVSDK's handshake thread may change it meanwhile
+        if active and not self.following:
             self.companion.follower.reset()  # calibration starts once the vehicle is ours
             self.following = True
             self._event(t_s, FOLLOWER_RESET)
         est, cmd = self.companion.on_frame(frame, t_s)
-        if not link.active:
+        if not active:
             cmd = self.neutral
         link.set_command(cmd)
         before = link.setpoints_sent
         link.service(now_s)
-        return est, cmd, link.setpoints_sent > before
+        return est, cmd, link.setpoints_sent > before, active
 
     def idle(self, now_s: float) -> None:
         self.link.service(now_s)

@@ -151,8 +151,10 @@ COMMAND_FIELDS = (  # attributes of avdm_uav.control.Command
     Field("reason", Kind.STRING, "why the estimate was invalid, when holding or level"),
 )
 _SENT = Field("sent", Kind.BOOLEAN, "it went out to the autopilot as a setpoint")
+_ACTIVE = Field("active", Kind.BOOLEAN, "the vehicle was the companion's (OFFBOARD / GUIDED): the controller's command; "
+                "false: the neutral setpoint streamed before")  # fmt: skip
 _ESTIMATE_MESSAGE = (_SEQ, _T_S, *ESTIMATE_FIELDS)
-_COMMAND_MESSAGE = (_SEQ, _T_S, *COMMAND_FIELDS, _SENT)
+_COMMAND_MESSAGE = (_SEQ, _T_S, *COMMAND_FIELDS, _SENT, _ACTIVE)
 _EVENT_MESSAGE = (Field("t_s", Kind.NUMBER, "the flight's time, s"), Field("text", Kind.STRING, "what happened"))
 _FRAME_EXTRA = {  # ours, beside Foxglove's RawImage ("timestamp" is the message's log time)
     "seq": _SEQ.property() | {"description": "avdm-uav: the frame's sequence number"},
@@ -312,11 +314,13 @@ class FlightRecorder:
         message = json_object(_ESTIMATE_MESSAGE, (seq, t_s, *values))
         self._write(ESTIMATE_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
-    def command(self, seq: int, t_s: float, cmd: Command | tuple, sent: bool, log_time_ns: int | None = None) -> None:
+    def command(self, seq: int, t_s: float, cmd: Command | tuple, sent: bool, log_time_ns: int | None = None,
+                active: bool = True) -> None:  # fmt: skip
         """One controller command, or its ``command_values``; ``sent``: it went out to the
-        autopilot as a setpoint."""
+        autopilot as a setpoint; ``active``: the vehicle was the companion's (the command is
+        the controller's, not the neutral setpoint streamed before)."""
         values = cmd if isinstance(cmd, tuple) else command_values(cmd)
-        message = json_object(_COMMAND_MESSAGE, (seq, t_s, *values, sent))
+        message = json_object(_COMMAND_MESSAGE, (seq, t_s, *values, sent, active))
         self._write(COMMAND_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
     def event(self, t_s: float, text: str, log_time_ns: int | None = None) -> None:

@@ -1,7 +1,7 @@
 """The companion's frame loop: one loop body for every flight, in lockstep or in real time.
 
     frame = source.read()                           the camera (or the simulated one)
-    estimate, command, sent = pilot.on_frame(...)   crop -> model -> controller -> link
+    estimate, command, sent, active = pilot.on_frame(...)   crop -> model -> controller -> link
     recording.frame(...); trace.add(...)            the flight log and the trace
 
 What differs between a lockstep SITL flight and a real one is only what the loop is given:
@@ -196,13 +196,12 @@ class FlightLoop:
                 out.recorder_cpu_at_first_frame_s = process_cpu_s(self.recording.recorder_pid)
         out.last_seq = seq
         out.frames += 1
-        est, cmd, sent = self.pilot.on_frame(f.frame, f.t_s, arrival_s)
+        est, cmd, sent, active = self.pilot.on_frame(f.frame, f.t_s, arrival_s)
         latency_s = clock.now_s() - arrival_s if sent else math.nan
-        active = link.active
         if sent and active:
             out.latencies_s.append(latency_s)
         if self.recording is not None:
-            self.recording.frame(seq, f.t_s, f.frame, est, cmd, sent)
+            self.recording.frame(seq, f.t_s, f.frame, est, cmd, sent, active)
         reason = REASON_CODES.get(None if est.reason is None else str(est.reason), 0)
         self.trace.add((seq, f.t_s, arrival_s, est.omega_deg_s, float(est.valid), est.contrast, cmd.omega_deg_s,
                         cmd.omega_set_deg_s, cmd.climb_rate_m_s, cmd.thrust_norm, PHASE_CODES[cmd.phase], float(active),

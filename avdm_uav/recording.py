@@ -72,14 +72,15 @@ class FlightRecording:
     def _now_ns(self) -> int:
         return int(self.clock_s() * 1e9)
 
-    def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool) -> None:
-        self.mcap.frame(seq, t_s, frame, est, cmd, sent, self._now_ns())
+    def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool, active: bool) -> None:
+        """One frame as the companion saw it: the pixels, the estimate, the command; ``sent``:
+        a setpoint went out; ``active``: the vehicle was the companion's (the command is the
+        controller's, not the neutral setpoint)."""
+        self.mcap.frame(seq, t_s, frame, est, cmd, sent, self._now_ns(), active)
 
     def message(self, msg: Any, _now_s: float | None = None) -> None:
         """A MAVLink message the companion received (the tlog gets its bytes from the link)."""
-        fields = msg.to_dict()
-        fields.pop("mavpackettype", None)
-        self.mcap.mavlink(msg.get_type(), fields, self._now_ns())
+        self.mcap.mavlink_message(msg, self._now_ns())
 
     def event(self, t_s: float, text: str) -> None:
         self.mcap.event(t_s, text, self._now_ns())

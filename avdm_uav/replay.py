@@ -22,9 +22,8 @@ from avdm_common import cv
 from avdm_common.configio import build
 from avdm_common.errors import ConfigError
 from avdm_uav.camera_sources import EndOfSource, SourceError, open_source
-from avdm_uav.companion import FOLLOWER_RESET, CentreCrop, CompanionConfig
-from avdm_uav.control import ControlLaw, ControllerConfig, TerrainFollower
-from avdm_uav.detectors import get_detector
+from avdm_uav.companion import FOLLOWER_RESET, Companion, CompanionConfig
+from avdm_uav.control import Command, ControlLaw, ControllerConfig, TerrainFollower
 from avdm_uav.flightlog import FlightLog, read_flight
 from avdm_uav.jsonsafe import finite_or_none
 from avdm_uav.model import AVDMConfig, Estimate
@@ -113,18 +112,49 @@ def resampled(frames: ReplayFrames, pixel_pitch_in_deg: float, pixel_pitch_out_d
     return replace(frames, frames=out)
 
 
+def controller_start_seq(log: FlightLog | None) -> int | None:
+    """The frame at which the flight's controller took charge (its reset: the first frame
+    whose logged command was the controller's, not the neutral setpoint); None for a video or
+    a folder, where the controller runs from the first frame. A log with no active command
+    (the vehicle was never the companion's) gives -1: nothing to replay for the controller."""
+    if log is None:
+        return None
+    starts = [c["seq"] for c in log.commands if c.get("active")]
+    if starts:
+        return min(starts)
+    if any("active" in c for c in log.commands):
+        return -1
+    resets = [e["t_s"] for e in log.events if e.get("text") == FOLLOWER_RESET]  # logs of format 1 carry no "active"
+    if not resets:
+        return -1
+    return next((f.seq for f in log.frames if f.t_s >= resets[0]), -1)
+
+
 def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: CompanionConfig | None = None,
-           camera_shape: tuple[int, int] | None = None) -> ReplayResult:  # fmt: skip
-    """Run the detector over the frames (cropped to the companion's region of interest)."""
+           camera_shape: tuple[int, int] | None = None, controller: ControllerConfig | None = None) -> ReplayResult:  # fmt: skip
+    """The frames through the companion a flight flies with (``Companion``: the crop to the
+    region of interest, the detector, the controller), the controller reset where the flight's
+    took charge; ``controller`` defaults to the climb-rate law's defaults."""
     shape = camera_shape if camera_shape is not None else frames.frames[0][2].shape
     companion = companion if companion is not None else CompanionConfig(roi_rows=None)
+    controller = controller if controller is not None else ControllerConfig()
     roi = companion.roi_shape(*shape)
-    crop = CentreCrop(shape, roi)
-    det = get_detector(detector, model.with_camera(model.pixel_pitch_deg, model.frame_rate_hz, *roi), shape=roi)
-    out = []
+    pipeline = Companion.build(model.with_camera(model.pixel_pitch_deg, model.frame_rate_hz, *roi),
+                               replace(companion, detector=detector), controller, shape)  # fmt: skip
+    start = controller_start_seq(frames.log)
+    started = start is None
+    estimates: list[tuple[int, float, Estimate]] = []
+    commands: list[Command | None] = []
     for seq, t_s, frame in frames.frames:
-        out.append((seq, t_s, det.step(crop(frame), t_s)))
-    return ReplayResult(frames, model, detector, out)
+        if not started and start is not None and 0 <= start <= seq:
+            pipeline.follower.reset()  # as the flight's pilot did when the vehicle became the companion's
+            started = True
+        est, cmd = pipeline.on_frame(frame, t_s)
+        estimates.append((seq, t_s, est))
+        commands.append(cmd if started else None)
+    result = ReplayResult(frames, model, detector, estimates)
+    result.controller = _controller_doc(result, pipeline.follower, controller, commands)
+    return result
 
 
 def compare_with_log(result: ReplayResult) -> dict[str, Any]:
@@ -164,39 +194,27 @@ def compare_with_log(result: ReplayResult) -> dict[str, Any]:
             "max_abs_diff_deg_s": max_diff, "validity_differs": validity_differs, "first_difference": first_diff}  # fmt: skip
 
 
-def replay_controller(result: ReplayResult, controller: ControllerConfig) -> dict[str, Any]:
-    """The controller over the replayed estimates, reset where the flight reset it; compared
-    with the logged commands where there are some."""
+def _controller_doc(result: ReplayResult, follower: TerrainFollower, controller: ControllerConfig,
+                    commands: list[Command | None]) -> dict[str, Any]:  # fmt: skip
+    """The replayed commands, compared with the logged ones where there are some."""
     log = result.source.log
-    reset_t = None
-    if log is not None:
-        resets = [e["t_s"] for e in log.events if e.get("text") == FOLLOWER_RESET]
-        reset_t = resets[0] if resets else None
-    follower = TerrainFollower(controller)
-    started = log is None  # a video or folder: the controller runs from the first frame
     logged = {c["seq"]: c for c in (log.commands if log is not None else [])}
     field_name = "climb_rate_m_s" if controller.law is ControlLaw.CLIMB_RATE else "thrust_norm"
     values: list[float] = []
     compared = 0
     identical = True
     max_diff = 0.0
-    for seq, t_s, est in result.estimates:
-        if not started and reset_t is not None and t_s >= reset_t:
-            follower.reset()
-            started = True
-        if not started:
-            values.append(math.nan)
-            continue
-        cmd = follower.update(est, t_s)
-        v = getattr(cmd, field_name)
+    for (seq, _, _), cmd in zip(result.estimates, commands, strict=True):
+        v = math.nan if cmd is None else getattr(cmd, field_name)
         values.append(v)
         c = logged.get(seq)
-        if c is not None and c.get("phase") is not None:
-            compared += 1
-            if not _same(c[field_name], v):
-                identical = False
-                if c[field_name] is not None and math.isfinite(v):
-                    max_diff = max(max_diff, abs(c[field_name] - v))
+        if cmd is None or c is None or c.get("phase") is None or c.get("active") is False:
+            continue
+        compared += 1
+        if not _same(c[field_name], v):
+            identical = False
+            if c[field_name] is not None and math.isfinite(v):
+                max_diff = max(max_diff, abs(c[field_name] - v))
     return {
         "law": str(controller.law),
         "omega_set_deg_s": finite_or_none(follower.omega_set_deg_s),

@@ -17,7 +17,7 @@ from avdm_uav.control import ControllerConfig
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.model import AVDMConfig, DecoderKind
 from avdm_uav.paths import DEFAULT_AVDM_CONFIG, shipped
-from avdm_uav.replay import compare_with_log, load_frames, model_from_log, replay, replay_controller, resampled
+from avdm_uav.replay import compare_with_log, load_frames, model_from_log, replay, resampled
 
 
 def run(
@@ -40,10 +40,8 @@ def run(
         assert frames.log is not None
         model, companion, controller, shape = model_from_log(frames.log)
         if config is not None:  # another model on the same flight
-            logged = model
-            model = AVDMConfig.from_yaml(config).with_camera(
-                logged.pixel_pitch_deg, logged.frame_rate_hz, logged.rows, logged.cols
-            )
+            flown = model
+            model = AVDMConfig.from_yaml(config).with_camera(flown.pixel_pitch_deg, flown.frame_rate_hz, flown.rows, flown.cols)
         if roi_rows is not None:
             companion = CompanionConfig(companion.detector, roi_rows, companion.roi_cols)
         detector = detector or _detector_for(model, companion.detector, config is not None)
@@ -79,16 +77,15 @@ def run(
         controller = ControllerConfig()
         shape = (rows, cols)
         detector = companion.detector
-    result = replay(frames, model, detector, companion, shape)
-    result.controller = replay_controller(result, controller)
+    result = replay(frames, model, detector, companion, shape, controller)
     if is_log:
         result.comparison = compare_with_log(result)
     doc = _document(result, source, config)
     (out / "replay.json").write_text(json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n")
     t = np.array([t for _, t, _ in result.estimates])
     replayed = np.array([e.omega_deg_s for _, _, e in result.estimates])
-    logged = None
-    if is_log:
+    logged: np.ndarray | None = None
+    if frames.log is not None:
         by_seq = {e["seq"]: e["omega_deg_s"] for e in frames.log.estimates}
         logged = np.array([np.nan if by_seq.get(s) is None else by_seq[s] for s, _, _ in result.estimates])
     cmd = {result.controller["field"]: np.array(result.controller["values"], dtype=float)}

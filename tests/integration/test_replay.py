@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import base64
 import collections
+import dataclasses
 import json
 from pathlib import Path
 
@@ -19,6 +20,8 @@ from avdm_common.mavwire import read_tlog
 from avdm_uav.cli import main
 from avdm_uav.commands import replay as replay_cmd
 from avdm_uav.commands import sitl
+from avdm_uav.flightlog import read_flight
+from avdm_uav.replay import ReplayFrames, controller_start_seq, model_from_log, replay
 from tests.conftest import CONFIGS
 
 pytestmark = pytest.mark.slow
@@ -99,6 +102,21 @@ def test_that_replaying_a_flight_with_its_own_config_reproduces_every_estimate_a
     assert doc["controller"]["omega_set_deg_s"] == pytest.approx(summary["omega_set_deg_s"], rel=1e-12)
     assert all(e["omega_deg_s"] == e["logged_omega_deg_s"] for e in doc["estimates"])
     assert (tmp_path / "replay.png").stat().st_size > 10_000
+
+
+def test_that_replay_resets_the_controller_where_the_logged_commands_became_the_controllers(flight) -> None:
+    out, summary = flight
+    log = read_flight(out / "flight.mcap")
+    active = [c["seq"] for c in log.commands if c["active"]]
+    neutral = [c["seq"] for c in log.commands if not c["active"]]
+    assert active and neutral and max(neutral) < min(active)  # streamed neutral setpoints, then the controller's
+    assert controller_start_seq(log) == min(active)
+    assert controller_start_seq(dataclasses.replace(log, events=[])) == min(active)  # data, not an event's text
+    frames = ReplayFrames("mcap", "flight", [(f.seq, f.t_s, f.frame) for f in log.frames], RATE_HZ, log)
+    model, companion, controller, shape = model_from_log(log)
+    r = replay(frames, model, companion.detector, companion, shape, controller)
+    assert r.controller["identical"] is True and r.controller["compared"] == len(active)
+    assert r.controller["omega_set_deg_s"] == summary["omega_set_deg_s"]
 
 
 def test_that_another_config_replays_the_same_frames_and_shows_both(flight, tmp_path: Path) -> None:
