@@ -270,6 +270,8 @@ class FrameSubscriber:
         if monitor is not None:
             self._sock.disable_monitor()
             monitor.close()
+        self._poller = zmq.Poller()  # one poller for every receive (zmq's Socket.poll makes one a call)
+        self._poller.register(self._sock, zmq.POLLIN)
         self.received = 0
         self.malformed = 0
         self.missing = 0
@@ -284,10 +286,14 @@ class FrameSubscriber:
             raise RuntimeError(f"{self.address}: the frame subscriber is closed")
         deadline = time.monotonic() + max(0.0, timeout_s)
         while self._end is None:
-            remaining_ms = (deadline - time.monotonic()) * 1000.0
-            if not self._sock.poll(max(0, math.ceil(remaining_ms)), zmq.POLLIN):
-                return None
-            msg = from_msg(self._sock.recv_multipart(zmq.NOBLOCK))
+            try:  # a frame already waiting needs no poll
+                parts = self._sock.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                remaining_ms = (deadline - time.monotonic()) * 1000.0
+                if not self._poller.poll(max(0, math.ceil(remaining_ms))):
+                    return None
+                parts = self._sock.recv_multipart(zmq.NOBLOCK)
+            msg = from_msg(parts)
             if msg is None:
                 self.malformed += 1
             elif isinstance(msg, _EndMarker):

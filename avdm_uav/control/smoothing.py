@@ -11,6 +11,15 @@ from filterpy.kalman import KalmanFilter
 from avdm_uav.control.config import KalmanConfig
 
 
+def _inverse_1x1(s: np.ndarray) -> np.ndarray:
+    """The inverse of the 1 x 1 innovation covariance: ``1 / S``, the same bits as
+    ``numpy.linalg.inv`` gives (LAPACK's LU of a 1 x 1 matrix divides), at a tenth of its
+    cost per frame (it runs 200 times a second)."""
+    if s.shape != (1, 1):
+        raise ValueError(f"expected a 1 x 1 innovation covariance, got shape {s.shape}")
+    return 1.0 / s
+
+
 class OmegaFilter:
     """Constant-rate Kalman filter on omega: state (omega, d omega/dt), deg/s and deg/s^2.
 
@@ -38,6 +47,7 @@ class OmegaFilter:
         kf.H = np.array([[1.0, 0.0]])
         kf.R = np.array([[self.config.measurement_std_deg_s**2]])
         kf.P = np.diag([self.config.measurement_std_deg_s**2, (10.0 * self.config.measurement_std_deg_s) ** 2 * 100.0])
+        kf.inv = _inverse_1x1  # filterpy's hook for the innovation's inverse: one measurement, a division
         self._kf = kf
         self._t_s = t_s
         self._dt_s = math.nan  # a new filter: its F and Q are set on the first step
