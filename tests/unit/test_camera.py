@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 from pathlib import Path
 
@@ -281,6 +282,95 @@ def test_that_the_models_pixel_pitch_comes_from_the_camera() -> None:
     assert CameraConfig().effective_pixel_pitch_deg == 2.0
     assert CameraConfig(pixel_pitch_deg=1.5, rows=60).effective_pixel_pitch_deg == 1.5
     assert CameraConfig(projection=Projection.PINHOLE, fov_deg=120.0, rows=60).effective_pixel_pitch_deg == 2.0
+
+
+# ---------------------------------------------------------------------------------------
+# Frames at zero attitude: recorded before the camera could pitch and roll (sha256 prefixes of
+# the uint8 frame and the float32 intensity of three poses per case, numba 0.68.1, numpy 2.4.6,
+# x86-64 AVX2). A new vectoriser or CPU may round the fastmath kernels differently: then
+# re-record these on the old code, do not edit them to match.
+
+ZERO_ATTITUDE_HASHES = {
+    "sine/flat/default": "7e77cae58d479c0c",
+    "sine/flat/point-tilt20": "3d6d312bfcae28e4",
+    "sine/flat/pinhole-tilt10": "f752f413b7f94ce7",
+    "sine/flat/sky-tilt60": "1f113114710be9aa",
+    "sine/mountain/default": "a2369c413fcf9136",
+    "sine/mountain/point-tilt20": "44298ba822ec953b",
+    "sine/mountain/pinhole-tilt10": "a712c4f4ece45603",
+    "sine/mountain/sky-tilt60": "614da6fed551c932",
+    "square/flat/default": "b76d8ffe1aab07ca",
+    "square/flat/point-tilt20": "136b26ccaccf271e",
+    "square/flat/pinhole-tilt10": "3fd4d736a549358d",
+    "square/flat/sky-tilt60": "6cfb2df72bf0a7ee",
+    "square/mountain/default": "307b91769d1616b7",
+    "square/mountain/point-tilt20": "4af957ebfe804c48",
+    "square/mountain/pinhole-tilt10": "8f4a748d91c3a66c",
+    "square/mountain/sky-tilt60": "c1bdbb947407d517",
+    "checkerboard/flat/default": "09b07d61cca3befc",
+    "checkerboard/flat/point-tilt20": "f5882a336b910438",
+    "checkerboard/flat/pinhole-tilt10": "46d1a4a56f71f294",
+    "checkerboard/flat/sky-tilt60": "05d34514201311c4",
+    "checkerboard/mountain/default": "166644fd7e7b1e38",
+    "checkerboard/mountain/point-tilt20": "9582e9166fcf6875",
+    "checkerboard/mountain/pinhole-tilt10": "8293666fc0e436e6",
+    "checkerboard/mountain/sky-tilt60": "a4cb999102c2cc66",
+    "snow-rock/flat/default": "205d17eb29061f96",
+    "snow-rock/flat/point-tilt20": "b80190e24d2f11b5",
+    "snow-rock/flat/pinhole-tilt10": "a6f6d8decc7da824",
+    "snow-rock/flat/sky-tilt60": "a3984f191fcb1eca",
+    "snow-rock/mountain/default": "c45bf39fbc935daf",
+    "snow-rock/mountain/point-tilt20": "cd8c2996565d49c8",
+    "snow-rock/mountain/pinhole-tilt10": "6f6128dd718622ca",
+    "snow-rock/mountain/sky-tilt60": "9dde5f81f959b03b",
+    "image/flat/default": "fed813f5959906c3",
+    "image/flat/point-tilt20": "6fc5d4a785fa9c8d",
+    "image/flat/pinhole-tilt10": "7dbd8c56015e18cc",
+    "image/flat/sky-tilt60": "d6ef75f0007ff57a",
+    "image/mountain/default": "d3bb75a54df9fc9c",
+    "image/mountain/point-tilt20": "1dcd6a71428e07d8",
+    "image/mountain/pinhole-tilt10": "49d96d84b296405e",
+    "image/mountain/sky-tilt60": "98c31381019f7f3f",
+}
+
+
+def _zero_attitude_frame_hashes(tmp_path: Path) -> dict[str, str]:
+    """The cases behind ZERO_ATTITUDE_HASHES: every texture kind x flat and mountain x four cameras."""
+    terrains = {
+        "flat": FLAT,
+        "mountain": Terrain(TerrainConfig(kind=TerrainKind.MOUNTAIN, peak_height_m=1.5), seed=2),
+    }
+    picture = (np.random.default_rng(4).random((64, 48)) * 255).astype(np.uint8)
+    cv.write_png(tmp_path / "ground.png", picture)
+    textures = {
+        "sine": GroundTexture(TextureConfig(kind=TextureKind.SINE), seed=1),
+        "square": GroundTexture(TextureConfig(kind=TextureKind.SQUARE, period_m=0.3), seed=2),
+        "checkerboard": GroundTexture(TextureConfig(kind=TextureKind.CHECKERBOARD, period_m=0.5), seed=3),
+        "snow-rock": GroundTexture(TextureConfig(kind=TextureKind.SNOW_ROCK, tile_m=4.0), seed=4),
+        "image": GroundTexture(TextureConfig(kind=TextureKind.IMAGE, file=tmp_path / "ground.png", size_m=(3.2, 2.4)), seed=5),
+    }
+    configs = {
+        "default": CameraConfig(),
+        "point-tilt20": CameraConfig(tilt_deg=20.0, **POINT),
+        "pinhole-tilt10": CameraConfig(projection=Projection.PINHOLE, fov_deg=90.0, tilt_deg=10.0, noise_std=0.02),
+        "sky-tilt60": CameraConfig(tilt_deg=60.0, rows=40, cols=30),
+    }
+    hashes = {}
+    for tex_name, tex in textures.items():
+        for ter_name, terrain in terrains.items():
+            for cfg_name, config in configs.items():
+                cam = Camera(config, terrain, tex, seed=7)
+                digest = hashlib.sha256()
+                for k, (x, y, agl) in enumerate([(0.0, 0.0, 1.0), (3.3, 0.4, 0.6), (11.7, -1.2, 8.0)]):
+                    alt = float(terrain.height_m(x)) + agl
+                    digest.update(cam.render(x, y, alt, k).tobytes())
+                    digest.update(cam.render_intensity(x, y, alt).tobytes())
+                hashes[f"{tex_name}/{ter_name}/{cfg_name}"] = digest.hexdigest()[:16]
+    return hashes
+
+
+def test_that_frames_at_zero_attitude_are_the_recorded_ones(tmp_path: Path) -> None:
+    assert _zero_attitude_frame_hashes(tmp_path) == ZERO_ATTITUDE_HASHES
 
 
 # ---------------------------------------------------------------------------------------
