@@ -48,6 +48,11 @@ from pathlib import Path
 import jsbsim
 
 from avdm_common.errors import ConfigError
+from sim_bridge.rigid_body import Actuators, VehicleState
+
+# Actuators and VehicleState live in sim_bridge.rigid_body (no jsbsim import, so a controller
+# can use them); re-exported here beside the vehicles that take and return them.
+__all__ = ["Actuators", "JSBSimVehicle", "VehicleConfig", "VehicleState"]
 
 CONFIGS_DIR = Path(__file__).resolve().parents[1] / "configs"  # JSBSim root: aircraft/hover/hover.xml
 MODEL_NAME = "hover"
@@ -88,18 +93,6 @@ class VehicleConfig:
                 f"speed_hold_time_constant_s: must be >= dt_s ({self.dt_s}) for a stable hold, "
                 f"got {self.speed_hold_time_constant_s!r}"
             )
-
-
-@dataclass(frozen=True, slots=True)
-class VehicleState:
-    t_s: float
-    x_m: float  # distance flown north from the start datum
-    altitude_m: float  # height of the CG above the terrain datum (z = 0 is the datum)
-    vz_up_m_s: float
-    vx_m_s: float  # north
-    terrain_m: float  # terrain height under the vehicle
-    agl_m: float  # altitude_m - terrain_m
-    ground_contact: bool  # a skid touches the terrain (JSBSim raises no crash event)
 
 
 class JSBSimVehicle:
@@ -286,6 +279,7 @@ class JSBSimVehicle:
             terrain_m=terrain_m,
             agl_m=agl_m,
             ground_contact=agl_m <= self.skid_depth_m,
+            thrust_n=self._lift_n,
         )
 
     def _check_model(self) -> None:
