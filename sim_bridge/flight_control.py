@@ -66,12 +66,14 @@ Deviations from PX4, and why:
 * **Rate gains scaled with ``MC_*RATE_K``.** PX4's rate PID outputs a normalised torque for
   its mixer, sized for its reference airframes; here torque = ``torque_norm * max_moment``.
   With PX4's defaults (K = 1) this vehicle (0.5 N m over 0.01 kg m^2 in roll and pitch,
-  0.1 N m over 0.02 kg m^2 in yaw) would have a roll-rate loop of about 6 rad/s, slower
-  than the 6.5 rad/s attitude loop around it, and a yaw-rate loop of 1 rad/s. K (PX4's own
-  "controller gain" that scales P, I and D together, range 0.01..5) is raised to
-  ``MC_ROLLRATE_K = MC_PITCHRATE_K = 4`` (a roll-rate loop near 19 rad/s with the
-  D term's extra virtual inertia) and ``MC_YAWRATE_K = 5`` (5 rad/s, the most PX4's range
-  allows; with ``MC_YAW_P`` = 2.8 a damping ratio near 0.7). Every P/I/D keeps PX4's value.
+  0.1 N m over 0.02 kg m^2 in yaw) has a roll-rate loop of about 6.5 rad/s
+  (``K P M / (J + K D M)``), no faster than the 6.5 rad/s attitude loop around it, and a
+  yaw-rate loop of 1 rad/s: on the unit tests' plant a 5 deg pitch step overshot by 26 %
+  and a 90 deg yaw step by 52 %. K (PX4's own "controller gain" that scales P, I and D
+  together, range 0.01..5) is raised to ``MC_ROLLRATE_K = MC_PITCHRATE_K = 4`` (a
+  roll-rate loop near 19 rad/s; the pitch step then settles in 0.4 s without overshoot)
+  and ``MC_YAWRATE_K = 5`` (5 rad/s, the most PX4's range allows; 3 % yaw overshoot).
+  Every P, I, D and FF keeps PX4's value.
 * **``MC_ROLL_P`` / ``MC_PITCH_P`` = 6.5**, PX4's published default in releases v1.12-v1.16
   (no attitude reference model). PX4 main has since lowered them to 4.0 and added a
   reference model (``MC_REF_W_N``); that is not modelled.

@@ -150,6 +150,15 @@ def tilt_deg(s: VehicleState) -> float:
     return math.degrees(math.acos(min(1.0, math.cos(s.roll_rad) * math.cos(s.pitch_rad))))
 
 
+def test_that_in_a_still_hover_it_commands_the_weight_and_no_moment() -> None:
+    ctl = FlightController(armed=True)
+    act = ctl.control(QuadPlant().state(), 0.004)
+    assert act.thrust_n == pytest.approx(1.0 * 9.81)  # MPC_THR_HOVER of max_thrust_n
+    assert act.moments_n_m == (0.0, 0.0, 0.0)
+    assert ctl.status.attitude_setpoint_q_wxyz == pytest.approx((1.0, 0.0, 0.0, 0.0))
+    assert ctl.mode is Mode.HOLD and ctl.status.position_setpoint_ned_m == (0.0, 0.0, -10.0)  # latched at once
+
+
 # -- the targets --------------------------------------------------------------
 
 
