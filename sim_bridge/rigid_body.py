@@ -17,9 +17,10 @@ Frames and units (the conventions every part of the simulator shares):
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
-__all__ = ["Actuators", "VehicleState"]
+__all__ = ["Actuators", "VehicleState", "new_vehicle_state"]
 
 Vector3 = tuple[float, float, float]
 
@@ -69,3 +70,26 @@ class VehicleState:
     accel_body_m_s2: Vector3 = (0.0, 0.0, 0.0)
     wind_ned_m_s: Vector3 = (0.0, 0.0, 0.0)  # total wind at the vehicle (steady + gusts + turbulence), NED
     thrust_n: float = 0.0  # the rotors' actual collective thrust (after their lag), along body -z
+
+
+# A frozen dataclass's __init__ sets each field through object.__setattr__, a Python-level call
+# per field: 5-15 us for the 19 fields here, more than JSBSim's whole step. The vehicle makes
+# one state per physics step, so it builds them through this mutable twin with the same slots
+# (plain attribute stores) and then gives the object its real class: an ordinary VehicleState,
+# frozen like any other, made in about a fifth of the time.
+_VehicleStateBuilder = dataclasses.make_dataclass(
+    "_VehicleStateBuilder",
+    [
+        (f.name, f.type) if f.default is dataclasses.MISSING else (f.name, f.type, dataclasses.field(default=f.default))
+        for f in dataclasses.fields(VehicleState)
+    ],
+    slots=True,
+)
+
+
+def new_vehicle_state(*args: object) -> VehicleState:
+    """``VehicleState(*args)``, made faster (the vehicle's per-step constructor): positional
+    arguments in field order."""
+    state = _VehicleStateBuilder(*args)
+    state.__class__ = VehicleState
+    return state  # type: ignore[return-value]
