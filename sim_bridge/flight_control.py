@@ -420,9 +420,11 @@ class FlightController:
         self._hold_xy: tuple[float, float] | None = None
         self._hold_z: float | None = None
         self._yaw_hold = math.nan
-        self._status = ControlStatus(
+        # the last step's ControlStatus fields; the dataclass is made when asked for (it costs
+        # microseconds a step otherwise)
+        self._status_fields: tuple[object, ...] = (
             self._mode, False, True, None, None, None, (1.0, 0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-        )
+        )  # fmt: skip
 
     # -- arming and setpoints -----------------------------------------------------------
 
@@ -436,7 +438,8 @@ class FlightController:
 
     @property
     def status(self) -> ControlStatus:
-        return self._status
+        """What the last ``control`` step computed."""
+        return ControlStatus(*self._status_fields)  # type: ignore[arg-type]
 
     def arm(self) -> None:
         """Arm: integrators and filters start from zero, the hold latches from the next state."""
@@ -555,14 +558,14 @@ class FlightController:
         vel: Vec3 = (state.vx_m_s, state.vy_m_s, -state.vz_up_m_s)
         rates: Vec3 = (state.p_rad_s, state.q_rad_s, state.r_rad_s)
         euler = (state.roll_rad, state.pitch_rad, state.yaw_rad)
-        for name, values in (("position", pos), ("velocity", vel), ("body rates", rates), ("attitude", euler)):
-            if not all(math.isfinite(v) for v in values):
-                raise ValueError(f"state: the {name} must be finite, got {values!r}")
+        if not math.isfinite(sum(pos) + sum(vel) + sum(rates) + sum(euler)):  # any NaN or inf: find which
+            for name, values in (("position", pos), ("velocity", vel), ("body rates", rates), ("attitude", euler)):
+                if not all(math.isfinite(v) for v in values):
+                    raise ValueError(f"state: the {name} must be finite, got {values!r}")
         self._t_s += dt
         if not self._armed:
-            self._status = dataclasses.replace(
-                self._status, mode=self._mode, armed=False, thrust_norm=0.0, torque_norm=(0.0, 0.0, 0.0)
-            )
+            f = self._status_fields
+            self._status_fields = (self._mode, False, *f[2:7], 0.0, f[8], (0.0, 0.0, 0.0))
             return Actuators(0.0, (0.0, 0.0, 0.0))
         c = self._config
         q = quaternion_from_euler(*euler)
@@ -590,7 +593,7 @@ class FlightController:
         rate_sp = self._attitude_control(q, q_sp, yawspeed)
         torque = self._rate_control(rates, rate_sp, dt, state.ground_contact)
         thrust = min(max(thrust, 0.0), 1.0)
-        self._status = ControlStatus(self._mode, True, valid, pos_sp, vel_sp, acc_sp, q_sp, thrust, rate_sp, torque)
+        self._status_fields = (self._mode, True, valid, pos_sp, vel_sp, acc_sp, q_sp, thrust, rate_sp, torque)
         return Actuators(
             thrust * c.max_thrust_n,
             (torque[0] * self._max_moment[0], torque[1] * self._max_moment[1], torque[2] * self._max_moment[2]),
@@ -599,12 +602,12 @@ class FlightController:
     def _update_filters(self, vel: Vec3, rates: Vec3, dt: float) -> None:
         """The velocity derivative (MPC_VELD_LP) and the angular acceleration (IMU_DGYRO_CUTOFF):
         differences low-passed with PX4's first-order AlphaFilter; zero on the first step."""
-        c = self._config
-        if self._vel_prev is not None:
-            raw = tuple((v - p) / dt for v, p in zip(vel, self._vel_prev, strict=True))
+        c, vp, rp = self._config, self._vel_prev, self._rate_prev
+        if vp is not None:
+            raw = ((vel[0] - vp[0]) / dt, (vel[1] - vp[1]) / dt, (vel[2] - vp[2]) / dt)
             self._vel_dot = _lowpass(self._vel_dot, raw, c.mpc_veld_lp_hz, dt)
-        if self._rate_prev is not None:
-            raw = tuple((v - p) / dt for v, p in zip(rates, self._rate_prev, strict=True))
+        if rp is not None:
+            raw = ((rates[0] - rp[0]) / dt, (rates[1] - rp[1]) / dt, (rates[2] - rp[2]) / dt)
             self._ang_acc = _lowpass(self._ang_acc, raw, c.imu_dgyro_cutoff_hz, dt)
         self._vel_prev, self._rate_prev = vel, rates
 
@@ -647,55 +650,59 @@ class FlightController:
 
     def _position_velocity_control(self, traj: _Trajectory, pos: Vec3, vel: Vec3, dt: float) -> tuple[Vec3, Vec3, Vec3]:
         """PX4's PositionControl: (thrust vector, NED, normalised; velocity setpoint;
-        acceleration setpoint), updating the velocity integrators."""
+        acceleration setpoint), updating the velocity integrators. Written out per axis
+        (n, e, d): it runs every step."""
         c, g, hover = self._config, self._g, self._config.mpc_thr_hover
         # _positionControl: P on position added to the velocity feed-forward, NaN = absent.
-        vel_from_pos = [
-            (s - p) * k if math.isfinite(s) else math.nan for s, p, k in zip(traj.position_ned_m, pos, self._pos_p, strict=True)
-        ]
-        vel_sp = [_add_if_not_nan(v, a) for v, a in zip(traj.velocity_ned_m_s, vel_from_pos, strict=True)]
-        vp = [0.0 if math.isnan(a) else a for a in vel_from_pos]
-        vel_sp[0], vel_sp[1] = _constrain_xy((vp[0], vp[1]), (vel_sp[0] - vp[0], vel_sp[1] - vp[1]), c.mpc_xy_vel_max_m_s)
-        vel_sp[2] = min(max(vel_sp[2], -c.mpc_z_vel_max_up_m_s), c.mpc_z_vel_max_dn_m_s)
+        (sn, se, sd), (fn, fe, fd) = traj.position_ned_m, traj.velocity_ned_m_s
+        k_xy, k_z = self._pos_p[0], self._pos_p[2]
+        pn = (sn - pos[0]) * k_xy if math.isfinite(sn) else math.nan
+        pe = (se - pos[1]) * k_xy if math.isfinite(se) else math.nan
+        pd = (sd - pos[2]) * k_z if math.isfinite(sd) else math.nan
+        vn, ve, vd = _add_if_not_nan(fn, pn), _add_if_not_nan(fe, pe), _add_if_not_nan(fd, pd)
+        pn, pe = (0.0 if math.isnan(pn) else pn), (0.0 if math.isnan(pe) else pe)
+        vn, ve = _constrain_xy((pn, pe), (vn - pn, ve - pe), c.mpc_xy_vel_max_m_s)
+        vd = min(max(vd, -c.mpc_z_vel_max_up_m_s), c.mpc_z_vel_max_dn_m_s)
         # _velocityControl: PID -> acceleration setpoint.
-        err = [s - v for s, v in zip(vel_sp, vel, strict=True)]
-        acc = [
-            e * kp + i - vd * kd
-            for e, kp, i, vd, kd in zip(err, self._vel_p, self._vel_int, self._vel_dot, self._vel_d, strict=True)
-        ]
+        en, ee, ed = vn - vel[0], ve - vel[1], vd - vel[2]
+        (kp_xy, _, kp_z), (kd_xy, _, kd_z), vi, vdot = self._vel_p, self._vel_d, self._vel_int, self._vel_dot
+        an = en * kp_xy + vi[0] - vdot[0] * kd_xy
+        ae = ee * kp_xy + vi[1] - vdot[1] * kd_xy
+        ad = ed * kp_z + vi[2] - vdot[2] * kd_z
         # The acceleration limits (a deviation from PX4: see the module docstring).
-        acc_lim = list(acc)
-        a_h = math.hypot(acc[0], acc[1])
+        ln, le = an, ae
+        a_h = math.hypot(an, ae)
         if a_h > c.mpc_acc_hor_m_s2:
-            acc_lim[0], acc_lim[1] = acc[0] * c.mpc_acc_hor_m_s2 / a_h, acc[1] * c.mpc_acc_hor_m_s2 / a_h
-        acc_lim[2] = min(max(acc[2], -c.mpc_acc_up_max_m_s2), c.mpc_acc_down_max_m_s2)
+            ln, le = an * c.mpc_acc_hor_m_s2 / a_h, ae * c.mpc_acc_hor_m_s2 / a_h
+        ld = min(max(ad, -c.mpc_acc_up_max_m_s2), c.mpc_acc_down_max_m_s2)
         # _accelerationControl: thrust direction with the tilt limit, collective thrust.
-        body_z = _limit_tilt(_unit((-acc_lim[0], -acc_lim[1], g)), self._tilt_max_rad)
-        collective = (acc_lim[2] * hover / g - hover) / body_z[2]
+        bz_n, bz_e, bz_d = _limit_tilt(_unit((-ln, -le, g)), self._tilt_max_rad)
+        collective = (ld * hover / g - hover) / bz_d
         collective = min(collective, -c.mpc_thr_min)
-        thr = [b * collective for b in body_z]
-        # Vertical anti-windup: no integration further into a thrust limit.
-        if (thr[2] >= -c.mpc_thr_min and err[2] >= 0.0) or (thr[2] <= -c.mpc_thr_max and err[2] <= 0.0):
-            err[2] = 0.0
+        tn, te, td = bz_n * collective, bz_e * collective, bz_d * collective
+        # Vertical anti-windup: no integration further into a thrust limit...
+        if (td >= -c.mpc_thr_min and ed >= 0.0) or (td <= -c.mpc_thr_max and ed <= 0.0):
+            ed = 0.0
         # ... nor into the vertical acceleration limit (ours, so its anti-windup is ours too).
-        if (acc[2] > acc_lim[2] and err[2] > 0.0) or (acc[2] < acc_lim[2] and err[2] < 0.0):
-            err[2] = 0.0
+        if (ad > ld and ed > 0.0) or (ad < ld and ed < 0.0):
+            ed = 0.0
         # Vertical priority within MPC_THR_MAX, keeping MPC_THR_XY_MARG for the horizontal.
-        thr_xy = math.hypot(thr[0], thr[1])
+        thr_xy = math.hypot(tn, te)
         thr_max_sq = c.mpc_thr_max * c.mpc_thr_max
         allocated_xy = min(thr_xy, c.mpc_thr_xy_marg)
-        thr[2] = max(thr[2], -math.sqrt(thr_max_sq - allocated_xy * allocated_xy))
-        thr_xy_max = math.sqrt(max(thr_max_sq - thr[2] * thr[2], 0.0))
+        td = max(td, -math.sqrt(thr_max_sq - allocated_xy * allocated_xy))
+        thr_xy_max = math.sqrt(max(thr_max_sq - td * td, 0.0))
         if thr_xy > thr_xy_max:
-            thr[0], thr[1] = thr[0] / thr_xy * thr_xy_max, thr[1] / thr_xy * thr_xy_max
+            tn, te = tn / thr_xy * thr_xy_max, te / thr_xy * thr_xy_max
         # Horizontal tracking anti-windup (Rundqwist): the integrator unwinds the saturation.
-        arw = 2.0 / self._vel_p[0]
-        for i in (0, 1):
-            err[i] -= arw * (acc[i] - thr[i] * g / hover)
-        for i in range(3):
-            self._vel_int[i] += err[i] * self._vel_i[i] * dt
-        self._vel_int[2] = min(max(self._vel_int[2], -g), g)
-        return (thr[0], thr[1], thr[2]), (vel_sp[0], vel_sp[1], vel_sp[2]), (acc_lim[0], acc_lim[1], acc_lim[2])
+        arw = 2.0 / kp_xy
+        en -= arw * (an - tn * g / hover)
+        ee -= arw * (ae - te * g / hover)
+        ki_xy, ki_z = self._vel_i[0], self._vel_i[2]
+        vi[0] += en * ki_xy * dt
+        vi[1] += ee * ki_xy * dt
+        vi[2] = min(max(vi[2] + ed * ki_z * dt, -g), g)
+        return (tn, te, td), (vn, ve, vd), (ln, le, ld)
 
     def _attitude_control(self, q: Quat, qd: Quat, yawspeed: float) -> Vec3:
         """PX4's AttitudeControl::update (v1.14-v1.16): body-rate setpoint, rad/s."""
