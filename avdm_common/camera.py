@@ -21,6 +21,8 @@ from avdm_common.errors import ConfigError
 EQUIANGULAR = "equiangular"  # constant degrees per pixel (an insect eye)
 PINHOLE = "pinhole"  # square pixels over a field of view
 PROJECTIONS = (EQUIANGULAR, PINHOLE)
+BODY, GIMBAL = "body", "gimbal"  # how the camera is mounted: fixed to the body (rotates with it), or on a levelling gimbal
+MOUNTS = (BODY, GIMBAL)
 DEFAULT_ROWS, DEFAULT_COLS = 66, 60  # the authors' ventral eye
 DEFAULT_PIXEL_PITCH_DEG = 2.0
 DEFAULT_FOV_DEG = 100.0
@@ -42,11 +44,17 @@ class CameraGeometry:
     cols: int = DEFAULT_COLS
     pixel_pitch_deg: float = DEFAULT_PIXEL_PITCH_DEG  # degrees between neighbouring pixels
     frame_rate_hz: float = DEFAULT_FRAME_RATE_HZ
+    mount: str = BODY  # body: fixed to the body, it rotates with the vehicle; gimbal: held level
+    tilt_deg: float = 0.0  # optical axis tilted forward from straight down (in the body's x-z plane)
 
     def __post_init__(self) -> None:
         require(self.rows >= 8 and self.cols >= 1, "rows", "need at least 8 x 1 pixels")
         require(self.pixel_pitch_deg > 0, "pixel_pitch_deg", "must be > 0")
         require(self.frame_rate_hz > 0, "frame_rate_hz", "must be > 0")
+        require(self.mount in MOUNTS, "mount", f"must be one of {list(MOUNTS)}, got {self.mount!r}")
+        require(
+            math.isfinite(self.tilt_deg) and -90 < self.tilt_deg < 90, "tilt_deg", f"must be in (-90, 90), got {self.tilt_deg}"
+        )
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -71,7 +79,9 @@ def geometry_from_section(section: Mapping[str, Any] | None) -> CameraGeometry:
         require(ok, f"camera.{key}", f"must be a finite number > 0, got {value!r}")
         numbers[key] = float(value)
     pitch = effective_pixel_pitch_deg(projection, numbers["pixel_pitch_deg"], numbers["fov_deg"], rows)
+    mount, tilt = c.get("mount", BODY), c.get("tilt_deg", 0.0)
+    require(isinstance(tilt, int | float) and not isinstance(tilt, bool), "camera.tilt_deg", f"must be a number, got {tilt!r}")
     try:
-        return CameraGeometry(rows, cols, pitch, numbers["frame_rate_hz"])
+        return CameraGeometry(rows, cols, pitch, numbers["frame_rate_hz"], str(mount), float(tilt))
     except ConfigError as exc:
         raise ConfigError(f"camera.{exc}") from None

@@ -14,17 +14,24 @@ vehicle: with the central 30 rows the estimate follows v/h with a gain of 0.95
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
+from avdm_common.camera import CameraGeometry
 from avdm_common.configio import require
 from avdm_common.errors import FrameError
-from avdm_uav.control import Command, ControllerConfig, TerrainFollower
+from avdm_common.setpoints import Setpoint
+from avdm_uav.control import Command, ControllerConfig, TerrainFollower, level_command
+from avdm_uav.derotation import Derotator
 from avdm_uav.detectors import Detector, get_detector
+from avdm_uav.guidance import CruiseConfig, Guidance, SteadyConfig, SteadyFlight
 from avdm_uav.link.flight import FlightLink
 from avdm_uav.model import AVDMConfig, Estimate
+from avdm_uav.telemetry import VehicleTelemetry
 
 
 @dataclass(frozen=True)
@@ -32,10 +39,27 @@ class CompanionConfig:
     detector: str = "avdm-cal"  # registry name (avdm-cal, avdm, hr, ...)
     roi_rows: int | None = 30  # central rows fed to the model (along the motion axis); null: all
     roi_cols: int | None = None  # central columns; null: all
+    cruise_m_s: float = 3.0  # ground speed commanded along the course (a real autopilot stops without it)
+    course_deg: float | None = None  # course over the ground, degrees from north; null: the heading at take-over
+    derotation: bool = True  # remove the vehicle's own rotation (body rates over MAVLink) from the estimate
+    camera_latency_s: float = 0.0  # a frame's timestamp minus its exposure time (0: it carries its exposure time)
 
     def __post_init__(self) -> None:
         require(self.roi_rows is None or self.roi_rows >= 8, "roi_rows", "must be >= 8 (or null for all rows)")
         require(self.roi_cols is None or self.roi_cols >= 1, "roi_cols", "must be >= 1 (or null for all columns)")
+        require(
+            math.isfinite(self.cruise_m_s) and 0.0 <= self.cruise_m_s <= 20.0,
+            "cruise_m_s",
+            f"must be in [0, 20] m/s, got {self.cruise_m_s}",
+        )
+        require(self.course_deg is None or math.isfinite(self.course_deg), "course_deg", "must be a finite angle or null (auto)")
+        require(isinstance(self.derotation, bool), "derotation", f"must be true or false, got {self.derotation!r}")
+        require(math.isfinite(self.camera_latency_s) and 0.0 <= self.camera_latency_s <= 1.0, "camera_latency_s",
+                f"must be in [0, 1] s, got {self.camera_latency_s}")  # fmt: skip
+
+    @property
+    def cruise(self) -> CruiseConfig:
+        return CruiseConfig(self.cruise_m_s, self.course_deg)
 
     def roi_shape(self, rows: int, cols: int) -> tuple[int, int]:
         r = rows if self.roi_rows is None else self.roi_rows
@@ -66,43 +90,73 @@ class CentreCrop:
 
 
 class Companion:
-    """Frames in, commands out: the crop, the detector and the controller."""
+    """Frames in, commands out: the crop, the detector, rotation compensation and the controller."""
 
-    def __init__(self, detector: Detector, follower: TerrainFollower, crop: CentreCrop | None = None) -> None:
+    def __init__(self, detector: Detector, follower: TerrainFollower, crop: CentreCrop | None = None,
+                 derotator: Derotator | None = None) -> None:  # fmt: skip
         self.detector = detector
         self.follower = follower
         self.crop = crop
+        self.derotator = derotator
 
     @classmethod
-    def build(cls, model: AVDMConfig, companion: CompanionConfig, controller: ControllerConfig,
-              camera_shape: tuple[int, int]) -> Companion:  # fmt: skip
+    def build(cls, model: AVDMConfig, companion: CompanionConfig, controller: ControllerConfig, camera: CameraGeometry,
+              telemetry: VehicleTelemetry | None = None) -> Companion:  # fmt: skip
         """The companion a flight flies with: ``model`` is the model config for the region of
-        interest (``load_settings`` gives it so); the detector by its registry name."""
-        roi = companion.roi_shape(*camera_shape)
-        return cls(get_detector(companion.detector, model, shape=roi), TerrainFollower(controller), CentreCrop(camera_shape, roi))
+        interest (``load_settings`` gives it so); the detector by its registry name; rotation
+        compensation from ``telemetry``'s body rates and the camera's mounting (none without
+        telemetry or with ``derotation: false``)."""
+        roi = companion.roi_shape(*camera.shape)
+        derotator = None
+        if telemetry is not None and companion.derotation:
+            derotator = Derotator(telemetry, camera.mount, model.window_s, 1.0 / camera.frame_rate_hz, companion.camera_latency_s)
+        detector = get_detector(companion.detector, model, shape=roi)
+        return cls(detector, TerrainFollower(controller), CentreCrop(camera.shape, roi), derotator)
 
-    def on_frame(self, frame: np.ndarray, t_s: float) -> tuple[Estimate, Command]:
+    def on_frame(self, frame: np.ndarray, t_s: float, steady: bool = True) -> tuple[Estimate, Command]:
+        """A frame taken at ``t_s`` (the vehicle's clock); ``steady``: the flight is steady
+        enough to calibrate on."""
         if self.crop is not None:
             frame = self.crop(frame)
         est = self.detector.step(frame, t_s)
-        return est, self.follower.update(est, t_s)
+        if self.derotator is not None:
+            est = self.derotator.apply(est, t_s)
+        return est, self.follower.update(est, t_s, steady)
 
 
 FOLLOWER_RESET = "follower reset: calibration starts"  # the event logged when the controller is reset
 
 
+class PilotStep(NamedTuple):
+    """What one frame did: its estimate, the controller's command (the neutral one before the
+    vehicle was ours), whether a setpoint went out, whether the command is the controller's,
+    and the setpoint the link holds now."""
+
+    estimate: Estimate
+    command: Command
+    sent: bool
+    active: bool
+    setpoint: Setpoint
+    steady: bool  # what the controller was told: the flight is steady enough to calibrate on
+
+
 class OffboardPilot:
     """The companion flying through a flight link (pymavlink or MAVSDK, real or in memory).
 
-    Until the link has the vehicle in OFFBOARD / GUIDED it streams a neutral (level)
-    setpoint; from then on the controller's commands, starting with its calibration.
+    Until the link has the vehicle in OFFBOARD / GUIDED it streams the neutral setpoint (a
+    hover); from then on the guidance's: the cruise along the course with the controller's
+    vertical command, starting with its calibration, which waits for a steady cruise.
     """
 
-    def __init__(self, companion: Companion, link: FlightLink, neutral: Command,
-                 on_event: Callable[[float, str], None] | None = None) -> None:  # fmt: skip
+    def __init__(self, companion: Companion, link: FlightLink, guidance: Guidance, telemetry: VehicleTelemetry,
+                 on_event: Callable[[float, str], None] | None = None, steady: SteadyConfig | None = None) -> None:  # fmt: skip
         self.companion = companion
         self.link = link
-        self.neutral = neutral
+        self.guidance = guidance
+        self.telemetry = telemetry
+        self.steady = SteadyFlight(steady if steady is not None else SteadyConfig(), guidance)
+        c = companion.follower.config
+        self.neutral = level_command(c.law, c.hover_thrust)  # the command logged while the neutral setpoint streams
         self.following = False
         self.on_event = on_event
         self._link_state = str(link.state)
@@ -111,9 +165,8 @@ class OffboardPilot:
         if self.on_event is not None:
             self.on_event(t_s, text)
 
-    def on_frame(self, frame: np.ndarray, t_s: float, now_s: float) -> tuple[Estimate, Command, bool, bool]:
-        """Process a frame; returns its estimate, the command, whether a setpoint went out, and
-        whether the command is the controller's (the vehicle was ours; else the neutral one)."""
+    def on_frame(self, frame: np.ndarray, t_s: float, now_s: float) -> PilotStep:
+        """Process a frame taken at ``t_s`` (the vehicle's clock), at ``now_s`` (the loop's)."""
         link = self.link
         if str(link.state) != self._link_state:
             self._event(t_s, f"link {self._link_state} -> {link.state}" + (f": {link.reason}" if link.reason else ""))
@@ -121,15 +174,21 @@ class OffboardPilot:
         active = link.active  # read once: MAVSDK's handshake thread may change it meanwhile
         if active and not self.following:
             self.companion.follower.reset()  # calibration starts once the vehicle is ours
+            self.guidance.take_over(self.telemetry.heading_deg)
+            self.steady.reset()
             self.following = True
             self._event(t_s, FOLLOWER_RESET)
-        est, cmd = self.companion.on_frame(frame, t_s)
-        if not active:
-            cmd = self.neutral
-        link.set_command(cmd)
+            self._event(t_s, f"cruise {self.guidance.cruise.speed_m_s:g} m/s on course {self.guidance.course_deg:.1f} deg")
+        steady = active and self.steady.update(self.telemetry, t_s)
+        est, cmd = self.companion.on_frame(frame, t_s, steady)
+        if active:
+            setpoint = self.guidance.setpoint(cmd, self.telemetry, t_s)
+        else:
+            cmd, setpoint = self.neutral, self.guidance.neutral()
+        link.set_setpoint(setpoint)
         before = link.setpoints_sent
         link.service(now_s)
-        return est, cmd, link.setpoints_sent > before, active
+        return PilotStep(est, cmd, link.setpoints_sent > before, active, setpoint, steady)
 
     def idle(self, now_s: float) -> None:
         self.link.service(now_s)

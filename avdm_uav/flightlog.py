@@ -139,6 +139,7 @@ ESTIMATE_FIELDS = (  # attributes of avdm_uav.model.Estimate
     Field("period_deg", Kind.NUMBER, "texture period over the model's window, deg (absent where undefined)"),
     Field("response", Kind.NUMBER, "motion response over the model's window (absent where undefined)"),
     Field("frame_index", Kind.INTEGER, "the model's frame count"),
+    Field("rotation_deg_s", Kind.NUMBER, "the vehicle's rotation removed from omega, deg/s (absent: none was)"),
 )
 COMMAND_FIELDS = (  # attributes of avdm_uav.control.Command
     Field("law", Kind.STRING, "control law: climb-rate or thrust"),
@@ -153,8 +154,9 @@ COMMAND_FIELDS = (  # attributes of avdm_uav.control.Command
 _SENT = Field("sent", Kind.BOOLEAN, "it went out to the autopilot as a setpoint")
 _ACTIVE = Field("active", Kind.BOOLEAN, "the vehicle was the companion's (OFFBOARD / GUIDED): the controller's command; "
                 "false: the neutral setpoint streamed before")  # fmt: skip
+_STEADY = Field("steady", Kind.BOOLEAN, "the flight was steady enough to calibrate on (at the cruise, not rotating)")
 _ESTIMATE_MESSAGE = (_SEQ, _T_S, *ESTIMATE_FIELDS)
-_COMMAND_MESSAGE = (_SEQ, _T_S, *COMMAND_FIELDS, _SENT, _ACTIVE)
+_COMMAND_MESSAGE = (_SEQ, _T_S, *COMMAND_FIELDS, _SENT, _ACTIVE, _STEADY)
 _EVENT_MESSAGE = (Field("t_s", Kind.NUMBER, "the flight's time, s"), Field("text", Kind.STRING, "what happened"))
 _FRAME_EXTRA = {  # ours, beside Foxglove's RawImage ("timestamp" is the message's log time)
     "seq": _SEQ.property() | {"description": "avdm-uav: the frame's sequence number"},
@@ -315,12 +317,13 @@ class FlightRecorder:
         self._write(ESTIMATE_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
     def command(self, seq: int, t_s: float, cmd: Command | tuple, sent: bool, log_time_ns: int | None = None,
-                active: bool = True) -> None:  # fmt: skip
+                active: bool = True, steady: bool = True) -> None:  # fmt: skip
         """One controller command, or its ``command_values``; ``sent``: it went out to the
         autopilot as a setpoint; ``active``: the vehicle was the companion's (the command is
-        the controller's, not the neutral setpoint streamed before)."""
+        the controller's, not the neutral setpoint streamed before); ``steady``: the controller
+        was told the flight was steady enough to calibrate on."""
         values = cmd if isinstance(cmd, tuple) else command_values(cmd)
-        message = json_object(_COMMAND_MESSAGE, (seq, t_s, *values, sent, active))
+        message = json_object(_COMMAND_MESSAGE, (seq, t_s, *values, sent, active, steady))
         self._write(COMMAND_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
     def event(self, t_s: float, text: str, log_time_ns: int | None = None) -> None:

@@ -131,12 +131,12 @@ class RecorderProcess:
 
     # -- records ---------------------------------------------------------------------
     def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool, log_time_ns: int,
-              active: bool = True) -> None:  # fmt: skip
+              active: bool = True, steady: bool = True) -> None:  # fmt: skip
         """One frame as it entered the model, (H, W) uint8, with its estimate and command."""
         check_mono8(frame, "a recorded frame")
         ns = check_log_time_ns(log_time_ns)  # raised here: the child could only note it
         e, c = estimate_values(est), command_values(cmd)  # plain values: the child needs no model or controller
-        self._send(("f", int(seq), t_s, frame.tobytes(), frame.shape, e, c, bool(sent), ns, bool(active)))
+        self._send(("f", int(seq), t_s, frame.tobytes(), frame.shape, e, c, bool(sent), ns, bool(active), bool(steady)))
 
     def mavlink(self, name: str, fields: dict, log_time_ns: int, properties: dict[str, JsonSchema] | None = None) -> None:
         """A received MAVLink message as a dict of its fields; see ``FlightRecorder.mavlink``."""
@@ -337,10 +337,10 @@ def serve(records: BinaryIO, replies: BinaryIO) -> int:
         kind = record[0]
         try:
             if kind == "f":
-                _, seq, t_s, pixels, shape, est, cmd, sent, ns, active = record
+                _, seq, t_s, pixels, shape, est, cmd, sent, ns, active, steady = record
                 rec.frame(seq, t_s, np.frombuffer(pixels, np.uint8).reshape(shape), ns)
                 rec.estimate(seq, t_s, est, ns)
-                rec.command(seq, t_s, cmd, sent, ns, active)
+                rec.command(seq, t_s, cmd, sent, ns, active, steady)
             elif kind == "m":
                 rec.mavlink(record[1], record[2], record[3], record[4])
             elif kind == "e":

@@ -33,12 +33,15 @@ from typing import Protocol
 import numpy as np
 
 from avdm_common.frames import EndOfSource, FrameSource, SourceFrame
+from avdm_common.mavwire import MavMessage
+from avdm_common.setpoints import VelocityNedSetpoint
 from avdm_uav.companion import OffboardPilot
 from avdm_uav.control import Phase
 from avdm_uav.cpu import own_cpu_s, process_cpu_s
 from avdm_uav.link.session import State
 from avdm_uav.model import Invalid
 from avdm_uav.recording import FlightRecording
+from avdm_uav.telemetry import RAD_TO_DEG, VehicleTelemetry
 
 __all__ = [
     "COMPANION_COLUMNS",
@@ -48,6 +51,7 @@ __all__ = [
     "Clock",
     "CompanionTrace",
     "FlightLoop",
+    "Inbox",
     "LoopOutcome",
     "StopFlag",
     "WallClock",
@@ -56,6 +60,7 @@ __all__ = [
 COMPANION_COLUMNS = (
     "seq", "t_s", "arrival_s", "omega_est_deg_s", "valid", "contrast", "omega_used_deg_s", "omega_set_deg_s",
     "climb_sp_m_s", "thrust_sp", "phase", "active", "sent", "latency_s", "agl_telemetry_m", "reason",
+    "rotation_deg_s", "vn_sp_m_s", "ve_sp_m_s", "pitch_telemetry_deg", "pitch_rate_telemetry_deg_s",
 )  # fmt: skip
 PHASE_CODES = {p: i for i, p in enumerate(Phase)}  # the trace's phase column
 PHASES = dict(enumerate(Phase))
@@ -91,6 +96,23 @@ class StopFlag:
 
     def request(self, reason: str) -> None:
         self.reason = reason
+
+
+class Inbox:
+    """Every MAVLink message the flight link received: into the telemetry the companion flies
+    by, counted by name, and recorded."""
+
+    def __init__(self, telemetry: VehicleTelemetry, recording: FlightRecording | None = None) -> None:
+        self.telemetry = telemetry
+        self.recording = recording
+        self.counts: dict[str, int] = {}
+
+    def on_message(self, msg: MavMessage, now_s: float) -> None:
+        name = msg.get_type()
+        self.counts[name] = self.counts.get(name, 0) + 1
+        self.telemetry.on_message(msg, now_s)
+        if self.recording is not None:
+            self.recording.message(msg)
 
 
 class CompanionTrace:
@@ -196,16 +218,23 @@ class FlightLoop:
                 out.recorder_cpu_at_first_frame_s = process_cpu_s(self.recording.recorder_pid)
         out.last_seq = seq
         out.frames += 1
-        est, cmd, sent, active = self.pilot.on_frame(f.frame, f.t_s, arrival_s)
+        est, cmd, sent, active, setpoint, steady = self.pilot.on_frame(f.frame, f.t_s, arrival_s)
         latency_s = clock.now_s() - arrival_s if sent else math.nan
         if sent and active:
             out.latencies_s.append(latency_s)
         if self.recording is not None:
-            self.recording.frame(seq, f.t_s, f.frame, est, cmd, sent, active)
+            self.recording.frame(seq, f.t_s, f.frame, est, cmd, sent, active, steady)
         reason = REASON_CODES.get(None if est.reason is None else str(est.reason), 0)
+        vn_sp, ve_sp = (
+            (setpoint.north_m_s, setpoint.east_m_s) if isinstance(setpoint, VelocityNedSetpoint) else (math.nan, math.nan)
+        )
+        tel = self.pilot.telemetry
+        last = tel.rates[-1] if tel.rates else None
         self.trace.add((seq, f.t_s, arrival_s, est.omega_deg_s, float(est.valid), est.contrast, cmd.omega_deg_s,
                         cmd.omega_set_deg_s, cmd.climb_rate_m_s, cmd.thrust_norm, PHASE_CODES[cmd.phase], float(active),
-                        float(sent), latency_s, link.vehicle.agl_m, reason))  # fmt: skip
+                        float(sent), latency_s, link.vehicle.agl_m, reason, est.rotation_deg_s,
+                        math.nan if vn_sp is None else vn_sp, math.nan if ve_sp is None else ve_sp,
+                        tel.pitch_rad * RAD_TO_DEG, math.nan if last is None else last.q_rad_s * RAD_TO_DEG))  # fmt: skip
 
     def _hand_back(self) -> None:
         """Hold / Loiter, waited for up to ``hand_back_s`` of the loop's clock."""

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.camera import CameraGeometry
 from avdm_common.configio import to_mapping
 from avdm_common.mavwire import TlogWriter
 from avdm_uav import __version__
@@ -72,11 +73,13 @@ class FlightRecording:
     def _now_ns(self) -> int:
         return int(self.clock_s() * 1e9)
 
-    def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool, active: bool) -> None:
+    def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool, active: bool,
+              steady: bool) -> None:  # fmt: skip
         """One frame as the companion saw it: the pixels, the estimate, the command; ``sent``:
         a setpoint went out; ``active``: the vehicle was the companion's (the command is the
-        controller's, not the neutral setpoint)."""
-        self.mcap.frame(seq, t_s, frame, est, cmd, sent, self._now_ns(), active)
+        controller's, not the neutral setpoint); ``steady``: what the controller was told of
+        the flight's steadiness (from the telemetry; replay gives it back)."""
+        self.mcap.frame(seq, t_s, frame, est, cmd, sent, self._now_ns(), active, steady)
 
     def message(self, msg: Any, _now_s: float | None = None) -> None:
         """A MAVLink message the companion received (the tlog gets its bytes from the link)."""
@@ -100,5 +103,6 @@ def attachments_for(*paths: Path | None) -> dict[str, bytes]:
     return out
 
 
-def camera_doc(rows: int, cols: int, pixel_pitch_deg: float, frame_rate_hz: float) -> dict[str, Any]:
-    return {"rows": rows, "cols": cols, "pixel_pitch_deg": pixel_pitch_deg, "frame_rate_hz": frame_rate_hz}
+def camera_doc(camera: CameraGeometry) -> dict[str, Any]:
+    """The camera as the companion knows it (size, pitch, rate, mounting), as plain data."""
+    return to_mapping(camera)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from avdm_common import cv
+from avdm_common.camera import CameraGeometry
 from avdm_common.configio import build
 from avdm_common.errors import ConfigError
 from avdm_uav.camera_sources import EndOfSource, SourceError, open_source
@@ -27,6 +28,9 @@ from avdm_uav.control import Command, ControlLaw, ControllerConfig, TerrainFollo
 from avdm_uav.flightlog import FlightLog, read_flight
 from avdm_uav.jsonsafe import finite_or_none
 from avdm_uav.model import AVDMConfig, Estimate
+from avdm_uav.telemetry import VehicleTelemetry
+
+FEED_AHEAD_S = 0.5  # the logged rates are fed this far ahead of each frame (the history keeps 2 s)
 
 
 @dataclass
@@ -130,26 +134,61 @@ def controller_start_seq(log: FlightLog | None) -> int | None:
     return next((f.seq for f in log.frames if f.t_s >= resets[0]), -1)
 
 
+class _Logged:
+    """A logged MAVLink message (its fields as the flight log holds them), as the telemetry reads one."""
+
+    def __init__(self, name: str, fields: dict[str, Any]) -> None:
+        self._name = name
+        self.__dict__.update({k: (math.nan if v is None else v) for k, v in fields.items()})
+
+    def get_type(self) -> str:
+        return self._name
+
+    def __getattr__(self, name: str) -> Any:  # only for fields the log does not hold
+        raise AttributeError(f"the logged {self._name} has no field {name!r}")
+
+
+def _rate_messages(log: FlightLog | None) -> list[tuple[float, _Logged]]:
+    """The logged messages that carry body rates, with their time on the vehicle's clock, in order."""
+    if log is None:
+        return []
+    out = [(m["time_boot_ms"] / 1000.0, _Logged("ATTITUDE", m)) for m in log.mavlink.get("ATTITUDE", [])
+           if m.get("time_boot_ms") is not None]  # fmt: skip
+    out += [(m["time_usec"] / 1e6, _Logged("HIGHRES_IMU", m)) for m in log.mavlink.get("HIGHRES_IMU", [])
+            if m.get("time_usec") is not None]  # fmt: skip
+    return sorted(out, key=lambda p: p[0])
+
+
 def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: CompanionConfig | None = None,
-           camera_shape: tuple[int, int] | None = None, controller: ControllerConfig | None = None) -> ReplayResult:  # fmt: skip
+           camera: CameraGeometry | None = None, controller: ControllerConfig | None = None) -> ReplayResult:  # fmt: skip
     """The frames through the companion a flight flies with (``Companion``: the crop to the
-    region of interest, the detector, the controller), the controller reset where the flight's
-    took charge; ``controller`` defaults to the climb-rate law's defaults."""
-    shape = camera_shape if camera_shape is not None else frames.frames[0][2].shape
+    region of interest, the detector, rotation compensation from the logged body rates, the
+    controller), the controller reset where the flight's took charge; ``controller`` defaults
+    to the climb-rate law's defaults."""
+    if camera is None:
+        rows, cols = frames.frames[0][2].shape
+        camera = CameraGeometry(rows, cols, model.pixel_pitch_deg, model.frame_rate_hz)
     companion = companion if companion is not None else CompanionConfig(roi_rows=None)
     controller = controller if controller is not None else ControllerConfig()
-    roi = companion.roi_shape(*shape)
+    roi = companion.roi_shape(*camera.shape)
+    telemetry = VehicleTelemetry()
     pipeline = Companion.build(model.with_camera(model.pixel_pitch_deg, model.frame_rate_hz, *roi),
-                               replace(companion, detector=detector), controller, shape)  # fmt: skip
+                               replace(companion, detector=detector), controller, camera, telemetry)  # fmt: skip
+    rates = _rate_messages(frames.log)
+    fed = 0
     start = controller_start_seq(frames.log)
+    steady_by_seq = {c["seq"]: c["steady"] for c in frames.log.commands if c.get("steady") is not None} if frames.log else {}
     started = start is None
     estimates: list[tuple[int, float, Estimate]] = []
     commands: list[Command | None] = []
     for seq, t_s, frame in frames.frames:
+        while fed < len(rates) and rates[fed][0] <= t_s + FEED_AHEAD_S:  # the rotation uses samples up to the exposure only
+            telemetry.on_message(rates[fed][1], math.nan)
+            fed += 1
         if not started and start is not None and 0 <= start <= seq:
             pipeline.follower.reset()  # as the flight's pilot did when the vehicle became the companion's
             started = True
-        est, cmd = pipeline.on_frame(frame, t_s)
+        est, cmd = pipeline.on_frame(frame, t_s, steady_by_seq.get(seq, True))  # the flight's own steadiness
         estimates.append((seq, t_s, est))
         commands.append(cmd if started else None)
     result = ReplayResult(frames, model, detector, estimates)
@@ -227,14 +266,14 @@ def _controller_doc(result: ReplayResult, follower: TerrainFollower, controller:
     }
 
 
-def model_from_log(log: FlightLog) -> tuple[AVDMConfig, CompanionConfig, ControllerConfig, tuple[int, int]]:
-    """The model, ROI, controller and camera shape a flight was flown with."""
+def model_from_log(log: FlightLog) -> tuple[AVDMConfig, CompanionConfig, ControllerConfig, CameraGeometry]:
+    """The model, ROI, controller and camera a flight was flown with."""
     c = log.config
     try:
         model = build(AVDMConfig, c["model"])
         companion = build(CompanionConfig, c["companion"])
         controller = build(ControllerConfig, c["controller"])
-        shape = (int(c["camera"]["rows"]), int(c["camera"]["cols"]))
+        camera = build(CameraGeometry, c["camera"])
     except KeyError as exc:
         raise ConfigError(f"{log.path}: the flight log's configuration has no {exc.args[0]!r}; pass --config") from None
-    return model, companion, controller, shape
+    return model, companion, controller, camera

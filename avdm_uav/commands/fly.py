@@ -25,14 +25,16 @@ import numpy as np
 from avdm_common.mavwire import load_key
 from avdm_uav.camera_sources import open_source
 from avdm_uav.companion import Companion, OffboardPilot
-from avdm_uav.control import ControlLaw, level_command
+from avdm_uav.control import ControlLaw
 from avdm_uav.cpu import reaped_children_cpu_s
-from avdm_uav.flightloop import FlightLoop, LoopOutcome, StopFlag, WallClock
+from avdm_uav.flightloop import FlightLoop, Inbox, LoopOutcome, StopFlag, WallClock
+from avdm_uav.guidance import Guidance
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.link.flight import FlightLink, open_link
 from avdm_uav.link.session import SessionConfig
 from avdm_uav.recording import FlightRecording, attachments_for, camera_doc, flight_config
 from avdm_uav.settings import Loaded, load_settings
+from avdm_uav.telemetry import VehicleTelemetry
 from avdm_uav.tracefile import write_csv
 
 TRACE_NAME = "fly_trace.csv"  # the companion's trace, one row per frame (flightloop.COMPANION_COLUMNS)
@@ -68,7 +70,7 @@ def default_out_dir() -> Path:
 def open_fly_recording(out: Path, loaded: Loaded, controller: Any, opts: FlyOptions) -> FlightRecording:
     cam = loaded.settings.camera
     doc = flight_config(
-        loaded.model, loaded.settings.companion, controller, camera_doc(cam.rows, cam.cols, cam.pixel_pitch_deg, cam.frame_rate_hz),
+        loaded.model, loaded.settings.companion, controller, camera_doc(cam),
         {"mode": "fly", "backend": opts.backend, "connect": opts.connect, "camera_source": opts.camera},
     )  # fmt: skip
     return FlightRecording(out, doc, attachments_for(loaded.path, loaded.model_path), realtime=True)
@@ -91,13 +93,14 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     except Exception:
         recording.close()
         raise
-    companion = Companion.build(loaded.model, settings.companion, controller, cam.shape)
-    neutral = level_command(law, controller.hover_thrust)
+    telemetry = VehicleTelemetry()
+    companion = Companion.build(loaded.model, settings.companion, controller, cam, telemetry)
+    guidance = Guidance(settings.companion.cruise, law, controller.hover_thrust)
     session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm, connect_timeout_s=opts.connect_timeout_s)
-    telemetry = TelemetryCounter(recording)
+    inbox = Inbox(telemetry, recording)
     try:
-        link: FlightLink = open_link(opts.backend, opts.connect, law, neutral, session, key=key, on_message=telemetry.on_message,
-                                     tlog=recording.tlog)  # fmt: skip
+        link: FlightLink = open_link(opts.backend, opts.connect, law, guidance.neutral(), session, key=key,
+                                     on_message=inbox.on_message, tlog=recording.tlog)  # fmt: skip
     except Exception:
         recording.close()
         source.close()
@@ -110,7 +113,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         else {}
     )
     clock = WallClock()
-    pilot = OffboardPilot(companion, link, neutral, on_event=recording.event)
+    pilot = OffboardPilot(companion, link, guidance, telemetry, on_event=recording.event)
     loop = FlightLoop(pilot, source, clock, recording, duration_s=opts.duration_s, stop=stop)
     try:
         if not opts.quiet:
@@ -143,7 +146,8 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "invalid_reasons": dict(follower.invalid_reasons),
         "latency_median_ms": 1000 * statistics.median(lat) if lat else math.nan,
         "latency_p99_ms": 1000 * float(np.percentile(lat, 99)) if lat else math.nan,
-        "telemetry_received": telemetry.counts,
+        "telemetry_received": inbox.counts,
+        "derotation_missing_rates": companion.derotator.missing if companion.derotator is not None else None,
         "events": [f"{t:.2f}s {e}" for t, e in link.events],
         "wall_s": round(clock.now_s(), 3),
         "discovered_after_s": link.discovered_after_s,
@@ -176,19 +180,6 @@ def cpu_use(outcome: LoopOutcome, recorder_total_cpu_s: float) -> dict[str, floa
         "companion_us_per_frame": 1e6 * outcome.cpu_s / n,
         "recorder_us_per_frame": 1e6 * recorder_s / n,
     }
-
-
-class TelemetryCounter:
-    """What the link received, counted by message name and recorded."""
-
-    def __init__(self, recording: FlightRecording) -> None:
-        self.recording = recording
-        self.counts: dict[str, int] = {}
-
-    def on_message(self, msg: Any, _t: float) -> None:
-        name = msg.get_type()
-        self.counts[name] = self.counts.get(name, 0) + 1
-        self.recording.message(msg)
 
 
 class _SignalStop:

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.camera import CameraGeometry
 from avdm_common.errors import ConfigError
 from avdm_uav import plots
 from avdm_uav.companion import CompanionConfig
@@ -38,7 +39,7 @@ def run(
     if is_log:
         frames = load_frames(source)
         assert frames.log is not None
-        model, companion, controller, shape = model_from_log(frames.log)
+        model, companion, controller, camera = model_from_log(frames.log)
         if config is not None:  # another model on the same flight
             flown = model
             model = AVDMConfig.from_yaml(config).with_camera(flown.pixel_pitch_deg, flown.frame_rate_hz, flown.rows, flown.cols)
@@ -75,9 +76,9 @@ def run(
                   "its estimates are not calibrated (fit one for this rate: see docs/LOGS.md)", file=sys.stderr)  # fmt: skip
         companion = CompanionConfig(detector or _detector_for(base, "avdm-cal", True), roi_rows, None)
         controller = ControllerConfig()
-        shape = (rows, cols)
+        camera = CameraGeometry(rows, cols, pitch, float(rate))
         detector = companion.detector
-    result = replay(frames, model, detector, companion, shape, controller)
+    result = replay(frames, model, detector, companion, camera, controller)
     if is_log:
         result.comparison = compare_with_log(result)
     doc = _document(result, source, config)

@@ -35,14 +35,16 @@ import numpy as np
 
 from avdm_common.mavwire import MemoryEndpoint, Wire
 from avdm_uav.companion import Companion, OffboardPilot
-from avdm_uav.control import ControlLaw, Phase, TerrainFollower, level_command
-from avdm_uav.flightloop import ABORTED, COMPANION_COLUMNS, NOT_PROCESSED, REASON_CODES, REASONS, FlightLoop
+from avdm_uav.control import ControlLaw, Phase, TerrainFollower
+from avdm_uav.flightloop import ABORTED, COMPANION_COLUMNS, NOT_PROCESSED, REASON_CODES, REASONS, FlightLoop, Inbox
+from avdm_uav.guidance import Guidance
 from avdm_uav.link.flight import MavlinkFlightLink
 from avdm_uav.link.session import OffboardSession, SessionConfig, State
 from avdm_uav.model import Estimate
 from avdm_uav.progress import Progress
 from avdm_uav.recording import MCAP_NAME, TLOG_NAME, FlightRecording
 from avdm_uav.settings import Loaded, load_settings, replace_controller
+from avdm_uav.telemetry import VehicleTelemetry
 from avdm_uav.tracefile import read_csv
 from sim_bridge.mavlink_vehicle import EndpointConfig, Personality
 from sim_bridge.scenario import Scenario, load_scenario
@@ -95,11 +97,11 @@ class OracleDetector:
         return Estimate(w, True, None, math.nan, math.nan, math.nan, t_s, self._i)
 
 
-def make_companion(flight: SitlFlight, vehicle: SimulatedVehicle) -> Companion:
+def make_companion(flight: SitlFlight, vehicle: SimulatedVehicle, telemetry: VehicleTelemetry) -> Companion:
     s = flight.settings.settings
-    if flight.detector == ORACLE:
+    if flight.detector == ORACLE:  # the truth needs no rotation compensation
         return Companion(OracleDetector(vehicle), TerrainFollower(s.controller))
-    return Companion.build(flight.settings.model, s.companion, s.controller, s.camera.shape)
+    return Companion.build(flight.settings.model, s.companion, s.controller, s.camera, telemetry)
 
 
 class _SimulationTime:
@@ -154,10 +156,11 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
     port = MemoryEndpoint(Wire(session_cfg.system_id, session_cfg.component_id), to_vehicle, to_companion,
                           tlog=rec.tlog if rec is not None else None)  # fmt: skip
     law = settings.controller.law
-    neutral = level_command(law, settings.controller.hover_thrust)
-    link = MavlinkFlightLink(OffboardSession(session_cfg, law, neutral), port, rec.message if rec is not None else None)
-    companion = make_companion(flight, vehicle)
-    pilot = OffboardPilot(companion, link, neutral, rec.event if rec is not None else None)
+    telemetry = VehicleTelemetry()
+    guidance = Guidance(settings.companion.cruise, law, settings.controller.hover_thrust)
+    link = MavlinkFlightLink(OffboardSession(session_cfg, law, guidance.neutral()), port, Inbox(telemetry, rec).on_message)
+    companion = make_companion(flight, vehicle, telemetry)
+    pilot = OffboardPilot(companion, link, guidance, telemetry, rec.event if rec is not None else None)
     source = _Progress(camera, progress) if progress is not None else camera
     loop = FlightLoop(pilot, source, camera, rec, hand_back_s=0.0, trace_capacity=vehicle.frames)
     try:

@@ -35,7 +35,7 @@ def open_recording(flight: SitlFlight, out: Path) -> Callable[[Callable[[], floa
     loaded = flight.settings
     s = loaded.settings
     cam = s.camera
-    doc = flight_config(loaded.model, s.companion, s.controller, camera_doc(cam.rows, cam.cols, cam.pixel_pitch_deg, cam.frame_rate_hz),
+    doc = flight_config(loaded.model, s.companion, s.controller, camera_doc(cam),
                         {"scenario": to_mapping(flight.scenario.config), "mode": "lockstep", "detector": flight.detector})  # fmt: skip
     attachments = attachments_for(flight.scenario.path, loaded.model_path)
 

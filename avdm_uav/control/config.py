@@ -23,13 +23,15 @@ class CalibrationConfig:
     settle_s: float = 0.4  # level flight before averaging starts
     window_s: float = 0.5  # omega_set is the mean valid estimate over this window
     min_valid_fraction: float = 0.5  # of the window's frames; else the window slides on
-    max_s: float = 5.0  # give up (no flight) if no window qualified by then
+    max_s: float = 5.0  # give up (no flight) if no window qualified this long after the flight became steady
+    max_unsteady_s: float = 15.0  # give up if the flight is not steady (at the cruise, not rotating) by then
 
     def __post_init__(self) -> None:
         require(self.settle_s >= 0, "settle_s", "must be >= 0")
         require(self.window_s > 0, "window_s", "must be > 0")
         require(0 < self.min_valid_fraction <= 1, "min_valid_fraction", "must be in (0, 1]")
         require(self.max_s >= self.settle_s + self.window_s, "max_s", "must be at least settle_s + window_s")
+        require(self.max_unsteady_s > 0, "max_unsteady_s", "must be > 0")
 
 
 @dataclass(frozen=True)

@@ -68,6 +68,7 @@ class TerrainFollower:
         self.omega_set_deg_s = math.nan
         self.calibrated_at_s = math.nan
         self._t0: float | None = None
+        self._steady_t0: float | None = None  # when the flight last became steady
         self._window_start: float | None = None
         self._window: list[float] = []
         self._window_frames = 0
@@ -94,8 +95,9 @@ class TerrainFollower:
         return Command(t_s, c.law, math.nan, thrust, Phase.FOLLOWING, omega, self.omega_set_deg_s, eps, None)
 
     # -- the one verb ----------------------------------------------------------------
-    def update(self, estimate: Estimate, t_s: float) -> Command:
-        """The command for time ``t_s`` given this frame's estimate."""
+    def update(self, estimate: Estimate, t_s: float, steady: bool = True) -> Command:
+        """The command for time ``t_s`` given this frame's estimate; ``steady``: the flight is
+        steady enough to calibrate on (at the cruise, not rotating; see ``guidance``)."""
         if self._t0 is None:
             self._t0 = t_s
         valid = estimate.valid and math.isfinite(estimate.omega_deg_s)
@@ -107,7 +109,7 @@ class TerrainFollower:
         if self.phase is Phase.ABORTED:
             return self._level(t_s, Phase.ABORTED, omega, "calibration-failed")
         if self.phase is Phase.CALIBRATING:
-            return self._calibrate(estimate, valid, t_s, omega)
+            return self._calibrate(estimate, valid, t_s, omega, steady)
         if valid:
             cmd = self._law(t_s, omega, rate)
             self._last_command = cmd
@@ -129,10 +131,22 @@ class TerrainFollower:
             return self._filter.update(z, t_s)
         return self._filter.predict_to(t_s)
 
-    def _calibrate(self, estimate: Estimate, valid: bool, t_s: float, omega: float) -> Command:
+    def _calibrate(self, estimate: Estimate, valid: bool, t_s: float, omega: float, steady: bool) -> Command:
+        """Level flight; once steady for ``settle_s``, omega_set from a window of valid
+        estimates. Unsteady (accelerating, turning, pitching) restarts the settling and the
+        window: omega_set never comes from a transient."""
         cal = self.config.calibration
         assert self._t0 is not None
-        elapsed = t_s - self._t0
+        if not steady:
+            self._steady_t0 = None
+            self._window_start, self._window, self._window_frames = None, [], 0
+            if t_s - self._t0 > cal.max_unsteady_s:
+                self.phase = Phase.ABORTED
+                return self._level(t_s, Phase.ABORTED, omega, "never-steady")
+            return self._level(t_s, Phase.CALIBRATING, omega, None if valid else str(estimate.reason))
+        if self._steady_t0 is None:
+            self._steady_t0 = t_s
+        elapsed = t_s - self._steady_t0
         if elapsed > cal.max_s:
             self.phase = Phase.ABORTED
             return self._level(t_s, Phase.ABORTED, omega, "calibration-failed")

@@ -2,7 +2,7 @@
 
 ``MavlinkFlightLink`` runs the sans-IO ``OffboardSession`` over a pymavlink transport (UDP,
 TCP, serial, or in memory for the lockstep SITL). ``MavsdkLink`` (``mavsdk_backend``) does the
-same through MAVSDK. Both offer ``begin``, ``service``, ``set_command``, ``leave``, ``close``,
+same through MAVSDK. Both offer ``begin``, ``service``, ``set_setpoint``, ``leave``, ``close``,
 ``state`` / ``active`` / ``reason`` and ``vehicle`` (armed, mode, in_air, agl).
 """
 
@@ -12,7 +12,8 @@ from collections.abc import Callable
 from typing import Any, Protocol
 
 from avdm_common.mavwire import MavConnection, Wire
-from avdm_uav.control import Command, ControlLaw
+from avdm_common.setpoints import Setpoint
+from avdm_uav.control import ControlLaw
 from avdm_uav.link.session import Autopilot, OffboardSession, SessionConfig, State, VehicleView
 
 
@@ -65,7 +66,7 @@ class FlightLink(Protocol):
     def active(self) -> bool: ...
     def begin(self, now_s: float) -> None: ...
     def service(self, now_s: float) -> None: ...
-    def set_command(self, command: Command) -> None: ...
+    def set_setpoint(self, setpoint: Setpoint) -> None: ...
     def leave(self, now_s: float) -> None: ...
     def close(self) -> None: ...
 
@@ -124,8 +125,8 @@ class MavlinkFlightLink:
         for msg in self.session.tick(now_s):
             self.port.send(msg)
 
-    def set_command(self, command: Command) -> None:
-        self.session.set_command(command)
+    def set_setpoint(self, setpoint: Setpoint) -> None:
+        self.session.set_setpoint(setpoint)
 
     def leave(self, now_s: float) -> None:
         self.session.leave(now_s)
@@ -139,7 +140,7 @@ def open_link(
     backend: str,
     url: str,
     law: ControlLaw,
-    neutral: Command,
+    neutral: Setpoint,
     session: SessionConfig,
     key: bytes | None = None,
     on_message: Callable[[Any, float], None] | None = None,

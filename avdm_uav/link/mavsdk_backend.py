@@ -34,8 +34,7 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry
 from avdm_common.errors import AVDMError
 from avdm_common.mavwire import MavMessage, TlogWriter, Wire
 from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityBodySetpoint, VelocityNedSetpoint
-from avdm_uav.control import Command
-from avdm_uav.link.session import Autopilot, SessionConfig, State, _next_due, setpoint_for
+from avdm_uav.link.session import Autopilot, SessionConfig, State, _next_due
 
 
 class MavsdkError(AVDMError, RuntimeError):
@@ -184,7 +183,7 @@ class MavsdkLink:
 
     description = "mavsdk"
 
-    def __init__(self, url: str, neutral: Command, setpoint_rate_hz: float = 20.0, arm: bool = False, stream_s: float = 1.2,
+    def __init__(self, url: str, neutral: Setpoint, setpoint_rate_hz: float = 20.0, arm: bool = False, stream_s: float = 1.2,
                  connect_timeout_s: float = SessionConfig.connect_timeout_s, tlog: TlogWriter | None = None,
                  on_message: Callable[[MavMessage, float], None] | None = None) -> None:  # fmt: skip
         if "://" not in url:
@@ -193,7 +192,7 @@ class MavsdkLink:
         self.tlog = tlog if url.startswith(("udpin://", "udpout://")) else None
         self.on_message = on_message  # with a tlog only: the vehicle's messages, as parsed from the raw bytes
         self._raw: _RawUdp | None = None
-        self.command = neutral
+        self.setpoint: Setpoint = neutral
         self.setpoint_rate_hz = setpoint_rate_hz
         self.arm = arm
         self.stream_s = stream_s
@@ -215,9 +214,9 @@ class MavsdkLink:
     def active(self) -> bool:
         return self.state is State.ACTIVE
 
-    def _setpoint(self, cmd: Command) -> None:
+    def _send(self, setpoint: Setpoint) -> None:
         assert self._offboard is not None
-        target = to_mavsdk(setpoint_for(cmd))
+        target = to_mavsdk(setpoint)
         if isinstance(target, Attitude):
             self._offboard.set_attitude(target)
         elif isinstance(target, VelocityBodyYawspeed):
@@ -283,7 +282,7 @@ class MavsdkLink:
         # started, so stream them here at our rate.
         t_stream = time.monotonic()
         while time.monotonic() - t_stream < self.stream_s:
-            self._setpoint(self.command)
+            self._send(self.setpoint)
             time.sleep(1.0 / self.setpoint_rate_hz)
         if self.arm and not v.armed:
             self.state = State.ARMING
@@ -302,20 +301,20 @@ class MavsdkLink:
                     raise MavsdkError(f"Offboard.start failed three times: {exc}") from None
                 t_retry = time.monotonic()
                 while time.monotonic() - t_retry < 0.5:
-                    self._setpoint(self.command)
+                    self._send(self.setpoint)
                     time.sleep(1.0 / self.setpoint_rate_hz)
         self.activated_at_s = now_s + (time.monotonic() - t0)
         self.events.append((self.activated_at_s, "offboard started"))
         self.state = State.ACTIVE
 
-    def set_command(self, command: Command) -> None:
-        self.command = command
+    def set_setpoint(self, setpoint: Setpoint) -> None:
+        self.setpoint = setpoint
 
     def service(self, now_s: float) -> None:
         if self.state is not State.ACTIVE:
             return
         if now_s >= self._next_s - 1e-9:
-            self._setpoint(self.command)
+            self._send(self.setpoint)
             self._next_s = _next_due(self._next_s, now_s, 1.0 / self.setpoint_rate_hz)
         mode = self.vehicle.mode_name
         if mode == "OFFBOARD":

@@ -48,11 +48,12 @@ from avdm_uav.control import Command, ControlLaw
 
 
 def setpoint_for(command: Command) -> Setpoint:
-    """The setpoint of a controller command, for either link (this session, MAVSDK's).
+    """The setpoint of a controller command alone, with no cruise: a hover that climbs or sinks.
 
-    The climb-rate law: a velocity of 0 north and 0 east (hold the horizontal position) and
-    ``-climb_rate_m_s`` down, yaw and yaw rate not controlled. The thrust law: level (the
-    identity quaternion) at ``thrust_norm``, body rates not controlled.
+    The climb-rate law: a velocity of 0 north and 0 east (a real autopilot brakes to a hover)
+    and ``-climb_rate_m_s`` down, yaw and yaw rate not controlled. The thrust law: level (the
+    identity quaternion) at ``thrust_norm``, body rates not controlled. A flight sends
+    ``avdm_uav.guidance.Guidance``'s setpoints, which add the cruise.
     """
     if command.law is ControlLaw.CLIMB_RATE:
         return VelocityNedSetpoint(0.0, 0.0, -command.climb_rate_m_s)
@@ -129,14 +130,14 @@ _STEP_ON_ENTRY = frozenset({State.REQUESTING_MODE, State.ARMING, State.ACTIVE})
 
 
 class OffboardSession:
-    def __init__(self, config: SessionConfig, law: ControlLaw, neutral: Command, peer: str | None = None) -> None:
+    def __init__(self, config: SessionConfig, law: ControlLaw, neutral: Setpoint, peer: str | None = None) -> None:
         self.config = config
         self.peer = peer  # where the autopilot is expected (a connection URL), for the reason of a failure
         self.law = law
         self.vehicle = VehicleView()
         self.state = State.WAIT_HEARTBEAT
         self.reason: str | None = None
-        self.command = neutral
+        self.setpoint: Setpoint = neutral
         self._neutral = neutral
         self._t_state = 0.0
         self._next_setpoint_s = -math.inf
@@ -156,9 +157,13 @@ class OffboardSession:
         }  # DONE and FAILED: nothing to do
 
     # -- inputs -----------------------------------------------------------------------
+    def set_setpoint(self, setpoint: Setpoint) -> None:
+        """The companion's latest setpoint (sent from ACTIVE on; the neutral one before)."""
+        self.setpoint = setpoint
+
     def set_command(self, command: Command) -> None:
-        """The controller's latest command (sent from ACTIVE on)."""
-        self.command = command
+        """A controller command with no cruise around it (``setpoint_for``): for tests and tools."""
+        self.setpoint = setpoint_for(command)
 
     def leave(self, now_s: float) -> None:
         """Hand control back (Hold / Loiter)."""
@@ -232,10 +237,10 @@ class OffboardSession:
         """The setpoint at ``setpoint_rate_hz`` on a fixed grid: the controller's in ACTIVE, else the neutral one."""
         if now_s >= self._next_setpoint_s - 1e-9:
             v = self.vehicle
-            command = self.command if self.state is State.ACTIVE else self._neutral
+            setpoint = self.setpoint if self.state is State.ACTIVE else self._neutral
             self.setpoints_sent += 1
             self._next_setpoint_s = _next_due(self._next_setpoint_s, now_s, 1.0 / self.config.setpoint_rate_hz)
-            return [to_msg(setpoint_for(command), v.system_id, v.component_id)]
+            return [to_msg(setpoint, v.system_id, v.component_id)]
         return []
 
     def _tick_wait_heartbeat(self, now_s: float) -> list[MavMessage]:

@@ -32,6 +32,8 @@ class Estimate:
     Positive omega is motion in the preferred direction (the scene moving toward
     increasing row index). ``contrast``, ``period_deg`` and ``response`` are the texture
     and motion layers' outputs averaged over the model's window (NaN where undefined).
+    ``rotation_deg_s`` is the image motion of the vehicle's own rotation that rotation
+    compensation (``avdm_uav.derotation``) removed from ``omega_deg_s`` (NaN: nothing was).
     """
 
     omega_deg_s: float
@@ -42,6 +44,7 @@ class Estimate:
     response: float
     t_s: float | None
     frame_index: int
+    rotation_deg_s: float = math.nan  # the vehicle's rotation removed from omega (NaN: none was)
 
     @staticmethod
     def invalid(

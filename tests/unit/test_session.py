@@ -31,7 +31,7 @@ class Rig:
         self.ap = InnerController(AutopilotConfig(), 1.0, 9.81)
         self.ep = VehicleEndpoint(EndpointConfig(personality=personality, start_armed=start_armed), self.ap, state())
         self.mem = MemoryLink(Wire(1, 1), Wire(255, 191))
-        self.session = OffboardSession(SessionConfig(setpoint_rate_hz=20.0, arm=arm), law, level_command(law, 0.5))
+        self.session = OffboardSession(SessionConfig(setpoint_rate_hz=20.0, arm=arm), law, setpoint_for(level_command(law, 0.5)))
         self.link = MavlinkFlightLink(self.session, self.mem.b)
         self.t = 0.0
 
@@ -64,7 +64,7 @@ def test_that_the_session_streams_then_switches_the_vehicle_into_offboard(person
 def test_that_the_controllers_commands_reach_the_autopilot() -> None:
     rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE).run(3.0)
     assert rig.ap.climb_rate_setpoint_m_s == 0.0  # the neutral setpoint so far
-    rig.link.set_command(replace(level_command(ControlLaw.CLIMB_RATE, 0.5), climb_rate_m_s=0.6))
+    rig.link.set_setpoint(setpoint_for(replace(level_command(ControlLaw.CLIMB_RATE, 0.5), climb_rate_m_s=0.6)))
     rig.run(3.2)
     assert rig.ap.climb_rate_setpoint_m_s == pytest.approx(0.6)
 
@@ -114,7 +114,7 @@ def test_that_setpoints_keep_their_rate_whatever_the_jitter_of_the_calls() -> No
 def test_that_no_heartbeat_within_the_connect_timeout_fails_the_link_with_a_reason() -> None:
     mem = MemoryLink(Wire(1, 1), Wire(255, 191))  # nobody on the other end
     law = ControlLaw.CLIMB_RATE
-    session = OffboardSession(SessionConfig(connect_timeout_s=2.0), law, level_command(law, 0.5), peer="udpin:0.0.0.0:14550")
+    session = OffboardSession(SessionConfig(connect_timeout_s=2.0), law, setpoint_for(level_command(law, 0.5)), peer="udpin:0.0.0.0:14550")
     link = MavlinkFlightLink(session, mem.b)
     link.begin(0.0)
     for i in range(1, 201):  # up to the timeout: still waiting
@@ -127,7 +127,7 @@ def test_that_no_heartbeat_within_the_connect_timeout_fails_the_link_with_a_reas
 
 def test_that_a_heartbeat_within_the_connect_timeout_starts_the_handshake() -> None:
     rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE)
-    rig.session = OffboardSession(SessionConfig(connect_timeout_s=0.5), ControlLaw.CLIMB_RATE, rig.session.command)
+    rig.session = OffboardSession(SessionConfig(connect_timeout_s=0.5), ControlLaw.CLIMB_RATE, rig.session.setpoint)
     rig.link = MavlinkFlightLink(rig.session, rig.mem.b)
     rig.run(3.0)
     assert rig.session.state is State.ACTIVE and rig.session.reason is None
@@ -160,7 +160,7 @@ def px4_heartbeat(custom_mode: int, armed: bool) -> Any:
 
 def test_that_each_tick_sends_its_messages_in_order_and_a_state_entered_takes_its_step_at_once() -> None:
     law = ControlLaw.CLIMB_RATE
-    session = OffboardSession(SessionConfig(setpoint_rate_hz=20.0, stream_s=1.2, arm=True), law, level_command(law, 0.5))
+    session = OffboardSession(SessionConfig(setpoint_rate_hz=20.0, stream_s=1.2, arm=True), law, setpoint_for(level_command(law, 0.5)))
 
     def tick(t: float) -> list[tuple[str, Any]]:
         return [(m.get_type(), getattr(m, "command", getattr(m, "vz", None))) for m in session.tick(t)]
@@ -189,7 +189,7 @@ def test_that_each_tick_sends_its_messages_in_order_and_a_state_entered_takes_it
 
 def test_that_leaving_asks_for_hold_every_half_second_without_setpoints() -> None:
     law = ControlLaw.CLIMB_RATE
-    session = OffboardSession(SessionConfig(), law, level_command(law, 0.5))
+    session = OffboardSession(SessionConfig(), law, setpoint_for(level_command(law, 0.5)))
     session.handle(px4_heartbeat(px4_custom_mode(6), armed=True), 0.0)
     session.tick(0.0)
     session.leave(0.1)

@@ -1,0 +1,123 @@
+"""What the companion hears of the vehicle's motion: velocity, attitude and body rates.
+
+Fed with every MAVLink message the flight link receives (``on_message``, either backend);
+keeps the latest NED velocity (LOCAL_POSITION_NED), attitude (ATTITUDE) and a short history
+of the body rates on the vehicle's clock (ATTITUDE's ``time_boot_ms``, or HIGHRES_IMU's
+``time_usec`` gyro when the vehicle streams it), for rotation compensation and for the
+cruise guidance. Pure: messages in, numbers out.
+"""
+
+from __future__ import annotations
+
+import bisect
+import itertools
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+RAD_TO_DEG = 180.0 / math.pi
+HISTORY_S = 2.0  # body rates kept this long (vehicle clock)
+
+
+class Message(Protocol):
+    """What the telemetry reads of a message: its name and its fields (a wire message, or a
+    logged one in replay)."""
+
+    def get_type(self) -> str: ...
+    def __getattr__(self, name: str) -> Any: ...
+
+
+@dataclass(frozen=True, slots=True)
+class RateSample:
+    t_s: float  # the vehicle's clock (time since boot)
+    p_rad_s: float  # roll rate (body x)
+    q_rad_s: float  # pitch rate (body y, nose up positive)
+    r_rad_s: float  # yaw rate (body z)
+
+
+class VehicleTelemetry:
+    """The vehicle's motion as its telemetry tells it (NaN until heard)."""
+
+    def __init__(self, history_s: float = HISTORY_S) -> None:
+        self.history_s = history_s
+        self.velocity_ned_m_s = (math.nan, math.nan, math.nan)
+        self.roll_rad = self.pitch_rad = self.yaw_rad = math.nan
+        self.rates: deque[RateSample] = deque()
+        self._times: deque[float] = deque()  # the samples' times, for bisection
+        self.velocity_at_s = math.nan  # the companion's clock when the velocity was heard
+        self.messages = 0
+        self._gyro_from_imu = False
+
+    # -- input ----------------------------------------------------------------------------
+    def on_message(self, msg: Message, now_s: float) -> None:
+        t = msg.get_type()
+        if t == "ATTITUDE":
+            self.roll_rad, self.pitch_rad, self.yaw_rad = float(msg.roll), float(msg.pitch), float(msg.yaw)
+            if not self._gyro_from_imu:
+                self._add(RateSample(msg.time_boot_ms / 1000.0, float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)))
+        elif t == "HIGHRES_IMU":
+            self._gyro_from_imu = True  # microsecond stamps and the raw gyro: better than ATTITUDE's
+            self._add(RateSample(msg.time_usec / 1e6, float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)))
+        elif t == "LOCAL_POSITION_NED":
+            self.velocity_ned_m_s = (float(msg.vx), float(msg.vy), float(msg.vz))
+            self.velocity_at_s = now_s
+        else:
+            return
+        self.messages += 1
+
+    def _add(self, s: RateSample) -> None:
+        if not all(math.isfinite(v) for v in (s.t_s, s.p_rad_s, s.q_rad_s, s.r_rad_s)):
+            return  # a broken sample never reaches an estimate
+        if self._times and s.t_s <= self._times[-1]:
+            if s.t_s < self._times[-1] - 1.0:  # the vehicle's clock stepped back (a reboot): start again
+                self.rates.clear()
+                self._times.clear()
+            else:
+                return  # a duplicate or out-of-order sample
+        self.rates.append(s)
+        self._times.append(s.t_s)
+        while self._times and self._times[0] < s.t_s - self.history_s:
+            self.rates.popleft()
+            self._times.popleft()
+
+    # -- queries ----------------------------------------------------------------------------
+    @property
+    def heading_deg(self) -> float:
+        """The vehicle's heading (yaw), degrees from north in [0, 360); NaN until heard."""
+        return math.degrees(self.yaw_rad) % 360.0 if math.isfinite(self.yaw_rad) else math.nan
+
+    def mean_rates_rad_s(self, t0_s: float, t1_s: float) -> tuple[float, float, float] | None:
+        """The body rates averaged over [t0, t1] of the vehicle's clock (trapezoids between the
+        samples, held at the ends), from the samples up to ``t1`` only; None without one in
+        reach (no sample at or before ``t1`` within the history)."""
+        times = self._times
+        if not times or t1_s < times[0]:
+            return None
+        j = bisect.bisect_right(times, t1_s)  # samples [0, j) are at or before t1
+        last = self.rates[j - 1]
+        if t1_s - last.t_s > 0.25:  # the telemetry stopped: no rates to trust
+            return None
+        i = max(0, bisect.bisect_left(times, t0_s) - 1)  # the sample at or before t0 (held before it)
+        pts = [self.rates[k] for k in range(i, j)]
+        if len(pts) == 1 or t1_s <= t0_s:
+            return last.p_rad_s, last.q_rad_s, last.r_rad_s
+        acc = [0.0, 0.0, 0.0]
+        span = 0.0
+        for a, b in itertools.pairwise(pts):
+            lo, hi = max(a.t_s, t0_s), min(b.t_s, t1_s)
+            if hi <= lo:
+                continue
+            w = hi - lo
+            for n, (va, vb) in enumerate(((a.p_rad_s, b.p_rad_s), (a.q_rad_s, b.q_rad_s), (a.r_rad_s, b.r_rad_s))):
+                ka = (lo - a.t_s) / (b.t_s - a.t_s)
+                kb = (hi - a.t_s) / (b.t_s - a.t_s)
+                acc[n] += w * (va + 0.5 * (ka + kb) * (vb - va))  # the mean of the line over [lo, hi]
+            span += w
+        tail = t1_s - max(last.t_s, t0_s)  # after the last sample: held
+        if tail > 0:
+            acc = [acc[0] + tail * last.p_rad_s, acc[1] + tail * last.q_rad_s, acc[2] + tail * last.r_rad_s]
+            span += tail
+        if span <= 0:
+            return last.p_rad_s, last.q_rad_s, last.r_rad_s
+        return acc[0] / span, acc[1] / span, acc[2] / span
