@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import shlex
 import sys
 from collections.abc import Sequence
@@ -103,6 +104,19 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _course(text: str) -> float | str:
+    """A --course-deg value: degrees, or "auto"."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a course is degrees from north or auto, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"a course must be finite, got {text!r}")
+    return value
+
+
 def cmd_fly(args: argparse.Namespace) -> int:
     from avdm_uav.commands import fly
     from avdm_uav.paths import CONFIG_DIR
@@ -119,6 +133,9 @@ def cmd_fly(args: argparse.Namespace) -> int:
         out=args.out,
         signing_key=args.signing_key,
         connect_timeout_s=args.connect_timeout,
+        cruise_m_s=args.cruise_m_s,
+        course_deg=args.course_deg,
+        derotation=False if args.no_derotation else None,
     )
     result = fly.run(opts)
     return 0 if result.summary["link_state"] in ("done",) else 1
@@ -220,6 +237,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 bytes or 64 hex digits; pymavlink only)"
     )
     fl.add_argument("--connect-timeout", type=float, default=15.0, help="seconds to wait for the autopilot's heartbeat")
+    fl.add_argument("--cruise-m-s", type=float, default=None, metavar="S",
+                    help="ground speed to cruise at along the course (default: the config's companion.cruise_m_s)")  # fmt: skip
+    fl.add_argument("--course-deg", type=_course, default=None, metavar="D|auto",
+                    help="course over the ground, degrees from north, or auto: the heading when the companion takes over")  # fmt: skip
+    fl.add_argument("--no-derotation", action="store_true", help="do not remove the vehicle's rotation from the estimate")
     fl.set_defaults(func=cmd_fly)
 
     r = sub.add_parser("replay", help="the model and controller over a recorded flight (MCAP), a video or a folder of images")

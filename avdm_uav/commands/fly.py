@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.errors import ConfigError
 from avdm_common.mavwire import load_key
 from avdm_uav.camera_sources import open_source
 from avdm_uav.companion import Companion, OffboardPilot
@@ -54,6 +55,9 @@ class FlyOptions:
     signing_key: Path | None = None
     connect_timeout_s: float = 15.0
     quiet: bool = False
+    cruise_m_s: float | None = None  # default: the config's companion.cruise_m_s
+    course_deg: float | str | None = None  # degrees, "auto" (the heading at take-over), or None: the config's
+    derotation: bool | None = None  # default: the config's companion.derotation
 
 
 @dataclass
@@ -82,6 +86,21 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     controller = settings.controller
     if opts.mode is not None:
         controller = dataclasses.replace(controller, law=ControlLaw(opts.mode))
+    companion_cfg = settings.companion
+    changes: dict[str, Any] = {}
+    if opts.cruise_m_s is not None:
+        changes["cruise_m_s"] = opts.cruise_m_s
+    if opts.course_deg is not None:
+        changes["course_deg"] = None if opts.course_deg == "auto" else float(opts.course_deg)
+    if opts.derotation is not None:
+        changes["derotation"] = opts.derotation
+    if changes:
+        try:
+            companion_cfg = dataclasses.replace(companion_cfg, **changes)
+        except ConfigError as exc:
+            raise ConfigError(f"fly: {exc}") from None
+        settings = dataclasses.replace(settings, companion=companion_cfg)
+        loaded = dataclasses.replace(loaded, settings=settings)
     law = controller.law
     rate = min(opts.rate_hz or loaded.setpoint_rate_hz, settings.camera.frame_rate_hz)
     key = load_key(opts.signing_key) if opts.signing_key is not None else None
@@ -94,8 +113,8 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         recording.close()
         raise
     telemetry = VehicleTelemetry()
-    companion = Companion.build(loaded.model, settings.companion, controller, cam, telemetry)
-    guidance = Guidance(settings.companion.cruise, law, controller.hover_thrust)
+    companion = Companion.build(loaded.model, companion_cfg, controller, cam, telemetry)
+    guidance = Guidance(companion_cfg.cruise, law, controller.hover_thrust)
     session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm, connect_timeout_s=opts.connect_timeout_s)
     inbox = Inbox(telemetry, recording)
     try:

@@ -192,3 +192,14 @@ def test_that_a_gimbal_or_switched_off_derotation_removes_nothing_and_missing_ra
     assert out.omega_deg_s == 200.0 and math.isnan(out.rotation_deg_s) and d.missing == 1
     with pytest.raises(ValueError, match="mount"):
         Derotator(tel, "tripod", 0.05, 0.005)
+
+
+def test_that_fly_takes_the_cruise_and_the_course_from_the_command_line() -> None:
+    from avdm_uav.cli import build_parser
+
+    args = build_parser().parse_args(["fly", "--connect", "udpin:127.0.0.1:1", "--camera", "x", "--cruise-m-s", "2.5",
+                                      "--course-deg", "auto", "--no-derotation"])  # fmt: skip
+    assert (args.cruise_m_s, args.course_deg, args.no_derotation) == (2.5, "auto", True)
+    assert build_parser().parse_args(["fly", "--connect", "u", "--camera", "x", "--course-deg", "270"]).course_deg == 270.0
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["fly", "--connect", "u", "--camera", "x", "--course-deg", "west"])
