@@ -435,12 +435,16 @@ class WindConfig:
     # (1.96 sigma_w near the ground; JSBSim takes h >= 10 ft above sea level).
     windspeed_at_20ft_m_s: float = 0.0
     severity: int = 3  # MIL-F-8785C probability-of-exceedance index 1-7 (above 1000 ft; must be >= 1 to turn it on)
-    # Discrete 1-cosine gusts, horizontal, in a random direction: each rises and falls over
-    # gust_duration_s to a peak between half and all of gust_amplitude_m_s; one starts every
-    # gust_interval_s on average (0.5 to 1.5 of it apart). 0 amplitude: none.
+    # Discrete 1-cosine gusts, horizontal: each rises and falls over gust_duration_s to a peak
+    # between half and all of gust_amplitude_m_s, blowing towards gust_azimuth_deg (from north,
+    # clockwise; 180 = from ahead of a northbound vehicle) give or take up to gust_spread_deg
+    # (180: any direction); one starts every gust_interval_s on average (0.5 to 1.5 of it
+    # apart). Amplitude 0: none.
     gust_amplitude_m_s: float = 0.0
     gust_duration_s: float = 1.0
     gust_interval_s: float = 3.0
+    gust_azimuth_deg: float = 0.0
+    gust_spread_deg: float = 180.0
 
     def __post_init__(self) -> None:
         for key in (
@@ -451,6 +455,8 @@ class WindConfig:
             "gust_amplitude_m_s",
             "gust_duration_s",
             "gust_interval_s",
+            "gust_azimuth_deg",
+            "gust_spread_deg",
         ):
             value = getattr(self, key)
             require(
@@ -472,6 +478,7 @@ class WindConfig:
             require(getattr(self, key) >= 0, key, f"must be >= 0, got {getattr(self, key)!r}")
         for key in ("gust_duration_s", "gust_interval_s"):
             require(getattr(self, key) > 0, key, f"must be > 0, got {getattr(self, key)!r}")
+        require(0 <= self.gust_spread_deg <= 180, "gust_spread_deg", f"must be in [0, 180], got {self.gust_spread_deg!r}")
 
 
 class _Gusts:
@@ -482,6 +489,8 @@ class _Gusts:
         self._amplitude_m_s = config.gust_amplitude_m_s
         self._duration_s = config.gust_duration_s
         self._interval_s = config.gust_interval_s
+        self._azimuth_rad = math.radians(config.gust_azimuth_deg)
+        self._spread_rad = math.radians(config.gust_spread_deg)
         self._active: list[tuple[float, float, float]] = []  # (start s, peak north, peak east)
         self._next_start_s = self._interval_s * (0.5 + self._rng.random())
 
@@ -490,7 +499,7 @@ class _Gusts:
         while t_s >= self._next_start_s:
             rng = self._rng
             peak_m_s = self._amplitude_m_s * (0.5 + 0.5 * rng.random())
-            azimuth_rad = 2.0 * math.pi * rng.random()
+            azimuth_rad = self._azimuth_rad + self._spread_rad * (2.0 * rng.random() - 1.0)
             self._active.append((self._next_start_s, peak_m_s * math.cos(azimuth_rad), peak_m_s * math.sin(azimuth_rad)))
             self._next_start_s += self._interval_s * (0.5 + rng.random())
         north = east = 0.0

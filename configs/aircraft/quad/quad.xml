@@ -303,8 +303,12 @@
       <direction> <x> 0 </x> <y> 0 </y> <z> 1 </z> </direction>
     </force>
 
-    <!-- uniform gravity: as hover.xml, m (g_uniform - g_planet) downward, so the vehicle
-         feels exactly fcs/uniform-gravity-m-s2 at every altitude. slug * ft/s^2 = lbf. -->
+    <!-- uniform gravity: m (g_uniform - g_planet) downward, so the vehicle feels exactly
+         fcs/uniform-gravity-m-s2 at every altitude. Unlike hover.xml (which reads
+         accelerations/gravity-ft_sec2, still the value of the step before when this runs),
+         g_planet = GM / r^2 is computed here at the new position, with the planet's GM above,
+         so the sum is g_uniform to rounding even while the vehicle climbs or falls.
+         slug * ft/s^2 = lbf. -->
     <force name="uniform-gravity" frame="LOCAL">
       <function>
         <product>
@@ -314,7 +318,13 @@
               <property> fcs/uniform-gravity-m-s2 </property>
               <value> 3.280839895013123 </value>
             </product>
-            <property> accelerations/gravity-ft_sec2 </property>
+            <quotient>
+              <value> 1.409327110661454e+16 </value>
+              <pow>
+                <property> position/radius-to-vehicle-ft </property>
+                <value> 2 </value>
+              </pow>
+            </quotient>
           </difference>
         </product>
       </function>
