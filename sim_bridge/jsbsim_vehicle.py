@@ -1,6 +1,10 @@
 """The vehicle's flight dynamics in JSBSim: the only module in the project that imports jsbsim.
 
-The model is ``configs/aircraft/hover/hover.xml``: a point mass moved by commanded lift, a
+Two vehicles: ``JSBSimVehicle``, the vertical point mass below (``hover.xml``, flown today),
+and ``JSBSimMultirotor``, the rigid-body quadrotor described after it (``quad.xml``), which
+replaces it when the world switches over.
+
+The point mass's model is ``configs/aircraft/hover/hover.xml``: a point mass moved by commanded lift, a
 linear vertical drag, a forward-speed hold and a uniform gravity, which JSBSim integrates
 with explicit Euler at a fixed step. Vertically that is the paper's
 
@@ -35,6 +39,77 @@ Conventions:
   with g, and the mass read back is checked against the config.
 * In forward flight the sphere curves away under the vehicle: an apparent upward
   acceleration of vx^2 / R (1.4e-6 m/s^2 at 3 m/s, 1.4e-7 g). It is not corrected.
+
+The rigid-body multirotor (``JSBSimMultirotor``, ``configs/aircraft/quad/quad.xml``): a 6-DoF
+body with mass m and diagonal inertia J = diag(Ixx, Iyy, Izz), moved by
+
+    m dv/dt = R_bn (0, 0, -T) + R_bn D v_air_b + m g
+    J dw/dt = (L, M, N) - c_w w + k_f (-v_air, u_air, 0) - w x J w
+
+T the rotors' collective thrust along body -z, (L, M, N) their roll, pitch and yaw moments,
+D = -diag(c_h, c_h, c_v) the linear rotor drag on the air-relative velocity in body axes
+(so the wind acts through it, and only through it), c_w an optional angular damping and
+k_f an optional rotor-flapping (blowback) moment: nose up when the air comes from ahead.
+There is no propulsion or aerodynamics section: thrust, drag and moments are external
+reactions in the BODY frame at the CG.
+
+* Frames and units: see ``sim_bridge.rigid_body``. NED world, FRD body, Euler angles ZYX,
+  yaw in (-pi, pi]. Positions are arc lengths along the datum sphere: ``x_m = R lat``,
+  ``y_m = R lon`` (R = 6378137 m; within 2e-9 of the arc along the parallel for the
+  latitudes flown). The Euler angles are relative to the local level, which turns under a
+  vehicle by 1.6e-7 rad per metre it moves (x / R): a vehicle holding its attitude in
+  space pitches up by 6e-5 rad (0.004 deg) over 400 m north. Not corrected.
+* Integration: translation (position and velocity) and the body rates with explicit Euler,
+  the attitude quaternion with Buss' first-order exponential (``BUSS1``): it turns the
+  attitude by exactly the rate at the step's start times dt, as Euler would, but stays a
+  unit quaternion without renormalisation (rectangular Euler on a quaternion leaves the
+  unit sphere and JSBSim renormalises: 2 atan(q dt / 2) instead of q dt). Multistep
+  methods (Adams-Bashforth, JSBSim's defaults) keep a history that a reset or a change of
+  dt would have to rebuild. So for pure pitch ``theta[n+1] = theta[n] + dt q[n]`` and for a
+  constant moment ``q[n+1] = q[n] + dt M / Iyy``.
+* Rotors: a first-order lag of time constant tau on the clamped thrust and each moment,
+  computed here at the physics step in its exact discrete form,
+  ``r[n+1] = a r[n] + (1 - a) u[n]`` with ``a = exp(-dt / tau)`` (deterministic, no JSBSim
+  filter). ``thrust_n`` in the state is the lag's output.
+* Timing: JSBSim integrates first and evaluates the forces afterwards, so what is written
+  before ``run()`` number n acts over step n+1. ``step(u[n])`` writes the rotors' value
+  r[n+1] (which the lag computes from u[n] already) before the run: JSBSim integrates step n
+  with r[n], written in the step before, and evaluates the forces of step n+1 at the new
+  state with r[n+1]. So the command moves the rotors within its own step and nothing waits a
+  step more than the lag makes it: the point mass's re-evaluation of the forces (a second,
+  integration-free run whenever the command changes) is not needed here, which halves the
+  cost of a closed loop whose command changes every step. The gusts are written likewise,
+  for the time of the new state.
+* The state returned by ``step`` is the one at the end of the step: position, velocities,
+  Euler angles and body rates integrated by JSBSim, and, evaluated at that state, the
+  specific force (the sum of every force but gravity over the mass: thrust, drag and the
+  skids' contact forces; (0, 0, -g) in a level hover and on the ground, 0 in free fall),
+  the wind at the vehicle (``atmosphere/total-wind-*``: steady + gust + turbulence) and the
+  rotors' thrust. The terrain under the new position is written as for the point mass.
+* Mass and inertia: JSBSim's inertia tensor is read-only, but its point masses' weights and
+  locations are writable and it recomputes the CG and the tensor from them every step, so
+  ``quad.xml`` carries the whole body in seven point masses that this module places for the
+  config's m, Ixx, Iyy, Izz; both are read back and checked.
+* Gravity: the point mass's planet and uniform-gravity term, with the planet's gravity in
+  that term computed from GM / r^2 at the new position (``hover.xml`` reads JSBSim's value
+  of the step before), so the vehicle feels g = 9.81 to rounding at every height.
+* Ground: four STRUCTURE skids 0.05 m below the CG at (+-0.15, +-0.15) m, springs and
+  dampers as the point mass's, with static friction 0.8 (JSBSim holds a skid that does not
+  slide with a constraint up to that fraction of its load, so a landed vehicle does not
+  creep; measured: it holds in a 4.5 m/s wind and only leans on its springs) and dynamic
+  friction 0.6. ``ground_contact``: the lowest skid (from the attitude) is at or below the
+  terrain; ``rest_agl_m`` and the landed start as the point mass's.
+* Wind: ``WindConfig``. The steady wind is JSBSim's ``atmosphere/wind-*-fps``; the
+  turbulence JSBSim's MIL-F-8785C Dryden model (``atmosphere/turb-type`` 3, seeded by
+  ``simulation/randomseed`` before the model loads); the 1-cosine gusts are made here from
+  the seed and written into ``atmosphere/gust-*-fps``. Dryden in JSBSim 1.3.3, measured and
+  read from its source: below 1000 ft the intensities follow the wind at 20 ft, vertical
+  sigma_w = 0.1 W20 and horizontal sigma_u = sigma_v = 1.96 sigma_w, at h >= 10 ft above
+  sea level (it takes 10 ft for anything lower, so near the ground the scale lengths are
+  L_w = 3 m and L_u = 23 m); the filters' time constants are L / V with V the airspeed
+  relative to the mean wind, so at 3 m/s the horizontal turbulence wanders over ~8 s and the
+  vertical one changes in ~0.5 s, and with no airspeed (a hover in still air) it is off.
+  Reset builds a new FGFDMExec (3 ms), so a run repeats exactly.
 """
 
 from __future__ import annotations

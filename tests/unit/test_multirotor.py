@@ -561,3 +561,63 @@ def test_stepping_speed_is_reported() -> None:
     rate = steps / (time.process_time() - start_s)
     print(f"JSBSimMultirotor: {rate:,.0f} closed-loop steps per CPU second")
     assert state.t_s == pytest.approx(20.0)
+
+
+# -- the gusty_hills weather, flown by a simple attitude hold ----------------------------------
+
+# Proposed for gusty_hills: the vehicle's rotor blowback (the horizontal rotor drag acting 5 cm
+# above the CG: 0.3 N/(m/s) x 0.05 m), Dryden turbulence for a 5 m/s wind at 20 ft, and a
+# 1-cosine gust from ahead (+-30 deg) of 1.5-3 m/s lasting 1 s every 3 s on average.
+GUSTY_HILLS_VEHICLE = MultirotorConfig(flapping_n_m_per_m_s=0.015)
+GUSTY_HILLS_WIND = WindConfig(
+    turbulence=Turbulence.DRYDEN,
+    windspeed_at_20ft_m_s=5.0,
+    gust_amplitude_m_s=3.0,
+    gust_duration_s=1.0,
+    gust_interval_s=3.0,
+    gust_azimuth_deg=180.0,
+    gust_spread_deg=30.0,
+)
+
+
+def _fly_level_with_attitude_hold(seed: int, duration_s: float) -> list[VehicleState]:
+    """Level flight at 0.75 m and 3 m/s airspeed: the attitude held at the cruise pitch by a PD
+    with PX4-like gains for this vehicle (MC_PITCH_P 6.5 x MC_PITCHRATE_P 0.15 x 0.5 N m: K =
+    0.49 N m/rad, D = 0.075 N m s/rad; omega 7 rad/s, zeta 0.54) plus the trim of the steady
+    blowback, and the height by thrust = m (g + 4 (h0 - h) - 3 vz) / cos(tilt)."""
+    cfg, height_m, cruise_m_s = GUSTY_HILLS_VEHICLE, 0.75, 3.0
+    pitch0_rad = -math.atan(cfg.drag_horizontal_n_per_m_s * cruise_m_s / (cfg.mass_kg * G))
+    trim_n_m = -cfg.flapping_n_m_per_m_s * cruise_m_s * math.cos(pitch0_rad)
+    k_n_m, d_n_m_s = 0.49, 0.075
+    vehicle = JSBSimMultirotor(cfg, flat, wind=GUSTY_HILLS_WIND, seed=seed, altitude0_m=height_m)
+    state = vehicle.reset(0.0, height_m, velocity0_ned_m_s=(cruise_m_s, 0.0, 0.0), pitch0_rad=pitch0_rad)
+    states = []
+    for _ in range(round(duration_s / DT)):
+        tilt = math.cos(state.roll_rad) * math.cos(state.pitch_rad)
+        thrust_n = cfg.mass_kg * (G + 4.0 * (height_m - state.altitude_m) - 3.0 * state.vz_up_m_s) / tilt
+        moments = (
+            -k_n_m * state.roll_rad - d_n_m_s * state.p_rad_s,
+            trim_n_m - k_n_m * (state.pitch_rad - pitch0_rad) - d_n_m_s * state.q_rad_s,
+            -0.1 * state.yaw_rad - 0.02 * state.r_rad_s,
+        )
+        state = vehicle.step(Actuators(thrust_n, moments))
+        states.append(state)
+    return states
+
+
+def test_that_gusty_hills_weather_pitches_an_attitude_held_vehicle_by_degrees_without_downing_it() -> None:
+    states = _fly_level_with_attitude_hold(seed=0, duration_s=30.0)
+    settled = states[2000:]  # after 2 s
+    pitch_rate_std_deg_s = math.degrees(statistics.pstdev(s.q_rad_s for s in settled))
+    mean_pitch_rad = statistics.fmean(s.pitch_rad for s in settled)
+    excursion_deg = math.degrees(max(abs(s.pitch_rad - mean_pitch_rad) for s in settled))
+    lowest_agl_m = min(s.agl_m for s in states)
+    gust_std_m_s = statistics.pstdev(s.wind_ned_m_s[0] for s in settled)
+    print(
+        f"gusty_hills weather, attitude-hold PD, seed 0, 30 s: pitch-rate std {pitch_rate_std_deg_s:.2f} deg/s, "
+        f"pitch excursion {excursion_deg:.2f} deg, lowest {lowest_agl_m:.3f} m, north wind std {gust_std_m_s:.2f} m/s"
+    )
+    assert pitch_rate_std_deg_s >= 5.0
+    assert excursion_deg >= 3.0
+    assert not any(s.ground_contact for s in states)
+    assert lowest_agl_m > 0.7  # the wind alone does not bring a level 0.75 m flight down
