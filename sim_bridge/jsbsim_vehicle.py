@@ -98,17 +98,24 @@ reactions in the BODY frame at the CG.
   slide with a constraint up to that fraction of its load, so a landed vehicle does not
   creep; measured: it holds in a 4.5 m/s wind and only leans on its springs) and dynamic
   friction 0.6. ``ground_contact``: the lowest skid (from the attitude) is at or below the
-  terrain; ``rest_agl_m`` and the landed start as the point mass's.
+  terrain; ``rest_agl_m`` and the landed start as the point mass's. A landed vehicle tips
+  over a pair of skids once its moment beats what its weight less its thrust holds (0.3 N m
+  at 9 N of thrust does, the largest 0.5 N m at 2 N does not). Only the skids touch: a
+  vehicle on its back sinks its body into the terrain, as a crash.
 * Wind: ``WindConfig``. The steady wind is JSBSim's ``atmosphere/wind-*-fps``; the
   turbulence JSBSim's MIL-F-8785C Dryden model (``atmosphere/turb-type`` 3, seeded by
   ``simulation/randomseed`` before the model loads); the 1-cosine gusts are made here from
-  the seed and written into ``atmosphere/gust-*-fps``. Dryden in JSBSim 1.3.3, measured and
-  read from its source: below 1000 ft the intensities follow the wind at 20 ft, vertical
-  sigma_w = 0.1 W20 and horizontal sigma_u = sigma_v = 1.96 sigma_w, at h >= 10 ft above
-  sea level (it takes 10 ft for anything lower, so near the ground the scale lengths are
-  L_w = 3 m and L_u = 23 m); the filters' time constants are L / V with V the airspeed
-  relative to the mean wind, so at 3 m/s the horizontal turbulence wanders over ~8 s and the
-  vertical one changes in ~0.5 s, and with no airspeed (a hover in still air) it is off.
+  the seed and written into ``atmosphere/gust-*-fps``. JSBSim 1.3.3's Dryden follows
+  MIL-F-8785C's low-altitude model: the intensities follow the wind at 20 ft, vertical
+  sigma_w = 0.1 W20 and horizontal sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4,
+  with h the height above sea level in ft taken as at least 10 ft, so near the ground
+  sigma_u = 1.96 sigma_w and the scale lengths are L_w = 3 m, L_u = 23 m (measured here over
+  300 s at 3 m/s with W20 = 5 m/s: 0.50 m/s vertical, 1.0-1.1 m/s north and east). Its
+  filters' time constants are L / V, V the airspeed relative to the mean wind: at 3 m/s the
+  horizontal turbulence wanders over ~8 s, the vertical one changes in ~0.5 s, and with no
+  airspeed (a hover in still air) there is none. W20 scales it all linearly; no other scale
+  is applied (the near-ground vertical gusts, the violent part, barely move this vehicle:
+  its vertical drag is 0.1 N/(m/s)). Severity only matters above 1000 ft (but must be >= 1).
   Reset builds a new FGFDMExec (3 ms), so a run repeats exactly.
 """
 
@@ -418,7 +425,6 @@ def _contact_springs_n_per_m(model_file: Path) -> list[float]:
 
 QUAD_MODEL_NAME = "quad"
 QUAD_MODEL_FILE = CONFIGS_DIR / "aircraft" / QUAD_MODEL_NAME / f"{QUAD_MODEL_NAME}.xml"
-N_M_PER_LBF_FT = N_PER_LBF * M_PER_FT  # 1 N m = 0.737562149 lbf ft
 KG_M2_PER_SLUG_FT2 = KG_PER_SLUG * M_PER_FT**2
 TWO_PI = 2.0 * pi
 BUSS1 = 6.0  # JSBSim integrator id of Buss' first-order quaternion exponential
@@ -427,6 +433,8 @@ CENTRE, X_PAIR, Y_PAIR, Z_PAIR = 0, (1, 2), (3, 4), (5, 6)
 
 
 class Turbulence(enum.StrEnum):
+    """Continuous turbulence in ``WindConfig``."""
+
     NONE = "none"
     DRYDEN = "dryden"  # JSBSim's MIL-F-8785C Dryden model (atmosphere/turb-type 3)
 

@@ -405,6 +405,18 @@ def test_that_a_landed_vehicle_rests_on_its_skids_and_friction_holds_it_in_a_win
     assert max(abs(s.agl_m - still.rest_agl_m) for s in calm) < 1e-6
 
 
+def test_that_a_landed_vehicle_can_tip_over_a_skid_but_the_largest_moment_alone_cannot_lift_it() -> None:
+    """Rotating about the right skids needs m g x 0.15 m = 1.5 N m less what the thrust carries."""
+    vehicle = JSBSimMultirotor(MultirotorConfig(), flat, landed=True)
+    leaning = vehicle.advance(Actuators(2.0, (0.5, 0.0, 0.0)), 1000)  # 0.5 N m < (9.81 - 2) x 0.15
+    assert leaning.ground_contact and 0.0 < math.degrees(leaning.roll_rad) < 1.0  # it leans on its springs
+    vehicle.reset_landed()
+    states = [vehicle.step(Actuators(9.0, (0.3, 0.0, 0.0))) for _ in range(500)]  # 0.3 N m > 0.81 x 0.15
+    tipped = next(s for s in states if math.degrees(s.roll_rad) > 30.0)
+    assert tipped.ground_contact  # still on its right skids, rolling over them
+    assert abs(tipped.y_m) < 0.1
+
+
 def test_that_a_vehicle_landing_tilted_settles_level_on_its_skids() -> None:
     vehicle = JSBSimMultirotor(MultirotorConfig(), flat, altitude0_m=1.0)
     vehicle.reset(0.0, 0.3, roll0_rad=math.radians(15.0), pitch0_rad=math.radians(-10.0), thrust0_n=0.0)
