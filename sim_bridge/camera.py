@@ -1,11 +1,41 @@
 """The vehicle's downward camera, rendered over the terrain and its ground texture.
 
-World frame: x forward (the flight direction), y right, z up, metres. The vehicle flies
-along +x without roll or yaw; the camera looks straight down, its optical axis tilted
-forward by ``tilt_deg`` about the y axis. Image rows lie along the flight direction, row 0
-(the top) looking forward, so ground features move toward increasing row index as the
-vehicle flies on; column 0 looks left (-y). ``altitude_m`` is the camera's height above the
-datum z = 0 (the terrain's flat base), not above the ground below it.
+World frame: x forward (north, the flight direction, the terrain's x axis), y right (east),
+z up, metres: the NED frame of the vehicle with z flipped. ``altitude_m`` is the camera's
+height above the datum z = 0 (the terrain's flat base), not above the ground below it.
+
+Camera frame and mounting. The level camera looks straight down, image rows along the
+flight direction, row 0 (the top) looking forward, column 0 looking left (-y); so ground
+features move toward increasing row index as the vehicle flies on. On its mount the camera
+has the attitude ``tilt_deg`` (pitch: the optical axis turned forward from straight down)
+and ``mount_roll_deg`` (roll: turned to the left, i.e. the right side down, about the camera's
+forward axis) relative to the body, as ZYX Euler angles with yaw 0: ``R_body_cam =
+Ry(tilt) Rx(mount_roll)``, the convention of the vehicle's attitude (roll_rad positive right
+side down, pitch_rad positive nose up, FRD body). ``mount: body`` (the default) fixes the
+camera to the body, which has the vehicle's pitch and roll (``R_world_cam = Ry(pitch)
+Rx(roll) R_body_cam``); ``mount: gimbal`` keeps it level whatever the vehicle does (the
+render ignores the vehicle's pitch and roll; the mount angles still apply). Yaw is always 0:
+in SITL the course is along the terrain's x axis, and the rendering's one-ray-cast-per-row
+needs the image rows along it.
+
+Pitch is exact: it turns every row's ray about the y axis, so the ray of row r is at
+``theta_r + tilt + pitch`` from the nadir (equiangular: ``theta_r = (r_c - r) pitch_px``),
+ray-cast per sub-row as before. Roll is a small-angle model: it shifts the cross-track
+angle ``psi`` of every sample of sub-row q by ``delta_q = mount_roll cos a_q + roll cos b_q``
+(``a_q``, ``b_q``: the row's angle from the camera's and from the body's z axis, i.e.
+``theta_r`` and ``theta_r + tilt``), the exact first-order change of ``psi`` under those
+rotations. It keeps each row's rays in one vertical plane through the track, so a row still
+meets the ground at one x: the roll's along-track image motion (``-roll sin a tan psi``,
+antisymmetric about the centre column) and second-order terms are not rendered. Over a
+texture that varies along x only (sine, square) a roll does not show, except where it lifts
+rays above the horizon (``|psi - delta| >= 90 deg``: sky).
+
+Image motion of rotation, body-fixed camera (equiangular; ``pitch_px`` the pixel pitch in
+rad): a nose-up pitch rate q (rad/s) moves the image content toward increasing row index
+(down the image, as forward flight does) at ``q / pitch_px`` rows/s, at every pixel; a roll
+rate p (right side down) moves it toward increasing column index (to the right) at
+``p cos(theta_r + tilt) / pitch_px`` columns/s (``p / pitch_px`` at the nadir). A gimbal
+camera's image does not move with the vehicle's rotation.
 
 Rays. Equiangular: pixel (r, c) has along-track angle ``theta = (r_c - r) pitch`` and
 cross-track angle ``psi = (c - c_c) pitch`` (``r_c = (rows - 1) / 2``), direction
@@ -13,17 +43,22 @@ cross-track angle ``psi = (c - c_c) pitch`` (``r_c = (rows - 1) / 2``), directio
 point ``(u, v) = ((r_c - r) p, (c - c_c) p)`` of an image plane at unit distance,
 ``p = 2 tan(fov / 2) / rows``. Both are scaled so that the x and z parts depend on the row
 only (equiangular: ``(sin theta, tan psi, -cos theta)``), so one ray cast per row finds the
-ground x and the distance ``t``; the column then sees ``y = y0 + t tan_psi``.
+ground x and the distance ``t``; the column then sees ``y = y0 + t tan_psi`` (rolled:
+``y = y0 + t rho tan(atan(tan_psi / rho) - delta)``, ``rho`` the length of the row's scaled
+x-z ray, 1 for the equiangular camera).
 
 Acceptance. Each pixel integrates a Gaussian of FWHM ``acceptance_deg`` centred on its axis
 (not truncated at the pixel edge: to 3 sigma), by weighting ``supersample^2`` sub-samples per
 pixel on a grid extended beyond the image edge by the kernel's reach. The Gaussian is exact
 in angle for the equiangular eye; for the pinhole its width in pixels follows each row's and
-each column's local angular pitch (exact on the image axes, separable off them).
+each column's local angular pitch (exact on the image axes, separable off them). The
+acceptance is the camera's: the same weights at every attitude.
 
 Rays that miss the ground see ``SKY_INTENSITY``. Frames are ``clip(floor(255 (I + n) +
 0.5), 0, 255)`` with Gaussian noise ``n`` of std ``noise_std`` that is a pure function of
-(camera seed, frame index, pixel). A Camera holds scratch buffers: one per thread.
+(camera seed, frame index, pixel), whatever the attitude. At zero pitch and roll the frames
+are bit-identical to those of the renderer before it could rotate. A Camera holds scratch
+buffers: one per thread.
 """
 
 from __future__ import annotations
@@ -48,12 +83,18 @@ KERNEL_SIGMAS = 3.0  # the acceptance Gaussian is integrated to this many sigma
 MAX_SUPERSAMPLE = 8
 MAX_ACCEPTANCE_PITCHES = 8.0
 MAX_CROSS_DEG = 88.0  # the sampled cross-track field must stay inside +-this
+MAX_MOUNT_ROLL_DEG = 30.0  # the roll is a small-angle model (see the module docstring)
 LINE_SPAN = 8  # texels per sub-column the per-row blended line holds; rows spread wider are looked up directly
 
 
 class Projection(enum.StrEnum):
     EQUIANGULAR = geometry.EQUIANGULAR
     PINHOLE = geometry.PINHOLE
+
+
+class Mount(enum.StrEnum):
+    BODY = "body"  # fixed to the body: the camera pitches and rolls with the vehicle
+    GIMBAL = "gimbal"  # stabilised: the camera stays level whatever the vehicle's attitude
 
 
 @dataclass(frozen=True)
@@ -63,20 +104,23 @@ class CameraConfig:
     rows: int = geometry.DEFAULT_ROWS  # image rows lie along the flight direction; row 0 (image top) looks forward
     cols: int = geometry.DEFAULT_COLS  # col 0 is to the left (-y), increasing to the right (+y)
     projection: Projection = Projection.EQUIANGULAR
-    pixel_pitch_deg: float = geometry.DEFAULT_PIXEL_PITCH_DEG  # equiangular: constant degrees per pixel in both axes (like an insect eye)
+    pixel_pitch_deg: float = geometry.DEFAULT_PIXEL_PITCH_DEG  # equiangular: degrees per pixel in both axes (an insect eye)
     fov_deg: float = geometry.DEFAULT_FOV_DEG  # pinhole: field of view across the rows (square pixels)
     frame_rate_hz: float = geometry.DEFAULT_FRAME_RATE_HZ
-    tilt_deg: float = 0.0  # optical axis tilted forward from straight down (pitch only)
+    mount: Mount = Mount.BODY  # body: rotates with the vehicle; gimbal: stays level (ignores pitch and roll)
+    tilt_deg: float = 0.0  # mount pitch: optical axis tilted forward from straight down, deg
+    mount_roll_deg: float = 0.0  # mount roll: right side down (the view turned left), deg, within +-30
     acceptance_deg: float | None = None  # Gaussian FWHM; None: the pixel pitch; 0: point sampling
     supersample: int = 3  # sub-samples per pixel per axis integrating the acceptance function
     noise_std: float = 0.01  # Gaussian sensor noise, intensity units (0: none)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "projection", coerce_enum(Projection, self.projection, "projection"))
+        object.__setattr__(self, "mount", coerce_enum(Mount, self.mount, "mount"))
         for name in ("rows", "cols", "supersample"):
             value = getattr(self, name)
             require(isinstance(value, int) and not isinstance(value, bool), name, f"must be a whole number, got {value!r}")
-        for name in ("pixel_pitch_deg", "fov_deg", "frame_rate_hz", "tilt_deg", "noise_std", "acceptance_deg"):
+        for name in ("pixel_pitch_deg", "fov_deg", "frame_rate_hz", "tilt_deg", "mount_roll_deg", "noise_std", "acceptance_deg"):
             value = getattr(self, name)
             if value is None and name == "acceptance_deg":
                 continue
@@ -91,6 +135,11 @@ class CameraConfig:
         require(0 < self.fov_deg < 170, "fov_deg", f"must be in (0, 170), got {self.fov_deg}")
         require(self.frame_rate_hz > 0, "frame_rate_hz", f"must be > 0, got {self.frame_rate_hz}")
         require(-90 < self.tilt_deg < 90, "tilt_deg", f"must be in (-90, 90), got {self.tilt_deg}")
+        require(
+            abs(self.mount_roll_deg) <= MAX_MOUNT_ROLL_DEG,
+            "mount_roll_deg",
+            f"must be within +-{MAX_MOUNT_ROLL_DEG:g} (the roll is rendered as a small-angle shift), got {self.mount_roll_deg}",
+        )
         require(
             1 <= self.supersample <= MAX_SUPERSAMPLE, "supersample", f"must be in 1..{MAX_SUPERSAMPLE}, got {self.supersample}"
         )
@@ -148,6 +197,9 @@ class SamplingGrid:
     w_cols_t: NDArray[np.float32]  # (T, cols) weights of sub-columns c s + j for pixel column c
     centre_dir_x: NDArray[np.float64]  # (rows,) the pixel rows' centre rays
     centre_dir_z_down: NDArray[np.float64]
+    cos_cam: NDArray[np.float64]  # (Q,) cosine of each sub-row's ray angle from the camera's z axis (mount roll)
+    cos_body: NDArray[np.float64]  # (Q,) the same from the body's z axis, the tilt included (vehicle roll)
+    rho: NDArray[np.float64]  # (Q,) length of each sub-row's scaled x-z ray (1 for equiangular)
 
 
 def sampling_grid(config: CameraConfig) -> SamplingGrid:
@@ -185,6 +237,12 @@ def sampling_grid(config: CameraConfig) -> SamplingGrid:
     dir_x, dir_z = rays(sub_rows)
     cx, cz = rays(np.arange(rows, dtype=np.float64))
     if config.projection is Projection.EQUIANGULAR:
+        rho = np.ones_like(dir_x)
+        cos_cam = np.cos((r_c - sub_rows) * pitch)
+    else:
+        rho = np.sqrt(1.0 + ((r_c - sub_rows) * pitch) ** 2)  # the rotated (u, 1) keeps its length
+        cos_cam = 1.0 / rho
+    if config.projection is Projection.EQUIANGULAR:
         tan_psi = np.tan((sub_cols - c_c) * pitch)
     else:
         tan_psi = (sub_cols - c_c) * pitch
@@ -206,6 +264,9 @@ def sampling_grid(config: CameraConfig) -> SamplingGrid:
         w_cols_t=np.ascontiguousarray(weights(sigma_c).T, dtype=np.float32),
         centre_dir_x=np.ascontiguousarray(cx),
         centre_dir_z_down=np.ascontiguousarray(cz),
+        cos_cam=np.ascontiguousarray(cos_cam),
+        cos_body=np.ascontiguousarray(dir_z / rho),
+        rho=np.ascontiguousarray(rho),
     )
 
 
@@ -238,6 +299,8 @@ class Camera:
         p[rk.P_TP_MIN] = float(g.tan_psi.min())
         p[rk.P_TP_MAX] = float(g.tan_psi.max())
         p[rk.P_TY] = texture.shape[0]
+        p[rk.P_MOUNT_ROLL] = math.radians(config.mount_roll_deg)
+        p[rk.P_PSI_MAX] = math.atan(max(abs(p[rk.P_TP_MIN]), abs(p[rk.P_TP_MAX])))  # the rows' rho >= 1 only lowers it
         self._t_rows = np.empty(g.dir_x.size, np.float64)
         self._sub = np.empty((g.dir_x.size, g.tan_psi.size), np.float32)
         self._acc = np.empty(g.tan_psi.size, np.float32)
@@ -248,43 +311,65 @@ class Camera:
         self._noise = np.empty(config.rows * config.cols, np.float32)
         self._work = np.empty((5, (config.rows * config.cols + 1) // 2), np.float32)
         self._no_output = np.empty((0, 0), np.uint8)
+        q = g.dir_x.size
+        self._row_terms = np.ascontiguousarray(np.stack([g.cos_cam, g.cos_body, g.rho]))
+        self._row_scratch = np.empty((5, q), np.float64)  # the rows' pitched rays and roll coefficients
+        self._col_scratch = np.zeros((2, g.tan_psi.size), np.float32)  # a rolled row's texel weights and indices
+        self._gimbal = config.mount is Mount.GIMBAL
+        self._centre = np.empty((2, config.rows), np.float64)
 
-    def render(self, x_m: float, y_m: float, altitude_m: float, frame_index: int) -> NDArray[np.uint8]:
-        """One frame (rows, cols) uint8 with sensor noise, from the camera at (x, y, altitude)."""
+    def render(
+        self, x_m: float, y_m: float, altitude_m: float, frame_index: int, pitch_rad: float = 0.0, roll_rad: float = 0.0
+    ) -> NDArray[np.uint8]:
+        """One frame (rows, cols) uint8 with sensor noise, from the camera at (x, y, altitude).
+
+        ``pitch_rad`` (nose up positive) and ``roll_rad`` (right side down positive) are the
+        vehicle's attitude, yaw 0; a gimbal camera ignores them (see the module docstring).
+        """
         if frame_index < 0:
             raise ValueError(f"frame_index must be >= 0, got {frame_index}")
         out = np.empty(self.config.shape, np.uint8)
-        self._render(x_m, y_m, altitude_m, frame_index, out)
+        self._render(x_m, y_m, altitude_m, frame_index, pitch_rad, roll_rad, out)
         return out
 
-    def render_intensity(self, x_m: float, y_m: float, altitude_m: float) -> NDArray[np.float32]:
-        """The noise-free intensity image (rows, cols) float32, [0, 1]."""
-        self._render(x_m, y_m, altitude_m, 0, self._no_output)
+    def render_intensity(
+        self, x_m: float, y_m: float, altitude_m: float, pitch_rad: float = 0.0, roll_rad: float = 0.0
+    ) -> NDArray[np.float32]:
+        """The noise-free intensity image (rows, cols) float32, [0, 1]; attitude as for render."""
+        self._render(x_m, y_m, altitude_m, 0, pitch_rad, roll_rad, self._no_output)
         return self._img.copy()
 
-    def ground_x_m(self, x_m: float, altitude_m: float) -> NDArray[np.float64]:
-        """(rows,) ground x that each pixel row's centre ray meets; NaN where it sees sky."""
+    def ground_x_m(self, x_m: float, altitude_m: float, pitch_rad: float = 0.0) -> NDArray[np.float64]:
+        """(rows,) ground x that each pixel row's centre ray meets; NaN where it sees sky.
+
+        ``pitch_rad`` as for render (a gimbal camera ignores it); the roll does not move a
+        row's ground x in the small-angle roll model.
+        """
         t = np.empty(self.config.rows, np.float64)
         p = self._params
+        pitch_rad, _ = self._attitude(pitch_rad, 0.0)
+        cx, cz = rk.pitched_rows(pitch_rad, self.grid.centre_dir_x, self.grid.centre_dir_z_down, self._centre[0], self._centre[1])
         rk.cast_rows(
-            float(x_m),
-            float(altitude_m),
-            self.grid.centre_dir_x,
-            self.grid.centre_dir_z_down,
-            self._heights,
-            p[rk.P_HX0],
-            p[rk.P_INV_DX],
-            p[rk.P_H_MAX],
-            p[rk.P_SLOPE],
-            t,
+            float(x_m), float(altitude_m), cx, cz, self._heights, p[rk.P_HX0], p[rk.P_INV_DX], p[rk.P_H_MAX], p[rk.P_SLOPE], t
         )
-        return np.where(t < 0, np.nan, x_m + t * self.grid.centre_dir_x)
+        return np.where(t < 0, np.nan, x_m + t * cx)
 
-    def _render(self, x_m: float, y_m: float, altitude_m: float, frame_index: int, out: np.ndarray) -> None:
+    def _attitude(self, pitch_rad: float, roll_rad: float) -> tuple[float, float]:
+        """The camera's pitch and roll beyond its mount: the vehicle's (body), or 0 (gimbal)."""
+        if not (math.isfinite(pitch_rad) and math.isfinite(roll_rad)):
+            raise ValueError(f"pitch_rad and roll_rad must be finite, got {pitch_rad!r}, {roll_rad!r}")
+        if self._gimbal:
+            return 0.0, 0.0
+        return float(pitch_rad), float(roll_rad)
+
+    def _render(
+        self, x_m: float, y_m: float, altitude_m: float, frame_index: int, pitch_rad: float, roll_rad: float, out: np.ndarray
+    ) -> None:
         p = self._params
         p[rk.P_X0] = x_m
         p[rk.P_Y0] = y_m
         p[rk.P_Z0] = altitude_m
+        pitch_rad, roll_rad = self._attitude(pitch_rad, roll_rad)
         g = self.grid
         rk.render_frame(
             p,
@@ -306,4 +391,10 @@ class Camera:
             self._noise,
             self._work,
             out,
+            g.tan_psi,
+            self._row_terms,
+            self._row_scratch,
+            self._col_scratch,
+            pitch_rad,
+            roll_rad,
         )

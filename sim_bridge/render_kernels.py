@@ -2,17 +2,27 @@
 
 One call of :func:`render_frame` renders one frame:
 
-1. a ray cast per sub-sample row in the x-z plane: the terrain varies along x only and the
-   camera neither rolls nor yaws, so every ray of a row meets the ground at the same x
-   (ray directions are scaled so their x and z parts depend on the row only);
-2. the supersampled sub-image: per row, the texture's two columns around that ground x,
-   then per sub-column ``y = y0 + t * tan_psi`` and a bilinear periodic lookup (a texture
-   that varies along x only needs one value per row: :func:`_grating_frame`);
-3. the separable acceptance filter: rows first (contiguous runs), then columns over a
+1. the attitude: the sub-rows' rays rotated by the camera's pitch (a rotation in the x-z
+   plane, exact), and per sub-row the cross-track angle shift ``delta`` of the roll (the
+   small-angle model of ``sim_bridge/camera.py``);
+2. a ray cast per sub-sample row in the x-z plane: the terrain varies along x only and the
+   camera does not yaw (its roll is modelled as a cross-track shift), so every ray of a row
+   meets the ground at the same x (ray directions are scaled so their x and z parts depend
+   on the row only);
+3. the supersampled sub-image: per row, the texture's two columns around that ground x,
+   then per sub-column ``y = y0 + t * s`` and a bilinear periodic lookup, where ``s`` is the
+   sub-column's ``tan_psi`` (unrolled rows) or ``rho tan(atan(tan_psi / rho) - delta)`` (rolled
+   rows; ``rho`` the length of the row's scaled x-z ray); a texture that varies along x only
+   needs one value per row (:func:`_grating_frame`), unless a roll lifts some rays above the
+   horizon;
+4. the separable acceptance filter: rows first (contiguous runs), then columns over a
    sub-image stored by column phase (sub-column ``m * s + k`` at ``k * M + m``), so each tap
    of the column pass reads a contiguous run too;
-4. optionally sensor noise from a counter-based RNG (splitmix64 + Box-Muller) keyed by
+5. optionally sensor noise from a counter-based RNG (splitmix64 + Box-Muller) keyed by
    (seed, frame index, pixel), and quantisation to uint8.
+
+At zero pitch and roll steps 1 and 3 take exactly the arithmetic of the unrotated camera, so
+its frames are bit-identical to those of the renderer before it could rotate.
 
 As in ``avdm_uav/model/kernels.py``, inner loops run over 1-D slices indexed from zero with
 float32 constants and no per-element branches, so LLVM vectorises them.
@@ -42,7 +52,12 @@ P_NOISE_STD = 12  # sensor noise, intensity units
 P_TP_MIN = 13  # the lowest and highest tan_psi of the sub-columns
 P_TP_MAX = 14
 P_TY = 15  # texels of the tile along y (the padded texel array may be wider)
-N_PARAMS = 16
+P_MOUNT_ROLL = 16  # the camera's roll on its mount (right side down positive), rad
+P_PSI_MAX = 17  # the largest |cross-track angle| of the sub-columns, rad
+N_PARAMS = 18
+
+ROLL_LINE_MIN_DEN = 1e-3  # a rolled row takes the blended line only if cos(psi - delta) / cos(psi) stays above this
+ROLL_MAX_S = 1e4  # rolled rays nearer the horizon than atan(1e4) (0.006 deg) are looked up there
 
 MAX_STEPS = 4096  # ray-march iterations before a grazing ray settles for where it is
 
@@ -112,6 +127,60 @@ def cast_rows(x0, z0, dir_x, dir_z, heights, hx0, inv_dx, h_max, max_slope, t_ou
 
 
 @nb.njit(cache=True, nogil=True)
+def pitched_rows(pitch, dir_x, dir_z, out_x, out_z):  # pragma: no cover - compiled
+    """The rows' rays rotated by ``pitch`` (rad, nose up): (dir_x, dir_z) themselves at 0.
+
+    A nose-up pitch turns a downward ray forward: angle from the nadir ``a -> a + pitch``,
+    ``(sin a, cos a) -> (sin(a + pitch), cos(a + pitch))``, exact for any scaled ray.
+    """
+    if pitch == 0.0:
+        return dir_x, dir_z
+    c = np.cos(pitch)
+    s = np.sin(pitch)
+    for q in range(dir_x.shape[0]):
+        out_x[q] = dir_x[q] * c + dir_z[q] * s
+        out_z[q] = dir_z[q] * c - dir_x[q] * s
+    return out_x, out_z
+
+
+@nb.njit(cache=True, nogil=True)
+def _roll_rows(p, roll, cos_cam, cos_body, rho, ra, rb, rc, grating):  # pragma: no cover - compiled
+    """Per sub-row roll coefficients; returns (any row rolled, any sample above the horizon).
+
+    Row q's cross-track shift is ``delta = mount_roll cos_cam[q] + roll cos_body[q]`` (rad; the
+    first-order change of a ray's angle out of the x-z plane under a roll about the camera's
+    or the body's x axis is minus the roll times the cosine of the ray's angle from that
+    frame's z axis). A sub-column with ``s = tan_psi`` then sees
+    ``s' = (s ra - rb) / (ra + s rc)`` with ``ra = cos delta``, ``rb = rho sin delta``,
+    ``rc = sin delta / rho``, and the sky where ``ra + s rc <= 0`` (``cos(psi - delta) <= 0``).
+    A ``grating`` (varying along x only) does not need the coefficients unless some
+    ``|delta| + P_PSI_MAX`` reaches 90 deg: then they are left unset and the sky is False.
+    """
+    mount = p[P_MOUNT_ROLL]
+    if mount == 0.0 and roll == 0.0:
+        return False, False
+    if grating:
+        d_max = 0.0
+        for q in range(ra.shape[0]):
+            d_max = max(d_max, abs(mount * cos_cam[q] + roll * cos_body[q]))
+        if d_max + p[P_PSI_MAX] < 0.5 * np.pi - 1e-9:
+            return True, False
+    tp_lo = p[P_TP_MIN]
+    tp_hi = p[P_TP_MAX]
+    sky = False
+    for q in range(ra.shape[0]):
+        d = mount * cos_cam[q] + roll * cos_body[q]
+        cd = np.cos(d)
+        sd = np.sin(d)
+        ra[q] = cd
+        rb[q] = rho[q] * sd
+        rc[q] = sd / rho[q]
+        if cd + tp_lo * rc[q] <= 0.0 or cd + tp_hi * rc[q] <= 0.0:
+            sky = True
+    return True, sky
+
+
+@nb.njit(cache=True, nogil=True)
 def _texel_x(p, t, dir_x, tx):  # pragma: no cover - compiled
     """(column i, weight of column i + 1) of the texture at a row's ground x."""
     u = (p[P_X0] + t * dir_x + p[P_ORIGIN_X]) * p[P_INV_TX]
@@ -149,7 +218,7 @@ def _grating_frame(p, t_rows, dir_x, texels, s, w_rows, vals, img):  # pragma: n
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
-def _sample_rows(p, t_rows, dir_x, tp_rel, texels, line, sub):  # pragma: no cover - compiled
+def _sample_rows(p, t_rows, dir_x, tp_rel, texels, line, sub, rolled, tp, ra, rb, rc, cols):  # pragma: no cover - compiled
     """sub[q, :] = a 2-D texture along sub-row q's ground line (columns in tp_rel's order).
 
     ``tp_rel`` is each sub-column's tan_psi minus the lowest, ``p[P_TP_MIN]``.
@@ -157,6 +226,8 @@ def _sample_rows(p, t_rows, dir_x, tp_rel, texels, line, sub):  # pragma: no cov
     per row into ``line`` (contiguous, vectorised) over the span of texels the row's
     samples reach, unwrapped; each sample is then a linear lookup in ``line``. Rows whose
     span exceeds ``line`` (far, grazing rows) take the direct bilinear, wrapped lookup.
+    If ``rolled``, rows with a roll shift (``ra, rb, rc`` of :func:`_roll_rows`) go to
+    :func:`_sample_rolled_row` with ``tp``, the sub-columns' tan_psi (``cols``: its scratch).
     """
     tx = texels.shape[0] - 1
     ty = int(p[P_TY])
@@ -178,6 +249,9 @@ def _sample_rows(p, t_rows, dir_x, tp_rel, texels, line, sub):  # pragma: no cov
         i, fx = _texel_x(p, t, dir_x[q], tx)
         col0 = texels[i]
         col1 = texels[i + 1]
+        if rolled and (ra[q] != 1.0 or rc[q] != 0.0):
+            _sample_rolled_row(p, t, col0, col1, fx, tp, ra[q], rb[q], rc[q], line, cols, row)
+            continue
         vb = (p[P_Y0] + p[P_ORIGIN_Y]) * p[P_INV_TY]  # texel coordinate of the camera's y
         st = t * p[P_INV_TY]  # texels per unit of tan_psi
         v_first = vb + st * tp_lo
@@ -218,6 +292,105 @@ def _sample_rows(p, t_rows, dir_x, tp_rel, texels, line, sub):  # pragma: no cov
             a = a0 + fx * (col1[j] - a0)
             b = b0 + fx * (col1[j + 1] - b0)
             row[c] = a + fy * (b - a)
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True, error_model="numpy")  # no zero-division checks: vectorised
+def _sample_rolled_row(p, t, col0, col1, fx, tp, ra, rb, rc, line, cols, row):  # pragma: no cover - compiled
+    """row[c] = the texture along one rolled sub-row's ground line (columns in tp's order).
+
+    Sub-column c sees ``y = y0 + t s'``, ``s' = (tp[c] ra - rb) / (ra + tp[c] rc)`` (see
+    :func:`_roll_rows`), increasing with tp. As in :func:`_sample_rows`: through the blended
+    line when every sample sees the ground and the span fits, else the direct bilinear,
+    wrapped lookup, with the sky where ``ra + tp[c] rc <= 0``. Two passes: each sample's
+    texel index and weight into ``cols`` ((2, NC) float32 scratch: weights, indices as
+    uint32; no lookups, so vectorised), then the lookups.
+    """
+    ty = int(p[P_TY])
+    nc = tp.shape[0]
+    fys = cols[0]
+    js = cols[1].view(np.uint32)
+    fty = np.float32(ty)
+    rty = np.float32(1.0 / ty)
+    sky = np.float32(p[P_SKY])
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    tp_lo = p[P_TP_MIN]
+    tp_hi = p[P_TP_MAX]
+    vb = (p[P_Y0] + p[P_ORIGIN_Y]) * p[P_INV_TY]  # texel coordinate of the camera's y
+    st = t * p[P_INV_TY]  # texels per unit of s'
+    st32 = np.float32(st)
+    a32 = np.float32(ra)
+    b32 = np.float32(rb)
+    c32 = np.float32(rc)
+    den_lo = ra + tp_lo * rc
+    den_hi = ra + tp_hi * rc
+    if den_lo > ROLL_LINE_MIN_DEN and den_hi > ROLL_LINE_MIN_DEN:
+        s_lo = (tp_lo * ra - rb) / den_lo
+        s_hi = (tp_hi * ra - rb) / den_hi
+        v_first = vb + st * s_lo
+        j_first = np.floor(v_first)
+        span = int(np.floor(vb + st * s_hi) - j_first) + 2
+        if span <= line.shape[0] - 8:
+            js0 = min(int(j_first - np.floor(j_first / ty) * ty), ty - 1)  # wrapped start
+            k = 0
+            while k < span:
+                run = min(span - k, ty - js0)
+                a0 = col0[js0 : js0 + run]
+                a1 = col1[js0 : js0 + run]
+                dst = line[k : k + run]
+                for m in range(run):
+                    dst[m] = a0[m] + fx * (a1[m] - a0[m])
+                k += run
+                js0 = 0
+            # v in [0, span - 1) up to rounding, clamped: the denominators stay above
+            # ROLL_LINE_MIN_DEN, so every s' is finite. ``line`` has 8 spare, finite slots.
+            off = np.float32(v_first - j_first)
+            lo32 = np.float32(s_lo)
+            v_max = np.float32(span - 1)
+            for c in range(nc):
+                s = tp[c]
+                v = off + st32 * ((s * a32 - b32) / (a32 + s * c32) - lo32)
+                v = v if v > zero else zero
+                v = v if v < v_max else v_max
+                j = np.uint32(v)
+                js[c] = j
+                fys[c] = v - np.float32(j)
+            for c in range(nc):
+                j = js[c]
+                fy = fys[c]
+                a = line[j]
+                row[c] = a + fy * (line[j + np.uint32(1)] - a)
+            return
+    vb32 = np.float32(vb - np.floor(vb / ty) * ty)
+    s_max = np.float32(ROLL_MAX_S)
+    top = np.float32(ty - 1)
+    above = np.float32(2.0)  # a weight that marks the sky
+    for c in range(nc):
+        s = tp[c]
+        den = a32 + s * c32
+        ground = den > zero
+        sr = (s * a32 - b32) / (den if ground else one)
+        sr = sr if sr > -s_max else -s_max
+        sr = sr if sr < s_max else s_max
+        v = vb32 + st32 * sr
+        v = v - np.floor(v * rty) * fty  # [0, ty] up to rounding
+        v = v if v > zero else zero
+        vj = np.floor(v)
+        vj = vj if vj < top else top
+        fy = v - vj
+        fy = fy if fy < one else one
+        js[c] = np.uint32(vj)
+        fys[c] = fy if ground else above
+    for c in range(nc):
+        j = js[c]
+        fy = fys[c]
+        ground = fy <= one
+        fy = fy if ground else zero
+        a0 = col0[j]
+        b0 = col0[j + np.uint32(1)]
+        a = a0 + fx * (col1[j] - a0)
+        b = b0 + fx * (col1[j + np.uint32(1)] - b0)
+        row[c] = a + fy * (b - a) if ground else sky
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
@@ -412,17 +585,33 @@ def render_frame(
     noise,
     work,
     out,
+    tp,
+    row_terms,
+    row_scratch,
+    col_scratch,
+    pitch,
+    roll,
 ):  # pragma: no cover - compiled
     """One frame: ``img`` (float32, noise-free) and, if ``out.size``, ``out`` (uint8).
 
-    ``t_rows``, ``line``, ``sub``, ``acc``, ``noise`` and ``work`` are scratch; the noise is
-    a pure function of (seed, frame_index, pixel).
+    ``pitch`` and ``roll`` (rad) are the camera's attitude beyond its mount (0 for a level
+    camera). ``dir_x, dir_z`` are the level camera's sub-row rays, ``tp`` the sub-columns' tan_psi (by
+    phase), ``row_terms`` (3, Q): per sub-row the cosines of the rays' angles from the
+    camera's and the body's z axes and the rays' x-z lengths (see :func:`_roll_rows`).
+    ``t_rows``, ``line``, ``sub``, ``acc``, ``noise``, ``work``, ``row_scratch`` (5, Q) float64
+    and ``col_scratch`` (2, NC) float32 are scratch; the noise is a pure function of (seed, frame_index, pixel).
     """
-    cast_rows(p[P_X0], p[P_Z0], dir_x, dir_z, heights, p[P_HX0], p[P_INV_DX], p[P_H_MAX], p[P_SLOPE], t_rows)
-    if p[P_TY] == 1.0:  # one texel tall: varies along x only
-        _grating_frame(p, t_rows, dir_x, texels, s, w_rows, line, img)
+    dx, dz = pitched_rows(pitch, dir_x, dir_z, row_scratch[0], row_scratch[1])
+    ra = row_scratch[2]
+    rb = row_scratch[3]
+    rc = row_scratch[4]
+    grating = p[P_TY] == 1.0  # one texel tall: varies along x only
+    rolled, sky_cols = _roll_rows(p, roll, row_terms[0], row_terms[1], row_terms[2], ra, rb, rc, grating)
+    cast_rows(p[P_X0], p[P_Z0], dx, dz, heights, p[P_HX0], p[P_INV_DX], p[P_H_MAX], p[P_SLOPE], t_rows)
+    if grating and not sky_cols:  # one texel tall: varies along x only (a roll does not show)
+        _grating_frame(p, t_rows, dx, texels, s, w_rows, line, img)
     else:
-        _sample_rows(p, t_rows, dir_x, tp_rel, texels, line, sub)
+        _sample_rows(p, t_rows, dx, tp_rel, texels, line, sub, rolled, tp, ra, rb, rc, col_scratch)
         _filter(sub, s, w_rows, w_cols_t, acc, img)
     if out.size > 0:
         std = p[P_NOISE_STD]
