@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from avdm_common import cv
+from avdm_common.configio import build
 from avdm_common.errors import ConfigError
-from sim_bridge.camera import FWHM_PER_SIGMA, SKY_INTENSITY, Camera, CameraConfig, Projection
+from sim_bridge.camera import FWHM_PER_SIGMA, SKY_INTENSITY, Camera, CameraConfig, Mount, Projection
 from sim_bridge.terrain import Terrain, TerrainConfig, TerrainKind
 from sim_bridge.textures import GroundTexture, TextureConfig, TextureKind
 
@@ -266,6 +267,12 @@ def test_that_a_uniform_field_stays_uniform_through_the_acceptance_filter() -> N
         ({"fov_deg": 175.0}, "fov_deg"),
         ({"frame_rate_hz": 0.0}, "frame_rate_hz"),
         ({"tilt_deg": 90.0}, "tilt_deg"),
+        ({"tilt_deg": "ahead"}, "tilt_deg"),
+        ({"mount": "tripod"}, "mount"),
+        ({"mount_roll_deg": 31.0}, "mount_roll_deg"),
+        ({"mount_roll_deg": -45.0}, "mount_roll_deg"),
+        ({"mount_roll_deg": float("nan")}, "mount_roll_deg"),
+        ({"mount_roll_deg": True}, "mount_roll_deg"),
         ({"acceptance_deg": -0.5}, "acceptance_deg"),
         ({"acceptance_deg": 50.0}, "acceptance_deg"),
         ({"supersample": 0}, "supersample"),
@@ -371,6 +378,236 @@ def _zero_attitude_frame_hashes(tmp_path: Path) -> dict[str, str]:
 
 def test_that_frames_at_zero_attitude_are_the_recorded_ones(tmp_path: Path) -> None:
     assert _zero_attitude_frame_hashes(tmp_path) == ZERO_ATTITUDE_HASHES
+
+
+# ---------------------------------------------------------------------------------------
+# Attitude: pitch (exact per row), roll (a small-angle cross-track shift), the mount
+
+
+def _equiangular_ground(
+    config: CameraConfig, x0: float, y0: float, h: float, pitch_rad: float, roll_rad: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, y, sky) per pixel over flat ground, the module docstring's model for the equiangular camera.
+
+    Row r looks at theta_r + tilt + pitch from the nadir; column c at psi_c - delta_r across
+    the track, delta_r = mount_roll cos(theta_r) + roll cos(theta_r + tilt); t = h / cos(along).
+    """
+    theta, psi = _angles(config)
+    tilt, mount = math.radians(config.tilt_deg), math.radians(config.mount_roll_deg)
+    along = theta + tilt + pitch_rad
+    delta = mount * np.cos(theta) + roll_rad * np.cos(theta + tilt)
+    across = psi[None, :] - delta[:, None]
+    x = x0 + h * np.tan(along)[:, None] + 0 * across
+    y = y0 + h * np.tan(across) / np.cos(along)[:, None]
+    sky = (np.abs(across) >= math.pi / 2) | (along[:, None] >= math.pi / 2)
+    return x, y, sky
+
+
+@pytest.mark.parametrize("h", [0.4, 1.5, 8.0])  # 8 m: the direct lookup of far rows
+@pytest.mark.parametrize(
+    ("pitch_deg", "roll_deg", "tilt_deg", "mount_roll_deg"),
+    [(12.0, 0.0, 0.0, 0.0), (-20.0, 0.0, 15.0, 0.0), (0.0, 7.0, 0.0, 0.0), (-6.0, -11.0, 10.0, 4.0)],
+)
+def test_that_a_rotated_camera_renders_flat_ground_as_its_model(
+    snow: GroundTexture, h: float, pitch_deg: float, roll_deg: float, tilt_deg: float, mount_roll_deg: float
+) -> None:
+    config = CameraConfig(tilt_deg=tilt_deg, mount_roll_deg=mount_roll_deg, **POINT)
+    x0, y0 = 2.3, 0.7
+    pitch, roll = math.radians(pitch_deg), math.radians(roll_deg)
+    x, y, sky = _equiangular_ground(config, x0, y0, h, pitch, roll)
+    assert not sky.any()
+    img = Camera(config, FLAT, snow).render_intensity(x0, y0, h, pitch_rad=pitch, roll_rad=roll)
+    assert np.abs(img - snow.sample(x, y)).max() < 1e-4
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 20.0])
+@pytest.mark.parametrize("pitch_deg", [-25.0, 8.0, 30.0])
+def test_that_a_pitched_camera_sees_the_ground_at_altitude_tan_row_angle_plus_pitch(
+    snow: GroundTexture, tilt_deg: float, pitch_deg: float
+) -> None:
+    config = CameraConfig(tilt_deg=tilt_deg, **POINT)
+    cam = Camera(config, FLAT, snow)
+    h, x0 = 1.3, 4.0
+    theta, _ = _angles(config)
+    along = theta + math.radians(tilt_deg + pitch_deg)
+    seen = np.abs(along) < math.radians(85)
+    up = np.abs(along) > math.radians(90.5)
+    ground = cam.ground_x_m(x0, h, pitch_rad=math.radians(pitch_deg))
+    assert seen.sum() > 20 and np.all(np.isnan(ground[up])) and not np.isnan(ground[seen]).any()
+    assert np.abs(ground[seen] - (x0 + h * np.tan(along[seen]))).max() < 1e-9
+    # the same rays as a camera mounted with that much more tilt, over a mountain too
+    terrain = Terrain(TerrainConfig(kind=TerrainKind.MOUNTAIN, peak_height_m=2.0), seed=1)
+    if abs(tilt_deg + pitch_deg) < 90:
+        tilted = Camera(CameraConfig(tilt_deg=tilt_deg + pitch_deg, **POINT), terrain, snow)
+        for x in (3.0, 11.5, 27.0):
+            z = terrain.height_m(x) + 0.6
+            a = Camera(config, terrain, snow).ground_x_m(x, z, pitch_rad=math.radians(pitch_deg))
+            b = tilted.ground_x_m(x, z)
+            assert np.array_equal(np.isnan(a), np.isnan(b))
+            assert np.nanmax(np.abs(a - b)) < 1e-9
+
+
+def test_that_a_pinhole_camera_pitches_and_rolls_as_its_model(snow: GroundTexture) -> None:
+    config = CameraConfig(projection=Projection.PINHOLE, fov_deg=90.0, tilt_deg=10.0, **POINT)
+    h, x0, y0 = 1.0, -3.0, 0.25
+    pitch, roll = math.radians(-8.0), math.radians(6.0)
+    p = 2 * math.tan(math.radians(45.0)) / config.rows
+    u = ((config.rows - 1) / 2 - np.arange(config.rows))[:, None] * p
+    v = (np.arange(config.cols) - (config.cols - 1) / 2)[None, :] * p
+    tau = math.radians(config.tilt_deg)
+    bx, bz = u * math.cos(tau) + math.sin(tau), math.cos(tau) - u * math.sin(tau)  # the mounted ray (u, v, -1)
+    wx, wz = bx * math.cos(pitch) + bz * math.sin(pitch), bz * math.cos(pitch) - bx * math.sin(pitch)
+    rho = np.sqrt(1 + u * u)
+    delta = roll * bz / rho  # the roll times the cosine of the row's angle from the body's z axis
+    across = rho * np.tan(np.arctan(v / rho) - delta)
+    x = x0 + h * wx / wz + 0 * v
+    y = y0 + h * across / wz
+    img = Camera(config, FLAT, snow).render_intensity(x0, y0, h, pitch_rad=pitch, roll_rad=roll)
+    assert np.abs(img - snow.sample(x, y)).max() < 1e-4
+
+
+def test_that_a_roll_turns_the_nadir_row_exactly_across_the_track(snow: GroundTexture) -> None:
+    config = CameraConfig(rows=65, **POINT)  # row 32 looks straight down
+    h, y0 = 1.1, -0.4
+    _, psi = _angles(config)
+    for roll_deg in (-15.0, 3.0, 25.0):
+        roll = math.radians(roll_deg)
+        row = Camera(config, FLAT, snow).render_intensity(1.0, y0, h, roll_rad=roll)[32]
+        exact = snow.sample(np.full(psi.size, 1.0), y0 + h * np.tan(psi - roll))  # the ray rotated about the x axis
+        assert np.abs(row - exact).max() < 1e-4
+
+
+def test_that_rays_a_roll_lifts_above_the_horizon_see_the_sky(snow: GroundTexture) -> None:
+    config = CameraConfig(**POINT)
+    roll = math.radians(40.0)  # the left columns of the rows near the nadir look past the horizon
+    x, y, sky = _equiangular_ground(config, 0.5, 0.0, 1.0, 0.0, roll)
+    assert 20 < sky.sum() < 200 and not sky[:, 10:].any()
+    img = Camera(config, FLAT, snow).render_intensity(0.5, 0.0, 1.0, roll_rad=roll)
+    assert np.all(img[sky] == np.float32(SKY_INTENSITY))
+    near = ~sky & (np.abs(np.arctan(np.tan(_angles(config)[1])[None, :]) - roll) < math.radians(80))
+    assert np.abs(img[near] - snow.sample(x[near], y[near])).max() < 1e-4
+    # a grating does not show the roll, but it does show the sky
+    tex = GroundTexture(TextureConfig(kind=TextureKind.SINE, period_m=0.4), seed=2)
+    level = Camera(config, FLAT, tex).render_intensity(0.5, 0.0, 1.0)
+    assert np.array_equal(Camera(config, FLAT, tex).render_intensity(0.5, 0.0, 1.0, roll_rad=math.radians(5.0)), level)
+    rolled = Camera(config, FLAT, tex).render_intensity(0.5, 0.0, 1.0, roll_rad=roll)
+    assert np.all(rolled[sky] == np.float32(SKY_INTENSITY))
+    assert np.abs(rolled[~sky] - level[~sky]).max() < 1e-5
+
+
+def _image_shift_px(before: np.ndarray, after: np.ndarray, axis: int, margin: int = 8) -> float:
+    """The shift s (pixels along axis) with after[i + s] ~ before[i]: the peak of the normalised
+    cross-correlation over whole-pixel lags, refined by a parabola through its neighbours."""
+    n = before.shape[axis]
+    a = np.take(before, range(margin, n - margin), axis=axis).astype(np.float64)
+    a -= a.mean()
+    lags = np.arange(-margin + 1, margin)
+    score = []
+    for k in lags:
+        b = np.take(after, range(margin + k, n - margin + k), axis=axis).astype(np.float64)
+        b -= b.mean()
+        score.append(float((a * b).sum() / math.sqrt((a * a).sum() * (b * b).sum())))
+    i = int(np.argmax(score))
+    assert 0 < i < len(score) - 1
+    left, mid, right = score[i - 1], score[i], score[i + 1]
+    return float(lags[i] + 0.5 * (left - right) / (left - 2 * mid + right))
+
+
+@pytest.mark.parametrize("steps_px", [1.0, 1.6, -2.3])
+def test_that_a_nose_up_pitch_moves_the_image_toward_increasing_row_index(snow: GroundTexture, steps_px: float) -> None:
+    """Body-fixed camera: a pitch step dq shifts the image by dq / pixel pitch rows, + for nose up."""
+    config = CameraConfig(noise_std=0.0)  # the default acceptance
+    cam = Camera(config, FLAT, snow)
+    dq = math.radians(steps_px * config.pixel_pitch_deg)
+    before = cam.render_intensity(3.0, 0.2, 1.0)
+    after = cam.render_intensity(3.0, 0.2, 1.0, pitch_rad=dq)
+    assert _image_shift_px(before, after, axis=0) == pytest.approx(steps_px, abs=0.08)
+    if steps_px == 1.0:  # a whole pixel: every row sees what its upper neighbour saw
+        assert np.abs(after[1:] - before[:-1]).max() < 1e-5
+
+
+@pytest.mark.parametrize("steps_px", [1.0, 1.6, -2.3])
+def test_that_a_right_side_down_roll_moves_the_image_toward_increasing_column_index(snow: GroundTexture, steps_px: float) -> None:
+    """Body-fixed camera: a roll step dp shifts the rows near the nadir by dp cos(theta) / pitch columns."""
+    config = CameraConfig(noise_std=0.0)
+    cam = Camera(config, FLAT, snow)
+    dp = math.radians(steps_px * config.pixel_pitch_deg)
+    rows = slice(28, 38)  # within 9 deg of the nadir
+    before = cam.render_intensity(3.0, 0.2, 1.0)[rows]
+    after = cam.render_intensity(3.0, 0.2, 1.0, roll_rad=dp)[rows]
+    theta, _ = _angles(config)
+    expected = steps_px * float(np.mean(np.cos(theta[rows])))
+    assert _image_shift_px(before, after, axis=1) == pytest.approx(expected, abs=0.08)
+    far = slice(2, 12)  # 53-64 deg ahead: cos(theta) ~ 0.5, half the shift
+    shift_far = _image_shift_px(
+        cam.render_intensity(3.0, 0.2, 1.0)[far], cam.render_intensity(3.0, 0.2, 1.0, roll_rad=dp)[far], axis=1
+    )
+    assert shift_far == pytest.approx(steps_px * float(np.mean(np.cos(theta[far]))), abs=0.1)
+
+
+def test_that_a_gimbal_camera_ignores_the_attitude(snow: GroundTexture) -> None:
+    body = Camera(CameraConfig(tilt_deg=10.0), FLAT, snow, seed=4)
+    gimbal = Camera(CameraConfig(tilt_deg=10.0, mount="gimbal"), FLAT, snow, seed=4)
+    level = body.render(1.0, 0.5, 1.2, 6)
+    assert np.array_equal(gimbal.render(1.0, 0.5, 1.2, 6, pitch_rad=0.3, roll_rad=-0.2), level)
+    assert np.array_equal(gimbal.render_intensity(1.0, 0.5, 1.2, 0.3, -0.2), body.render_intensity(1.0, 0.5, 1.2))
+    assert np.array_equal(gimbal.ground_x_m(1.0, 1.2, pitch_rad=0.3), body.ground_x_m(1.0, 1.2), equal_nan=True)
+    assert not np.array_equal(body.render(1.0, 0.5, 1.2, 6, pitch_rad=0.3, roll_rad=-0.2), level)
+
+
+def test_that_a_mount_roll_is_a_body_roll_when_the_camera_is_not_tilted(snow: GroundTexture) -> None:
+    mounted = Camera(CameraConfig(mount_roll_deg=6.0, noise_std=0.0), FLAT, snow)
+    body = Camera(CameraConfig(noise_std=0.0), FLAT, snow)
+    assert np.array_equal(
+        mounted.render_intensity(1.0, 0.0, 1.0), body.render_intensity(1.0, 0.0, 1.0, roll_rad=math.radians(6.0))
+    )
+    both = mounted.render_intensity(1.0, 0.0, 1.0, roll_rad=math.radians(-6.0))  # the vehicle rolls it back level
+    assert np.abs(both - body.render_intensity(1.0, 0.0, 1.0)).max() < 1e-5
+
+
+def test_that_a_pitched_camera_keeps_its_gaussian_acceptance(fine_sine: GroundTexture) -> None:
+    """Near the ground's nadir a pitched camera's sine amplitude drops by the same Gaussian transfer."""
+    h, x0, period = 2.0, 0.3, fine_sine.config.period_m
+    config = CameraConfig(noise_std=0.0)
+    theta, _ = _angles(config)
+    pitch = math.radians(10.0)  # 5 rows: the nadir is at row 37.5
+    rows = slice(31, 45)
+    x = x0 + h * np.tan(theta[rows] + pitch) + fine_sine.origin_x_m
+    design = np.stack([np.ones(x.size), np.sin(2 * np.pi * x / period), np.cos(2 * np.pi * x / period)], axis=1)
+    column = Camera(config, FLAT, fine_sine).render_intensity(x0, 0.0, h, pitch_rad=pitch)[rows, 30]
+    coef, *_ = np.linalg.lstsq(design, column, rcond=None)
+    sigma_rad = math.radians(2.0) / FWHM_PER_SIGMA
+    gaussian = math.exp(-2 * math.pi**2 * sigma_rad**2 * (h / period) ** 2)
+    assert math.hypot(coef[1], coef[2]) / (B * C / (1 + C)) == pytest.approx(gaussian, abs=0.015)
+
+
+def test_that_the_noise_of_a_frame_does_not_depend_on_the_attitude(snow: GroundTexture) -> None:
+    cam = Camera(CameraConfig(noise_std=0.02), FLAT, snow, seed=3)
+    residuals = []
+    for pitch, roll in ((0.0, 0.0), (0.15, -0.1)):
+        clean = 255.0 * cam.render_intensity(0.0, 0.0, 1.0, pitch, roll).astype(np.float64)
+        residuals.append((cam.render(0.0, 0.0, 1.0, 5, pitch, roll) - clean, (clean > 20) & (clean < 235)))
+    (a, ok_a), (b, ok_b) = residuals
+    inside = ok_a & ok_b
+    assert np.abs(a - b)[inside].max() <= 1.0 + 1e-6  # the same noise, rounded around other intensities
+    assert np.corrcoef(a[inside], b[inside])[0, 1] > 0.99
+    assert a[inside].std() == pytest.approx(255 * 0.02, rel=0.05)
+
+
+def test_that_a_non_finite_attitude_is_refused(snow: GroundTexture) -> None:
+    cam = Camera(CameraConfig(), FLAT, snow)
+    with pytest.raises(ValueError, match="pitch_rad and roll_rad must be finite"):
+        cam.render(0.0, 0.0, 1.0, 0, pitch_rad=float("nan"))
+    with pytest.raises(ValueError, match="pitch_rad and roll_rad must be finite"):
+        cam.render_intensity(0.0, 0.0, 1.0, roll_rad=float("inf"))
+
+
+def test_that_the_mounting_keys_load_from_a_scenario_section() -> None:
+    config = build(CameraConfig, {"mount": "gimbal", "tilt_deg": 12.5, "mount_roll_deg": -3})
+    assert (config.mount, config.tilt_deg, config.mount_roll_deg) == (Mount.GIMBAL, 12.5, -3)
+    assert CameraConfig().mount is Mount.BODY
+    with pytest.raises(ConfigError, match=r"^mount_yaw_deg: unknown key"):
+        build(CameraConfig, {"mount_yaw_deg": 5.0})
 
 
 # ---------------------------------------------------------------------------------------
