@@ -256,6 +256,15 @@ def attitude(
     return mav.MAVLink_attitude_message(time_boot_ms, roll, pitch, yaw, rollspeed, pitchspeed, yawspeed)
 
 
+def highres_imu(time_usec: int, acc: tuple[float, float, float], gyro: tuple[float, float, float],
+                abs_pressure: float, pressure_alt: float, temperature: float, fields_updated: int) -> MavMessage:  # fmt: skip
+    """HIGHRES_IMU (#105): specific force m/s^2 and rates rad/s in body FRD, hPa, m, degC; no
+    magnetometer (NaN), ``fields_updated`` the HIGHRES_IMU_UPDATED_* bits of what is new."""
+    nan = math.nan
+    return mav.MAVLink_highres_imu_message(time_usec, *acc, *gyro, nan, nan, nan, abs_pressure, nan, pressure_alt,
+                                           temperature, fields_updated, 0)  # fmt: skip
+
+
 def local_position_ned(time_boot_ms: int, x: float, y: float, z: float, vx: float, vy: float, vz: float) -> MavMessage:
     """LOCAL_POSITION_NED (#32): m and m/s, north-east-down."""
     return mav.MAVLink_local_position_ned_message(time_boot_ms, x, y, z, vx, vy, vz)

@@ -259,7 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     c.add_argument("--seeds", type=_seeds, default=list(range(20)), help="e.g. 0-19 (default) or 0,3,7")
     c.add_argument("--out", type=Path, required=True, help="output directory (compare.json, compare.png)")
-    c.add_argument("--detectors", type=_detectors, default=["avdm-cal", "oracle"], help="default: avdm-cal,oracle")
+    c.add_argument("--detectors", type=_detectors, default=["avdm-cal", "oracle"],
+                   help="default: avdm-cal,oracle; NAME:no-derotation flies NAME without rotation compensation")  # fmt: skip
     c.add_argument("--duration", type=float, default=None)
     c.add_argument("--jobs", type=int, default=2, help="parallel flights (Dask processes); 1 runs in this process")
     c.set_defaults(func=cmd_compare)

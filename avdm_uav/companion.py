@@ -23,7 +23,7 @@ import numpy as np
 
 from avdm_common.camera import CameraGeometry
 from avdm_common.configio import require
-from avdm_common.errors import FrameError
+from avdm_common.errors import ConfigError, FrameError
 from avdm_common.setpoints import Setpoint
 from avdm_uav.control import Command, ControllerConfig, TerrainFollower, level_command
 from avdm_uav.derotation import Derotator
@@ -43,6 +43,7 @@ class CompanionConfig:
     course_deg: float | None = None  # course over the ground, degrees from north; null: the heading at take-over
     derotation: bool = True  # remove the vehicle's own rotation (body rates over MAVLink) from the estimate
     camera_latency_s: float = 0.0  # a frame's timestamp minus its exposure time (0: it carries its exposure time)
+    cruise_steps: tuple[tuple[float, float], ...] = ()  # [[seconds after take-over, speed m/s], ...]: a speed programme
 
     def __post_init__(self) -> None:
         require(self.roi_rows is None or self.roi_rows >= 8, "roi_rows", "must be >= 8 (or null for all rows)")
@@ -56,10 +57,21 @@ class CompanionConfig:
         require(isinstance(self.derotation, bool), "derotation", f"must be true or false, got {self.derotation!r}")
         require(math.isfinite(self.camera_latency_s) and 0.0 <= self.camera_latency_s <= 1.0, "camera_latency_s",
                 f"must be in [0, 1] s, got {self.camera_latency_s}")  # fmt: skip
+        try:
+            steps = tuple((float(at), float(v)) for at, v in self.cruise_steps)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"cruise_steps: a list of [seconds after take-over, speed m/s], got {self.cruise_steps!r}"
+            ) from None
+        for at_s, speed in steps:
+            require(math.isfinite(at_s) and at_s >= 0 and math.isfinite(speed) and 0 <= speed <= 20, "cruise_steps",
+                    f"each step is [seconds after take-over >= 0, speed in [0, 20] m/s], got {[at_s, speed]}")  # fmt: skip
+        require(list(steps) == sorted(steps), "cruise_steps", "must be in time order")
+        object.__setattr__(self, "cruise_steps", steps)
 
     @property
     def cruise(self) -> CruiseConfig:
-        return CruiseConfig(self.cruise_m_s, self.course_deg)
+        return CruiseConfig(self.cruise_m_s, self.course_deg, self.cruise_steps)
 
     def roi_shape(self, rows: int, cols: int) -> tuple[int, int]:
         r = rows if self.roi_rows is None else self.roi_rows
@@ -174,7 +186,7 @@ class OffboardPilot:
         active = link.active  # read once: MAVSDK's handshake thread may change it meanwhile
         if active and not self.following:
             self.companion.follower.reset()  # calibration starts once the vehicle is ours
-            self.guidance.take_over(self.telemetry.heading_deg)
+            self.guidance.take_over(self.telemetry.heading_deg, t_s)
             self.steady.reset()
             self.following = True
             self._event(t_s, FOLLOWER_RESET)

@@ -37,6 +37,7 @@ DEG_TO_RAD = math.pi / 180.0
 class CruiseConfig:
     speed_m_s: float  # the cruise speed over the ground along the course
     course_deg: float | None  # degrees from north; None: the heading at take-over
+    steps: tuple[tuple[float, float], ...] = ()  # (seconds after take-over, new speed m/s): a speed programme
     pitch_per_m_s_deg: float = 4.0  # thrust law: pitch per m/s of speed error along the course
     pitch_integral_deg_per_m: float = 2.0  # ... and per m of its integral
     roll_per_m_s_deg: float = 4.0  # thrust law: roll per m/s of velocity across the course
@@ -59,6 +60,8 @@ class Guidance:
         self.law = law
         self.hover_thrust = hover_thrust
         self.course_deg = math.nan  # fixed at take-over
+        self.taken_over_s = math.nan
+        self.speed_m_s = cruise.speed_m_s  # the cruise speed now (the programme's steps change it)
         self._integral_m = 0.0
         self._last_t_s = math.nan
 
@@ -68,23 +71,31 @@ class Guidance:
             return VelocityNedSetpoint(0.0, 0.0, 0.0)
         return AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), self.hover_thrust)
 
-    def take_over(self, heading_deg: float) -> None:
-        """The companion has the vehicle: the course is fixed now (the configured one, or the
-        vehicle's heading; north if that is unknown)."""
+    def take_over(self, heading_deg: float, t_s: float = math.nan) -> None:
+        """The companion has the vehicle (at ``t_s``): the course is fixed now (the configured
+        one, or the vehicle's heading; north if that is unknown), the speed programme starts."""
         c = self.cruise.course_deg
         self.course_deg = (c if c is not None else (heading_deg if math.isfinite(heading_deg) else 0.0)) % 360.0
+        self.taken_over_s = t_s
+        self.speed_m_s = self.cruise.speed_m_s
         self._integral_m = 0.0
         self._last_t_s = math.nan
 
     @property
     def cruise_ne_m_s(self) -> tuple[float, float]:
         c = self.course_deg * DEG_TO_RAD if math.isfinite(self.course_deg) else 0.0
-        return self.cruise.speed_m_s * math.cos(c), self.cruise.speed_m_s * math.sin(c)
+        return self.speed_m_s * math.cos(c), self.speed_m_s * math.sin(c)
+
+    def _programme(self, t_s: float) -> None:
+        if self.cruise.steps and math.isfinite(self.taken_over_s):
+            since = t_s - self.taken_over_s
+            self.speed_m_s = next((v for at, v in reversed(self.cruise.steps) if since >= at), self.cruise.speed_m_s)
 
     def setpoint(self, command: Command, telemetry: VehicleTelemetry, t_s: float) -> Setpoint:
         """The setpoint for ``command`` at ``t_s`` with the cruise around it."""
         if not math.isfinite(self.course_deg):
-            self.take_over(telemetry.heading_deg)
+            self.take_over(telemetry.heading_deg, t_s)
+        self._programme(t_s)
         north_m_s, east_m_s = self.cruise_ne_m_s
         if command.law is ControlLaw.CLIMB_RATE:
             return VelocityNedSetpoint(north_m_s, east_m_s, -command.climb_rate_m_s, yaw_deg=self.course_deg)
@@ -98,7 +109,7 @@ class Guidance:
         if math.isfinite(vn) and math.isfinite(ve):
             along = vn * math.cos(course) + ve * math.sin(course)
             across = -vn * math.sin(course) + ve * math.cos(course)  # to the right of the course
-            error = c.speed_m_s - along
+            error = self.speed_m_s - along
             dt = t_s - self._last_t_s if math.isfinite(self._last_t_s) else 0.0
             if 0.0 < dt < 0.5:
                 limit_m = c.max_tilt_deg / max(c.pitch_integral_deg_per_m, 1e-9)
@@ -136,7 +147,7 @@ class SteadyFlight:
         c, g = self.config, self.guidance
         ok = True
         vn, ve, _ = telemetry.velocity_ned_m_s
-        speed = g.cruise.speed_m_s
+        speed = g.speed_m_s
         if math.isfinite(vn) and math.isfinite(ve) and speed > 0 and math.isfinite(g.course_deg):
             course = g.course_deg * DEG_TO_RAD
             along = vn * math.cos(course) + ve * math.sin(course)

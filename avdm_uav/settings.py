@@ -65,10 +65,11 @@ def _controller_of_scenario(data: dict[str, Any]) -> dict[str, Any]:
     ctrl = dict(data.get("controller") or {})
     vehicle, autopilot = data.get("vehicle") or {}, data.get("autopilot") or {}
     default = ControllerConfig()  # the simulator's vehicle defaults are the same (tested)
+    hover = autopilot.get("mpc_thr_hover", vehicle.get("hover_thrust", default.hover_thrust))  # what the autopilot assumes
     vehicle_side = {
         "mass_kg": ("vehicle.mass_kg", vehicle.get("mass_kg", default.mass_kg)),
         "gravity_m_s2": ("vehicle.gravity_m_s2", vehicle.get("gravity_m_s2", default.gravity_m_s2)),
-        "hover_thrust": ("autopilot.hover_thrust", autopilot.get("hover_thrust", default.hover_thrust)),
+        "hover_thrust": ("autopilot.mpc_thr_hover (or vehicle.hover_thrust)", hover),
     }
     for key, (where, value) in vehicle_side.items():
         if key in ctrl:

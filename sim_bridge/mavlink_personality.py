@@ -30,6 +30,7 @@ DEFAULT_RATES_HZ = {
     "EXTENDED_SYS_STATE": 2.0,
     "DISTANCE_SENSOR": 20.0,
     "HOME_POSITION": 0.2,
+    "HIGHRES_IMU": 0.0,  # off until asked for (SET_MESSAGE_INTERVAL); up to the frame rate
 }
 STREAMS = tuple(DEFAULT_RATES_HZ)  # the telemetry messages the vehicle can stream
 APM_GUIDED_FLAGS = mw.MAV_MODE_FLAG_STABILIZE_ENABLED | mw.MAV_MODE_FLAG_GUIDED_ENABLED | mw.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED

@@ -48,12 +48,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from avdm_common import mavwire as mw
 from avdm_common.mavwire import GUID_OPTIONS_THRUST_BIT, MavMessage, px4_custom_mode, px4_mode_parts
-from avdm_common.setpoints import AttitudeSetpoint, Setpoint, SetpointRejected, from_msg
-from sim_bridge.autopilot import AutopilotMode, InnerController
+from avdm_common.setpoints import Setpoint, SetpointRejected, VelocityBodySetpoint, VelocityNedSetpoint, from_msg
+from sim_bridge.flight_control import FlightController
 from sim_bridge.mavlink_personality import (
     PROFILES,
     STREAMS,
@@ -66,9 +65,7 @@ from sim_bridge.mavlink_personality import (
     float_bits,
     int_bits,
 )
-
-if TYPE_CHECKING:
-    from sim_bridge.jsbsim_vehicle import VehicleState
+from sim_bridge.rigid_body import Actuators, VehicleState
 
 __all__ = ["STREAMS", "EndpointConfig", "Personality", "VehicleEndpoint"]
 
@@ -84,6 +81,17 @@ CAPABILITIES = (mw.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mw.MAV_PROTOCOL_CAPABILITY
                 | mw.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mw.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | mw.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)  # fmt: skip
 Replies = list[MavMessage]
+DISARMED = Actuators(0.0, (0.0, 0.0, 0.0))
+IMU_UPDATED = 0b1101111111111  # HIGHRES_IMU fields_updated: acc, gyro, pressure, pressure alt, temperature (no mag)
+
+
+def _rad(deg: float | None) -> float | None:
+    return None if deg is None else math.radians(deg)
+
+
+def _level(yaw_rad: float) -> tuple[float, float, float, float]:
+    """The quaternion of a level attitude at heading ``yaw_rad``."""
+    return (math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2))
 
 
 @dataclass(frozen=True)
@@ -96,26 +104,30 @@ class _Cmd:
 class VehicleEndpoint:
     """The autopilot's MAVLink side: give it messages and the time, send what it returns."""
 
-    def __init__(self, config: EndpointConfig, autopilot: InnerController, initial: VehicleState) -> None:
+    def __init__(self, config: EndpointConfig, controller: FlightController, initial: VehicleState) -> None:
         self.config = config
-        self.autopilot = autopilot
+        self.controller = controller
         self._profile = PROFILES[config.personality]
         prof = self._profile
         self._param_index = {p.name: i for i, p in enumerate(prof.params)}
         self._params: dict[str, float] = {p.name: p.default for p in prof.params}
-        self._params[prof.hover_param] = autopilot.config.hover_thrust
+        self._params[prof.hover_param] = controller.config.mpc_thr_hover
         self._params[prof.sysid_param] = config.system_id
         self._params.update(config.params)
         self._home_x_m = initial.x_m
+        self._home_y_m = initial.y_m
         self._home_alt_m = initial.terrain_m
         self.armed = config.start_armed
+        if self.armed:
+            controller.arm()
+        else:
+            controller.disarm()
         self._mode = prof.mode(prof.hold)
         self._task = Act.HOLD  # HOLD: no takeoff or landing in progress
         self._takeoff_target_m = math.nan
         self._hold_at(initial.altitude_m)
         self._rates = dict(config.telemetry_hz)
         self._due: dict[str, float] = {}
-        self._boot_s: float | None = None
         self.events: list[tuple[float, str]] = []
         self.setpoints_applied = 0
         self.setpoints_ignored = 0
@@ -161,7 +173,6 @@ class VehicleEndpoint:
 
     def handle(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         """Replies to one received message (nothing for messages not for us or not understood)."""
-        self._clock(now_s)
         try:
             handler = self._handlers.get(msg.get_type())
             src = (msg.get_srcSystem(), msg.get_srcComponent())
@@ -173,7 +184,6 @@ class VehicleEndpoint:
 
     def tick(self, now_s: float, state: VehicleState) -> Replies:
         """What is due at ``now_s``: takeoff/landing progress, failsafes, heartbeat, telemetry."""
-        self._clock(now_s)
         self._progress(now_s, state)
         self._failsafes(now_s, state)
         out: Replies = []
@@ -184,11 +194,12 @@ class VehicleEndpoint:
                 out.append(self._telemetry(name, now_s, state))
         return out
 
-    def lift_n(self, state: VehicleState, dt_s: float) -> float:
-        """What the motors give: nothing while disarmed, else the autopilot's lift."""
+    def actuate(self, state: VehicleState, dt_s: float) -> Actuators:
+        """What the rotors are told over the next ``dt_s``: nothing while disarmed, else the
+        flight controller's output (``SimWorld.step`` calls this at the controller's rate)."""
         if not self.armed:
-            return 0.0
-        return self.autopilot.lift_n(state.altitude_m, state.vz_up_m_s, dt_s)
+            return DISARMED
+        return self.controller.control(state, dt_s)
 
     # -- modes, takeoff, landing, failsafes ----------------------------------------------
 
@@ -196,8 +207,10 @@ class VehicleEndpoint:
         self.events.append((now_s, text))
 
     def _hold_at(self, altitude_m: float) -> None:
-        self.autopilot.set_climb_rate(0.0)  # hold() keeps an altitude it already holds; leave HOLD first
-        self.autopilot.hold(altitude_m)
+        """Hold (PX4) / Loiter (ArduPilot): brake, then hold the position and altitude where it
+        stopped (the controller latches them; ``altitude_m`` is where it is now)."""
+        self.controller.set_climb_rate(0.0)  # a hold entered anew latches again
+        self.controller.hold()
 
     def _find_mode(self, custom_mode: int) -> Mode | None:
         if self._profile.px4:
@@ -234,9 +247,9 @@ class VehicleEndpoint:
         """Set the autopilot to what the mode does now (on entering it, or on arming)."""
         act = self._mode.act
         if act is Act.LAND:
-            self.autopilot.set_climb_rate(-self._profile.land_m_s)
+            self.controller.set_climb_rate(-self._profile.land_m_s)
         elif act is Act.EXTERNAL and self._profile.px4 and self._latest is not None:
-            self._apply(self._latest)
+            self._apply(self._latest, state)
         elif act is not Act.TAKEOFF:
             self._stopped = True
             self._hold_at(state.altitude_m)
@@ -257,24 +270,26 @@ class VehicleEndpoint:
             self._enter(self._profile.mode("TAKEOFF"), now_s, state)  # ArduPilot takes off within GUIDED/LOITER
         self._task = Act.TAKEOFF
         self._takeoff_target_m = self._home_alt_m + height_m
-        self.autopilot.set_climb_rate(self._profile.takeoff_m_s)
+        self.controller.set_climb_rate(self._profile.takeoff_m_s)
         self._event(now_s, f"takeoff to {height_m:g} m")
         return mw.MAV_RESULT_ACCEPTED
 
     def _progress(self, now_s: float, state: VehicleState) -> None:
         if self._task is Act.TAKEOFF:
             remaining_m = self._takeoff_target_m - state.altitude_m
-            capture_m = self._profile.takeoff_m_s / self.autopilot.config.altitude_p_per_s
             if remaining_m <= TAKEOFF_ACCEPT_M:
                 self._task = Act.HOLD
                 self._stopped = True
                 self._event(now_s, "takeoff complete")
+                self._hold_at(state.altitude_m)
                 if self._mode.act is Act.TAKEOFF:
                     self._enter(self._profile.mode(self._profile.hold), now_s, state, behave=False)
-            if remaining_m <= capture_m and self.autopilot.mode is not AutopilotMode.HOLD:
-                self._hold_at(self._takeoff_target_m)  # the hold loop brings it in, at <= the takeoff speed
+            else:  # the climb slows near the height (MPC_Z_P per metre left), never below 0.2 m/s
+                up = min(self._profile.takeoff_m_s, max(0.2, self.controller.config.mpc_z_p * remaining_m))
+                self.controller.set_climb_rate(up)
         elif self._task is Act.LAND and state.ground_contact and self.armed:
             self.armed = False
+            self.controller.disarm()
             self._event(now_s, "landed: disarmed")
 
     def _failsafes(self, now_s: float, state: VehicleState) -> None:
@@ -286,7 +301,7 @@ class VehicleEndpoint:
                 self._enter(self._profile.mode(self._profile.hold), now_s, state)
         elif not self._stopped and now_s - self._last_applied_s > self._params["GUID_TIMEOUT"]:
             self._stopped = True
-            self.autopilot.set_climb_rate(0.0)
+            self._hold_at(state.altitude_m)  # ArduPilot's GUIDED stops and holds where it is
             self._event(now_s, "guided-timeout: stopped")
 
     # -- commands ------------------------------------------------------------------------
@@ -312,6 +327,7 @@ class VehicleEndpoint:
         if action == 1:
             if not self.armed:
                 self.armed = True
+                self.controller.arm()
                 self._event(now_s, "armed")
                 self._behave(state)
             return mw.MAV_RESULT_ACCEPTED, []
@@ -322,6 +338,7 @@ class VehicleEndpoint:
                 self._event(now_s, "disarm denied: in the air")
                 return mw.MAV_RESULT_DENIED, []
             self.armed = False
+            self.controller.disarm()
             self._event(now_s, "disarmed")
             if self._task is Act.TAKEOFF:
                 self._task = Act.HOLD
@@ -387,7 +404,7 @@ class VehicleEndpoint:
         sp = from_msg(msg)
         if isinstance(sp, SetpointRejected):
             return self._reject(now_s, sp.text)
-        return self._setpoint(sp, now_s)
+        return self._setpoint(sp, now_s, state)
 
     def _reject(self, now_s: float, reason: str) -> Replies:
         self.setpoints_ignored += 1
@@ -396,7 +413,7 @@ class VehicleEndpoint:
             self._ignore_reason = reason
         return []
 
-    def _setpoint(self, sp: Setpoint, now_s: float) -> Replies:
+    def _setpoint(self, sp: Setpoint, now_s: float, state: VehicleState) -> Replies:
         if not now_s - self.last_setpoint_s <= 1.0 / self.config.offboard_min_rate_hz + EPS_S:
             self._stream_start_s = now_s  # a new stream (the first, or after a gap)
         self.last_setpoint_s = now_s
@@ -405,26 +422,40 @@ class VehicleEndpoint:
             return self._reject(now_s, "taking off")
         if self._mode.act is not Act.EXTERNAL:
             return self._reject(now_s, f"mode {self._mode.name}, not {self._profile.external.name}")
-        self._apply(sp)
+        self._apply(sp, state)
         self.setpoints_applied += 1
         self._last_applied_s = now_s
         self._stopped = False
         self._ignore_reason = None
         return []
 
-    def _apply(self, sp: Setpoint) -> None:
-        """Fly a setpoint: a velocity's vertical axis as a climb rate (the other axes are not flown
-        yet); a thrust clamped to 0..1, which ArduPilot without GUID_OPTIONS bit 3 takes as a
-        climb rate: 0.5 hold, 1 the maximum climb, 0 the maximum descent."""
-        if not isinstance(sp, AttitudeSetpoint):
-            self.autopilot.set_climb_rate(-sp.down_m_s)
+    def _apply(self, sp: Setpoint, state: VehicleState) -> None:
+        """Fly a setpoint as the autopilot would: every axis of a velocity the type_mask does not
+        ignore (an ignored one is None: PX4 rejects the setpoint, see ``FlightController``),
+        with its yaw or yaw rate; a body-frame velocity turned into NED by the heading now; an
+        attitude with its thrust clamped to 0..1, which ArduPilot without GUID_OPTIONS bit 3
+        takes as a climb rate (0.5 hold, 1 the maximum climb, 0 the maximum descent; the
+        attitude is then not flown: the position is held)."""
+        fc = self.controller
+        if isinstance(sp, VelocityNedSetpoint):
+            fc.set_velocity(sp.north_m_s, sp.east_m_s, sp.down_m_s, _rad(sp.yaw_deg), _rad(sp.yaw_rate_deg_s))
+            return
+        if isinstance(sp, VelocityBodySetpoint):
+            c, s = math.cos(state.yaw_rad), math.sin(state.yaw_rad)
+            f, r = sp.forward_m_s, sp.right_m_s
+            n = None if f is None or r is None else c * f - s * r
+            e = None if f is None or r is None else s * f + c * r
+            yaw = None if sp.yaw_deg is None else state.yaw_rad + math.radians(sp.yaw_deg)  # BODY_NED: relative to the heading
+            fc.set_velocity(n, e, sp.down_m_s, yaw, _rad(sp.yaw_rate_deg_s))
             return
         thrust = min(1.0, max(0.0, sp.thrust_norm))
         if self._profile.px4 or int(self._params["GUID_OPTIONS"]) & GUID_OPTIONS_THRUST_BIT:
-            self.autopilot.set_thrust(thrust)
+            q = sp.q_wxyz if sp.q_wxyz is not None else _level(state.yaw_rad)  # no attitude given: level, heading kept
+            rates = None if sp.body_rates_rad_s is None else tuple(0.0 if r is None else r for r in sp.body_rates_rad_s)
+            fc.set_attitude(q, thrust, rates)
             return
-        c = self.autopilot.config
-        self.autopilot.set_climb_rate((thrust - 0.5) * 2.0 * (c.max_climb_m_s if thrust >= 0.5 else c.max_descent_m_s))
+        cfg = fc.config
+        fc.set_climb_rate((thrust - 0.5) * 2.0 * (cfg.mpc_z_vel_max_up_m_s if thrust >= 0.5 else cfg.mpc_z_vel_max_dn_m_s))
 
     # -- params, ping, timesync ----------------------------------------------------------
 
@@ -474,12 +505,9 @@ class VehicleEndpoint:
 
     # -- outgoing messages ---------------------------------------------------------------
 
-    def _clock(self, now_s: float) -> None:
-        if self._boot_s is None:
-            self._boot_s = now_s
-
     def _boot_ms(self, now_s: float) -> int:
-        return max(0, round((now_s - (self._boot_s or 0.0)) * 1000)) & 0xFFFFFFFF
+        """The personality's clock is its time since boot: ``time_boot_ms`` (wrapping at 2^32 ms)."""
+        return max(0, round(now_s * 1000)) & 0xFFFFFFFF
 
     def _is_due(self, name: str, rate_hz: float, now_s: float) -> bool:
         if rate_hz <= 0:
@@ -510,6 +538,8 @@ class VehicleEndpoint:
         return mw.MAV_LANDED_STATE_ON_GROUND if state.ground_contact else mw.MAV_LANDED_STATE_IN_AIR
 
     def _telemetry(self, name: str, now_s: float, state: VehicleState) -> MavMessage:
+        if name == "HIGHRES_IMU":
+            return self._highres_imu(now_s, state)
         return self._builders[name](self._boot_ms(now_s), state)
 
     def _heights(self, s: VehicleState) -> tuple[float, float, float]:
@@ -518,19 +548,30 @@ class VehicleEndpoint:
         return s.x_m - self._home_x_m, rel_m, self.config.home_amsl_m + rel_m
 
     def _attitude(self, ms: int, s: VehicleState) -> MavMessage:
-        return mw.attitude(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # level, heading north
+        return mw.attitude(ms, s.roll_rad, s.pitch_rad, s.yaw_rad, s.p_rad_s, s.q_rad_s, s.r_rad_s)
+
+    def _highres_imu(self, now_s: float, s: VehicleState) -> MavMessage:
+        """The IMU (the truth: no noise or bias modelled), stamped in microseconds since boot."""
+        _, _, amsl_m = self._heights(s)
+        pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * amsl_m) ** 5.25588  # the standard atmosphere at that height
+        return mw.highres_imu(max(0, round(now_s * 1e6)), s.accel_body_m_s2, (s.p_rad_s, s.q_rad_s, s.r_rad_s),
+                              pressure_hpa, amsl_m, 20.0, IMU_UPDATED)  # fmt: skip
 
     def _local_position(self, ms: int, s: VehicleState) -> MavMessage:
         north_m, rel_m, _ = self._heights(s)
-        return mw.local_position_ned(ms, north_m, 0.0, -rel_m, s.vx_m_s, 0.0, -s.vz_up_m_s)
+        east_m = s.y_m - self._home_y_m
+        return mw.local_position_ned(ms, north_m, east_m, -rel_m, s.vx_m_s, s.vy_m_s, -s.vz_up_m_s)
 
     def _global_position(self, ms: int, s: VehicleState) -> MavMessage:
         c = self.config
         north_m, rel_m, amsl_m = self._heights(s)
         lat_e7 = round((c.home_lat_deg + math.degrees(north_m / EARTH_RADIUS_M)) * 1e7)
-        vx_cm_s, vz_cm_s = (max(-32768, min(32767, round(v * 100.0))) for v in (s.vx_m_s, -s.vz_up_m_s))
+        east_m = s.y_m - self._home_y_m
+        lon_e7 = round((c.home_lon_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(c.home_lat_deg))))) * 1e7)
+        vx_cm_s, vy_cm_s, vz_cm_s = (max(-32768, min(32767, round(v * 100.0))) for v in (s.vx_m_s, s.vy_m_s, -s.vz_up_m_s))
+        hdg_cdeg = round(math.degrees(s.yaw_rad) % 360.0 * 100.0) % 36000
         return mw.global_position_int(
-            ms, lat_e7, round(c.home_lon_deg * 1e7), round(amsl_m * 1000.0), round(rel_m * 1000.0), vx_cm_s, 0, vz_cm_s, 0
+            ms, lat_e7, lon_e7, round(amsl_m * 1000.0), round(rel_m * 1000.0), vx_cm_s, vy_cm_s, vz_cm_s, hdg_cdeg
         )
 
     def _altitude(self, ms: int, s: VehicleState) -> MavMessage:

@@ -15,14 +15,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from avdm_common.configio import build, load_yaml, require
 from avdm_common.errors import ConfigError
-from sim_bridge.autopilot import AutopilotConfig
 from sim_bridge.camera import CameraConfig
-from sim_bridge.jsbsim_vehicle import VehicleConfig
+from sim_bridge.flight_control import MulticopterConfig
+from sim_bridge.jsbsim_vehicle import MultirotorConfig, WindConfig
 from sim_bridge.terrain import TerrainConfig
 from sim_bridge.textures import TextureConfig
 
@@ -37,8 +38,11 @@ class ScenarioConfig:
     start_jitter_m: float = 0.5  # the seed moves the start by up to this much either way
     crash_agl_m: float = 0.02  # at or below this height above ground the run ends as crashed
     physics_rate_hz: float = 1000.0  # JSBSim's fixed step
-    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
-    autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
+    frame_latency_s: float = 0.0  # exposure to delivery of a frame (a USB or CSI camera: tens of ms)
+    frame_jitter_s: float = 0.0  # ... plus up to this much more, seeded, frames kept in order
+    vehicle: MultirotorConfig = field(default_factory=MultirotorConfig)
+    autopilot: MulticopterConfig = field(default_factory=MulticopterConfig)
+    wind: WindConfig = field(default_factory=WindConfig)
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     texture: TextureConfig = field(default_factory=TextureConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -53,6 +57,17 @@ class ScenarioConfig:
         require(abs(steps - round(steps)) < 1e-9 and round(steps) >= 1, "camera.frame_rate_hz",
                 f"must divide physics_rate_hz ({self.physics_rate_hz} Hz) into whole steps")  # fmt: skip
         require(abs(self.vehicle.dt_s * self.physics_rate_hz - 1.0) < 1e-9, "vehicle.dt_s", "must be 1 / physics_rate_hz")
+        loop = self.physics_rate_hz / self.autopilot.rate_hz
+        require(abs(loop - round(loop)) < 1e-9 and round(loop) >= 1, "autopilot.rate_hz",
+                f"must divide physics_rate_hz ({self.physics_rate_hz} Hz) into whole steps")  # fmt: skip
+        for key in ("frame_latency_s", "frame_jitter_s"):
+            v = getattr(self, key)
+            require(math.isfinite(v) and 0.0 <= v <= 1.0, key, f"must be in [0, 1] s, got {v}")
+        v, a = self.vehicle, self.autopilot  # the autopilot flies this vehicle: its physical parameters are the vehicle's
+        for key, want in (("mass_kg", v.mass_kg), ("gravity_m_s2", v.gravity_m_s2), ("max_thrust_n", v.max_thrust_n),
+                          ("max_moment_roll_n_m", v.max_roll_moment_n_m), ("max_moment_pitch_n_m", v.max_pitch_moment_n_m),
+                          ("max_moment_yaw_n_m", v.max_yaw_moment_n_m)):  # fmt: skip
+            require(math.isclose(getattr(a, key), want, rel_tol=1e-9), f"autopilot.{key}", f"must match the vehicle's ({want:g})")
 
 
 @dataclass(frozen=True)
@@ -63,11 +78,14 @@ class Seeds:
     texture: int
     start: int
     noise: int
+    wind: int  # JSBSim's turbulence and the gusts (< 2^31)
+    latency: int  # the frames' delivery jitter
 
     @staticmethod
     def from_seed(seed: int) -> Seeds:
-        children = np.random.SeedSequence(seed).spawn(4)
+        children = np.random.SeedSequence(seed).spawn(6)  # child i is the same whatever the count: old seeds keep
         ints = [int(c.generate_state(1)[0]) for c in children]
+        ints[4] %= 2**31
         return Seeds(*ints)
 
 
@@ -100,6 +118,25 @@ class Scenario:
         return round(self.config.duration_s * self.config.camera.frame_rate_hz)
 
 
+def _inherit(data: dict[str, Any]) -> dict[str, Any]:
+    """The autopilot flies the scenario's vehicle: its mass, g, maximum thrust and moments
+    default to the vehicle's (set, they must agree), and MPC_THR_HOVER to the vehicle's true
+    hover thrust (set, it may be mistuned, as on a real drone)."""
+    vehicle_data = data.get("vehicle") or {}
+    if not isinstance(vehicle_data, dict):
+        return data  # build() names the key
+    try:
+        v = build(MultirotorConfig, vehicle_data)
+    except ConfigError as exc:
+        raise ConfigError(f"vehicle.{exc}") from None
+    ap = dict(data.get("autopilot") or {})
+    for key, value in (("mass_kg", v.mass_kg), ("gravity_m_s2", v.gravity_m_s2), ("max_thrust_n", v.max_thrust_n),
+                       ("max_moment_roll_n_m", v.max_roll_moment_n_m), ("max_moment_pitch_n_m", v.max_pitch_moment_n_m),
+                       ("max_moment_yaw_n_m", v.max_yaw_moment_n_m), ("mpc_thr_hover", v.hover_thrust)):  # fmt: skip
+        ap.setdefault(key, value)
+    return {**data, "autopilot": ap}
+
+
 def load_scenario(path: str | Path, seed: int | None = None, duration_s: float | None = None) -> Scenario:
     """Load and check a scenario; ``seed`` and ``duration_s`` override the file's."""
     p = Path(path).resolve()
@@ -109,7 +146,7 @@ def load_scenario(path: str | Path, seed: int | None = None, duration_s: float |
     if duration_s is not None:
         data["duration_s"] = duration_s
     data.setdefault("name", p.stem)
-    world = {k: v for k, v in data.items() if k not in COMPANION_KEYS}
+    world = _inherit({k: v for k, v in data.items() if k not in COMPANION_KEYS})
     try:
         config = build(ScenarioConfig, world)
     except ConfigError as exc:

@@ -90,8 +90,11 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
                 time.sleep(min(slack, 0.001))
             if time.monotonic() - wall_due > frame_dt:
                 late += 1
-            f = vehicle.step()
-            pub.publish(f.seq, f.t_s, f.frame)
+            vehicle.step()
+            for f in vehicle.deliverable():  # handed over after the camera's latency, stamped with its exposure
+                pub.publish(f.seq, f.stamp_s, f.frame)
+        for f in vehicle.deliverable(all_=not vehicle.crashed):  # the frames still in the camera at the end
+            pub.publish(f.seq, f.stamp_s, f.frame)
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)

@@ -11,14 +11,23 @@ one frame is:
    the frame rendered, its truth recorded (``TRUTH_COLUMNS``), the telemetry that is due sent,
    and a crash detected.
 
-Times: the simulation's clock starts at 0 and frame ``k`` is at ``(k + 1) / frame_rate_hz``.
-The personality's clock (time since boot in its telemetry) runs ``clock_offset_s`` ahead of
-it: a vehicle process that waits for its companion before the simulation starts keeps
-answering meanwhile.
+Times: the simulation's clock starts at 0 and frame ``k`` is exposed at ``(k + 1) /
+frame_rate_hz``. The personality's clock (time since boot in its telemetry) runs
+``clock_offset_s`` ahead of it: a vehicle process that waits for its companion before the
+simulation starts keeps answering meanwhile. A frame carries its exposure time on the
+personality's clock (what a camera driver with TIMESYNC gives), so the companion can match
+it with the body rates in the telemetry.
+
+Delivery: a real camera hands a frame over tens of milliseconds after its exposure
+(``frame_latency_s`` plus a seeded ``frame_jitter_s``, frames kept in order). ``deliverable()``
+gives the frames whose delivery time has come; ``avdm-sim serve`` publishes them then, and a
+lockstep read steps the world until one is due.
 """
 
 from __future__ import annotations
 
+import collections
+import math
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -35,7 +44,10 @@ __all__ = ["TRUTH_COLUMNS", "LockstepCamera", "SimFrame", "SimulatedVehicle"]
 
 TRUTH_COLUMNS = (
     "seq", "t_s", "x_m", "altitude_m", "terrain_m", "agl_m", "vz_up_m_s", "vx_m_s", "omega_true_deg_s", "lift_n", "armed",
+    "y_m", "vy_m_s", "roll_deg", "pitch_deg", "pitch_rate_deg_s", "roll_rate_deg_s", "wind_n_m_s", "wind_e_m_s",
+    "wind_d_m_s", "delivered_s",
 )  # fmt: skip
+RAD_TO_DEG = 180.0 / math.pi
 AIRBORNE_AGL_M = 0.1  # a ground start is not a crash until it has been this high
 
 
@@ -50,6 +62,8 @@ class SimFrame:
     t_s: float  # its exposure time on the simulation's clock
     frame: NDArray[np.uint8]  # (rows, cols) grey
     state: VehicleState  # the vehicle when it was taken
+    stamp_s: float  # its exposure time on the personality's clock (time since boot): what the frame carries
+    due_s: float  # when it is handed over (the simulation's clock): exposure + latency + jitter
 
 
 class SimulatedVehicle:
@@ -60,13 +74,18 @@ class SimulatedVehicle:
         endpoint = endpoint if endpoint is not None else EndpointConfig()
         self.scenario = scenario
         self.world = SimWorld(scenario, on_ground=not endpoint.start_armed)
-        self.endpoint = VehicleEndpoint(endpoint, self.world.autopilot, self.world.state)
+        self.endpoint = VehicleEndpoint(endpoint, self.world.controller, self.world.state)
         self.port = port
         self.clock_offset_s = 0.0
         self.frames = scenario.frames if frames is None else frames
         self.crashed = False
         self._airborne = self.world.state.agl_m > AIRBORNE_AGL_M
         self._truth = np.full((self.frames, len(TRUTH_COLUMNS)), np.nan)
+        c = scenario.config
+        self.latency_s, self.jitter_s = c.frame_latency_s, c.frame_jitter_s
+        self._jitter = np.random.default_rng(scenario.seeds.latency)
+        self._pending: collections.deque[SimFrame] = collections.deque()  # taken, not handed over yet
+        self._last_due_s = -math.inf
 
     @property
     def now_s(self) -> float:
@@ -77,6 +96,15 @@ class SimulatedVehicle:
     def done(self) -> bool:
         """Crashed, or every frame of the run taken."""
         return self.crashed or self.world.frames >= self.frames
+
+    def deliverable(self, all_: bool = False) -> list[SimFrame]:
+        """The frames whose delivery time has come by the simulation's time now (``all_``:
+        every frame taken, at the end of the run), in order; each is handed over once."""
+        out = []
+        t = self.world.t_s
+        while self._pending and (all_ or self._pending[0].due_s <= t + 1e-9):
+            out.append(self._pending.popleft())
+        return out
 
     def receive(self, now_s: float | None = None) -> bool:
         """Handle what arrived (at ``now_s``, default the last frame's time); True if a
@@ -106,14 +134,21 @@ class SimulatedVehicle:
         w = self.world
         s, frame = w.step(self.endpoint)
         k, t = w.frames - 1, w.t_s
+        due = t + self.latency_s + (float(self._jitter.uniform(0.0, self.jitter_s)) if self.jitter_s > 0 else 0.0)
+        due = max(due, self._last_due_s)  # a camera hands its frames over in order
+        self._last_due_s = due
+        wn, we, wd = s.wind_ned_m_s
         self._truth[k] = (k, t, s.x_m, s.altitude_m, s.terrain_m, s.agl_m, s.vz_up_m_s, s.vx_m_s, w.true_omega_deg_s(),
-                          w.lift_n, float(self.endpoint.armed))  # fmt: skip
+                          w.lift_n, float(self.endpoint.armed), s.y_m, s.vy_m_s, s.roll_rad * RAD_TO_DEG,
+                          s.pitch_rad * RAD_TO_DEG, s.q_rad_s * RAD_TO_DEG, s.p_rad_s * RAD_TO_DEG, wn, we, wd, due)  # fmt: skip
         self.tick(self.clock_offset_s + t)
         self._airborne = self._airborne or s.agl_m > AIRBORNE_AGL_M
         touched = s.agl_m <= self.scenario.config.crash_agl_m or s.ground_contact
         if self._airborne and touched and self.endpoint.mode_name != "LAND":  # touching down while landing is no crash
             self.crashed = True
-        return SimFrame(k, t, frame, s)
+        f = SimFrame(k, t, frame, s, self.clock_offset_s + t, due)
+        self._pending.append(f)
+        return f
 
     def truth(self) -> dict[str, np.ndarray]:
         """The truth of every frame taken so far, by column."""
@@ -138,14 +173,23 @@ class LockstepCamera:
         self.frame_rate_hz: float | None = cam.frame_rate_hz
         self.shape: tuple[int, int] | None = (cam.rows, cam.cols)
         self.description = f"the simulated camera of {vehicle.scenario.config.name} (lockstep)"
+        self._ready: collections.deque[SimFrame] = collections.deque()
 
     def read(self, timeout_s: float = 0.0) -> SourceFrame:
+        """The next frame handed over: the world steps (the vehicle handling what the companion
+        sent before each step) until one is due; after the run, those still in the camera."""
         v = self.vehicle
-        if v.done:
-            raise EndOfSource("the vehicle crashed" if v.crashed else "the simulation ended")
-        v.receive()
-        f = v.step()
-        return SourceFrame(f.frame, f.t_s, f.seq, f.seq)
+        while not self._ready:
+            if v.done:
+                self._ready.extend(v.deliverable(all_=not v.crashed))
+                if not self._ready:
+                    raise EndOfSource("the vehicle crashed" if v.crashed else "the simulation ended")
+                break
+            v.receive()
+            v.step()
+            self._ready.extend(v.deliverable())
+        f = self._ready.popleft()
+        return SourceFrame(f.frame, f.stamp_s, f.seq, f.seq)
 
     def now_s(self) -> float:
         return self.vehicle.world.t_s

@@ -1,5 +1,12 @@
 """What a flight is worth: the summary of a trace.
 
+It leads with what cannot be fooled by a flight that flew away: ``agl_dev_p95``, the 95th
+percentile after calibration of ``|AGL / h_ref - 1|`` where ``h_ref = v / omega_set`` is the
+height the regulated angular velocity implies at the speed flown (``v`` the speed along the
+track; at a constant speed, the calibration height); ``agl_max_ratio``, the largest
+``AGL / h_ref``; and ``flew_away``, true if the vehicle was ever more than 3 ``h_ref`` above
+the ground after calibration (or never calibrated and climbed past 3 start heights).
+
 ``agl_rel_rms`` is the standard deviation of the height above ground divided by its mean,
 after calibration: how much the height above ground varies, whatever height omega_set
 settled on. ``level_agl_rel_rms`` is the same metric for a level flight at the altitude held
@@ -71,6 +78,8 @@ def summarise(result: FlightResult) -> dict[str, Any]:
     err = tr["omega_est_deg_s"][after] - tr["omega_true_deg_s"][after]
     wall = result.wall_s
     c = result.scenario.config
+    following = _against_h_ref(tr, after, result.omega_set_deg_s, c.start_agl_m)
+    rotation = _rotation_error(tr, after)
     return {
         "scenario": c.name,
         "detector": result.detector,
@@ -83,6 +92,8 @@ def summarise(result: FlightResult) -> dict[str, Any]:
         "agl_rel_rms": rel,
         "level_agl_rel_rms": level_rel,
         "following_ratio": ratio,
+        **following,
+        **rotation,
         "level_would_crash": bool(level.size and float(np.min(level)) <= c.crash_agl_m),
         "omega_set_deg_s": result.omega_set_deg_s,
         "calibrated_at_s": cal,
@@ -105,7 +116,7 @@ def one_paragraph(s: dict[str, Any]) -> str:
     if s["aborted"]:
         head = f"{s['scenario']} (seed {s['seed']}, {s['detector']}): aborted after {s['duration_s']:.1f} s: {s['aborted']}."
         return head
-    fate = "CRASHED" if s["crashed"] else "completed without crashing"
+    fate = "CRASHED" if s["crashed"] else ("FLEW AWAY" if s["flew_away"] else "completed without crashing")
     ratio = s["following_ratio"]
     ratio_text = (
         f"following ratio {ratio:.3f} (0 is perfect, 1 is no better than flying level)"
@@ -114,9 +125,61 @@ def one_paragraph(s: dict[str, Any]) -> str:
     )
     return (
         f"{s['scenario']} (seed {s['seed']}, {s['detector']}): {fate} in {s['duration_s']:.1f} s of flight. "
+        f"Height above ground against the height omega_set implies (h_ref = v / omega_set): within "
+        f"{100 * s['agl_dev_p95']:.1f}% in 95% of the flight, at most {s['agl_max_ratio']:.2f} h_ref. "
         f"omega_set {s['omega_set_deg_s']:.1f} deg/s after calibration at {s['calibrated_at_s']:.2f} s; height above ground "
         f"{s['agl_mean_m']:.3f} m on average (min {s['agl_min_m']:.3f} m), varying {100 * s['agl_rel_rms']:.1f}% "
         f"against {100 * s['level_agl_rel_rms']:.1f}% for level flight: {ratio_text}. "
         f"{s['frames']} frames at {s['camera_rate_hz']:g} Hz, {s['setpoints']} setpoints, {100 * s['valid_fraction']:.1f}% valid estimates; "
         f"{s['wall_s']:.2f} s wall time ({s['realtime_factor']:.1f}x real time)."
     )
+
+
+def _against_h_ref(tr: dict[str, np.ndarray], after: np.ndarray, omega_set_deg_s: float, start_agl_m: float) -> dict[str, Any]:
+    """The height above ground against ``h_ref = v / omega_set`` after calibration."""
+    agl = tr["agl_m"]
+    if not (math.isfinite(omega_set_deg_s) and omega_set_deg_s > 0 and after.any()):
+        away = bool(agl.size and np.nanmax(agl) > 3.0 * start_agl_m)
+        return {"agl_dev_p95": math.nan, "agl_max_ratio": math.nan, "flew_away": away}
+    h_ref = tr["vx_m_s"][after] / math.radians(omega_set_deg_s)
+    ok = np.isfinite(h_ref) & (h_ref > 1e-3)
+    ratio = agl[after][ok] / h_ref[ok]
+    if not ratio.size:
+        return {"agl_dev_p95": math.nan, "agl_max_ratio": math.nan, "flew_away": False}
+    return {
+        "agl_dev_p95": float(np.percentile(np.abs(ratio - 1.0), 95)),
+        "agl_max_ratio": float(np.max(ratio)),
+        "flew_away": bool(np.any(ratio > 3.0)),
+    }
+
+
+def _slope(x: np.ndarray, y: np.ndarray) -> float:
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 10 or np.std(x[ok]) < 1e-9:
+        return math.nan
+    return float(np.polyfit(x[ok], y[ok], 1)[0])
+
+
+def _rotation_error(tr: dict[str, np.ndarray], after: np.ndarray) -> dict[str, Any]:
+    """How much of the pitch rate reaches the estimate, with and without the rotation removed.
+
+    ``rotation_slope`` is the slope of the estimate's error (estimate - true v/h) against the
+    true pitch rate, ``raw_rotation_slope`` that of the estimate before derotation (the
+    estimate plus the rotation removed); ``rotation_removed`` = 1 - their ratio, the share of
+    the rotational error the compensation removed (the issue's measure, with magnitudes: removing too
+    much is an error too)."""
+    q = tr["pitch_rate_deg_s"][after] if "pitch_rate_deg_s" in tr else np.array([])
+    if not q.size:
+        return {}
+    est, true = tr["omega_est_deg_s"][after], tr["omega_true_deg_s"][after]
+    removed = tr["rotation_deg_s"][after] if "rotation_deg_s" in tr else np.zeros_like(est)
+    raw = est + np.where(np.isfinite(removed), removed, 0.0)
+    slope, raw_slope = _slope(q, est - true), _slope(q, raw - true)
+    ok = math.isfinite(slope) and math.isfinite(raw_slope) and abs(raw_slope) > 1e-6
+    share = 1.0 - abs(slope) / abs(raw_slope) if ok else math.nan  # over-compensation counts as error too
+    return {
+        "pitch_rate_std_deg_s": float(np.nanstd(q)) if np.isfinite(q).any() else math.nan,
+        "rotation_slope": slope,
+        "raw_rotation_slope": raw_slope,
+        "rotation_removed": share,
+    }

@@ -21,51 +21,75 @@ from avdm_uav.jsonsafe import json_safe
 from avdm_uav.sweep import map_jobs
 from sim_bridge.summary import summarise
 
+NO_DEROTATION = ":no-derotation"  # a detector name with this suffix flies without rotation compensation
+
 
 @dataclass(frozen=True)
 class Job:
     scenario: str
     seed: int
-    detector: str
+    detector: str  # a registry name or "oracle", optionally with ":no-derotation"
     duration_s: float | None
 
 
 def fly_one(job: Job) -> dict[str, Any]:
-    flight = load_flight(job.scenario, seed=job.seed, duration_s=job.duration_s, detector=job.detector)
-    return summarise(fly_lockstep(flight))
+    name = job.detector.removesuffix(NO_DEROTATION)
+    flight = load_flight(job.scenario, seed=job.seed, duration_s=job.duration_s, detector=name,
+                         derotation=False if job.detector.endswith(NO_DEROTATION) else None)  # fmt: skip
+    summary = summarise(fly_lockstep(flight))
+    summary["detector"] = job.detector
+    return summary
+
+
+def _values(mine: Sequence[dict[str, Any]], key: str) -> np.ndarray:
+    return np.array([s[key] for s in mine if s.get(key) is not None and math.isfinite(s[key])], dtype=float)
+
+
+def _stat(values: np.ndarray, how: str) -> float:
+    if not values.size:
+        return math.nan
+    return float(np.median(values) if how == "median" else np.max(values))
 
 
 def table(summaries: Sequence[dict[str, Any]], detectors: Sequence[str]) -> tuple[str, list[dict[str, Any]]]:
+    """One row per scenario, one cell per detector: crashes, fly-aways, then what a summary leads
+    with (agl_dev_p95: the 95th percentile of |AGL / h_ref - 1|), the following ratio, the
+    pitch-rate spread and the share of the rotational error removed."""
     rows: list[dict[str, Any]] = []
     for scen in dict.fromkeys(s["scenario"] for s in summaries):
         row: dict[str, Any] = {"scenario": scen}
         for det in detectors:
             mine = [s for s in summaries if s["scenario"] == scen and s["detector"] == det]
-            ratios = np.array(
-                [s["following_ratio"] for s in mine if s["following_ratio"] is not None and math.isfinite(s["following_ratio"])]
-            )
-            rel = np.array([s["agl_rel_rms"] for s in mine if s["agl_rel_rms"] is not None and math.isfinite(s["agl_rel_rms"])])
             row[det] = {
                 "flights": len(mine),
                 "crashes": sum(bool(s["crashed"]) for s in mine),
+                "flew_away": sum(bool(s.get("flew_away")) for s in mine),
                 "aborted": sum(bool(s["aborted"]) for s in mine),
-                "following_ratio_median": float(np.median(ratios)) if ratios.size else math.nan,
-                "following_ratio_max": float(np.max(ratios)) if ratios.size else math.nan,
-                "agl_rel_rms_median": float(np.median(rel)) if rel.size else math.nan,
+                "agl_dev_p95_median": _stat(_values(mine, "agl_dev_p95"), "median"),
+                "agl_dev_p95_max": _stat(_values(mine, "agl_dev_p95"), "max"),
+                "following_ratio_median": _stat(_values(mine, "following_ratio"), "median"),
+                "following_ratio_max": _stat(_values(mine, "following_ratio"), "max"),
+                "agl_rel_rms_median": _stat(_values(mine, "agl_rel_rms"), "median"),
                 "agl_min_m": float(min(s["agl_min_m"] for s in mine)) if mine else math.nan,
+                "pitch_rate_std_median_deg_s": _stat(_values(mine, "pitch_rate_std_deg_s"), "median"),
+                "rotation_removed_median": _stat(_values(mine, "rotation_removed"), "median"),
             }
         rows.append(row)
     f = lambda x: "  n/a" if not math.isfinite(x) else f"{x:5.3f}"  # noqa: E731
-    head = f"{'scenario':<16}" + "".join(f" | {d:^38}" for d in detectors)
-    sub = f"{'':<16}" + "".join(f" | {'crashes':>7} {'ratio med':>9} {'ratio max':>9} {'rel rms':>8}" for _ in detectors)
+    head = f"{'scenario':<16}" + "".join(f" | {d:^56}" for d in detectors)
+    sub = f"{'':<16}" + "".join(f" | {'crash':>5} {'away':>4} {'p95 med':>7} {'p95 max':>7} {'ratio':>6} {'q std':>6} {'derot':>6}"
+                                 for _ in detectors)  # fmt: skip
     lines = [head, sub, "-" * len(sub)]
     for r in rows:
         cells = ""
         for d in detectors:
             c = r[d]
-            cells += f" | {c['crashes']:>3}/{c['flights']:<3} {f(c['following_ratio_median']):>9} {f(c['following_ratio_max']):>9} {f(c['agl_rel_rms_median']):>8}"
+            cells += (f" | {c['crashes']:>2}/{c['flights']:<2} {c['flew_away']:>4} {f(c['agl_dev_p95_median']):>7} "
+                      f"{f(c['agl_dev_p95_max']):>7} {f(c['following_ratio_median']):>6} "
+                      f"{c['pitch_rate_std_median_deg_s']:>6.2f} {f(c['rotation_removed_median']):>6}")  # fmt: skip
         lines.append(f"{r['scenario']:<16}{cells}")
-    lines.append("ratio: following_ratio = agl_rel_rms / level_agl_rel_rms (0 perfect, 1 = flying level); rel rms: agl_rel_rms")
+    lines.append("p95: agl_dev_p95 = 95th percentile of |AGL / h_ref - 1|, h_ref = v / omega_set; ratio: following_ratio "
+                 "(median); q std: pitch-rate spread, deg/s; derot: share of the rotational error removed")  # fmt: skip
     return "\n".join(lines), rows
 
 

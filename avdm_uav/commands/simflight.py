@@ -20,6 +20,7 @@ summary (``sim_bridge.summary.summarise``), ``trace.csv`` and the figure are mad
 from __future__ import annotations
 
 import collections
+import dataclasses
 import json
 import math
 import socket
@@ -66,12 +67,17 @@ class SitlFlight:
 
 
 def load_flight(path: str | Path, seed: int | None = None, duration_s: float | None = None, detector: str | None = None,
-                law: ControlLaw | str | None = None) -> SitlFlight:  # fmt: skip
-    """Load a scenario's both sides; ``detector`` and ``law`` override the file's."""
+                law: ControlLaw | str | None = None, derotation: bool | None = None) -> SitlFlight:  # fmt: skip
+    """Load a scenario's both sides; ``detector``, ``law`` and ``derotation`` override the file's."""
     scenario = load_scenario(path, seed=seed, duration_s=duration_s)
     settings = load_settings(path, detector=None if detector == ORACLE else detector)
     if law is not None:
         settings = replace_controller(settings, law=ControlLaw(law))
+    if derotation is not None:
+        s = settings.settings
+        settings = dataclasses.replace(
+            settings, settings=dataclasses.replace(s, companion=dataclasses.replace(s.companion, derotation=derotation))
+        )
     return SitlFlight(scenario, settings, detector or settings.settings.companion.detector)
 
 

@@ -9,24 +9,35 @@ start_jitter_m: 0.5      # the seed moves the start by up to this much either wa
 crash_agl_m: 0.02        # at or below this height above ground the run ends as crashed
 setpoint_rate_hz: 50.0   # setpoints per second from the companion (at most one per frame)
 physics_rate_hz: 1000.0  # JSBSim's fixed step
+frame_latency_s: 0.0     # exposure to delivery of a frame
+frame_jitter_s: 0.0      # ... plus up to this much more, seeded
 model: ../avdm.yaml      # the AVDM config (relative to this file); the camera below sets its pitch and rate
 
-vehicle:
-  mass_kg: 1.0                      # point mass
-  drag_k_n_per_m_s: 0.1             # linear vertical drag k (Table 1)
+vehicle:                            # a small quadrotor, a rigid body in JSBSim (configs/aircraft/quad)
+  mass_kg: 1.0
+  ixx_kg_m2: 0.01                   # inertia about body x (roll), y (pitch), z (yaw)
+  iyy_kg_m2: 0.01
+  izz_kg_m2: 0.02
+  hover_thrust: 0.5                 # normalised thrust holding the weight: max thrust = m g / 0.5 = 19.6 N
+  rotor_time_constant_s: 0.02       # first-order lag of the rotors' thrust and moments
+  max_roll_moment_n_m: 0.5
+  max_pitch_moment_n_m: 0.5
+  max_yaw_moment_n_m: 0.1
+  drag_horizontal_n_per_m_s: 0.3    # linear drag on the air-relative velocity: ~5 deg of pitch at 3 m/s
+  drag_vertical_n_per_m_s: 0.1      # linear vertical drag k (Table 1)
   gravity_m_s2: 9.81                # g (Table 1)
-  forward_speed_m_s: 3.0            # the forward-speed hold's setpoint
-  speed_hold_time_constant_s: 0.3   # how fast the speed hold acts
   dt_s: 0.001                       # = 1 / physics_rate_hz
 
-autopilot:
-  hover_thrust: 0.5         # normalised thrust holding the weight
-  velocity_p_per_s: 8.0     # vertical velocity loop, P
-  velocity_i_per_s2: 2.0    # vertical velocity loop, I
-  altitude_p_per_s: 1.5     # altitude hold (no setpoints / Hold)
-  max_climb_m_s: 3.0        # setpoint limits
-  max_descent_m_s: 2.0
-  rate_hz: 250.0            # inner-loop rate
+autopilot:                          # PX4's multicopter cascade (sim_bridge/flight_control.py), PX4's defaults
+  rate_hz: 250.0                    # the controller's loop rate
+  mpc_xy_vel_p_acc: 1.8             # MPC_XY_VEL_P_ACC (PX4 default)
+  mpc_z_vel_p_acc: 4.0              # MPC_Z_VEL_P_ACC (PX4 default)
+  mpc_tiltmax_air_deg: 45.0         # MPC_TILTMAX_AIR (PX4 default)
+
+wind:                               # the air (m/s, NED: where it blows to); none here
+  north_m_s: 0.0
+  east_m_s: 0.0
+  turbulence: none
 
 terrain:
   kind: mountain            # flat | hills | mountain | file
@@ -47,6 +58,7 @@ camera:
   projection: equiangular   # constant degrees per pixel (equiangular) or pinhole
   pixel_pitch_deg: 2.0      # degrees between neighbouring pixels
   frame_rate_hz: 200.0      # frames per second
+  mount: body               # fixed to the body: it pitches and rolls with the vehicle (gimbal: held level)
   tilt_deg: 0.0             # optical axis tilted forward from straight down
   acceptance_deg: null      # acceptance angle FWHM; null: the pixel pitch
   supersample: 3            # samples per pixel per axis for the acceptance function
@@ -75,3 +87,6 @@ companion:
   detector: avdm-cal        # the model's calibrated decoder (avdm: the paper's eq 9)
   roi_rows: 30              # central rows fed to the model (60 deg along track); null: all 66
   roi_cols: null            # central columns; null: all
+  cruise_m_s: 3.0           # ground speed along the course: the companion flies it (from a hover)
+  course_deg: null          # null: the heading when it takes over (north, along the track)
+  derotation: true          # remove the vehicle's own pitch rate from the estimate (body-fixed camera)
