@@ -1,6 +1,6 @@
 """Velocity step responses of the PX4-like flight controller, as a figure and the issue's figures.
 
-    .venv/bin/python tools/step_response.py [--out runs/step_response.png] [--json runs/step_response.json]
+    .venv/bin/python tools/step_response.py [--plant jsbsim|test] [--out runs/step_response.png] [--json runs/step_response.json]
 
 One flight from a hover, the controller at its ``rate_hz`` holding each command over the
 plant's steps: north 0 -> 3 m/s (t = 1 s), 3 -> 0 m/s (t = 9 s), then climb 1 m/s (t = 17 s)
@@ -64,6 +64,23 @@ def _default_plant() -> Plant:
     from tests.unit.test_flight_control import QuadPlant
 
     return QuadPlant()
+
+
+class JSBSimPlant:
+    """The simulator's own vehicle (``JSBSimMultirotor``, the default quadrotor, no wind) 10 m
+    above flat ground, as a ``Plant``."""
+
+    def __init__(self) -> None:
+        from sim_bridge.jsbsim_vehicle import JSBSimMultirotor, MultirotorConfig
+
+        self.vehicle = JSBSimMultirotor(MultirotorConfig(), lambda x_m: 0.0, altitude0_m=10.0)
+        self.dt = self.vehicle.config.dt_s
+
+    def state(self) -> VehicleState:
+        return self.vehicle.state
+
+    def step(self, act: Actuators) -> None:
+        self.vehicle.step(act)
 
 
 def fly_schedule(make_plant: Callable[[], Plant] = _default_plant, config: MulticopterConfig | None = None) -> list[VehicleState]:
@@ -161,8 +178,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/step_response.png"), help="the figure (PNG)")
     parser.add_argument("--json", type=Path, help="also write the figures here")
+    parser.add_argument("--plant", choices=("jsbsim", "test"), default="jsbsim",
+                        help="the simulator's JSBSim quadrotor (default) or the unit tests' rigid body")  # fmt: skip
     args = parser.parse_args(argv)
-    f = step_responses(out=args.out)
+    f = step_responses(JSBSimPlant if args.plant == "jsbsim" else _default_plant, out=args.out)
+    print(f"plant: {'JSBSim quadrotor (sim_bridge.jsbsim_vehicle)' if args.plant == 'jsbsim' else 'the unit tests rigid body'}")
     print(
         f"3 m/s within 10 %:        {f.track_3_m_s_within_10pct_s:5.2f} s  (target <= 3 s), pitch {f.pitch_accelerating_deg:.1f} deg down"
     )
