@@ -441,6 +441,28 @@ class FlightController:
         """What the last ``control`` step computed."""
         return ControlStatus(*self._status_fields)  # type: ignore[arg-type]
 
+    @property
+    def velocity_setpoint(self) -> Vec3 | None:
+        """The NED velocity (north, east, down; m/s) of the latest ``set_velocity``, as given
+        (before the limits), while in ``VELOCITY`` mode; None in another mode or when that
+        setpoint left an axis out (invalid: see ``set_velocity``). Read-only, no side effect."""
+        if self._mode is not Mode.VELOCITY or self._velocity_sp is None:
+            return None
+        return self._velocity_sp.velocity_ned_m_s
+
+    @property
+    def climb_rate_setpoint_m_s(self) -> float | None:
+        """The vertical velocity of the latest ``set_climb_rate`` (up positive, m/s, before the
+        limits) while in ``CLIMB_RATE`` mode; None in another mode. Read-only."""
+        return self._climb_up_m_s if self._mode is Mode.CLIMB_RATE else None
+
+    @property
+    def attitude_setpoint(self) -> tuple[Quat, float] | None:
+        """The latest ``set_attitude`` as flown: (the normalised quaternion (w, x, y, z), body to
+        NED; the collective thrust, 0..1 of ``max_thrust_n``) while in ``ATTITUDE`` mode; None in
+        another mode. Read-only."""
+        return (self._attitude_sp, self._attitude_thrust) if self._mode is Mode.ATTITUDE else None
+
     def arm(self) -> None:
         """Arm: integrators and filters start from zero, the hold latches from the next state."""
         if not self._armed:

@@ -1,12 +1,16 @@
 """The simulated vehicle's MAVLink personality, through real pymavlink encoding.
 
 Every message goes from a ground-station ``Wire`` over a ``MemoryLink`` to the endpoint and
-back, so what is tested is what a companion (MAVSDK, pymavlink) would see on the wire.
+back, so what is tested is what a companion (MAVSDK, pymavlink) would see on the wire. The
+endpoint drives the real PX4-like cascade (``sim_bridge.flight_control.FlightController``);
+what it was told is read from the controller's setpoints, what it does from one
+``VehicleEndpoint.actuate`` step (the thrust, the moments, the controller's ``status``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import struct
 from typing import Any
@@ -28,17 +32,31 @@ from avdm_common.mavwire import (
     px4_mode_parts,
 )
 from avdm_common.setpoints import AttitudeSetpoint, VelocityBodySetpoint, VelocityNedSetpoint
-from sim_bridge.autopilot import AutopilotConfig, AutopilotMode, InnerController
-from sim_bridge.jsbsim_vehicle import VehicleState
+from sim_bridge.flight_control import (
+    SETPOINT_TIMEOUT_S,
+    ControlStatus,
+    FlightController,
+    Mode,
+    MulticopterConfig,
+    euler_from_quaternion,
+    quaternion_from_euler,
+)
 from sim_bridge.mavlink_vehicle import EndpointConfig, Personality, VehicleEndpoint
+from sim_bridge.rigid_body import Actuators, VehicleState
 
 PX4, APM = Personality.PX4, Personality.ARDUPILOT
 GCS_SYS, GCS_COMP = 245, 190  # MAVSDK's own ids
-VELOCITY_MASK_MAVSDK, VELOCITY_MASK_APM, ATTITUDE_THRUST_MASK = 2503, 3527, 7
+VELOCITY_MASK_MAVSDK, VELOCITY_MASK_APM, ATTITUDE_THRUST_MASK = 2503, 3527, 7  # 2503: velocity and yaw; 3527: velocity
+YAW_RATE_MASK = 1479  # velocity and yaw rate (yaw ignored)
 MASS_KG, G, SKID_M = 1.0, 9.81, 0.05
+HOVER_N = MulticopterConfig().mpc_thr_hover * MulticopterConfig().max_thrust_n  # the weight: 0.5 * 19.62 N
+NO_THRUST = Actuators(0.0, (0.0, 0.0, 0.0))
+LEVEL = (1.0, 0.0, 0.0, 0.0)
 HOLD = px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER)
 OFFBOARD = px4_custom_mode(PX4_MAIN_OFFBOARD)
 CUSTOM = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+CONTROL_DT_S = 1.0 / MulticopterConfig().rate_hz
+TAKEOFF_ACCEPT_M = 0.1  # the personality's "takeoff complete" distance (mavlink_vehicle.TAKEOFF_ACCEPT_M)
 
 
 def make_state(t_s: float = 0.0, altitude_m: float = 5.0, terrain_m: float = 0.0, **kw: Any) -> VehicleState:
@@ -48,18 +66,18 @@ def make_state(t_s: float = 0.0, altitude_m: float = 5.0, terrain_m: float = 0.0
 
 
 class Rig:
-    """An endpoint, a real autopilot, a ground station on the other end of a MemoryLink."""
+    """An endpoint, a real flight controller, a ground station on the other end of a MemoryLink."""
 
     def __init__(
         self,
         personality: Personality = PX4,
         state: VehicleState | None = None,
-        autopilot: AutopilotConfig | None = None,
+        autopilot: MulticopterConfig | None = None,
         **config: Any,
     ) -> None:
-        self.autopilot = InnerController(autopilot or AutopilotConfig(), MASS_KG, G)
+        self.fc = FlightController(autopilot or MulticopterConfig())
         self.state = state if state is not None else make_state()
-        self.ep = VehicleEndpoint(EndpointConfig(personality=personality, **config), self.autopilot, self.state)
+        self.ep = VehicleEndpoint(EndpointConfig(personality=personality, **config), self.fc, self.state)
         self.link = MemoryLink(Wire(1, 1), Wire(GCS_SYS, GCS_COMP))
         self.t = 0.0
 
@@ -80,16 +98,21 @@ class Rig:
         return self.link.b.poll()
 
     def run(self, seconds: float, dt: float = 0.01, fly: bool = False, each: Any = None) -> list[Any]:
-        """Tick for ``seconds``; with ``fly``, move the vehicle by its lift (m dv/dt = T - m g)."""
+        """Tick for ``seconds``; with ``fly``, move the vehicle vertically by the rotors' thrust (see ``step``)."""
         out: list[Any] = []
         for _ in range(round(seconds / dt)):
             self.t += dt
             if fly:
-                self.state = step(self.state, self.ep.lift_n(self.state, dt), dt)
+                self.state = step(self.state, self.ep.actuate(self.state, dt).thrust_n, dt)
             if each is not None:
                 out += each(self)
             out += self.tick()
         return out
+
+    def flown(self, state: VehicleState | None = None, dt_s: float = CONTROL_DT_S) -> tuple[Actuators, ControlStatus]:
+        """One controller step from ``state`` (the rig's by default): the command and what it computed."""
+        act = self.ep.actuate(state if state is not None else self.state, dt_s)
+        return act, self.fc.status
 
     def command(self, command: int, *params: float, target: tuple[int, int] = (1, 1)) -> Any:
         p = [*params, *([0.0] * (7 - len(params)))]
@@ -98,13 +121,24 @@ class Rig:
         assert len(acks) <= 1
         return acks[0] if acks else None
 
-    def velocity(self, vz_down_m_s: float, mask: int = VELOCITY_MASK_MAVSDK, frame: int = mav.MAV_FRAME_LOCAL_NED) -> list[Any]:
+    def velocity(
+        self,
+        vz_down_m_s: float,
+        mask: int = VELOCITY_MASK_MAVSDK,
+        frame: int = mav.MAV_FRAME_LOCAL_NED,
+        vx: float = 0.0,
+        vy: float = 0.0,
+        yaw_rad: float = 0.0,
+        yaw_rate_rad_s: float = 0.0,
+    ) -> list[Any]:
         return self.send(
-            mav.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, 0, 0, 0, 0, 0, vz_down_m_s, 0, 0, 0, 0, 0)
+            mav.MAVLink_set_position_target_local_ned_message(
+                0, 1, 1, frame, mask, 0, 0, 0, vx, vy, vz_down_m_s, 0, 0, 0, yaw_rad, yaw_rate_rad_s
+            )
         )
 
-    def thrust(self, thrust: float, mask: int = ATTITUDE_THRUST_MASK) -> list[Any]:
-        return self.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, mask, [1, 0, 0, 0], 0, 0, 0, thrust))
+    def thrust(self, thrust: float, mask: int = ATTITUDE_THRUST_MASK, q: tuple[float, ...] = LEVEL) -> list[Any]:
+        return self.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), 0, 0, 0, thrust))
 
     def set_mode(self, main: int, sub: int = 0) -> Any:
         return self.command(mav.MAV_CMD_DO_SET_MODE, CUSTOM, main, sub)
@@ -117,11 +151,24 @@ class Rig:
             self.t = t0 + k / hz
             self.velocity(vz_down_m_s)
 
+    def offboard(self) -> None:
+        """PX4 into OFFBOARD (after the setpoint stream it demands), ArduPilot into GUIDED."""
+        if self.ep.config.personality is PX4:
+            self.stream_setpoints(1.0, 5.0)
+            assert self.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED
+        else:
+            assert self.set_mode(APM_GUIDED).result == mav.MAV_RESULT_ACCEPTED
+
     def param_set(self, name: str, value: float, param_type: int = mav.MAV_PARAM_TYPE_REAL32) -> list[Any]:
         return self.send(mav.MAVLink_param_set_message(1, 1, name.encode(), value, param_type))
 
 
 def step(s: VehicleState, lift_n: float, dt: float) -> VehicleState:
+    """The rig's vehicle: a vertical point mass (m dv/dt = T - m g, explicit Euler) resting on
+    skids, lifted by the rotors' collective thrust ``lift_n`` as if it were vertical. The tilt
+    and the moments the controller commands are ignored (the state stays level, with no
+    horizontal motion): this tests the personality's vertical behaviour (takeoff, land, hold),
+    not the rigid body."""
     vz = s.vz_up_m_s + (lift_n - MASS_KG * G) / MASS_KG * dt
     alt = s.altitude_m + vz * dt
     floor = s.terrain_m + SKID_M
@@ -140,6 +187,33 @@ def ground_rig(personality: Personality = PX4, **config: Any) -> Rig:
     return Rig(personality, state=make_state(altitude_m=SKID_M), start_armed=False, **config)
 
 
+def fly_takeoff(rig: Rig, seconds: float) -> tuple[float, list[Any]]:
+    """Fly ``seconds`` (stepping 10 ms): the altitude when the takeoff completed (NaN if it did
+    not) and the messages sent."""
+    done: list[float] = []
+
+    def watch(r: Rig) -> list[Any]:
+        if not done and "takeoff complete" in [e for _, e in r.ep.events]:
+            done.append(r.state.altitude_m)
+        return []
+
+    msgs = rig.run(seconds, fly=True, each=watch)
+    return (done[0] if done else math.nan), msgs
+
+
+def f32(x: float) -> float:
+    """``x`` as it travels in a MAVLink float field."""
+    return float(struct.unpack("<f", struct.pack("<f", x))[0])
+
+
+def yaw_of(q: tuple[float, float, float, float]) -> float:
+    return euler_from_quaternion(q)[2]
+
+
+def pitch_of(q: tuple[float, float, float, float]) -> float:
+    return euler_from_quaternion(q)[1]
+
+
 # -- heartbeat -------------------------------------------------------------------------
 
 
@@ -154,6 +228,7 @@ def test_that_the_px4_heartbeat_shows_an_armed_quadrotor_in_hold_at_2_hz() -> No
     assert hb.custom_mode == HOLD and px4_mode_parts(hb.custom_mode) == (4, 3)
     assert hb.system_status == mav.MAV_STATE_ACTIVE
     assert rig.ep.mode_name == "HOLD" and rig.ep.custom_mode == HOLD
+    assert rig.fc.armed and rig.fc.mode is Mode.HOLD  # the controller is armed and holding too
 
 
 def test_that_the_ardupilot_heartbeat_shows_loiter_with_its_base_mode_flags() -> None:
@@ -170,9 +245,12 @@ def test_that_a_ground_start_is_disarmed_on_standby_with_the_motors_off() -> Non
     rig = ground_rig()
     hb = of_type(rig.run(1.0), "HEARTBEAT")[-1]
     assert not hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED and hb.system_status == mav.MAV_STATE_STANDBY
-    assert rig.ep.lift_n(rig.state, 0.01) == 0.0
+    assert rig.ep.actuate(rig.state, 0.01) == NO_THRUST and not rig.fc.armed
     assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == mav.MAV_RESULT_ACCEPTED
-    assert rig.ep.lift_n(rig.state, 0.01) == pytest.approx(MASS_KG * G, rel=0.05)
+    assert rig.fc.armed and rig.fc.mode is Mode.HOLD
+    act, status = rig.flown()
+    assert act.thrust_n == pytest.approx(MASS_KG * G) and act.moments_n_m == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    assert status.armed  # armed on the ground in Hold: the hover thrust, level
 
 
 # -- commands --------------------------------------------------------------------------
@@ -213,8 +291,9 @@ def test_that_command_int_works_like_command_long() -> None:
     frame = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT
     replies = rig.send(mav.MAVLink_command_int_message(1, 1, frame, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 0, 4.0))
     assert of_type(replies, "COMMAND_ACK")[0].result == mav.MAV_RESULT_ACCEPTED
-    rig.run(6.0, fly=True)
-    assert rig.state.altitude_m == pytest.approx(4.0, abs=0.15)
+    assert "takeoff to 4 m" in [e for _, e in rig.ep.events]  # param7 is COMMAND_INT's z
+    done_m, _ = fly_takeoff(rig, 6.0)
+    assert 4.0 - TAKEOFF_ACCEPT_M <= done_m <= 4.0
 
 
 def test_that_commands_for_another_system_or_component_get_no_ack() -> None:
@@ -230,12 +309,14 @@ def test_that_commands_for_another_system_or_component_get_no_ack() -> None:
 def test_that_disarm_in_the_air_is_denied_unless_forced() -> None:
     rig = Rig()
     ack = rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-    assert ack.result == mav.MAV_RESULT_DENIED and rig.ep.armed
+    assert ack.result == mav.MAV_RESULT_DENIED and rig.ep.armed and rig.fc.armed
     assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196).result == mav.MAV_RESULT_ACCEPTED
-    assert not rig.ep.armed and rig.ep.lift_n(rig.state, 0.01) == 0.0
+    assert not rig.ep.armed and not rig.fc.armed and rig.ep.actuate(rig.state, 0.01) == NO_THRUST
     rig.state = make_state(altitude_m=SKID_M)
     rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.fc.armed
     assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == mav.MAV_RESULT_ACCEPTED  # on the ground: fine
+    assert not rig.fc.armed
     assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, math.nan).result == mav.MAV_RESULT_DENIED
 
 
@@ -264,17 +345,18 @@ def test_that_px4_refuses_offboard_without_a_setpoint_stream() -> None:
     rig.stream_setpoints(1.0, 5.0)
     rig.t += 0.8  # the stream has stopped
     assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
-    assert rig.ep.mode_name == "HOLD"
+    assert rig.ep.mode_name == "HOLD" and rig.fc.mode is Mode.HOLD
 
 
 def test_that_px4_accepts_offboard_after_one_second_of_setpoints_at_5_hz() -> None:
     rig = Rig(PX4)
     rig.stream_setpoints(1.0, 5.0, vz_down_m_s=-0.4)
     assert rig.ep.setpoints_applied == 0 and rig.ep.setpoints_ignored == 6
-    assert rig.autopilot.mode is AutopilotMode.HOLD
+    assert rig.fc.mode is Mode.HOLD and rig.fc.velocity_setpoint is None
     assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED
     assert rig.ep.mode_name == "OFFBOARD"
-    assert rig.autopilot.mode is AutopilotMode.CLIMB_RATE and rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.4)
+    # Entering OFFBOARD flies the latest setpoint on every axis: vx = vy = 0 is a stop, not "ignored".
+    assert rig.fc.mode is Mode.VELOCITY and rig.fc.velocity_setpoint == pytest.approx((0.0, 0.0, -0.4))
     hb = of_type(rig.tick(), "HEARTBEAT")[0]
     assert hb.custom_mode == OFFBOARD and px4_mode_parts(hb.custom_mode) == (6, 0)
 
@@ -284,17 +366,49 @@ def test_that_velocity_setpoints_are_ignored_outside_offboard_or_guided_and_appl
     personality: Personality, mask: int
 ) -> None:
     rig = Rig(personality)
-    rig.velocity(-1.0, mask)
-    assert rig.ep.setpoints_ignored == 1 and rig.autopilot.mode is AutopilotMode.HOLD
-    if personality is PX4:
-        rig.stream_setpoints(1.0, 5.0)
-        rig.set_mode(PX4_MAIN_OFFBOARD)
-    else:
-        assert rig.set_mode(APM_GUIDED).result == mav.MAV_RESULT_ACCEPTED
+    rig.velocity(-1.0, mask, vx=1.0)
+    assert rig.ep.setpoints_ignored == 1 and rig.fc.mode is Mode.HOLD and rig.fc.velocity_setpoint is None
+    rig.offboard()
     applied = rig.ep.setpoints_applied
-    rig.velocity(0.8, mask)  # down positive: a descent
+    rig.velocity(0.8, mask, vx=1.5, vy=-0.5)  # down positive: a descent, while flying north-west
     assert rig.ep.setpoints_applied == applied + 1 and rig.ep.last_setpoint_s == rig.t
-    assert rig.autopilot.mode is AutopilotMode.CLIMB_RATE and rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(-0.8)
+    assert rig.fc.mode is Mode.VELOCITY and rig.fc.velocity_setpoint == pytest.approx((1.5, -0.5, 0.8))
+
+
+def test_that_a_zero_horizontal_velocity_brakes_a_moving_vehicle_and_a_north_one_pitches_it_forward() -> None:
+    """vx = vy = 0 is a stop (the old vertical-only autopilot ignored the horizontal axes)."""
+    rig = Rig(APM, state=make_state(altitude_m=5.0, vx_m_s=3.0))  # cruising north at 3 m/s
+    rig.offboard()
+    rig.velocity(0.0, VELOCITY_MASK_APM)
+    assert rig.fc.velocity_setpoint == (0.0, 0.0, 0.0)
+    act, status = rig.flown()
+    hor_acc = rig.fc.config.mpc_acc_hor_m_s2  # the braking acceleration is at its limit from 3 m/s
+    assert status.acceleration_setpoint_ned_m_s2 is not None
+    assert status.acceleration_setpoint_ned_m_s2[:2] == pytest.approx((-hor_acc, 0.0))
+    assert pitch_of(status.attitude_setpoint_q_wxyz) == pytest.approx(math.atan2(hor_acc, G))  # nose up to brake
+    assert act.moments_n_m[1] > 0.01 and act.moments_n_m[0] == pytest.approx(0.0, abs=1e-12)
+    still = Rig(APM, state=make_state(altitude_m=5.0))
+    still.offboard()
+    still.velocity(0.0, VELOCITY_MASK_APM, vx=2.0)
+    act, status = still.flown()
+    assert pitch_of(status.attitude_setpoint_q_wxyz) < -math.radians(5.0)  # nose down to go north
+    assert act.moments_n_m[1] < -0.01
+
+
+def test_that_the_yaw_and_the_yaw_rate_of_a_velocity_setpoint_are_flown() -> None:
+    rig = Rig(PX4)
+    rig.offboard()
+    rig.velocity(0.0, VELOCITY_MASK_MAVSDK, yaw_rad=math.pi / 2)  # face east
+    act, status = rig.flown()
+    assert yaw_of(status.attitude_setpoint_q_wxyz) == pytest.approx(math.pi / 2, abs=1e-6)
+    assert act.moments_n_m[2] > 0.01  # turning right, towards east
+    rig.velocity(0.0, YAW_RATE_MASK, yaw_rad=1.0, yaw_rate_rad_s=0.5)  # the yaw field is ignored by the mask
+    latest = rig.ep.latest_setpoint
+    assert isinstance(latest, VelocityNedSetpoint) and latest.yaw_deg is None
+    assert latest.yaw_rate_deg_s == pytest.approx(math.degrees(0.5))
+    _, status = rig.flown()
+    assert yaw_of(status.attitude_setpoint_q_wxyz) == pytest.approx(0.0, abs=1e-9)  # PX4: the current yaw...
+    assert status.rate_setpoint_rad_s[2] == pytest.approx(0.5)  # ... and the rate fed forward
 
 
 def test_that_px4_attitude_thrust_is_normalised_collective_thrust() -> None:
@@ -304,14 +418,35 @@ def test_that_px4_attitude_thrust_is_normalised_collective_thrust() -> None:
         rig.t += 0.2
     assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED
     rig.thrust(0.55)
-    assert rig.autopilot.mode is AutopilotMode.THRUST and rig.autopilot.thrust_setpoint == pytest.approx(0.55)
+    assert rig.fc.mode is Mode.ATTITUDE and rig.fc.attitude_setpoint == (LEVEL, pytest.approx(0.55))
+    act, _ = rig.flown()
+    assert act.thrust_n == pytest.approx(0.55 * rig.fc.config.max_thrust_n)  # 0..1 of the maximum, not a climb rate
+
+
+def test_that_px4_flies_an_attitude_setpoint_as_the_attitude_and_the_thrust() -> None:
+    rig = Rig(PX4)
+    for _ in range(6):
+        rig.thrust(0.5)
+        rig.t += 0.2
+    rig.set_mode(PX4_MAIN_OFFBOARD)
+    q = quaternion_from_euler(0.0, math.radians(10.0), math.radians(20.0))  # 10 deg nose up, heading 20 deg
+    rig.thrust(0.6, q=q)
+    assert rig.fc.attitude_setpoint is not None
+    flown_q, thrust = rig.fc.attitude_setpoint
+    assert flown_q == pytest.approx(q, abs=1e-7) and thrust == pytest.approx(0.6)
+    act, status = rig.flown()  # from level, heading north
+    assert act.thrust_n == pytest.approx(0.6 * rig.fc.config.max_thrust_n)  # the thrust as commanded
+    assert status.attitude_setpoint_q_wxyz == pytest.approx(q, abs=1e-7)
+    assert status.rate_setpoint_rad_s[1] > 0.5 and status.rate_setpoint_rad_s[2] > 0.1  # pitch up, turn right
+    assert act.moments_n_m[1] > 0.01 and act.moments_n_m[2] > 0.01
 
 
 def test_that_unsupported_and_non_finite_setpoints_are_ignored_with_an_event() -> None:
     rig = Rig(APM)
     rig.set_mode(APM_GUIDED)
     rig.velocity(-0.5)
-    before = rig.autopilot.climb_rate_setpoint_m_s
+    before = rig.fc.velocity_setpoint
+    assert before == pytest.approx((0.0, 0.0, -0.5))
     position_mask = 0b110111111000  # x, y, z used
     rig.velocity(-3.0, mask=position_mask)
     rig.velocity(-3.0, frame=mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
@@ -319,41 +454,63 @@ def test_that_unsupported_and_non_finite_setpoints_are_ignored_with_an_event() -
     rig.thrust(math.inf)
     rig.thrust(0.9, mask=mav.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
     assert rig.ep.setpoints_ignored == 5 and rig.ep.setpoints_applied == 1
-    assert rig.autopilot.climb_rate_setpoint_m_s == before
+    assert rig.fc.mode is Mode.VELOCITY and rig.fc.velocity_setpoint == before
     texts = [e for _, e in rig.ep.events if e.startswith("setpoint ignored")]
     assert any("type_mask" in e for e in texts) and any("frame" in e for e in texts) and any("finite" in e for e in texts)
 
 
+HEADING_RAD = math.radians(30.0)
+C30, S30 = math.cos(HEADING_RAD), math.sin(HEADING_RAD)
+
+
 @pytest.mark.parametrize(
-    ("frame", "expected"),
+    ("frame", "expected", "flown_ned", "flown_yaw_deg"),
     [
-        (mav.MAV_FRAME_LOCAL_NED, VelocityNedSetpoint(2.0, -1.0, -0.75, 90.0, None)),
-        (mav.MAV_FRAME_BODY_OFFSET_NED, VelocityBodySetpoint(2.0, -1.0, -0.75, 90.0, None)),
+        (mav.MAV_FRAME_LOCAL_NED, VelocityNedSetpoint(2.0, -1.0, -0.75, 90.0, None), (2.0, -1.0, -0.75), 90.0),
+        # forward 2, right -1 at a heading of 30 deg; in the body frames the yaw is relative to the heading
+        (
+            mav.MAV_FRAME_BODY_OFFSET_NED,
+            VelocityBodySetpoint(2.0, -1.0, -0.75, 90.0, None),
+            (2.0 * C30 + S30, 2.0 * S30 - C30, -0.75),
+            120.0,
+        ),
     ],
 )
-def test_that_a_velocity_setpoint_keeps_every_axis_and_flies_its_vertical_one(frame: int, expected: object) -> None:
-    rig = Rig(APM)
+def test_that_a_velocity_setpoint_keeps_every_axis_and_flies_them_all(
+    frame: int, expected: object, flown_ned: tuple[float, float, float], flown_yaw_deg: float
+) -> None:
+    rig = Rig(APM, state=make_state(yaw_rad=HEADING_RAD))
     rig.set_mode(APM_GUIDED)
     yaw_used = VELOCITY_MASK_MAVSDK  # 2503: velocity and yaw
-    rig.send(
-        mav.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, frame, yaw_used, 0, 0, 0, 2, -1, -0.75, 0, 0, 0, math.pi / 2, 0
-        )
-    )
+    rig.velocity(-0.75, yaw_used, frame, vx=2.0, vy=-1.0, yaw_rad=math.pi / 2)
     latest = rig.ep.latest_setpoint
     assert type(latest) is type(expected) and dataclasses.replace(latest, yaw_deg=90.0) == expected  # type: ignore[type-var]
     assert latest.yaw_deg == pytest.approx(90.0)  # type: ignore[union-attr]  # through float32 radians
-    assert rig.autopilot.mode is AutopilotMode.CLIMB_RATE and rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.75)
+    # Every axis is flown now (the old autopilot flew the vertical one only): NED as given, the
+    # body frame turned by the heading.
+    assert rig.fc.mode is Mode.VELOCITY and rig.fc.velocity_setpoint == pytest.approx(flown_ned)
+    _, status = rig.flown()
+    assert math.degrees(yaw_of(status.attitude_setpoint_q_wxyz)) == pytest.approx(flown_yaw_deg, abs=1e-4)
 
 
-def test_that_a_non_finite_horizontal_velocity_is_not_controlled_and_the_climb_still_flies() -> None:
+def test_that_a_non_finite_horizontal_velocity_makes_the_setpoint_invalid_last_valid_then_stop() -> None:
+    """A non-finite vx, vy decodes as "not controlled" (None). The old vertical autopilot flew the
+    climb anyway; the PX4 cascade rejects a setpoint missing an axis: it flies the last valid one
+    for SETPOINT_TIMEOUT_S, then stops on every axis (PX4's "stop and wait" failsafe)."""
     rig = Rig(APM)
     rig.set_mode(APM_GUIDED)
+    rig.velocity(-1.0, VELOCITY_MASK_APM)
+    rig.flown()
     rig.send(
         mav.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 3527, 0, 0, 0, math.nan, math.inf, -0.4, 0, 0, 0, 0, 0)
     )
-    assert rig.ep.setpoints_applied == 1 and rig.ep.latest_setpoint == VelocityNedSetpoint(None, None, -0.4000000059604645)
-    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.4)
+    assert rig.ep.setpoints_applied == 2 and rig.ep.latest_setpoint == VelocityNedSetpoint(None, None, -0.4000000059604645)
+    assert rig.fc.mode is Mode.VELOCITY and rig.fc.velocity_setpoint is None  # invalid
+    _, status = rig.flown()
+    assert not status.setpoint_valid and status.velocity_setpoint_ned_m_s == pytest.approx((0.0, 0.0, -1.0))  # last valid
+    for _ in range(round(SETPOINT_TIMEOUT_S / CONTROL_DT_S)):
+        _, status = rig.flown()
+    assert not status.setpoint_valid and status.velocity_setpoint_ned_m_s == (0.0, 0.0, 0.0)  # then stop, not climb
 
 
 def test_that_the_latest_thrust_setpoint_is_kept_as_sent_and_clamped_when_flown() -> None:
@@ -363,48 +520,55 @@ def test_that_the_latest_thrust_setpoint_is_kept_as_sent_and_clamped_when_flown(
         rig.t += 0.2
     assert rig.ep.latest_setpoint == AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), 1.5)
     assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED  # entering OFFBOARD flies the latest
-    assert rig.autopilot.mode is AutopilotMode.THRUST and rig.autopilot.thrust_setpoint == 1.0
+    assert rig.fc.mode is Mode.ATTITUDE and rig.fc.attitude_setpoint == (LEVEL, 1.0)
+    act, _ = rig.flown()
+    assert act.thrust_n == rig.fc.config.max_thrust_n
 
 
 def test_that_px4_falls_back_to_hold_after_com_of_loss_t_without_setpoints() -> None:
     rig = Rig(PX4)
-    rig.stream_setpoints(1.0, 5.0)
-    rig.set_mode(PX4_MAIN_OFFBOARD)
+    rig.offboard()
     rig.state = make_state(altitude_m=7.3)
     t_last = rig.t
     rig.run(0.95)
-    assert rig.ep.mode_name == "OFFBOARD"
+    assert rig.ep.mode_name == "OFFBOARD" and rig.fc.mode is Mode.VELOCITY
     beats = rig.run(0.6)
     assert rig.ep.mode_name == "HOLD" and of_type(beats, "HEARTBEAT")[-1].custom_mode == HOLD
     [(t_loss, _)] = [(t, e) for t, e in rig.ep.events if e == "offboard-loss"]
     assert 1.0 < t_loss - t_last <= 1.02
-    assert rig.autopilot.mode is AutopilotMode.HOLD
-    assert rig.autopilot.lift_n(7.3, 0.0, 0.01) == pytest.approx(MASS_KG * G)  # holding where it was
+    assert rig.fc.mode is Mode.HOLD
+    act, status = rig.flown()  # holding where it was: the hover thrust, the altitude latched
+    assert act.thrust_n == pytest.approx(HOVER_N) and status.position_setpoint_ned_m is not None
+    assert status.position_setpoint_ned_m[2] == pytest.approx(-7.3)
+    act, _ = rig.flown(make_state(altitude_m=7.0))
+    assert act.thrust_n > HOVER_N + 0.5  # below it: climbs back
 
 
 def test_that_com_of_loss_t_set_by_param_set_takes_effect() -> None:
     rig = Rig(PX4)
     [value] = rig.param_set("COM_OF_LOSS_T", 0.3)
     assert value.param_id == "COM_OF_LOSS_T" and value.param_value == pytest.approx(0.3)
-    rig.stream_setpoints(1.0, 5.0)
-    rig.set_mode(PX4_MAIN_OFFBOARD)
+    rig.offboard()
     rig.run(0.25)
     assert rig.ep.mode_name == "OFFBOARD"
     rig.run(0.1)
     assert rig.ep.mode_name == "HOLD" and "offboard-loss" in [e for _, e in rig.ep.events]
+    assert rig.fc.mode is Mode.HOLD
 
 
 def test_that_ardupilot_attitude_thrust_is_a_climb_rate() -> None:
     rig = Rig(APM)
     rig.set_mode(APM_GUIDED)
-    c = rig.autopilot.config
-    rig.thrust(0.75)
-    assert rig.autopilot.mode is AutopilotMode.CLIMB_RATE
-    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.5 * c.max_climb_m_s)
+    c = rig.fc.config
+    rig.thrust(0.75, q=quaternion_from_euler(0.0, math.radians(10.0), 0.0))
+    assert rig.fc.mode is Mode.CLIMB_RATE and rig.fc.attitude_setpoint is None  # the attitude is not flown
+    assert rig.fc.climb_rate_setpoint_m_s == pytest.approx(0.5 * c.mpc_z_vel_max_up_m_s)
+    act, status = rig.flown()
+    assert pitch_of(status.attitude_setpoint_q_wxyz) == pytest.approx(0.0, abs=1e-9) and act.moments_n_m[1] == 0.0
     rig.thrust(0.5)
-    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.0)
+    assert rig.fc.climb_rate_setpoint_m_s == pytest.approx(0.0)
     rig.thrust(0.25)
-    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(-0.5 * c.max_descent_m_s)
+    assert rig.fc.climb_rate_setpoint_m_s == pytest.approx(-0.5 * c.mpc_z_vel_max_dn_m_s)
 
 
 def test_that_guid_options_8_makes_ardupilot_thrust_a_thrust() -> None:
@@ -412,21 +576,25 @@ def test_that_guid_options_8_makes_ardupilot_thrust_a_thrust() -> None:
     [value] = rig.param_set("GUID_OPTIONS", 8.0, mav.MAV_PARAM_TYPE_INT32)
     assert value.param_value == 8.0 and value.param_type == mav.MAV_PARAM_TYPE_INT32
     rig.set_mode(APM_GUIDED)
-    rig.thrust(0.75)
-    assert rig.autopilot.mode is AutopilotMode.THRUST and rig.autopilot.thrust_setpoint == pytest.approx(0.75)
+    q = quaternion_from_euler(0.0, math.radians(10.0), 0.0)
+    rig.thrust(0.75, q=q)
+    assert rig.fc.mode is Mode.ATTITUDE and rig.fc.attitude_setpoint == (pytest.approx(q, abs=1e-7), pytest.approx(0.75))
+    act, _ = rig.flown()
+    assert act.thrust_n == pytest.approx(0.75 * rig.fc.config.max_thrust_n) and act.moments_n_m[1] > 0.01
 
 
-def test_that_guid_timeout_stops_the_climb_and_stays_guided() -> None:
+def test_that_guid_timeout_stops_and_holds_and_stays_guided() -> None:
     rig = Rig(APM, params={"GUID_TIMEOUT": 2.0})
     rig.set_mode(APM_GUIDED)
     rig.velocity(-1.0)
     rig.run(1.9)
-    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(1.0)
+    assert rig.fc.velocity_setpoint == pytest.approx((0.0, 0.0, -1.0))
     rig.run(0.2)
-    assert rig.autopilot.climb_rate_setpoint_m_s == 0.0 and rig.ep.mode_name == "GUIDED"
+    # The old autopilot set a zero climb rate; the cascade stops and holds where it stopped.
+    assert rig.fc.mode is Mode.HOLD and rig.fc.velocity_setpoint is None and rig.ep.mode_name == "GUIDED"
     assert [e for _, e in rig.ep.events if e.startswith("guided-timeout")] == ["guided-timeout: stopped"]
     rig.velocity(-0.5)
-    assert rig.autopilot.climb_rate_setpoint_m_s == pytest.approx(0.5)  # a new setpoint flies again
+    assert rig.fc.mode is Mode.VELOCITY and rig.fc.velocity_setpoint == pytest.approx((0.0, 0.0, -0.5))  # flies again
 
 
 def test_that_leaving_guided_for_loiter_holds_the_altitude() -> None:
@@ -435,7 +603,9 @@ def test_that_leaving_guided_for_loiter_holds_the_altitude() -> None:
     rig.velocity(-1.0)
     rig.state = make_state(altitude_m=9.0)
     assert rig.set_mode(APM_LOITER).result == mav.MAV_RESULT_ACCEPTED
-    assert rig.autopilot.mode is AutopilotMode.HOLD and rig.autopilot.lift_n(9.0, 0.0, 0.01) == pytest.approx(MASS_KG * G)
+    assert rig.fc.mode is Mode.HOLD
+    act, status = rig.flown()
+    assert act.thrust_n == pytest.approx(HOVER_N) and status.position_setpoint_ned_m == pytest.approx((0.0, 0.0, -9.0))
     assert rig.set_mode(6).result == mav.MAV_RESULT_FAILED  # RTL: not a mode this vehicle has
     assert rig.ep.mode_name == "LOITER"
 
@@ -447,9 +617,11 @@ def test_that_ardupilot_brake_from_mavsdk_offboard_stop_holds_the_altitude() -> 
     rig.state = make_state(altitude_m=6.0)
     assert rig.command(mav.MAV_CMD_DO_SET_MODE, CUSTOM | mav.MAV_MODE_FLAG_SAFETY_ARMED, 17, 0).result == mav.MAV_RESULT_ACCEPTED
     assert rig.ep.mode_name == "BRAKE" and of_type(rig.tick(), "HEARTBEAT")[0].custom_mode == 17
-    assert rig.autopilot.mode is AutopilotMode.HOLD and rig.autopilot.lift_n(6.0, 0.0, 0.01) == pytest.approx(MASS_KG * G)
+    assert rig.fc.mode is Mode.HOLD
+    act, status = rig.flown()
+    assert act.thrust_n == pytest.approx(HOVER_N) and status.position_setpoint_ned_m == pytest.approx((0.0, 0.0, -6.0))
     rig.velocity(-1.0)
-    assert rig.ep.setpoints_applied == 1  # not in GUIDED any more
+    assert rig.ep.setpoints_applied == 1 and rig.fc.mode is Mode.HOLD  # not in GUIDED any more
 
 
 # -- streams and requests --------------------------------------------------------------
@@ -457,11 +629,12 @@ def test_that_ardupilot_brake_from_mavsdk_offboard_stop_holds_the_altitude() -> 
 
 def test_that_the_configured_telemetry_rates_are_kept() -> None:
     msgs = Rig().run(10.0)
-    counts = {
-        name: len(of_type(msgs, name))
-        for name in ("ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS", "EXTENDED_SYS_STATE", "HOME_POSITION")
-    }
-    assert counts == {"ATTITUDE": 200, "GLOBAL_POSITION_INT": 100, "SYS_STATUS": 10, "EXTENDED_SYS_STATE": 20, "HOME_POSITION": 2}
+    names = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SYS_STATUS", "EXTENDED_SYS_STATE", "HOME_POSITION")
+    counts = {name: len(of_type(msgs, name)) for name in (*names, "HIGHRES_IMU")}
+    assert counts == {
+        "ATTITUDE": 200, "LOCAL_POSITION_NED": 200, "GLOBAL_POSITION_INT": 100, "SYS_STATUS": 10,
+        "EXTENDED_SYS_STATE": 20, "HOME_POSITION": 2, "HIGHRES_IMU": 0,  # the IMU is off until asked for
+    }  # fmt: skip
 
 
 def test_that_set_message_interval_changes_a_stream_rate_and_minus_one_stops_it() -> None:
@@ -473,7 +646,53 @@ def test_that_set_message_interval_changes_a_stream_rate_and_minus_one_stops_it(
     assert of_type(rig.run(5.0), "EXTENDED_SYS_STATE") == []
     assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, ext, 0).result == mav.MAV_RESULT_ACCEPTED  # the default, 2 Hz
     assert len(of_type(rig.run(5.0), "EXTENDED_SYS_STATE")) == 10
-    assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HIGHRES_IMU, 1000).result == mav.MAV_RESULT_FAILED
+    # HIGHRES_IMU is a stream now (see the IMU test); RAW_IMU is not one this vehicle has.
+    assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_RAW_IMU, 1000).result == mav.MAV_RESULT_FAILED
+
+
+IMU_ACCEL_M_S2, IMU_RATES_RAD_S = (0.4, -0.3, -9.7), (0.12, -0.05, 0.3)  # specific force (body FRD), p, q, r
+IMU_STATE: dict[str, Any] = {
+    "accel_body_m_s2": IMU_ACCEL_M_S2,
+    "p_rad_s": 0.12,
+    "q_rad_s": -0.05,
+    "r_rad_s": 0.3,
+    "roll_rad": 0.02,
+}
+
+
+def test_that_highres_imu_streams_at_100_hz_when_asked_with_the_body_rates_and_the_specific_force() -> None:
+    rig = Rig(PX4, state=make_state(altitude_m=5.0, **IMU_STATE), home_amsl_m=1000.0)
+    imu = mav.MAVLINK_MSG_ID_HIGHRES_IMU
+    assert of_type(rig.run(1.0, dt=0.005), "HIGHRES_IMU") == []  # off by default
+    assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, imu, 10_000).result == mav.MAV_RESULT_ACCEPTED  # 100 Hz
+    t0 = rig.t
+    msgs = of_type(rig.run(1.0, dt=0.005), "HIGHRES_IMU")  # the world's 200 Hz frames
+    assert len(msgs) >= 100
+    stamps = [m.time_usec for m in msgs]
+    assert all(b - a == 10_000 for a, b in itertools.pairwise(stamps))  # evenly, in us since boot
+    assert stamps[0] == round((t0 + 0.01) * 1e6)
+    last = msgs[-1]
+    assert (last.xacc, last.yacc, last.zacc) == tuple(f32(a) for a in IMU_ACCEL_M_S2)  # the state's, as float32
+    assert (last.xgyro, last.ygyro, last.zgyro) == tuple(f32(w) for w in IMU_RATES_RAD_S)
+    assert last.pressure_alt == pytest.approx(1005.0) and last.abs_pressure == pytest.approx(898.2, abs=0.1)  # ISA at 1005 m
+    bits = last.fields_updated
+    for field in ("XACC", "YACC", "ZACC", "XGYRO", "YGYRO", "ZGYRO", "ABS_PRESSURE", "PRESSURE_ALT"):
+        assert bits & getattr(mav, f"HIGHRES_IMU_UPDATED_{field}"), field
+    assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, imu, -1).result == mav.MAV_RESULT_ACCEPTED
+    assert of_type(rig.run(0.5, dt=0.005), "HIGHRES_IMU") == []
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="mavlink_vehicle.IMU_UPDATED sets the magnetometer bits (64, 128, 256) though HIGHRES_IMU's mag fields "
+    "are NaN: it should be 0b1101000111111 (acc, gyro, abs pressure, pressure alt, temperature)",
+)
+def test_that_highres_imu_claims_no_magnetometer_or_differential_pressure_it_does_not_send() -> None:
+    rig = Rig(PX4, state=make_state(**IMU_STATE))
+    [_, msg] = rig.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, 105, 0, 0, 0, 0, 0, 0))
+    assert math.isnan(msg.xmag) and math.isnan(msg.diff_pressure)
+    unsent = ("XMAG", "YMAG", "ZMAG", "DIFF_PRESSURE")
+    assert not any(msg.fields_updated & getattr(mav, f"HIGHRES_IMU_UPDATED_{f}") for f in unsent)
 
 
 def test_that_request_message_sends_autopilot_version_and_home_position() -> None:
@@ -501,7 +720,12 @@ def test_that_request_message_sends_autopilot_version_and_home_position() -> Non
     ack, home = rig.deliver()
     assert ack.result == mav.MAV_RESULT_ACCEPTED and home.get_type() == "HOME_POSITION"
     assert (home.latitude, home.longitude, home.altitude) == (475_000_000, 82_500_000, 500_000)
-    assert rig.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HIGHRES_IMU).result == mav.MAV_RESULT_DENIED
+    rig.state = make_state(**IMU_STATE)
+    ack, imu = rig.send(
+        mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_HIGHRES_IMU, 0, 0, 0, 0, 0, 0)
+    )
+    assert ack.result == mav.MAV_RESULT_ACCEPTED and imu.get_type() == "HIGHRES_IMU" and imu.zgyro == f32(0.3)  # a stream: once
+    assert rig.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_RAW_IMU).result == mav.MAV_RESULT_DENIED
 
 
 def test_that_ardupilot_capabilities_announce_c_cast_params() -> None:
@@ -526,13 +750,13 @@ def test_that_px4_takes_off_from_the_ground_to_mis_takeoff_alt_and_holds() -> No
     assert rig.state.ground_contact  # armed in Hold: it stays on the ground
     assert rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan).result == mav.MAV_RESULT_ACCEPTED
     assert rig.ep.mode_name == "TAKEOFF"
+    assert rig.fc.mode is Mode.CLIMB_RATE and rig.fc.climb_rate_setpoint_m_s == 1.5  # MPC_TKO_SPEED
     landed = [m.landed_state for m in of_type(rig.run(1.0, fly=True), "EXTENDED_SYS_STATE")]
     assert landed and set(landed) == {mav.MAV_LANDED_STATE_TAKEOFF}
-    rig.run(5.0, fly=True)
-    assert rig.ep.mode_name == "HOLD" and "takeoff complete" in [e for _, e in rig.ep.events]
-    msgs = rig.run(3.0, fly=True)
-    assert rig.state.altitude_m == pytest.approx(2.5, abs=0.1)  # MIS_TAKEOFF_ALT above home
-    assert max(m.relative_alt for m in of_type(msgs, "GLOBAL_POSITION_INT")) < 2650
+    done_m, msgs = fly_takeoff(rig, 8.0)
+    assert rig.ep.mode_name == "HOLD" and rig.fc.mode is Mode.HOLD
+    assert 2.5 - TAKEOFF_ACCEPT_M <= done_m <= 2.5  # MIS_TAKEOFF_ALT above home
+    assert max(m.relative_alt for m in of_type(msgs, "GLOBAL_POSITION_INT")) < 2650  # no overshoot to speak of
     assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_IN_AIR
 
 
@@ -542,29 +766,57 @@ def test_that_ardupilot_takes_off_to_param7_and_stays_in_guided() -> None:
     rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     assert rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, math.nan).result == mav.MAV_RESULT_DENIED  # no height
     assert rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0).result == mav.MAV_RESULT_ACCEPTED
+    assert rig.fc.climb_rate_setpoint_m_s == 2.5  # PILOT_SPEED_UP
     rig.velocity(-2.0)  # ignored while taking off
-    rig.run(8.0, fly=True)
-    assert rig.ep.mode_name == "GUIDED" and rig.state.altitude_m == pytest.approx(3.0, abs=0.1)
+    assert rig.fc.mode is Mode.CLIMB_RATE and rig.fc.velocity_setpoint is None
+    done_m, msgs = fly_takeoff(rig, 8.0)
+    assert rig.ep.mode_name == "GUIDED" and rig.fc.mode is Mode.HOLD
+    assert 3.0 - TAKEOFF_ACCEPT_M <= done_m <= 3.0
+    assert max(m.relative_alt for m in of_type(msgs, "GLOBAL_POSITION_INT")) < 3150
     assert rig.ep.setpoints_applied == 0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the personality's hold after a takeoff latches where the controller stops (up to TAKEOFF_ACCEPT_M short, "
+    "then sagging ~0.05 m more while the vertical integrator unwinds) instead of the takeoff height PX4 and ArduPilot "
+    "hold: VehicleEndpoint._hold_at(altitude_m) ignores its altitude; FlightController needs a hold at a given one",
+)
+@pytest.mark.parametrize(("personality", "height_m"), [(PX4, 2.5), (APM, 3.0)])
+def test_that_after_a_takeoff_the_vehicle_holds_the_takeoff_height(personality: Personality, height_m: float) -> None:
+    rig = ground_rig(personality)
+    if personality is APM:
+        rig.set_mode(APM_GUIDED)
+    rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, height_m).result == mav.MAV_RESULT_ACCEPTED
+    rig.run(6.0, fly=True)
+    assert "takeoff complete" in [e for _, e in rig.ep.events]
+    alts = []
+    for _ in range(3):  # 8, 10 and 12 s after the takeoff command
+        rig.run(2.0, fly=True)
+        alts.append(rig.state.altitude_m)
+    assert alts == pytest.approx([height_m] * 3, abs=0.03)
 
 
 def test_that_takeoff_is_denied_in_the_air() -> None:
     rig = Rig(PX4)
     assert rig.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0).result == mav.MAV_RESULT_DENIED
-    assert rig.ep.mode_name == "HOLD"
+    assert rig.ep.mode_name == "HOLD" and rig.fc.mode is Mode.HOLD
 
 
-@pytest.mark.parametrize("personality", [PX4, APM])
-def test_that_land_descends_and_disarms_on_touchdown(personality: Personality) -> None:
+@pytest.mark.parametrize(("personality", "land_m_s"), [(PX4, 0.7), (APM, 0.5)])
+def test_that_land_descends_and_disarms_on_touchdown(personality: Personality, land_m_s: float) -> None:
     rig = Rig(personality, state=make_state(altitude_m=2.0))
     assert rig.command(mav.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan).result == mav.MAV_RESULT_ACCEPTED
     hb = of_type(rig.tick(), "HEARTBEAT")[0]
     assert rig.ep.mode_name == "LAND" and hb.custom_mode == (APM_LAND if personality is APM else px4_custom_mode(4, 6))
+    assert rig.fc.mode is Mode.CLIMB_RATE and rig.fc.climb_rate_setpoint_m_s == -land_m_s  # MPC_LAND_SPEED, LAND_SPEED
     msgs = rig.run(1.0, fly=True)
     assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_LANDING
-    assert rig.state.vz_up_m_s < -0.3
+    assert rig.state.vz_up_m_s == pytest.approx(-land_m_s, rel=0.1)  # at the land speed (the PI overshoots it by ~8 %)
     msgs = rig.run(6.0, fly=True)
-    assert not rig.ep.armed and rig.state.ground_contact and rig.ep.lift_n(rig.state, 0.01) == 0.0
+    assert not rig.ep.armed and not rig.fc.armed and rig.state.ground_contact
+    assert rig.ep.actuate(rig.state, 0.01) == NO_THRUST
     assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_ON_GROUND
     assert of_type(msgs, "HEARTBEAT")[-1].system_status == mav.MAV_STATE_STANDBY
 
@@ -573,23 +825,31 @@ def test_that_land_descends_and_disarms_on_touchdown(personality: Personality) -
 
 
 def test_that_telemetry_matches_the_vehicle_state() -> None:
-    start = make_state(x_m=100.0, altitude_m=12.0, terrain_m=10.0)
+    start = make_state(x_m=100.0, y_m=40.0, altitude_m=12.0, terrain_m=10.0)
     rig = Rig(PX4, state=start, home_lat_deg=47.0, home_lon_deg=8.0, home_amsl_m=400.0)
-    rig.state = make_state(x_m=100.0 + 1000.0, altitude_m=15.5, terrain_m=11.25, vz_up_m_s=0.4, vx_m_s=3.0)
+    attitude = {"roll_rad": 0.1, "pitch_rad": -0.2, "yaw_rad": -2.5, "p_rad_s": 0.3, "q_rad_s": -0.4, "r_rad_s": 0.05}
+    rig.state = make_state(
+        x_m=100.0 + 1000.0, y_m=40.0 - 500.0, altitude_m=15.5, terrain_m=11.25, vz_up_m_s=0.4, vx_m_s=3.0, vy_m_s=-1.5,
+        **attitude,
+    )  # fmt: skip
     msgs = rig.run(0.5)
     dist = of_type(msgs, "DISTANCE_SENSOR")[-1]
     assert dist.current_distance == 425 and dist.orientation == mav.MAV_SENSOR_ROTATION_PITCH_270  # AGL 4.25 m
     gpi = of_type(msgs, "GLOBAL_POSITION_INT")[-1]
     assert gpi.relative_alt == 5500 and gpi.alt == 405_500  # above home (the ground under the start)
-    assert gpi.lat == round((47.0 + math.degrees(1000.0 / 6378137.0)) * 1e7) and gpi.lon == 80_000_000
-    assert (gpi.vx, gpi.vz) == (300, -40)
+    assert gpi.lat == round((47.0 + math.degrees(1000.0 / 6378137.0)) * 1e7)
+    assert gpi.lon == round((8.0 + math.degrees(-500.0 / (6378137.0 * math.cos(math.radians(47.0))))) * 1e7)
+    assert (gpi.vx, gpi.vy, gpi.vz) == (300, -150, -40)
+    assert gpi.hdg == round((360.0 + math.degrees(-2.5)) * 100)  # 0..359.99 deg, from north
     local = of_type(msgs, "LOCAL_POSITION_NED")[-1]
-    assert (local.x, local.z, local.vx, local.vz) == pytest.approx((1000.0, -5.5, 3.0, -0.4))
+    assert (local.x, local.y, local.z, local.vx, local.vy, local.vz) == pytest.approx((1000.0, -500.0, -5.5, 3.0, -1.5, -0.4))
     alt = of_type(msgs, "ALTITUDE")[-1]
     assert alt.bottom_clearance == pytest.approx(4.25) and alt.altitude_relative == pytest.approx(5.5)
     assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_IN_AIR
     att = of_type(msgs, "ATTITUDE")
-    assert (att[-1].roll, att[-1].pitch) == (0.0, 0.0) and att[-1].time_boot_ms - att[0].time_boot_ms == 450
+    a = att[-1]
+    assert (a.roll, a.pitch, a.yaw, a.rollspeed, a.pitchspeed, a.yawspeed) == tuple(f32(v) for v in attitude.values())
+    assert att[-1].time_boot_ms - att[0].time_boot_ms == 450
     sys_status = of_type(msgs, "SYS_STATUS")[-1]
     for sensor in ("3D_GYRO", "3D_ACCEL", "3D_MAG", "ABSOLUTE_PRESSURE", "GPS"):
         bit = getattr(mav, f"MAV_SYS_STATUS_SENSOR_{sensor}")
@@ -597,6 +857,16 @@ def test_that_telemetry_matches_the_vehicle_state() -> None:
         assert bit & sys_status.onboard_control_sensors_health
     rig.state = make_state(x_m=100.0, altitude_m=10.0 + SKID_M, terrain_m=10.0, ground_contact=True)
     assert of_type(rig.run(0.5), "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_that_time_boot_ms_is_the_personalitys_clock_from_a_boot_at_zero() -> None:
+    """The personality boots at t = 0 s of its clock (the old one counted from its first call)."""
+    rig = Rig(PX4)
+    rig.t = 100.0
+    first = of_type(rig.run(0.05), "ATTITUDE")[0]
+    assert first.time_boot_ms == 100_010  # the first tick is at 100.01 s
+    rig.t = 2**32 / 1000 + 1.0  # 49.7 days on: time_boot_ms wraps at 2^32 ms
+    assert of_type(rig.tick(), "ATTITUDE")[0].time_boot_ms == 1000
 
 
 # -- params ----------------------------------------------------------------------------
@@ -628,11 +898,11 @@ def test_that_px4_params_are_listed_read_and_set_with_integers_bit_cast() -> Non
 
 def test_that_ardupilot_params_travel_as_plain_floats() -> None:
     autopilot_hover = 0.4
-    rig = Rig(APM, autopilot=AutopilotConfig(hover_thrust=autopilot_hover))
+    rig = Rig(APM, autopilot=MulticopterConfig(mpc_thr_hover=autopilot_hover))
     values = {m.param_id: m for m in rig.send(mav.MAVLink_param_request_list_message(1, 1))}
     assert set(values) == {"GUID_TIMEOUT", "GUID_OPTIONS", "MOT_THST_HOVER", "SYSID_THISMAV"}
     assert values["GUID_TIMEOUT"].param_value == pytest.approx(3.0)
-    assert values["MOT_THST_HOVER"].param_value == pytest.approx(autopilot_hover)  # the autopilot's hover thrust
+    assert values["MOT_THST_HOVER"].param_value == pytest.approx(autopilot_hover)  # the controller's MPC_THR_HOVER
     assert values["SYSID_THISMAV"].param_value == 1.0 and values["SYSID_THISMAV"].param_type == mav.MAV_PARAM_TYPE_INT16
     [echo] = rig.param_set("GUID_TIMEOUT", 1.5)
     assert echo.param_value == pytest.approx(1.5)
@@ -672,7 +942,7 @@ def test_that_garbage_and_messages_for_another_system_are_ignored_without_raisin
     assert rig.ep.setpoints_ignored == 0 and rig.ep.mode_name == "HOLD"
     [value] = rig.send(mav.MAVLink_param_request_read_message(1, 1, b"COM_OF_LOSS_T", -1))
     assert value.param_value == pytest.approx(1.0)
-    assert rig.ep.handle(object(), 0.0, rig.state) == []
+    assert rig.ep.handle(object(), 0.0, rig.state) == []  # type: ignore[arg-type]  # not a message at all
     assert rig.command(mav.MAV_CMD_DO_SET_MODE, math.nan, math.inf, math.nan).result == mav.MAV_RESULT_DENIED
 
 

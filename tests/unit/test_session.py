@@ -13,9 +13,9 @@ from avdm_common.setpoints import AttitudeSetpoint, VelocityNedSetpoint
 from avdm_uav.control import ControlLaw, level_command
 from avdm_uav.link.flight import MavlinkFlightLink
 from avdm_uav.link.session import Autopilot, OffboardSession, SessionConfig, State, VehicleView, setpoint_for
-from sim_bridge.autopilot import AutopilotConfig, InnerController
-from sim_bridge.jsbsim_vehicle import VehicleState
+from sim_bridge.flight_control import FlightController, Mode
 from sim_bridge.mavlink_vehicle import EndpointConfig, Personality, VehicleEndpoint
+from sim_bridge.rigid_body import VehicleState
 
 
 def state(alt: float = 1.0) -> VehicleState:
@@ -25,10 +25,11 @@ def state(alt: float = 1.0) -> VehicleState:
 
 
 class Rig:
-    """The simulated autopilot and the companion's session joined in memory, on one clock."""
+    """The simulated autopilot (its personality and the real flight controller) and the
+    companion's session joined in memory, on one clock."""
 
     def __init__(self, personality: Personality, law: ControlLaw, arm: bool = False, start_armed: bool = True) -> None:
-        self.ap = InnerController(AutopilotConfig(), 1.0, 9.81)
+        self.ap = FlightController()
         self.ep = VehicleEndpoint(EndpointConfig(personality=personality, start_armed=start_armed), self.ap, state())
         self.mem = MemoryLink(Wire(1, 1), Wire(255, 191))
         self.session = OffboardSession(SessionConfig(setpoint_rate_hz=20.0, arm=arm), law, setpoint_for(level_command(law, 0.5)))
@@ -54,8 +55,8 @@ def fly(personality: Personality, law: ControlLaw, seconds: float, arm: bool = F
 
 @pytest.mark.parametrize(("personality", "mode"), [(Personality.PX4, "OFFBOARD"), (Personality.ARDUPILOT, "GUIDED")])
 def test_that_the_session_streams_then_switches_the_vehicle_into_offboard(personality: Personality, mode: str) -> None:
-    session, ep, _, _ = fly(personality, ControlLaw.CLIMB_RATE, 3.0)
-    assert session.state is State.ACTIVE and ep.mode_name == mode
+    session, ep, ap, _ = fly(personality, ControlLaw.CLIMB_RATE, 3.0)
+    assert session.state is State.ACTIVE and ep.mode_name == mode and ap.mode is Mode.VELOCITY
     assert session.vehicle.autopilot is (Autopilot.PX4 if personality is Personality.PX4 else Autopilot.ARDUPILOT)
     assert 1.2 <= session.activated_at_s <= 2.0  # streamed first, as PX4 demands
     assert ep.setpoints_applied > 0
@@ -63,35 +64,36 @@ def test_that_the_session_streams_then_switches_the_vehicle_into_offboard(person
 
 def test_that_the_controllers_commands_reach_the_autopilot() -> None:
     rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE).run(3.0)
-    assert rig.ap.climb_rate_setpoint_m_s == 0.0  # the neutral setpoint so far
+    # The neutral setpoint so far, flown on every axis: no climb, and vx = vy = 0, a stop.
+    assert rig.ap.mode is Mode.VELOCITY and rig.ap.velocity_setpoint == (0.0, 0.0, 0.0)
     rig.link.set_setpoint(setpoint_for(replace(level_command(ControlLaw.CLIMB_RATE, 0.5), climb_rate_m_s=0.6)))
     rig.run(3.2)
-    assert rig.ap.climb_rate_setpoint_m_s == pytest.approx(0.6)
+    assert rig.ap.velocity_setpoint == pytest.approx((0.0, 0.0, -0.6))  # down -0.6: a climb
 
 
 def test_that_arming_is_requested_when_asked() -> None:
-    session, ep, _, _ = fly(Personality.PX4, ControlLaw.CLIMB_RATE, 5.0, arm=True, start_armed=False)
-    assert ep.armed and session.state is State.ACTIVE
+    session, ep, ap, _ = fly(Personality.PX4, ControlLaw.CLIMB_RATE, 5.0, arm=True, start_armed=False)
+    assert ep.armed and ap.armed and session.state is State.ACTIVE
 
 
 def test_that_ardupilot_with_the_thrust_law_gets_guid_options_bit_3() -> None:
     session, _ep, ap, _ = fly(Personality.ARDUPILOT, ControlLaw.THRUST, 4.0)
     assert session.state is State.ACTIVE
     assert int(session.vehicle.params["GUID_OPTIONS"]) & 8
-    assert ap.mode.value == "thrust"  # the hover thrust went in as thrust, not as a climb rate
-    assert ap.thrust_setpoint == pytest.approx(0.5)
+    assert ap.mode is Mode.ATTITUDE  # the hover thrust went in as thrust, not as a climb rate
+    assert ap.attitude_setpoint == ((1.0, 0.0, 0.0, 0.0), pytest.approx(0.5))  # level, half the maximum thrust
 
 
 def test_that_leaving_hands_the_vehicle_back_to_hold() -> None:
     rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE).run(3.0)
     rig.link.leave(rig.t)
     rig.run(4.5)
-    assert rig.session.state is State.DONE and rig.ep.mode_name == "HOLD"
+    assert rig.session.state is State.DONE and rig.ep.mode_name == "HOLD" and rig.ap.mode is Mode.HOLD
 
 
 def test_that_a_vehicle_refusing_offboard_fails_the_session_with_a_reason() -> None:
     rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE)
-    rig.ep.handle = lambda msg, now, st: []  # an autopilot that answers nothing and never switches
+    rig.ep.handle = lambda msg, now_s, state: []  # type: ignore[method-assign]  # an autopilot that answers nothing
     rig.run(9.0)
     assert rig.session.state is State.FAILED and "OFFBOARD" in (rig.session.reason or "")
 
@@ -114,7 +116,9 @@ def test_that_setpoints_keep_their_rate_whatever_the_jitter_of_the_calls() -> No
 def test_that_no_heartbeat_within_the_connect_timeout_fails_the_link_with_a_reason() -> None:
     mem = MemoryLink(Wire(1, 1), Wire(255, 191))  # nobody on the other end
     law = ControlLaw.CLIMB_RATE
-    session = OffboardSession(SessionConfig(connect_timeout_s=2.0), law, setpoint_for(level_command(law, 0.5)), peer="udpin:0.0.0.0:14550")
+    session = OffboardSession(
+        SessionConfig(connect_timeout_s=2.0), law, setpoint_for(level_command(law, 0.5)), peer="udpin:0.0.0.0:14550"
+    )
     link = MavlinkFlightLink(session, mem.b)
     link.begin(0.0)
     for i in range(1, 201):  # up to the timeout: still waiting
@@ -160,7 +164,9 @@ def px4_heartbeat(custom_mode: int, armed: bool) -> Any:
 
 def test_that_each_tick_sends_its_messages_in_order_and_a_state_entered_takes_its_step_at_once() -> None:
     law = ControlLaw.CLIMB_RATE
-    session = OffboardSession(SessionConfig(setpoint_rate_hz=20.0, stream_s=1.2, arm=True), law, setpoint_for(level_command(law, 0.5)))
+    session = OffboardSession(
+        SessionConfig(setpoint_rate_hz=20.0, stream_s=1.2, arm=True), law, setpoint_for(level_command(law, 0.5))
+    )
 
     def tick(t: float) -> list[tuple[str, Any]]:
         return [(m.get_type(), getattr(m, "command", getattr(m, "vz", None))) for m in session.tick(t)]
