@@ -4,8 +4,8 @@
 received message and returns the replies, ``tick(now_s, state)`` returns what is due
 (heartbeat, telemetry) and runs the failsafes and the takeoff/landing progress. The same
 object serves the real-time UDP server and the in-memory lockstep run. It drives the
-vehicle through the ``InnerController`` (hold / climb rate / thrust) and gates the motors:
-``lift_n`` is 0 while disarmed.
+vehicle through its ``FlightController`` (PX4's multicopter cascade: hold, climb rate,
+velocity, attitude) and gates the rotors: ``actuate`` gives nothing while disarmed.
 
 Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
 

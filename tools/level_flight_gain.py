@@ -30,12 +30,13 @@ REPO = Path(__file__).resolve().parents[1]
 
 def measure(scenario_path: Path, rows_list: list[int], seconds: float = 12.0, altitude_agl_m: float | None = None) -> list[dict]:
     s = load_scenario(scenario_path)
-    model_config = load_settings(scenario_path).model
+    loaded = load_settings(scenario_path)
+    model_config = loaded.model
     c = s.config
     terrain = Terrain(c.terrain, seed=s.seeds.terrain, base_dir=s.base_dir)
     texture = GroundTexture(c.texture, seed=s.seeds.texture, base_dir=s.base_dir)
     camera = Camera(c.camera, terrain, texture, seed=s.seeds.noise)
-    v = c.vehicle.forward_speed_m_s
+    v = loaded.settings.companion.cruise_m_s
     alt = (altitude_agl_m or c.start_agl_m) + float(terrain.height_m(0.0))
     rate = c.camera.frame_rate_hz
     n = round(seconds * rate)

@@ -87,9 +87,9 @@ def test_that_the_thrust_law_flies_too() -> None:
 
 def test_that_a_scenario_error_is_reported_before_flying(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.yaml"
-    bad.write_text("vehicle:\n  forward_speed_m_s: -1\n")
+    bad.write_text("vehicle:\n  mass_kg: -1\n")
     assert main(["sitl", str(bad), "--out", str(tmp_path / "o")]) == 2
-    assert "forward_speed_m_s" in capsys.readouterr().err
+    assert "mass_kg" in capsys.readouterr().err
     assert not (tmp_path / "o" / "summary.json").exists()
 
 

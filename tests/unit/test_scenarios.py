@@ -11,9 +11,9 @@ from avdm_common.errors import ConfigError
 from avdm_uav.commands.simflight import load_flight
 from avdm_uav.control import ControllerConfig
 from avdm_uav.settings import load_settings
-from sim_bridge.autopilot import AutopilotConfig
 from sim_bridge.camera import CameraConfig
-from sim_bridge.jsbsim_vehicle import VehicleConfig
+from sim_bridge.flight_control import MulticopterConfig
+from sim_bridge.jsbsim_vehicle import MultirotorConfig
 from sim_bridge.scenario import Seeds, load_scenario
 from sim_bridge.world import SimWorld
 from tests.conftest import CONFIGS
@@ -37,13 +37,14 @@ def test_that_every_shipped_scenario_loads_on_both_sides(path: Path) -> None:
     assert c.model.rows == (c.settings.companion.roi_rows or s.config.camera.rows)
     ctrl = c.settings.controller  # the controller knows the vehicle it flies
     assert (ctrl.mass_kg, ctrl.gravity_m_s2) == (s.config.vehicle.mass_kg, s.config.vehicle.gravity_m_s2)
-    assert ctrl.hover_thrust == s.config.autopilot.hover_thrust
+    assert ctrl.hover_thrust == s.config.autopilot.mpc_thr_hover == s.config.vehicle.hover_thrust
 
 
 def test_that_the_controllers_defaults_are_the_simulated_vehicles() -> None:
     """A scenario that sets neither the vehicle's mass nor the controller's gives both the same."""
-    ctrl, vehicle, autopilot = ControllerConfig(), VehicleConfig(), AutopilotConfig()
-    assert (ctrl.mass_kg, ctrl.gravity_m_s2, ctrl.hover_thrust) == (vehicle.mass_kg, vehicle.gravity_m_s2, autopilot.hover_thrust)
+    ctrl, vehicle, autopilot = ControllerConfig(), MultirotorConfig(), MulticopterConfig()
+    assert (ctrl.mass_kg, ctrl.gravity_m_s2, ctrl.hover_thrust) == (vehicle.mass_kg, vehicle.gravity_m_s2, vehicle.hover_thrust)
+    assert (autopilot.mass_kg, autopilot.max_thrust_n, autopilot.mpc_thr_hover) == (vehicle.mass_kg, vehicle.max_thrust_n, 0.5)
     assert CameraGeometry() == CameraConfig().geometry
 
 
@@ -53,9 +54,12 @@ def test_that_a_pinhole_cameras_pitch_reaches_the_companion(tmp_path: Path) -> N
 
 
 def test_that_the_companion_takes_the_vehicles_mass_into_its_controller(tmp_path: Path) -> None:
-    p = _bad(tmp_path, "vehicle:\n  mass_kg: 1.5\nautopilot:\n  hover_thrust: 0.4\n")
+    p = _bad(tmp_path, "vehicle:\n  mass_kg: 1.5\n  hover_thrust: 0.4\n")
     ctrl = load_settings(p).settings.controller
     assert (ctrl.mass_kg, ctrl.hover_thrust) == (1.5, 0.4)
+    assert load_scenario(p).config.autopilot.mpc_thr_hover == 0.4  # the autopilot assumes the true hover thrust
+    mistuned = _bad(tmp_path, "vehicle:\n  hover_thrust: 0.4\nautopilot:\n  mpc_thr_hover: 0.45\n")
+    assert load_settings(mistuned).settings.controller.hover_thrust == 0.45  # what the autopilot is told
     with pytest.raises(ConfigError, match=r"controller\.mass_kg: must match vehicle\.mass_kg"):
         load_settings(_bad(tmp_path, "vehicle:\n  mass_kg: 1.5\ncontroller:\n  mass_kg: 1.0\n"))
 
@@ -66,15 +70,16 @@ def test_that_hills_and_mountains_meet_the_papers_geometry() -> None:
     assert hills.terrain.wavelength_m <= 15 * hills.start_agl_m
     mountain = load_scenario(CONFIGS / "scenarios" / "mountain.yaml").config
     assert mountain.terrain.peak_height_m >= mountain.start_agl_m
-    for c in (hills, mountain):
-        omega = c.vehicle.forward_speed_m_s / c.start_agl_m * 57.29578
+    for name, c in (("grating_hills", hills), ("mountain", mountain)):
+        cruise_m_s = load_settings(CONFIGS / "scenarios" / f"{name}.yaml").settings.companion.cruise_m_s
+        omega = cruise_m_s / c.start_agl_m * 57.29578
         assert 200 <= omega <= 300  # deg/s, as for a bee or a small drone
-        assert 2 <= c.vehicle.forward_speed_m_s <= 4 and 0.5 <= c.start_agl_m <= 1.5
+        assert 2 <= cruise_m_s <= 4 and 0.5 <= c.start_agl_m <= 1.5
 
 
 def test_that_the_seed_varies_every_seeded_part() -> None:
     a, b = Seeds.from_seed(0), Seeds.from_seed(1)
-    assert len({a.terrain, a.texture, a.start, a.noise}) == 4
+    assert len({a.terrain, a.texture, a.start, a.noise, a.wind, a.latency}) == 6 and 0 <= a.wind < 2**31
     assert a.terrain != b.terrain and a.texture != b.texture and a.start != b.start and a.noise != b.noise
     s0 = load_scenario(CONFIGS / "scenarios" / "mountain.yaml", seed=0)
     s1 = load_scenario(CONFIGS / "scenarios" / "mountain.yaml", seed=1)
@@ -92,7 +97,11 @@ def _bad(tmp_path: Path, text: str) -> Path:
     ("text", "key"),
     [
         ("speed_kmh: 3\n", "speed_kmh"),
-        ("vehicle:\n  forward_speed_m_s: -2\n", "forward_speed_m_s"),
+        ("vehicle:\n  mass_kg: -2\n", "mass_kg"),
+        ("vehicle:\n  forward_speed_m_s: 3\n", "forward_speed_m_s"),  # the point mass's speed hold is gone
+        ("autopilot:\n  mass_kg: 0.8\n", "autopilot.mass_kg"),  # the autopilot flies the vehicle it is in
+        ("wind:\n  turbulence: hurricane\n", "turbulence"),
+        ("companion:\n  cruise_steps: [[5, 40]]\n", "cruise_steps"),
         ("terrain:\n  kind: volcano\n", "kind"),
         ("terrain:\n  kind: file\n  file: nowhere.csv\n", "nowhere.csv"),
         ("texture:\n  kind: image\n  file: missing.png\n  size_m: [4, 4]\n", "missing.png"),
