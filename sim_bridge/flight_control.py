@@ -473,16 +473,20 @@ class FlightController:
         """Disarm: zero thrust and moments from the next step on."""
         self._armed = False
 
-    def hold(self) -> None:
+    def hold(self, altitude_m: float | None = None) -> None:
         """Position hold from here (PX4 Hold, ArduPilot Loiter): brake, then hold the
         position and altitude where the vehicle stopped. Calling it again while holding
-        keeps the latched position."""
+        keeps the latched position. ``altitude_m`` (up, m): hold that altitude instead of the
+        one where it stops (the end of a takeoff: PX4 and ArduPilot hold the takeoff height)."""
+        target_d = None if altitude_m is None else -_finite(altitude_m, "altitude_m")
         if self._mode is not Mode.HOLD:
             if self._mode is not Mode.CLIMB_RATE:  # from a climb the horizontal hold and heading go on
                 self._hold_xy = None
                 self._yaw_hold = math.nan
             self._hold_z = None
             self._mode = Mode.HOLD
+        if target_d is not None:
+            self._hold_z = target_d
 
     def set_climb_rate(self, up_m_s: float) -> None:
         """Vertical velocity setpoint (up positive, m/s; limited to MPC_Z_VEL_MAX_UP/DN)

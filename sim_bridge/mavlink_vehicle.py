@@ -22,13 +22,22 @@ Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
   holds the altitude until the first setpoint (as ArduPilot does).
 * Takeoff: ``param7`` is the height above home (PX4 proper reads AMSL). PX4 with NaN (what
   MAVSDK sends) uses ``MIS_TAKEOFF_ALT``; ArduPilot needs a finite height and a mode with a
-  user takeoff (GUIDED, LOITER). Climb at MPC_TKO_SPEED 1.5 / 2.5 m/s, captured by the hold
-  loop near the target; done within 0.1 m (PX4 then switches to Hold). Land descends at
+  user takeoff (GUIDED, LOITER). Climb at MPC_TKO_SPEED 1.5 / 2.5 m/s, then, within
+  ``speed / MPC_Z_P`` of the height, a hold of the takeoff height (the position loop brings
+  it in); done within 0.1 m (PX4 then switches to Hold). Land descends at
   0.7 / 0.5 m/s and disarms at the first ground contact (no COM_DISARM_LAND delay).
 * Setpoints are decoded by ``avdm_common.setpoints.from_msg`` (its docstring lists the frames
-  and masks accepted) into typed setpoints with every axis they carry; only the vertical one
-  is flown: a velocity's ``down_m_s`` as a climb rate, a thrust clamped to 0..1 as thrust
-  (PX4, or ArduPilot with GUID_OPTIONS bit 3) or as ArduPilot's climb rate (0.5 = hold).
+  and masks accepted) into typed setpoints with every axis they carry, and every axis is
+  flown, as a real PX4 or ArduPilot flies it: a velocity on all three axes (vx = vy = 0 is a
+  stop; an axis the type_mask ignores makes PX4 reject the setpoint, see
+  ``FlightController.set_velocity``) with its yaw or yaw rate, a body-frame velocity turned by
+  the heading; an attitude quaternion with its thrust clamped to 0..1 (PX4, or ArduPilot with
+  GUID_OPTIONS bit 3), or, on ArduPilot without the bit, the thrust as a climb rate (0.5 =
+  hold) with the position held.
+* Telemetry is the state's truth (no sensor noise modelled): ATTITUDE with its angles and
+  body rates, HIGHRES_IMU (off until SET_MESSAGE_INTERVAL asks for it; up to one a tick) with
+  the specific force and rates, LOCAL_POSITION_NED and GLOBAL_POSITION_INT with east and
+  heading; ``time_boot_ms`` is the personality's clock, booted at 0.
 * Unsupported and non-finite setpoints, and setpoints outside OFFBOARD/GUIDED, are counted
   in ``setpoints_ignored``; an event is logged when the reason changes, not for every one.
 * ``MPC_THR_HOVER`` / ``MOT_THST_HOVER`` report the autopilot's hover thrust (a property
@@ -53,6 +62,7 @@ from avdm_common import mavwire as mw
 from avdm_common.mavwire import GUID_OPTIONS_THRUST_BIT, MavMessage, px4_custom_mode, px4_mode_parts
 from avdm_common.setpoints import Setpoint, SetpointRejected, VelocityBodySetpoint, VelocityNedSetpoint, from_msg
 from sim_bridge.flight_control import FlightController
+from sim_bridge.flight_control import Mode as FcMode
 from sim_bridge.mavlink_personality import (
     PROFILES,
     STREAMS,
@@ -82,7 +92,7 @@ CAPABILITIES = (mw.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mw.MAV_PROTOCOL_CAPABILITY
                 | mw.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)  # fmt: skip
 Replies = list[MavMessage]
 DISARMED = Actuators(0.0, (0.0, 0.0, 0.0))
-IMU_UPDATED = 0b1101111111111  # HIGHRES_IMU fields_updated: acc, gyro, pressure, pressure alt, temperature (no mag)
+IMU_UPDATED = 0b1101000111111  # HIGHRES_IMU fields_updated: acc, gyro, abs pressure, pressure alt, temperature (no mag)
 
 
 def _rad(deg: float | None) -> float | None:
@@ -125,7 +135,7 @@ class VehicleEndpoint:
         self._mode = prof.mode(prof.hold)
         self._task = Act.HOLD  # HOLD: no takeoff or landing in progress
         self._takeoff_target_m = math.nan
-        self._hold_at(initial.altitude_m)
+        self._hold_at()
         self._rates = dict(config.telemetry_hz)
         self._due: dict[str, float] = {}
         self.events: list[tuple[float, str]] = []
@@ -206,11 +216,11 @@ class VehicleEndpoint:
     def _event(self, now_s: float, text: str) -> None:
         self.events.append((now_s, text))
 
-    def _hold_at(self, altitude_m: float) -> None:
-        """Hold (PX4) / Loiter (ArduPilot): brake, then hold the position and altitude where it
-        stopped (the controller latches them; ``altitude_m`` is where it is now)."""
+    def _hold_at(self, altitude_m: float | None = None) -> None:
+        """Hold (PX4) / Loiter (ArduPilot): brake, then hold the position and the altitude where
+        it stopped (``altitude_m``: that altitude instead, the end of a takeoff)."""
         self.controller.set_climb_rate(0.0)  # a hold entered anew latches again
-        self.controller.hold()
+        self.controller.hold(altitude_m)
 
     def _find_mode(self, custom_mode: int) -> Mode | None:
         if self._profile.px4:
@@ -252,7 +262,7 @@ class VehicleEndpoint:
             self._apply(self._latest, state)
         elif act is not Act.TAKEOFF:
             self._stopped = True
-            self._hold_at(state.altitude_m)
+            self._hold_at()
 
     def _takeoff(self, height_m: float, now_s: float, state: VehicleState) -> int:
         if self._profile.px4 and math.isnan(height_m):
@@ -277,16 +287,15 @@ class VehicleEndpoint:
     def _progress(self, now_s: float, state: VehicleState) -> None:
         if self._task is Act.TAKEOFF:
             remaining_m = self._takeoff_target_m - state.altitude_m
+            capture_m = self._profile.takeoff_m_s / self.controller.config.mpc_z_p
             if remaining_m <= TAKEOFF_ACCEPT_M:
                 self._task = Act.HOLD
                 self._stopped = True
                 self._event(now_s, "takeoff complete")
-                self._hold_at(state.altitude_m)
                 if self._mode.act is Act.TAKEOFF:
                     self._enter(self._profile.mode(self._profile.hold), now_s, state, behave=False)
-            else:  # the climb slows near the height (MPC_Z_P per metre left), never below 0.2 m/s
-                up = min(self._profile.takeoff_m_s, max(0.2, self.controller.config.mpc_z_p * remaining_m))
-                self.controller.set_climb_rate(up)
+            if remaining_m <= capture_m and self.controller.mode is not FcMode.HOLD:
+                self._hold_at(self._takeoff_target_m)  # the position loop brings it in, at <= the takeoff speed
         elif self._task is Act.LAND and state.ground_contact and self.armed:
             self.armed = False
             self.controller.disarm()
@@ -301,7 +310,7 @@ class VehicleEndpoint:
                 self._enter(self._profile.mode(self._profile.hold), now_s, state)
         elif not self._stopped and now_s - self._last_applied_s > self._params["GUID_TIMEOUT"]:
             self._stopped = True
-            self._hold_at(state.altitude_m)  # ArduPilot's GUIDED stops and holds where it is
+            self._hold_at()  # ArduPilot's GUIDED stops and holds where it is
             self._event(now_s, "guided-timeout: stopped")
 
     # -- commands ------------------------------------------------------------------------

@@ -682,11 +682,6 @@ def test_that_highres_imu_streams_at_100_hz_when_asked_with_the_body_rates_and_t
     assert of_type(rig.run(0.5, dt=0.005), "HIGHRES_IMU") == []
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="mavlink_vehicle.IMU_UPDATED sets the magnetometer bits (64, 128, 256) though HIGHRES_IMU's mag fields "
-    "are NaN: it should be 0b1101000111111 (acc, gyro, abs pressure, pressure alt, temperature)",
-)
 def test_that_highres_imu_claims_no_magnetometer_or_differential_pressure_it_does_not_send() -> None:
     rig = Rig(PX4, state=make_state(**IMU_STATE))
     [_, msg] = rig.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, 105, 0, 0, 0, 0, 0, 0))
@@ -776,12 +771,6 @@ def test_that_ardupilot_takes_off_to_param7_and_stays_in_guided() -> None:
     assert rig.ep.setpoints_applied == 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the personality's hold after a takeoff latches where the controller stops (up to TAKEOFF_ACCEPT_M short, "
-    "then sagging ~0.05 m more while the vertical integrator unwinds) instead of the takeoff height PX4 and ArduPilot "
-    "hold: VehicleEndpoint._hold_at(altitude_m) ignores its altitude; FlightController needs a hold at a given one",
-)
 @pytest.mark.parametrize(("personality", "height_m"), [(PX4, 2.5), (APM, 3.0)])
 def test_that_after_a_takeoff_the_vehicle_holds_the_takeoff_height(personality: Personality, height_m: float) -> None:
     rig = ground_rig(personality)
