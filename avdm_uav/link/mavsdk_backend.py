@@ -275,6 +275,11 @@ class MavsdkLink:
         telemetry.subscribe_flight_mode(on_mode)
         telemetry.subscribe_in_air(on_in_air)
         telemetry.subscribe_distance_sensor(on_distance)
+        for set_rate, hz in ((telemetry.set_rate_attitude_euler, 100.0), (telemetry.set_rate_position_velocity_ned, 50.0)):
+            try:  # the body rates for rotation compensation, the velocity for the cruise (SET_MESSAGE_INTERVAL)
+                set_rate(hz)
+            except Exception as exc:  # a vehicle that cannot: fly with what it streams, and say so
+                self.events.append((now_s + time.monotonic() - t0, f"{set_rate.__name__}({hz:g}) refused: {exc}"))
         self._offboard = Offboard(system)
         self._action = Action(system)
         self.state = State.STREAMING

@@ -86,6 +86,9 @@ class SessionConfig:
     connect_timeout_s: float = 15.0  # for the autopilot's first heartbeat (MAVSDK's discovery too)
     arm: bool = False
     heartbeat_hz: float = 1.0
+    # Telemetry the companion flies by, asked for with SET_MESSAGE_INTERVAL when streaming starts:
+    # the body rates for rotation compensation, the velocity for the cruise and steadiness.
+    streams_hz: tuple[tuple[str, float], ...] = (("ATTITUDE", 100.0), ("LOCAL_POSITION_NED", 50.0))
 
 
 @dataclass
@@ -144,6 +147,8 @@ class OffboardSession:
         self._last_request_s = -math.inf
         self._last_heartbeat_sent_s = -math.inf
         self._want_guid_options = False
+        self._streams_asked = 0
+        self._streams_asked_s = -math.inf
         self.setpoints_sent = 0
         self.activated_at_s = math.nan
         self.events: list[tuple[float, str]] = []
@@ -257,15 +262,29 @@ class OffboardSession:
         return []
 
     def _tick_streaming(self, now_s: float) -> list[MavMessage]:
-        """Sends, besides the neutral setpoints, ArduPilot's GUID_OPTIONS read and set (every
-        0.5 s) until bit 3 shows, when the thrust law needs it, so that SET_ATTITUDE_TARGET
-        thrust means thrust and not a climb rate. Then, ``stream_s`` after streaming began,
-        moves on to REQUESTING_MODE: PX4 refuses OFFBOARD unless setpoints already stream."""
+        """Sends, besides the neutral setpoints, SET_MESSAGE_INTERVAL for the telemetry the
+        companion flies by (``streams_hz``; once, then once more after 1 s if not accepted),
+        and ArduPilot's GUID_OPTIONS read and set (every 0.5 s) until bit 3 shows, when the
+        thrust law needs it, so that SET_ATTITUDE_TARGET thrust means thrust and not a climb
+        rate. Then, ``stream_s`` after streaming began, moves on to REQUESTING_MODE: PX4 refuses
+        OFFBOARD unless setpoints already stream."""
+        out = self._stream_requests(now_s)
         if self._want_guid_options:
-            return self._guid_options(now_s)
+            return out + self._guid_options(now_s)
         if now_s - self._t_state >= self.config.stream_s:
             self._to(State.REQUESTING_MODE, now_s)
-        return []
+        return out
+
+    def _stream_requests(self, now_s: float) -> list[MavMessage]:
+        if self._streams_asked >= 2 or now_s - self._streams_asked_s < 1.0:
+            return []
+        accepted = {a[1] for a in self.vehicle.acks if a[2] == mw.MAV_RESULT_ACCEPTED}
+        if self._streams_asked and mw.MAV_CMD_SET_MESSAGE_INTERVAL in accepted:
+            return []
+        self._streams_asked += 1
+        self._streams_asked_s = now_s
+        return [self._command(mw.MAV_CMD_SET_MESSAGE_INTERVAL, float(mw.message_id(name)), 1e6 / hz)
+                for name, hz in self.config.streams_hz]  # fmt: skip
 
     def _tick_requesting_mode(self, now_s: float) -> list[MavMessage]:
         """Sends DO_SET_MODE OFFBOARD (PX4) / GUIDED (ArduPilot) once a second, as an ack may be

@@ -10,10 +10,12 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from avdm_common.mavwire import read_tlog
 from avdm_uav.commands import fly
+from sim_bridge.serve import load_truth
 from tests.integration.simproc import FLAT, HILLS, serve
 
 pytestmark = pytest.mark.slow
@@ -51,7 +53,11 @@ def test_that_the_pymavlink_companion_takes_the_vehicle_into_offboard_and_flies_
     assert s["offboard_at_s"] is not None and s["link_state"] in ("done", "leaving")
     assert s["frames"] == served["frames_sent"] == 1400 and s["frames_dropped"] == 0
     assert served["setpoints_applied"] > 150 and not served["crashed"]
-    assert s["omega_set_deg_s"] == pytest.approx(216.0, rel=0.05)
+    truth = load_truth(sim.out / "truth.npz")
+    cruising = truth["vx_m_s"] > 0.9 * 3.0  # after accelerating out of the hover
+    assert cruising.sum() > 400  # it cruised for seconds: the companion commands the cruise
+    true_omega = float(np.median(truth["omega_true_deg_s"][cruising]))
+    assert s["omega_set_deg_s"] == pytest.approx(true_omega, rel=0.1)  # calibrated in the cruise, on this texture
     mode = "OFFBOARD" if autopilot == "px4" else "GUIDED"
     assert any(mode in e for e in served["events"])
     assert s["telemetry_received"].get("DISTANCE_SENSOR", 0) > 50
