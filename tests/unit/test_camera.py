@@ -547,7 +547,7 @@ def test_that_a_right_side_down_roll_moves_the_image_toward_increasing_column_in
 
 def test_that_a_gimbal_camera_ignores_the_attitude(snow: GroundTexture) -> None:
     body = Camera(CameraConfig(tilt_deg=10.0), FLAT, snow, seed=4)
-    gimbal = Camera(CameraConfig(tilt_deg=10.0, mount="gimbal"), FLAT, snow, seed=4)
+    gimbal = Camera(CameraConfig(tilt_deg=10.0, mount=Mount.GIMBAL), FLAT, snow, seed=4)
     level = body.render(1.0, 0.5, 1.2, 6)
     assert np.array_equal(gimbal.render(1.0, 0.5, 1.2, 6, pitch_rad=0.3, roll_rad=-0.2), level)
     assert np.array_equal(gimbal.render_intensity(1.0, 0.5, 1.2, 0.3, -0.2), body.render_intensity(1.0, 0.5, 1.2))
