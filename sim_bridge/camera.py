@@ -93,8 +93,8 @@ class Projection(enum.StrEnum):
 
 
 class Mount(enum.StrEnum):
-    BODY = "body"  # fixed to the body: the camera pitches and rolls with the vehicle
-    GIMBAL = "gimbal"  # stabilised: the camera stays level whatever the vehicle's attitude
+    BODY = geometry.BODY  # fixed to the body: the camera pitches and rolls with the vehicle
+    GIMBAL = geometry.GIMBAL  # stabilised: the camera stays level whatever the vehicle's attitude
 
 
 @dataclass(frozen=True)
@@ -173,7 +173,14 @@ class CameraConfig:
     @property
     def geometry(self) -> geometry.CameraGeometry:
         """What the companion knows of this camera (the same as it reads from the scenario file)."""
-        return geometry.CameraGeometry(self.rows, self.cols, self.effective_pixel_pitch_deg, self.frame_rate_hz)
+        return geometry.CameraGeometry(
+            rows=self.rows,
+            cols=self.cols,
+            pixel_pitch_deg=self.effective_pixel_pitch_deg,
+            frame_rate_hz=self.frame_rate_hz,
+            mount=self.mount.value,
+            tilt_deg=float(self.tilt_deg),
+        )
 
     @property
     def effective_acceptance_deg(self) -> float:

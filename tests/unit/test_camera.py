@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from avdm_common import cv
+from avdm_common.camera import geometry_from_section
 from avdm_common.configio import build
 from avdm_common.errors import ConfigError
 from sim_bridge.camera import FWHM_PER_SIGMA, SKY_INTENSITY, Camera, CameraConfig, Mount, Projection
@@ -600,6 +601,14 @@ def test_that_a_non_finite_attitude_is_refused(snow: GroundTexture) -> None:
         cam.render(0.0, 0.0, 1.0, 0, pitch_rad=float("nan"))
     with pytest.raises(ValueError, match="pitch_rad and roll_rad must be finite"):
         cam.render_intensity(0.0, 0.0, 1.0, roll_rad=float("inf"))
+
+
+@pytest.mark.parametrize(
+    "section",
+    [{}, {"mount": "gimbal", "tilt_deg": 15.0}, {"projection": "pinhole", "fov_deg": 90.0, "tilt_deg": -5, "mount": "body"}],
+)
+def test_that_the_companion_reads_the_simulators_mounting_from_the_same_section(section: dict) -> None:
+    assert build(CameraConfig, section).geometry == geometry_from_section(section)
 
 
 def test_that_the_mounting_keys_load_from_a_scenario_section() -> None:
