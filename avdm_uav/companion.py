@@ -178,8 +178,13 @@ class OffboardPilot:
             self.on_event(t_s, text)
 
     def on_frame(self, frame: np.ndarray, t_s: float, now_s: float) -> PilotStep:
-        """Process a frame taken at ``t_s`` (the vehicle's clock), at ``now_s`` (the loop's)."""
+        """Process a frame taken at ``t_s`` (the vehicle's clock), at ``now_s`` (the loop's).
+
+        What has arrived is handled first, so the frame meets every body rate sent before it
+        was handed over (rotation compensation uses those up to its exposure only: its
+        replay, from the logged rates, removes the same)."""
         link = self.link
+        link.receive(now_s)
         if str(link.state) != self._link_state:
             self._event(t_s, f"link {self._link_state} -> {link.state}" + (f": {link.reason}" if link.reason else ""))
             self._link_state = str(link.state)

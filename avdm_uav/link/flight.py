@@ -65,6 +65,9 @@ class FlightLink(Protocol):
     @property
     def active(self) -> bool: ...
     def begin(self, now_s: float) -> None: ...
+    def receive(self, now_s: float) -> None:
+        """Handle what has arrived (telemetry, acks), sending nothing."""
+
     def service(self, now_s: float) -> None: ...
     def set_setpoint(self, setpoint: Setpoint) -> None: ...
     def leave(self, now_s: float) -> None: ...
@@ -117,11 +120,14 @@ class MavlinkFlightLink:
     def begin(self, now_s: float) -> None:
         self.service(now_s)
 
-    def service(self, now_s: float) -> None:
+    def receive(self, now_s: float) -> None:
         for msg in self.port.poll():
             self.session.handle(msg, now_s)
             if self.on_message is not None:
                 self.on_message(msg, now_s)
+
+    def service(self, now_s: float) -> None:
+        self.receive(now_s)
         for msg in self.session.tick(now_s):
             self.port.send(msg)
 

@@ -315,6 +315,9 @@ class MavsdkLink:
     def set_setpoint(self, setpoint: Setpoint) -> None:
         self.setpoint = setpoint
 
+    def receive(self, now_s: float) -> None:
+        """Nothing to do: MAVSDK's threads (and the raw UDP reader's) take what arrives."""
+
     def service(self, now_s: float) -> None:
         if self.state is not State.ACTIVE:
             return

@@ -28,7 +28,7 @@ pytestmark = pytest.mark.slow
 
 FLAT = CONFIGS / "scenarios" / "flat.yaml"
 HILLS = CONFIGS / "scenarios" / "grating_hills.yaml"
-FLIGHT_S = 4.0
+FLIGHT_S = 7.0  # past the take-over, the acceleration out of the hover and the calibration (about 4.6 s)
 RATE_HZ = 200
 
 

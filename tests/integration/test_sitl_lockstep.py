@@ -39,16 +39,23 @@ def test_that_the_same_seed_gives_the_same_flight_bit_for_bit() -> None:
 
 @pytest.mark.slow
 def test_that_flat_ground_is_flown_at_the_calibrated_height() -> None:
-    s = summarise(fly_lockstep(load_flight(CONFIGS / "scenarios" / "flat.yaml", duration_s=8.0)))
-    assert not s["crashed"]
-    assert abs(s["agl_mean_m"] - 0.75) < 0.03
-    assert s["agl_rel_rms"] < 0.02
+    r = fly_lockstep(load_flight(CONFIGS / "scenarios" / "flat.yaml", duration_s=10.0))
+    s = summarise(r)
+    assert not s["crashed"] and not s["flew_away"]
+    # The height where omega_set was taken (after the climb the acceleration out of the hover gave it)
+    at_calibration = float(np.interp(r.calibrated_at_s, r.trace["t_s"], r.trace["agl_m"]))
+    assert 0.7 < at_calibration < 0.9
+    assert abs(s["agl_mean_m"] - at_calibration) < 0.03
+    assert s["agl_rel_rms"] < 0.02 and s["agl_dev_p95"] < 0.1
 
 
 @pytest.mark.slow
 def test_that_the_oracle_regulates_the_true_v_over_h(tmp_path: Path) -> None:
-    r = fly_lockstep(load_flight(HILLS, duration_s=6.0, detector="oracle"))
-    assert r.omega_set_deg_s == pytest.approx(3.0 / 0.75 * 180 / math.pi, rel=0.01)
+    r = fly_lockstep(load_flight(HILLS, duration_s=8.0, detector="oracle"))
+    assert math.isfinite(r.calibrated_at_s)
+    window = (r.trace["t_s"] > r.calibrated_at_s - 0.5) & (r.trace["t_s"] <= r.calibrated_at_s)  # calibration's window
+    assert r.omega_set_deg_s == pytest.approx(float(np.mean(r.trace["omega_true_deg_s"][window])), rel=1e-3)
+    assert r.omega_set_deg_s == pytest.approx(3.0 / 0.75 * 180 / math.pi, rel=0.1)  # near the start's v/h
 
 
 @pytest.mark.slow
@@ -95,14 +102,17 @@ def test_that_a_scenario_error_is_reported_before_flying(tmp_path: Path, capsys:
 
 @pytest.mark.slow
 def test_that_lockstep_setpoints_go_through_mavlink_to_the_autopilot() -> None:
-    r = fly_lockstep(load_flight(HILLS, duration_s=4.0))
+    r = fly_lockstep(load_flight(HILLS, duration_s=7.0))
     assert 1.2 <= r.extra["offboard_at_s"] <= 2.0  # streamed, then OFFBOARD, as over UDP
     # Setpoints sent after the companion saw OFFBOARD (50 Hz); the vehicle switched up to one
     # heartbeat (0.5 s) before the companion saw it, and applied those too.
-    after = (4.0 - r.extra["offboard_at_s"]) * 50.0
+    after = (7.0 - r.extra["offboard_at_s"]) * 50.0
     assert after - 2 <= r.extra["setpoints_applied"] <= after + 0.5 * 50.0 + 2
     assert r.setpoints > r.extra["setpoints_applied"]  # the streamed ones before OFFBOARD were ignored
-    assert r.calibrated_at_s > r.extra["offboard_at_s"]
+    assert r.calibrated_at_s > r.extra["offboard_at_s"] + 1.0  # it accelerated out of the hover first
+    cruising = r.trace["t_s"] > r.calibrated_at_s
+    assert np.all(r.trace["vx_m_s"][cruising] > 2.7)  # the setpoints carried the cruise, and it flew it
+    assert np.all(r.trace["vx_m_s"][r.trace["t_s"] < r.extra["offboard_at_s"]] < 0.05)  # before: a hover
 
 
 @pytest.mark.slow
