@@ -8,11 +8,18 @@ camera:                     # the downward camera, image top pointing forward
   cols: 60                  # image columns
   pixel_pitch_deg: 2.0      # degrees between neighbouring pixels (the model's phi comes from here)
   frame_rate_hz: 200.0      # frames per second (the model's delay of one frame comes from here)
+  mount: body               # body: fixed to the airframe, it rotates with it (rotation is removed); gimbal: held level
+  tilt_deg: 0.0             # optical axis tilted forward from straight down
 
 companion:
   detector: avdm-cal        # the calibrated decoder (avdm: the paper's eq 9)
   roi_rows: 30              # central rows fed to the model (60 deg along track); null: all
   roi_cols: null            # central columns; null: all
+  cruise_m_s: 3.0           # ground speed flown along the course (a real autopilot stops without one)
+  course_deg: null          # degrees from north; null: the heading when the companion takes over
+  derotation: true          # remove the vehicle's rotation (ATTITUDE body rates) from the estimate
+  camera_latency_s: 0.0     # frame timestamp minus exposure time (0: the frames carry their exposure time)
+  cruise_steps: []          # a speed programme: [[seconds after take-over, speed m/s], ...]
 
 controller:
   law: climb-rate                    # climb-rate (PX4/ArduPilot velocity setpoints) or thrust (the paper's law)
