@@ -199,4 +199,3 @@ class LockstepCamera:
 
     def close(self) -> None:
         pass
-
