@@ -14,6 +14,7 @@ vehicle: with the central 30 rows the estimate follows v/h with a gain of 0.95
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from avdm_common.camera import CameraGeometry
+from avdm_common.camera import BODY, CameraGeometry
 from avdm_common.configio import require
 from avdm_common.errors import ConfigError, FrameError
 from avdm_common.setpoints import Setpoint
@@ -82,13 +83,16 @@ class CompanionConfig:
 
 
 class CentreCrop:
-    """The central ``rows x cols`` of a frame (a view, no copy, when already contiguous rows)."""
+    """The central ``rows x cols`` of a frame, moved ``row_offset`` rows down (toward the
+    image bottom, the rear) and kept inside the frame."""
 
-    def __init__(self, frame_shape: tuple[int, int], roi_shape: tuple[int, int]) -> None:
+    def __init__(self, frame_shape: tuple[int, int], roi_shape: tuple[int, int], row_offset: int = 0) -> None:
         h, w = frame_shape
         r, c = roi_shape
         r0, c0 = (h - r) // 2, (w - c) // 2
+        r0 = min(h - r, max(0, r0 + row_offset))
         self.frame_shape = frame_shape
+        self.row_offset = r0 - (h - r) // 2
         self.rows = slice(r0, r0 + r)
         self.cols = slice(c0, c0 + c)
         self.full = (r, c) == (h, w)
@@ -101,6 +105,26 @@ class CentreCrop:
         return np.ascontiguousarray(frame[self.rows, self.cols])
 
 
+class NadirRows:
+    """Which rows of the camera look straight down, for a region of interest centred on the
+    nadir: ``v / h`` is defined there, and a region that looks ahead or behind the vehicle
+    reads the slope of the terrain as a change of height (a multirotor cruising at 3 m/s
+    pitches 5 deg nose down, so a body-fixed camera looks 5 deg behind it).
+
+    A row ``n`` rows toward the image bottom looks ``n`` pixel pitches further back; the
+    optical axis looks ``tilt_deg`` forward of the body's z axis, and with a body-fixed camera
+    the body's pitch (nose up > 0) turns it forward too. The nadir is at
+    ``(pitch + tilt) / pixel_pitch`` rows below the centre; a gimbal holds the pitch at 0."""
+
+    def __init__(self, camera: CameraGeometry) -> None:
+        self.camera = camera
+
+    def offset_rows(self, pitch_rad: float) -> int:
+        c = self.camera
+        pitch_deg = math.degrees(pitch_rad) if c.mount == BODY and math.isfinite(pitch_rad) else 0.0
+        return round((pitch_deg + c.tilt_deg) / c.pixel_pitch_deg)
+
+
 class Companion:
     """Frames in, commands out: the crop, the detector, rotation compensation and the controller."""
 
@@ -110,6 +134,24 @@ class Companion:
         self.follower = follower
         self.crop = crop
         self.derotator = derotator
+
+    @property
+    def roi_row_offset(self) -> int:
+        return self.crop.row_offset if self.crop is not None else 0
+
+    def recentre(self, row_offset: int) -> bool:
+        """Move the region of interest ``row_offset`` rows from the image centre (toward the
+        rear for > 0); the model starts again on the new rows (its delay lines hold the old
+        ones' pixels). True if it moved."""
+        crop = self.crop
+        if crop is None or crop.full or row_offset == crop.row_offset:
+            return False
+        moved = CentreCrop(crop.frame_shape, (crop.rows.stop - crop.rows.start, crop.cols.stop - crop.cols.start), row_offset)
+        if moved.row_offset == crop.row_offset:
+            return False
+        self.crop = moved
+        self.detector.reset()
+        return True
 
     @classmethod
     def build(cls, model: AVDMConfig, companion: CompanionConfig, controller: ControllerConfig, camera: CameraGeometry,
@@ -123,7 +165,8 @@ class Companion:
         if telemetry is not None and companion.derotation:
             derotator = Derotator(telemetry, camera.mount, model.window_s, 1.0 / camera.frame_rate_hz, companion.camera_latency_s)
         detector = get_detector(companion.detector, model, shape=roi)
-        return cls(detector, TerrainFollower(controller), CentreCrop(camera.shape, roi), derotator)
+        crop = CentreCrop(camera.shape, roi, NadirRows(camera).offset_rows(0.0))
+        return cls(detector, TerrainFollower(controller), crop, derotator)
 
     def on_frame(self, frame: np.ndarray, t_s: float, steady: bool = True) -> tuple[Estimate, Command]:
         """A frame taken at ``t_s`` (the vehicle's clock); ``steady``: the flight is steady
@@ -133,6 +176,8 @@ class Companion:
         est = self.detector.step(frame, t_s)
         if self.derotator is not None:
             est = self.derotator.apply(est, t_s)
+        if self.crop is not None and self.crop.row_offset:
+            est = dataclasses.replace(est, roi_row_offset=self.crop.row_offset)
         return est, self.follower.update(est, t_s, steady)
 
 
@@ -161,7 +206,8 @@ class OffboardPilot:
     """
 
     def __init__(self, companion: Companion, link: FlightLink, guidance: Guidance, telemetry: VehicleTelemetry,
-                 on_event: Callable[[float, str], None] | None = None, steady: SteadyConfig | None = None) -> None:  # fmt: skip
+                 on_event: Callable[[float, str], None] | None = None, steady: SteadyConfig | None = None,
+                 camera: CameraGeometry | None = None) -> None:  # fmt: skip
         self.companion = companion
         self.link = link
         self.guidance = guidance
@@ -172,6 +218,9 @@ class OffboardPilot:
         self.following = False
         self.on_event = on_event
         self._link_state = str(link.state)
+        self.nadir = NadirRows(camera) if camera is not None else None
+        self._centred = False  # the region of interest was put on the nadir in this cruise
+        self._off_since_s = math.nan  # since when the nadir has been 2 rows or more from the region
 
     def _event(self, t_s: float, text: str) -> None:
         if self.on_event is not None:
@@ -193,10 +242,13 @@ class OffboardPilot:
             self.companion.follower.reset()  # calibration starts once the vehicle is ours
             self.guidance.take_over(self.telemetry.heading_deg, t_s)
             self.steady.reset()
+            self._centred = False
             self.following = True
             self._event(t_s, FOLLOWER_RESET)
             self._event(t_s, f"cruise {self.guidance.cruise.speed_m_s:g} m/s on course {self.guidance.course_deg:.1f} deg")
         steady = active and self.steady.update(self.telemetry, t_s)
+        if steady:
+            self._follow_nadir(t_s)
         est, cmd = self.companion.on_frame(frame, t_s, steady)
         if active:
             setpoint = self.guidance.setpoint(cmd, self.telemetry, t_s)
@@ -206,6 +258,28 @@ class OffboardPilot:
         before = link.setpoints_sent
         link.service(now_s)
         return PilotStep(est, cmd, link.setpoints_sent > before, active, setpoint, steady)
+
+    def _follow_nadir(self, t_s: float) -> None:
+        """Put the region of interest on the nadir once the cruise is steady (before the
+        calibration window), and again if the cruise's pitch moves it 2 rows or more for 1 s
+        (a new speed): rarely, as each move restarts the model."""
+        if self.nadir is None:
+            return
+        want = self.nadir.offset_rows(self.telemetry.pitch_rad)
+        have = self.companion.roi_row_offset
+        if not self._centred:
+            self._centred = True
+            if self.companion.recentre(want):
+                self._event(t_s, f"region of interest on the nadir: {want:+d} rows")
+            return
+        if abs(want - have) < 2:
+            self._off_since_s = math.nan
+            return
+        if not math.isfinite(self._off_since_s):
+            self._off_since_s = t_s
+        elif t_s - self._off_since_s >= 1.0 and self.companion.recentre(want):
+            self._event(t_s, f"region of interest on the nadir: {want:+d} rows")
+            self._off_since_s = math.nan
 
     def idle(self, now_s: float) -> None:
         self.link.service(now_s)

@@ -178,6 +178,9 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
     fed = 0
     start = controller_start_seq(frames.log)
     steady_by_seq = {c["seq"]: c["steady"] for c in frames.log.commands if c.get("steady") is not None} if frames.log else {}
+    offset_by_seq = (
+        {e["seq"]: e["roi_row_offset"] for e in frames.log.estimates if e.get("roi_row_offset") is not None} if frames.log else {}
+    )
     started = start is None
     estimates: list[tuple[int, float, Estimate]] = []
     commands: list[Command | None] = []
@@ -188,6 +191,8 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
         if not started and start is not None and 0 <= start <= seq:
             pipeline.follower.reset()  # as the flight's pilot did when the vehicle became the companion's
             started = True
+        if seq in offset_by_seq:
+            pipeline.recentre(int(offset_by_seq[seq]))  # where the flight put its region of interest
         est, cmd = pipeline.on_frame(frame, t_s, steady_by_seq.get(seq, True))  # the flight's own steadiness
         estimates.append((seq, t_s, est))
         commands.append(cmd if started else None)

@@ -132,7 +132,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         else {}
     )
     clock = WallClock()
-    pilot = OffboardPilot(companion, link, guidance, telemetry, on_event=recording.event)
+    pilot = OffboardPilot(companion, link, guidance, telemetry, on_event=recording.event, camera=cam)
     loop = FlightLoop(pilot, source, clock, recording, duration_s=opts.duration_s, stop=stop)
     try:
         if not opts.quiet:

@@ -166,7 +166,8 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
     guidance = Guidance(settings.companion.cruise, law, settings.controller.hover_thrust)
     link = MavlinkFlightLink(OffboardSession(session_cfg, law, guidance.neutral()), port, Inbox(telemetry, rec).on_message)
     companion = make_companion(flight, vehicle, telemetry)
-    pilot = OffboardPilot(companion, link, guidance, telemetry, rec.event if rec is not None else None)
+    pilot = OffboardPilot(companion, link, guidance, telemetry, rec.event if rec is not None else None,
+                          camera=settings.camera if flight.detector != ORACLE else None)  # fmt: skip
     source = _Progress(camera, progress) if progress is not None else camera
     loop = FlightLoop(pilot, source, camera, rec, hand_back_s=0.0, trace_capacity=vehicle.frames)
     try:

@@ -45,6 +45,7 @@ class Estimate:
     t_s: float | None
     frame_index: int
     rotation_deg_s: float = math.nan  # the vehicle's rotation removed from omega (NaN: none was)
+    roi_row_offset: int = 0  # rows the region of interest was moved from the image centre (toward the rear > 0)
 
     @staticmethod
     def invalid(

@@ -203,3 +203,39 @@ def test_that_fly_takes_the_cruise_and_the_course_from_the_command_line() -> Non
     assert build_parser().parse_args(["fly", "--connect", "u", "--camera", "x", "--course-deg", "270"]).course_deg == 270.0
     with pytest.raises(SystemExit):
         build_parser().parse_args(["fly", "--connect", "u", "--camera", "x", "--course-deg", "west"])
+
+
+def test_that_the_region_of_interest_follows_the_nadir_of_a_pitched_body_fixed_camera() -> None:
+    import numpy as np
+
+    from avdm_common.camera import CameraGeometry
+    from avdm_uav.companion import CentreCrop, NadirRows
+
+    body, gimbal = CameraGeometry(), CameraGeometry(mount="gimbal", tilt_deg=4.0)
+    assert NadirRows(body).offset_rows(math.radians(-5.2)) == -3  # nose down: it looks back, the nadir is ahead
+    assert NadirRows(body).offset_rows(math.radians(3.0)) == 2 and NadirRows(body).offset_rows(math.nan) == 0
+    assert NadirRows(gimbal).offset_rows(math.radians(-20.0)) == 2  # a gimbal holds it level: only the tilt
+    crop = CentreCrop((66, 60), (30, 60), -3)
+    frame = np.arange(66 * 60, dtype=np.uint8).reshape(66, 60)
+    assert crop.rows == slice(15, 45) and np.array_equal(crop(frame), frame[15:45])
+    assert CentreCrop((66, 60), (30, 60), 99).rows == slice(36, 66)  # kept inside the frame
+
+
+def test_that_moving_the_region_of_interest_restarts_the_model() -> None:
+    from avdm_common.camera import CameraGeometry
+    from avdm_uav.companion import Companion, CompanionConfig
+    from avdm_uav.settings import load_settings
+    from tests.conftest import CONFIGS
+
+    loaded = load_settings(CONFIGS / "scenarios" / "flat.yaml")
+    s = loaded.settings
+    comp = Companion.build(loaded.model, CompanionConfig(), s.controller, CameraGeometry())
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    for k in range(40):
+        est, _ = comp.on_frame((rng.random((66, 60)) * 255).astype(np.uint8), (k + 1) / 200)
+    assert est.reason is None or str(est.reason) != "warming-up"
+    assert comp.recentre(-2) and comp.roi_row_offset == -2 and not comp.recentre(-2)
+    est, _ = comp.on_frame((rng.random((66, 60)) * 255).astype(np.uint8), 41 / 200)
+    assert str(est.reason) == "warming-up" and est.roi_row_offset == -2  # new rows: the delay lines start again
