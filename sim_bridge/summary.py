@@ -153,6 +153,9 @@ def _against_h_ref(tr: dict[str, np.ndarray], after: np.ndarray, omega_set_deg_s
     }
 
 
+MIN_PITCH_RATE_STD_DEG_S = 1.0  # below this pitch-rate spread the rotational share is not measured (n/a)
+
+
 def _slope(x: np.ndarray, y: np.ndarray) -> float:
     ok = np.isfinite(x) & np.isfinite(y)
     if ok.sum() < 10 or np.std(x[ok]) < 1e-9:
@@ -175,10 +178,12 @@ def _rotation_error(tr: dict[str, np.ndarray], after: np.ndarray) -> dict[str, A
     removed = tr["rotation_deg_s"][after] if "rotation_deg_s" in tr else np.zeros_like(est)
     raw = est + np.where(np.isfinite(removed), removed, 0.0)
     slope, raw_slope = _slope(q, est - true), _slope(q, raw - true)
-    ok = math.isfinite(slope) and math.isfinite(raw_slope) and abs(raw_slope) > 1e-6
+    q_std = float(np.nanstd(q)) if np.isfinite(q).any() else math.nan
+    # A flight that hardly pitches says nothing of the rotation's share (its slopes are noise)
+    ok = math.isfinite(slope) and math.isfinite(raw_slope) and abs(raw_slope) > 1e-6 and q_std >= MIN_PITCH_RATE_STD_DEG_S
     share = 1.0 - abs(slope) / abs(raw_slope) if ok else math.nan  # over-compensation counts as error too
     return {
-        "pitch_rate_std_deg_s": float(np.nanstd(q)) if np.isfinite(q).any() else math.nan,
+        "pitch_rate_std_deg_s": q_std,
         "rotation_slope": slope,
         "raw_rotation_slope": raw_slope,
         "rotation_removed": share,
