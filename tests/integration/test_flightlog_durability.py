@@ -131,11 +131,12 @@ def test_that_avdm_uav_fly_killed_mid_flight_leaves_a_log_that_replay_reads(tmp_
                 assert fly.poll() is None, (tmp_path / "fly.log").read_text()
                 assert time.monotonic() < deadline, "fly did not start recording"
                 time.sleep(0.01)
-            empty = mcap.stat().st_size
-            while mcap.stat().st_size < empty + 20_000:  # a flushed chunk: frames are flowing
+            # Frames are flowing once a flushed chunk holds one (the telemetry alone, ATTITUDE at
+            # 100 Hz, fills chunks before the first frame: the file's size says nothing).
+            while not _frames_logged(mcap):
                 assert fly.poll() is None, (tmp_path / "fly.log").read_text()
                 assert time.monotonic() < deadline, "no frames reached the log"
-                time.sleep(0.005)
+                time.sleep(0.05)
             frames_seen = time.monotonic()  # no earlier than the first frame's arrival
             time.sleep(3.0)
             (recorder,) = _children(fly.pid)
@@ -167,6 +168,16 @@ def test_that_avdm_uav_fly_killed_mid_flight_leaves_a_log_that_replay_reads(tmp_
     # (20 ms) is lost, without it nothing older than a flush interval (0.5 s) and a margin.
     lost_s = 0.1 if killed == "companion" else 1.0
     assert t[-1] - t[0] >= flying_s - lost_s - 0.25, f"only {t[-1] - t[0]:.2f} s of a {flying_s:.2f} s flight recovered"
+
+
+def _frames_logged(mcap: Path) -> bool:
+    """Whether the flushed part of a flight log being written already holds a camera frame."""
+    from avdm_uav.flightlog import read_flight
+
+    try:
+        return bool(read_flight(mcap).frames)
+    except Exception:  # not one whole chunk yet
+        return False
 
 
 if __name__ == "__main__":
