@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.camera import CameraGeometry
 from avdm_common.errors import ConfigError
 from avdm_common.mavwire import load_key
 from avdm_uav.camera_sources import open_source
@@ -114,6 +115,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         raise
     telemetry = VehicleTelemetry()
     companion = Companion.build(loaded.model, companion_cfg, controller, cam, telemetry)
+    warm_up(Companion.build(loaded.model, companion_cfg, controller, cam), cam)  # compiled before any frame is due
     guidance = Guidance(companion_cfg.cruise, law, controller.hover_thrust)
     session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm, connect_timeout_s=opts.connect_timeout_s)
     inbox = Inbox(telemetry, recording)
@@ -181,6 +183,15 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         print(one_paragraph(summary))
         print(f"recorded {rec['mcap']} and {rec['tlog']}" + (f"; {rec['error']}" if rec["error"] else ""))
     return FlyResult(summary, trace)
+
+
+def warm_up(companion: Companion, camera: CameraGeometry) -> None:
+    """Run a throwaway companion over a few frames, so the model's kernels are compiled (or
+    loaded from numba's cache) before the flight: a first run in a fresh install compiles for
+    many seconds, and frames must not queue up behind it."""
+    rng = np.random.default_rng(0)
+    for k in range(3):
+        companion.on_frame((rng.random(camera.shape) * 255).astype(np.uint8), (k + 1) / camera.frame_rate_hz)
 
 
 def cpu_use(outcome: LoopOutcome, recorder_total_cpu_s: float) -> dict[str, float]:

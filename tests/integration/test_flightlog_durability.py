@@ -120,26 +120,30 @@ def test_that_avdm_uav_fly_killed_mid_flight_leaves_a_log_that_replay_reads(tmp_
 
     comp = tmp_path / "companion"
     mcap = comp / "flight.mcap"
-    with serve(tmp_path, duration=30.0) as sim:
+    with serve(tmp_path, duration=90.0) as sim:  # long enough for a fresh clone's first compile and the flight
+        sim.wait_ready(timeout_s=180.0)  # in a fresh clone the vehicle first compiles its render kernels
         cmd = [sys.executable, "-m", "avdm_uav.cli", "fly", "--connect", f"udpin:127.0.0.1:{sim.udp}", "--camera", sim.frames,
                "--config", str(REPO / "configs" / "scenarios" / "grating_hills.yaml"), "--out", str(comp), "--duration", "60"]  # fmt: skip
         with (tmp_path / "fly.log").open("w") as fh:
             fly = subprocess.Popen(cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
         try:
-            deadline = time.monotonic() + 40.0
+            deadline = time.monotonic() + 120.0
             while not mcap.is_file() or mcap.stat().st_size == 0:  # the header and configuration, before any frame
                 assert fly.poll() is None, (tmp_path / "fly.log").read_text()
                 assert time.monotonic() < deadline, "fly did not start recording"
                 time.sleep(0.01)
-            # Frames are flowing once a flushed chunk holds one (the telemetry alone, ATTITUDE at
-            # 100 Hz, fills chunks before the first frame: the file's size says nothing).
-            while not _frames_logged(mcap):
+            # Frames are flowing once the flushed part holds a second of them: the companion has
+            # compiled its kernels (a fresh clone's first frames wait for numba) and keeps up. The
+            # file's size says nothing: the telemetry alone (ATTITUDE at 100 Hz) fills chunks.
+            while _frames_logged(mcap) < 200:
                 assert fly.poll() is None, (tmp_path / "fly.log").read_text()
                 assert time.monotonic() < deadline, "no frames reached the log"
                 time.sleep(0.05)
             frames_seen = time.monotonic()  # no earlier than the first frame's arrival
             time.sleep(3.0)
-            (recorder,) = _children(fly.pid)
+            kids = _children(fly.pid)
+            assert len(kids) == 1, (kids, fly.poll(), (tmp_path / "fly.log").read_text())
+            (recorder,) = kids
             flying_s = time.monotonic() - frames_seen
             if killed == "companion":
                 fly.send_signal(signal.SIGKILL)
@@ -170,14 +174,14 @@ def test_that_avdm_uav_fly_killed_mid_flight_leaves_a_log_that_replay_reads(tmp_
     assert t[-1] - t[0] >= flying_s - lost_s - 0.25, f"only {t[-1] - t[0]:.2f} s of a {flying_s:.2f} s flight recovered"
 
 
-def _frames_logged(mcap: Path) -> bool:
-    """Whether the flushed part of a flight log being written already holds a camera frame."""
+def _frames_logged(mcap: Path) -> int:
+    """How many camera frames the flushed part of a flight log being written holds."""
     from avdm_uav.flightlog import read_flight
 
     try:
-        return bool(read_flight(mcap).frames)
+        return len(read_flight(mcap).frames)
     except Exception:  # not one whole chunk yet
-        return False
+        return 0
 
 
 if __name__ == "__main__":
