@@ -7,8 +7,9 @@ import dataclasses
 import math
 import shlex
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from avdm_common.errors import AVDMError
 
@@ -17,12 +18,65 @@ def _detectors(text: str) -> list[str]:
     return [d.strip() for d in text.split(",") if d.strip()]
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line (the option, what is wrong, where
+    to read more) with exit code 2, instead of the usage block and the error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _number(lo: float, hi: float, unit: str = "", *, lo_open: bool = True) -> Callable[[str], float]:
+    """An argparse type: a finite float in (lo, hi] (or [lo, hi] with ``lo_open=False``);
+    NaN, infinities and values out of range are usage errors that give the range."""
+    left = "(" if lo_open else "["
+    where = f"{left}{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number in {where}, got {text!r}") from None
+        if not (math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi):
+            raise argparse.ArgumentTypeError(f"must be a finite number in {where}, got {text!r}")
+        return value
+
+    return parse
+
+
+def _whole(lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse type: a whole number in [lo, hi]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number in [{lo}, {hi}], got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be a whole number in [{lo}, {hi}], got {text!r}")
+        return value
+
+    return parse
+
+
+BENCH_MAX_SIDE_PX = 4096  # bench frames: at most this many pixels a side ...
+BENCH_MAX_PIXELS = 1920 * 1080  # ... and this many in all (bench holds 200 frames of each size: ~400 MB here)
+BENCH_MIN_ROWS = 8  # the model needs 8 rows along the motion axis
+
+
 def _size(text: str) -> tuple[int, int]:
+    """A bench frame size WxH, within the bench's limits (it renders 200 frames of it)."""
     try:
         w, h = text.lower().split("x")
-        return int(h), int(w)
+        rows, cols = int(h), int(w)
     except ValueError:
         raise argparse.ArgumentTypeError(f"size must look like 320x240 (width x height), got {text!r}") from None
+    if not (BENCH_MIN_ROWS <= rows <= BENCH_MAX_SIDE_PX and 1 <= cols <= BENCH_MAX_SIDE_PX and rows * cols <= BENCH_MAX_PIXELS):
+        raise argparse.ArgumentTypeError(
+            f"size {text!r} is out of range: width 1..{BENCH_MAX_SIDE_PX}, height {BENCH_MIN_ROWS}..{BENCH_MAX_SIDE_PX} "
+            f"and at most {BENCH_MAX_PIXELS} pixels (1920x1080)"
+        )
+    return rows, cols
 
 
 def _load_avdm(path: Path | None):
@@ -162,7 +216,7 @@ def _seeds(text: str) -> list[int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="avdm-uav", description="Visually guided terrain following with the AVDM.")
+    p = _Parser(prog="avdm-uav", description="Visually guided terrain following with the AVDM.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     g = sub.add_parser("gratings", help="the paper's grating sweep (Fig 4) for the detectors")
@@ -170,7 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--detectors", type=_detectors, default=None, help="comma-separated names (default: all)")
     g.add_argument("--config", type=Path, default=None, help="model config (default: configs/avdm.yaml)")
     g.add_argument("--peers", type=Path, default=None, help="peer detectors config (default: configs/peers.yaml)")
-    g.add_argument("--acceptance-deg", type=float, default=None, help="ommatidial acceptance angle FWHM (default: the pitch)")
+    g.add_argument(
+        "--acceptance-deg", type=_number(0, 90, "deg"), default=None, help="ommatidial acceptance angle FWHM (default: the pitch)"
+    )
     g.add_argument("--quick", action="store_true", help="a small sweep (for smoke tests)")
     g.set_defaults(func=cmd_gratings)
 
@@ -179,12 +235,14 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", type=Path, default=None, help="where to write the fitted config (default: --config)")
     f.add_argument("--peers-out", type=Path, default=None, help="where to write the peers' fits (default: configs/peers.yaml)")
     f.add_argument("--no-peers", action="store_true", help="do not write the peers' fits")
-    f.add_argument("--pixel-pitch-deg", type=float, default=None)
-    f.add_argument("--frame-rate-hz", type=float, default=None)
-    f.add_argument("--rows", type=int, default=None)
-    f.add_argument("--cols", type=int, default=None)
-    f.add_argument("--tau-s", type=float, default=None)
-    f.add_argument("--acceptance-deg", type=float, default=None, help="acceptance angle FWHM (default: the pitch)")
+    f.add_argument("--pixel-pitch-deg", type=_number(0, 30, "deg"), default=None)
+    f.add_argument("--frame-rate-hz", type=_number(0, 10_000, "Hz"), default=None)
+    f.add_argument("--rows", type=_whole(8, 4096), default=None)
+    f.add_argument("--cols", type=_whole(1, 4096), default=None)
+    f.add_argument("--tau-s", type=_number(0, 10, "s"), default=None)
+    f.add_argument(
+        "--acceptance-deg", type=_number(0, 90, "deg"), default=None, help="acceptance angle FWHM (default: the pitch)"
+    )
     f.add_argument(
         "--decoder", choices=("calibrated", "paper"), default="calibrated", help="the decoder the written config selects"
     )
@@ -192,7 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.set_defaults(func=cmd_fit)
 
     b = sub.add_parser("bench", help="time AVDM.step against OpenCV Farneback")
-    b.add_argument("--seconds", type=float, default=4.0, help="timing per size and detector")
+    b.add_argument("--seconds", type=_number(0, 3600, "s"), default=4.0, help="timing per size and detector")
     b.add_argument("--sizes", type=_size, nargs="*", default=None, help="frame sizes WxH (default: 60x66 320x240)")
     b.add_argument("--config", type=Path, default=None)
     b.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
@@ -201,7 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("sitl", help="a terrain-following flight in the simulator (lockstep, deterministic)")
     s.add_argument("scenario", type=Path, help="scenario YAML (see configs/scenarios/)")
     s.add_argument("--out", type=Path, required=True, help="output directory")
-    s.add_argument("--duration", type=float, default=None, help="flight time in seconds (default: the scenario's)")
+    s.add_argument(
+        "--duration", type=_number(0, 86_400, "s"), default=None, help="flight time in seconds (default: the scenario's)"
+    )
     s.add_argument("--seed", type=int, default=None, help="varies terrain, texture phase, start position, sensor noise")
     s.add_argument("--detector", default=None, help="the scenario's (avdm-cal), avdm, a peer, or oracle (the true v/h)")
     s.add_argument("--realtime", action="store_true", help="run avdm-sim serve and avdm-uav fly as two processes over loopback")
@@ -209,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend", choices=("pymavlink", "mavsdk"), default="pymavlink", help="--realtime: the companion's MAVLink library"
     )
     s.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4", help="--realtime: the simulated autopilot")
-    s.add_argument("--speed", type=float, default=1.0, help="--realtime: simulation speed as a multiple of real time")
+    s.add_argument("--speed", type=_number(0, 100), default=1.0, help="--realtime: simulation speed as a multiple of real time")
     s.set_defaults(func=cmd_sitl)
 
     fl = sub.add_parser("fly", help="the offboard launcher: camera -> model -> controller -> autopilot over MAVLink")
@@ -229,15 +289,21 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--mode", choices=("climb-rate", "thrust"), default=None, help="the control law (default: the config's)")
     fl.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
     fl.add_argument("--arm", action="store_true", help="arm the vehicle if it is not armed")
-    fl.add_argument("--rate", type=float, default=None, help="setpoints per second (default 20, at most one per frame)")
-    fl.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: until Ctrl-C)")
+    fl.add_argument(
+        "--rate", type=_number(0, 1000, "Hz"), default=None, help="setpoints per second (default 20, at most one per frame)"
+    )
+    fl.add_argument(
+        "--duration", type=_number(0, 1e6, "s"), default=None, help="stop after this many seconds (default: until Ctrl-C)"
+    )
     fl.add_argument("--out", type=Path, default=None,
                     help="the flight's directory: flight.mcap, flight.tlog, fly_summary.json, fly_trace.csv (default: runs/fly/<UTC time>)")  # fmt: skip
     fl.add_argument(
         "--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 bytes or 64 hex digits; pymavlink only)"
     )
-    fl.add_argument("--connect-timeout", type=float, default=15.0, help="seconds to wait for the autopilot's heartbeat")
-    fl.add_argument("--cruise-m-s", type=float, default=None, metavar="S",
+    fl.add_argument(
+        "--connect-timeout", type=_number(0, 3600, "s"), default=15.0, help="seconds to wait for the autopilot's heartbeat"
+    )
+    fl.add_argument("--cruise-m-s", type=_number(0, 20, "m/s", lo_open=False), default=None, metavar="S",
                     help="ground speed to cruise at along the course (default: the config's companion.cruise_m_s)")  # fmt: skip
     fl.add_argument("--course-deg", type=_course, default=None, metavar="D|auto",
                     help="course over the ground, degrees from north, or auto: the heading when the companion takes over")  # fmt: skip
@@ -249,10 +315,22 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, required=True, help="output directory (replay.json, replay.png)")
     r.add_argument("--config", type=Path, default=None, help="model config (default: the flight's own, or configs/avdm.yaml)")
     r.add_argument("--detector", default=None, help="registry name (default: the flight's, or avdm-cal)")
-    r.add_argument("--rate", type=float, default=None, help="frames per second (required for a folder; overrides a video's)")
-    r.add_argument("--pixel-pitch-deg", type=float, default=None, help="a video's degrees per pixel (resampled to the model's)")
-    r.add_argument("--fov-deg", type=float, default=None, help="or a video's field of view across its rows, degrees")
-    r.add_argument("--roi-rows", type=int, default=None, help="feed only the central rows to the model")
+    r.add_argument(
+        "--rate",
+        type=_number(0, 10_000, "Hz"),
+        default=None,
+        help="frames per second (required for a folder; overrides a video's)",
+    )
+    r.add_argument(
+        "--pixel-pitch-deg",
+        type=_number(0, 30, "deg"),
+        default=None,
+        help="a video's degrees per pixel (resampled to the model's)",
+    )
+    r.add_argument(
+        "--fov-deg", type=_number(0, 360, "deg"), default=None, help="or a video's field of view across its rows, degrees"
+    )
+    r.add_argument("--roi-rows", type=_whole(8, 65_535), default=None, help="feed only the central rows to the model")
     r.set_defaults(func=cmd_replay)
 
     c = sub.add_parser("compare", help="AVDM against the oracle over scenarios and seeds, in one table")
@@ -261,8 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", type=Path, required=True, help="output directory (compare.json, compare.png)")
     c.add_argument("--detectors", type=_detectors, default=["avdm-cal", "oracle"],
                    help="default: avdm-cal,oracle; NAME:no-derotation flies NAME without rotation compensation")  # fmt: skip
-    c.add_argument("--duration", type=float, default=None)
-    c.add_argument("--jobs", type=int, default=2, help="parallel flights (Dask processes); 1 runs in this process")
+    c.add_argument("--duration", type=_number(0, 86_400, "s"), default=None)
+    c.add_argument("--jobs", type=_whole(1, 256), default=2, help="parallel flights (Dask processes); 1 runs in this process")
     c.set_defaults(func=cmd_compare)
 
     return p

@@ -1,0 +1,68 @@
+"""Bad command-line values: one line on stderr naming the option and its range, exit code 2,
+before any work (issue #11 item 12)."""
+
+from __future__ import annotations
+
+import pytest
+
+from avdm_uav.cli import main
+
+
+def _usage_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1, err
+    return err
+
+
+@pytest.mark.parametrize(
+    ("argv", "option", "needle"),
+    [
+        (["replay", "x.mcap", "--out", "o", "--fov-deg", "1e9"], "--fov-deg", "(0, 360] deg"),
+        (["replay", "x.mcap", "--out", "o", "--fov-deg", "nan"], "--fov-deg", "(0, 360] deg"),
+        (["replay", "x.mcap", "--out", "o", "--fov-deg", "-5"], "--fov-deg", "(0, 360] deg"),
+        (["replay", "x.mcap", "--out", "o", "--pixel-pitch-deg", "inf"], "--pixel-pitch-deg", "(0, 30] deg"),
+        (["replay", "x.mcap", "--out", "o", "--rate", "0"], "--rate", "(0, 10000] Hz"),
+        (["replay", "x.mcap", "--out", "o", "--rate=-inf"], "--rate", "(0, 10000] Hz"),
+        (["replay", "x.mcap", "--out", "o", "--roi-rows", "3"], "--roi-rows", "[8, 65535]"),
+        (["bench", "--seconds", "nan"], "--seconds", "(0, 3600] s"),
+        (["bench", "--seconds", "0"], "--seconds", "(0, 3600] s"),
+        (["bench", "--sizes", "100000x100000"], "--sizes", "at most 2073600 pixels"),
+        (["bench", "--sizes", "4000x4000"], "--sizes", "at most 2073600 pixels"),
+        (["bench", "--sizes", "60x4"], "--sizes", "height 8..4096"),
+        (["bench", "--sizes", "big"], "--sizes", "320x240"),
+        (["fly", "--connect", "udpin:127.0.0.1:1", "--camera", "x", "--rate", "nan"], "--rate", "(0, 1000] Hz"),
+        (["fly", "--connect", "udpin:127.0.0.1:1", "--camera", "x", "--duration", "1e308"], "--duration", "s"),
+        (["fly", "--connect", "udpin:127.0.0.1:1", "--camera", "x", "--connect-timeout", "inf"], "--connect-timeout", "s"),
+        (["fly", "--connect", "udpin:127.0.0.1:1", "--camera", "x", "--cruise-m-s", "-1"], "--cruise-m-s", "[0, 20] m/s"),
+        (["fly", "--connect", "udpin:127.0.0.1:1", "--camera", "x", "--course-deg", "nan"], "--course-deg", "finite"),
+        (["sitl", "s.yaml", "--out", "o", "--duration", "1e9"], "--duration", "(0, 86400] s"),
+        (["sitl", "s.yaml", "--out", "o", "--speed", "nan"], "--speed", "(0, 100]"),
+        (["fit", "--frame-rate-hz", "nan"], "--frame-rate-hz", "Hz"),
+        (["compare", "s.yaml", "--out", "o", "--jobs", "0"], "--jobs", "[1, 256]"),
+    ],
+)
+def test_that_a_bad_number_is_a_one_line_usage_error_naming_the_option_and_range(
+    argv: list[str], option: str, needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = _usage_error(argv, capsys)
+    assert err.startswith(f"avdm-uav {argv[0]}: error: argument {option}")
+    assert needle in err
+    assert repr(argv[-1].split("=")[-1]) in err  # the value given
+
+
+def test_that_a_missing_option_is_also_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    err = _usage_error(["replay", "x.mcap"], capsys)
+    assert "--out" in err and "avdm-uav replay --help" in err
+
+
+def test_that_good_numbers_parse() -> None:
+    from avdm_uav.cli import build_parser
+
+    args = build_parser().parse_args(["replay", "x", "--out", "o", "--fov-deg", "120", "--rate", "30", "--roi-rows", "8"])
+    assert (args.fov_deg, args.rate, args.roi_rows) == (120.0, 30.0, 8)
+    args = build_parser().parse_args(["bench", "--sizes", "1920x1080", "60x66", "--seconds", "0.5"])
+    assert args.sizes == [(1080, 1920), (66, 60)] and args.seconds == 0.5
