@@ -12,8 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from avdm_common import cv
+from avdm_common.errors import ConfigError
 from avdm_uav.detectors.config import FarnebackConfig
 from avdm_uav.model import AVDM, AVDMConfig
+
+MAX_PIXELS = 1920 * 1080  # 200 frames of this are ~400 MB (the command line holds the same limit)
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,11 @@ def run(
     seconds: float = 4.0,
     json_path: Path | None = None,
 ) -> list[BenchRow]:
+    if not (math.isfinite(seconds) and seconds > 0):  # NaN never ends the timing loop
+        raise ConfigError(f"bench: seconds must be a finite number > 0, got {seconds!r}")
+    for r, c in sizes:
+        if not (r >= 8 and c >= 1 and r * c <= MAX_PIXELS):
+            raise ConfigError(f"bench: size {c}x{r} is out of range (at least 8 rows, at most {MAX_PIXELS} pixels)")
     config = config if config is not None else AVDMConfig()
     rows = [bench_size(s, config, seconds) for s in sizes]
     print("AVDM.step vs OpenCV Farneback, same frames, single thread (median of 5 interleaved rounds)")

@@ -66,3 +66,12 @@ def test_that_good_numbers_parse() -> None:
     assert (args.fov_deg, args.rate, args.roi_rows) == (120.0, 30.0, 8)
     args = build_parser().parse_args(["bench", "--sizes", "1920x1080", "60x66", "--seconds", "0.5"])
     assert args.sizes == [(1080, 1920), (66, 60)] and args.seconds == 0.5
+
+
+@pytest.mark.parametrize(("seconds", "sizes"), [(float("nan"), ((66, 60),)), (1.0, ((100_000, 100_000),)), (1.0, ((4, 60),))])
+def test_that_bench_run_refuses_what_would_hang_or_exhaust_memory(seconds: float, sizes: tuple[tuple[int, int], ...]) -> None:
+    from avdm_common.errors import ConfigError
+    from avdm_uav.commands import bench
+
+    with pytest.raises(ConfigError, match="bench: (seconds|size)"):
+        bench.run(sizes, None, seconds)
