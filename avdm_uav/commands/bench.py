@@ -95,9 +95,9 @@ def run(
 ) -> list[BenchRow]:
     if not (math.isfinite(seconds) and seconds > 0):  # NaN never ends the timing loop
         raise ConfigError(f"bench: seconds must be a finite number > 0, got {seconds!r}")
-    for r, c in sizes:
-        if not (r >= 8 and c >= 1 and r * c <= MAX_PIXELS):
-            raise ConfigError(f"bench: size {c}x{r} is out of range (at least 8 rows, at most {MAX_PIXELS} pixels)")
+    for n_rows, n_cols in sizes:
+        if not (n_rows >= 8 and n_cols >= 1 and n_rows * n_cols <= MAX_PIXELS):
+            raise ConfigError(f"bench: size {n_cols}x{n_rows} is out of range (at least 8 rows, at most {MAX_PIXELS} pixels)")
     config = config if config is not None else AVDMConfig()
     rows = [bench_size(s, config, seconds) for s in sizes]
     print("AVDM.step vs OpenCV Farneback, same frames, single thread (median of 5 interleaved rounds)")
