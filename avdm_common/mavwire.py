@@ -23,10 +23,23 @@ protocol by setting ``os.environ['MAVLINK20']`` and a module-global dialect on t
 MAVLink 2 byte it sees. Here the dialect is fixed and nothing global changes.
 
 Signing: with a 32-byte key, outgoing messages are signed and incoming ones must carry a
-valid signature (unsigned and wrongly signed ones become BAD_DATA and are dropped).
-pymavlink 2.4.50 records a stream's timestamp *before* checking the signature, so one forged
-packet with a future timestamp locks that stream out; ``_SigningMAVLink`` checks the
-signature first and only then advances the stream's timestamp.
+valid signature (unsigned and wrongly signed ones become BAD_DATA and are dropped, and
+counted). pymavlink 2.4.50 records a stream's timestamp *before* checking the signature, so
+one forged packet with a future timestamp locks that stream out, and it keeps the largest
+timestamp it has seen as the one all new streams are judged by (and as its own outgoing
+one), so one right-key peer whose clock is a day ahead locks every new stream out for a day.
+``_SigningMAVLink`` checks the signature first, keeps the replay check per (link id, system,
+component) stream, and judges timestamps against this machine's clock: more than
+``SIGNING_MAX_SKEW_S`` ahead of it is rejected (never adopted), and a new stream more than
+that behind it is rejected (a replay of old packets). Outgoing timestamps follow the clock,
+so a peer that restarts (a new stream to it) accepts us again. Both clocks must therefore be
+within a minute of true time (NTP, GPS).
+
+UDP: pymavlink's ``udpin`` sends every packet to every address it has ever heard from,
+forever (strangers get the setpoints, and a flood of them costs a ``sendto`` each per
+packet). ``MavConnection`` sends to one peer: the address of the first heartbeat it adopts
+(for the companion: the first autopilot heartbeat), or one given; datagrams from other
+addresses are dropped unparsed and counted.
 """
 
 from __future__ import annotations
@@ -34,27 +47,42 @@ from __future__ import annotations
 import collections
 import contextlib
 import hashlib
+import logging
 import math
+import os
+import socket
+import stat
 import struct
 import threading
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, Final, Protocol
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
+from avdm_common.errors import ConfigError
+from avdm_common.logguard import RateCap, write_error
+
 __all__ = [
     "MavConnection", "MavMessage", "MemoryEndpoint", "MemoryLink", "TlogWriter", "Wire",
     "altitude", "apm_mode", "apm_mode_name", "attitude", "autopilot_version", "command_ack", "command_long",
     "distance_sensor", "extended_sys_state", "global_position_int", "heartbeat", "home_position", "load_key",
-    "local_position_ned", "message_id", "param_request_read", "param_set", "param_value", "ping", "px4_custom_mode",
+    "is_autopilot_heartbeat", "local_position_ned", "message_id", "param_request_read", "param_set", "param_value", "ping", "px4_custom_mode",
     "px4_mode", "px4_mode_name", "px4_mode_parts", "read_tlog", "split_packets", "sys_status", "timesync",
 ]  # fmt: skip
 
+_log = logging.getLogger(__name__)
 _SIGNING_EPOCH_S = 1420070400  # 2015-01-01, the MAVLink signing epoch (timestamps in 10 us)
 KEY_BYTES = 32
+SIGNING_MAX_SKEW_S = 60.0  # a signed timestamp this far ahead of our clock is rejected; a new stream this far behind
+_KEY_FILE_MAX_BYTES = 256  # raw 32 bytes, or 64 hex digits with whitespace: anything longer is not a key
+
+
+def _signing_now() -> int:
+    """This machine's clock as a MAVLink signing timestamp (10 us since 2015-01-01)."""
+    return int((max(time.time(), _SIGNING_EPOCH_S) - _SIGNING_EPOCH_S) * 1e5)
 
 
 class MavMessage(Protocol):
@@ -358,22 +386,66 @@ def home_position(
 
 
 def load_key(path: str | Path) -> bytes:
-    """A signing key file: exactly 32 raw bytes, or 64 hex digits."""
+    """A signing key file: exactly 32 raw bytes, or 64 hex digits (whitespace around them allowed).
+
+    The file must be a regular file readable by its owner only (``chmod 600``): a key others
+    can read lets them sign commands to the vehicle, so a group- or world-accessible one is
+    refused, as ssh refuses such a private key. It is opened non-blocking and checked before
+    it is read (a FIFO would block, a device never end), and at most a few hundred bytes are
+    read. Every problem is a one-line ``ConfigError`` naming the file.
+    """
     p = Path(path)
     try:
-        data = p.read_bytes()
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
-        raise ValueError(f"{p}: cannot read the signing key ({exc.strerror})") from None
+        raise ConfigError(f"{p}: cannot read the signing key ({exc.strerror})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError(f"{p}: a signing key must be a regular file, not a {_file_kind(st.st_mode)}")
+        if st.st_mode & 0o077:
+            mode = stat.S_IMODE(st.st_mode)
+            raise ConfigError(f"{p}: the signing key is accessible to group or others (mode {mode:04o}): chmod 600 {p}")
+        chunks: list[bytes] = []
+        size = 0
+        while size <= _KEY_FILE_MAX_BYTES:
+            chunk = os.read(fd, _KEY_FILE_MAX_BYTES + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read the signing key ({exc.strerror})") from None
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
+    if len(data) > _KEY_FILE_MAX_BYTES:
+        raise ConfigError(f"{p}: a signing key is 32 bytes (raw) or 64 hex digits, the file is longer")
     if len(data) == KEY_BYTES:
         return data
-    text = data.strip()
     try:
-        key = bytes.fromhex(text.decode("ascii"))
+        key = bytes.fromhex(data.strip().decode("ascii"))
     except (UnicodeDecodeError, ValueError):
         key = b""
     if len(key) != KEY_BYTES:
-        raise ValueError(f"{p}: a signing key is 32 bytes (raw) or 64 hex digits, got {len(data)} bytes")
+        raise ConfigError(f"{p}: a signing key is 32 bytes (raw) or 64 hex digits, got {len(data)} bytes")
     return key
+
+
+def _file_kind(mode: int) -> str:
+    kinds = ((stat.S_ISFIFO, "FIFO"), (stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"),
+             (stat.S_ISDIR, "directory"), (stat.S_ISSOCK, "socket"))  # fmt: skip
+    return next((kind for test, kind in kinds if test(mode)), "special file")
+
+
+def is_autopilot_heartbeat(msg: MavMessage, system_id: int | None = None) -> bool:
+    """A HEARTBEAT from an autopilot (component 1, PX4 or ArduPilot), of ``system_id`` if given."""
+    return (
+        msg.get_type() == "HEARTBEAT"
+        and msg.get_srcComponent() == 1
+        and msg.autopilot in (mav.MAV_AUTOPILOT_PX4, mav.MAV_AUTOPILOT_ARDUPILOTMEGA)
+        and (system_id is None or msg.get_srcSystem() == system_id)
+    )
 
 
 class _Sink:
@@ -387,6 +459,13 @@ class _Sink:
 
 
 class _SigningMAVLink(mav.MAVLink):
+    """pymavlink's parser with a signature check that a forged packet or a peer's clock cannot
+    turn against the streams of others (see the module's docstring)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.sig_rejected: collections.Counter[str] = collections.Counter()
+
     def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
         s = self.signing
         assert s.secret_key is not None
@@ -394,15 +473,22 @@ class _SigningMAVLink(mav.MAVLink):
         timestamp = tlow + (thigh << 32)
         digest = hashlib.sha256(s.secret_key + bytes(msgbuf[:-6])).digest()[:6]
         if digest != bytes(msgbuf[-6:]):
-            return False  # a forged packet changes nothing, not even the stream's timestamp
+            self.sig_rejected["bad_signature"] += 1
+            return False  # a forged packet (or another key) changes nothing, not even the stream's timestamp
+        now = _signing_now()
+        skew = int(SIGNING_MAX_SKEW_S * 1e5)
+        if timestamp > now + skew:
+            self.sig_rejected["future_timestamp"] += 1
+            return False  # a clock far ahead: adopting it would lock this stream out until our clock gets there
         stream = (msgbuf[-13], srcSystem, srcComponent)
         last = s.stream_timestamps.get(stream)
         if last is not None and timestamp <= last:
-            return False  # a replay
-        if last is None and timestamp + 6_000_000 < s.timestamp:
-            return False  # a new stream more than a minute in the past
+            self.sig_rejected["replayed"] += 1
+            return False  # a replay (or a duplicate)
+        if last is None and timestamp + skew < now:
+            self.sig_rejected["stale_new_stream"] += 1
+            return False  # a new stream more than a minute in the past: recorded packets played back
         s.stream_timestamps[stream] = timestamp
-        s.timestamp = max(s.timestamp, timestamp)
         return True
 
 
@@ -415,6 +501,7 @@ class Wire:
         self.mav.robust_parsing = True
         self.bad = 0  # undecodable or rejected input seen
         self.rejected_signatures = 0
+        self._refused = 0  # packets the signing refused, signed or not (the callback below)
         if key is not None:
             if len(key) != KEY_BYTES:
                 raise ValueError(f"a signing key is {KEY_BYTES} bytes, got {len(key)}")
@@ -422,14 +509,35 @@ class Wire:
             s.secret_key = key
             s.sign_outgoing = True
             s.link_id = link_id
-            s.allow_unsigned_callback = None
-            s.timestamp = int((max(time.time(), _SIGNING_EPOCH_S) - _SIGNING_EPOCH_S) * 1e5)
+            s.allow_unsigned_callback = self._refuse  # refuses all; called for every packet refused, so they are counted
+            s.timestamp = _signing_now()
+
+    def _refuse(self, _mav: object, _msg_id: int) -> bool:
+        self._refused += 1
+        return False
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """What the parser dropped: ``bad_data`` (garbage bytes, bad CRC, unparseable packets,
+        and every packet the signing refused), and with signing ``unsigned_rejected``,
+        ``bad_signature`` (another key, a forgery), ``replayed``, ``future_timestamp`` (a peer's
+        clock more than ``SIGNING_MAX_SKEW_S`` ahead), ``stale_new_stream``."""
+        out = {"bad_data": self.bad}
+        if self.signed:
+            rejected = self.mav.sig_rejected
+            out["unsigned_rejected"] = self._refused - sum(rejected.values())
+            for name in ("bad_signature", "replayed", "future_timestamp", "stale_new_stream"):
+                out[name] = rejected[name]
+        return out
 
     @property
     def signed(self) -> bool:
         return self.mav.signing.secret_key is not None
 
     def pack(self, msg: MavMessage) -> bytes:
+        s = self.mav.signing
+        if s.sign_outgoing:  # follow the clock: a peer that restarts judges a new stream by its own
+            s.timestamp = max(s.timestamp, _signing_now())
         self.mav.send(msg)
         return self._sink.data
 
@@ -576,37 +684,111 @@ class TlogWriter:
 
     The layout ``mavlogdump.py`` and ground stations read. Records are written as they
     come (both directions) with the wall clock, or a clock you give it (simulated time).
+
+    Nothing here raises into the flight once the file is open: a write that fails (a full
+    disk, an I/O error) stops the tlog; ``error`` says which file and errno, ``stopped_at_s``
+    when (the clock's time), ``lost`` counts the records lost (those in the buffer then, and
+    every one offered after). ``records`` counts those handed to the operating system.
+
+    A flood cannot grow the file without bound: ``cap`` (``logguard.RateCap``) keeps per
+    second of the clock at most ``PER_TYPE_PER_S`` packets of one message id from one sender
+    and ``bytes_per_s`` bytes in all; what is over is counted by message name in
+    ``cap.dropped`` (not written, not lost: the budget's choice). Both directions share it.
     """
 
-    def __init__(self, path: str | Path, clock: Any = None) -> None:
+    BUFFER_BYTES = 8192  # written to the OS in pieces of about this size (and at flush/close)
+    BYTES_PER_S = 128 * 1024  # the cap over all packets: ~6x a PX4's full UDP stream; a flood measured 1.4 MB/s
+
+    def __init__(self, path: str | Path, clock: Any = None, cap: RateCap | None = None) -> None:
         self.path = Path(path)
-        self._fh = self.path.open("wb")
+        self._fh = self.path.open("wb", buffering=0)  # the one OSError that raises: before the flight
         self._clock = clock if clock is not None else time.time
         self._lock = threading.Lock()  # MAVSDK's sender callback and our receiver thread both write
+        self._buf = bytearray()
+        self._buf_records = 0
+        self.cap = cap if cap is not None else RateCap(bytes_per_s=self.BYTES_PER_S)
         self.records = 0
+        self.lost = 0
+        self.error: str | None = None
+        self.stopped_at_s: float | None = None
+        self._closed = False
 
     def write(self, packet: bytes | bytearray, t_s: float | None = None) -> None:
         t = self._clock() if t_s is None else t_s
+        key, name = _packet_type(packet)
         with self._lock:
-            if self._fh.closed:
+            if self._closed:
                 return  # a late packet from a thread still winding down
-            self._fh.write(struct.pack(">Q", int(t * 1e6)) + bytes(packet))
-            self.records += 1
+            if not self.cap.allow(key, len(packet) + 8, t, name):
+                return
+            if self.error is not None:
+                self.lost += 1
+                return
+            us = int(t * 1e6) if math.isfinite(t) and 0.0 <= t < 1.8e13 else 0  # a record, never an exception
+            self._buf += struct.pack(">Q", us)
+            self._buf += packet
+            self._buf_records += 1
+            if len(self._buf) >= self.BUFFER_BYTES:
+                self._write_buffer(t)
 
     def write_stream(self, data: bytes, t_s: float | None = None) -> None:
         """Bytes that may hold several packets (a datagram): one record per packet."""
         for packet in split_packets(data):
             self.write(packet, t_s)
 
+    def _write_buffer(self, t_s: float) -> None:
+        """The buffer to the OS (the lock is held); a failure stops the tlog."""
+        view = memoryview(self._buf)
+        try:
+            while view:
+                n = self._fh.write(view)
+                view = view[n or 0 :]
+        except OSError as exc:
+            view.release()
+            self.error = f"{write_error(self.path, exc)}: the tlog stopped"
+            self.stopped_at_s = t_s
+            self.lost += self._buf_records
+            with contextlib.suppress(OSError):
+                self._fh.close()
+            _log.error("%s; the flight goes on", self.error)
+        else:
+            view.release()
+            self.records += self._buf_records
+        self._buf.clear()
+        self._buf_records = 0
+
     def flush(self) -> None:
         with self._lock:
-            if not self._fh.closed:
-                self._fh.flush()
+            if not self._fh.closed and self._buf:
+                self._write_buffer(self._clock())
 
     def close(self) -> None:
         with self._lock:
+            self._closed = True
             if not self._fh.closed:
-                self._fh.close()
+                if self._buf:
+                    self._write_buffer(self._clock())
+                with contextlib.suppress(OSError):
+                    self._fh.close()
+
+    def status(self) -> dict[str, Any]:
+        """What the tlog holds and lost: ``ok``, ``error``, ``stopped_at_s``, ``records``,
+        ``lost`` and the flood cap's ``capped`` (by message name)."""
+        with self._lock:
+            return {"ok": self.error is None, "error": self.error, "stopped_at_s": self.stopped_at_s,
+                    "records": self.records, "lost": self.lost, "capped": dict(self.cap.dropped)}  # fmt: skip
+
+
+def _packet_type(packet: bytes | bytearray) -> tuple[tuple[int, int, int], str]:
+    """((message id, system, component), message name) from a MAVLink 1 or 2 header."""
+    if len(packet) >= 10 and packet[0] == 0xFD:
+        msgid, sysid, compid = packet[7] | packet[8] << 8 | packet[9] << 16, packet[5], packet[6]
+    elif len(packet) >= 6 and packet[0] == 0xFE:
+        msgid, sysid, compid = packet[5], packet[3], packet[4]
+    else:
+        return (-1, 0, 0), "not MAVLink"
+    cls = mav.mavlink_map.get(msgid)
+    return (msgid, sysid, compid), cls.msgname if cls is not None else f"msgid {msgid}"
 
 
 def split_packets(data: bytes) -> list[bytes]:

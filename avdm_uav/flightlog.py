@@ -72,6 +72,7 @@ from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from avdm_common.errors import AVDMError, ConfigError, check_mono8
+from avdm_common.logguard import write_error
 from avdm_uav import __version__
 from avdm_uav.foxglove_schemas import (
     RAW_IMAGE,
@@ -111,6 +112,7 @@ EVENT_TOPIC = "/avdm/event"
 MAVLINK_TOPIC_PREFIX = "/mavlink/"
 
 METADATA_NAME = "avdm-uav"
+RECORDING_METADATA_NAME = "avdm-uav.recording"  # written at close: what the recording capped or lost
 RECORDER = "avdm-uav"
 FORMAT_VERSION = 2  # 1 wrote null where 2 leaves the field out; read_flight reads both
 CHUNK_SIZE = 256 * 1024  # bytes of uncompressed records per chunk
@@ -253,9 +255,12 @@ class FlightRecorder:
     Every write method is cheap (JSON encoding and an append to the chunk in memory); a
     background thread flushes every ``flush_interval_s``. ``counts`` holds the messages
     accepted per topic (after an error these include the chunk that could not be written);
-    ``error`` says why recording stopped, if it did. ``clock()`` gives the log time in ns of
-    records written without an explicit ``log_time_ns``. Writes after ``close()`` or after an
-    error are ignored.
+    ``offered`` every message offered (also those after an error); ``durable`` the counts as
+    of the last flush to the OS that succeeded (what the file holds for sure). ``error`` says
+    why recording stopped, if it did (the file and the errno), ``stopped_at_ns`` the log time
+    of the last record before. ``clock()`` gives the log time in ns of records written
+    without an explicit ``log_time_ns``. Writes after ``close()`` or after an error are
+    ignored (and counted in ``offered``).
     """
 
     def __init__(self, path: str | Path, config: dict, attachments: dict[str, bytes] | None = None,
@@ -264,7 +269,11 @@ class FlightRecorder:
         self.flush_interval_s = check_flush_interval_s(flush_interval_s)
         self.path = Path(path)
         self.counts: dict[str, int] = dict.fromkeys(_SCHEMAS, 0)
+        self.offered: dict[str, int] = dict.fromkeys(_SCHEMAS, 0)
+        self.durable: dict[str, int] = dict.fromkeys(_SCHEMAS, 0)
         self.error: str | None = None
+        self.stopped_at_ns: int | None = None
+        self._last_log_time_ns = 0
         self._clock = clock if clock is not None else time.time_ns
         metadata = _config_metadata(config)  # bad config raises before anything is created
         self._file = _create(self.path, min_free_bytes)
@@ -348,6 +357,7 @@ class FlightRecorder:
         return int(self._clock()) if log_time_ns is None else check_log_time_ns(log_time_ns)
 
     def _write(self, topic: str, log_time: int, message: dict | bytes, seq: int | None = None) -> None:
+        self.offered[topic] = self.offered.get(topic, 0) + 1
         if self._writer is None:
             return
         data = message if isinstance(message, bytes) else _dumps(message)
@@ -367,6 +377,7 @@ class FlightRecorder:
                 self._fail(exc)
                 return
             self.counts[topic] = self.counts.get(topic, 0) + 1
+            self._last_log_time_ns = log_time
             self._dirty = True
 
     def _register(self, topic: str) -> int:
@@ -387,6 +398,7 @@ class FlightRecorder:
                     if self._dirty:
                         self._writer.flush()  # finishes the chunk in progress and flushes the stream
                         self._dirty = False
+                        self.durable = dict(self.counts)
                     if os.fstat(self._file.fileno()).st_nlink == 0:
                         raise FlightLogError(f"{self.path} was deleted while recording")
                 except Exception as exc:
@@ -395,14 +407,17 @@ class FlightRecorder:
 
     def _fail(self, exc: Exception) -> None:
         """Stops recording after an error (the lock is held)."""
-        self.error = f"recording to {self.path} stopped: {type(exc).__name__}: {exc}"
+        self.error = f"{write_error(self.path, exc)}: the recording stopped"
+        self.stopped_at_ns = self._last_log_time_ns
         _log.error("%s; the flight goes on unrecorded", self.error)
         self._writer = None
         with contextlib.suppress(Exception):  # the buffered tail cannot be written either: that is the error above
             self._file.close()
 
-    def close(self) -> dict[str, int]:
-        """Finishes the file (summary, indexes, fsync) and returns the counts per topic."""
+    def close(self, notes: Mapping[str, Any] | None = None) -> dict[str, int]:
+        """Finishes the file (summary, indexes, fsync) and returns the counts per topic.
+        ``notes``: what the recording capped or lost, as the metadata record
+        ``RECORDING_METADATA_NAME`` (one JSON text per key), written before the summary."""
         with self._lock:
             if self._closed:
                 return dict(self.counts)
@@ -412,6 +427,9 @@ class FlightRecorder:
         with self._lock:
             if self._writer is not None:
                 try:
+                    if notes:
+                        meta = {str(k): json.dumps(json_safe(v), allow_nan=False) for k, v in notes.items()}
+                        self._writer.add_metadata(RECORDING_METADATA_NAME, meta)
                     self._writer.finish()
                     self._file.flush()
                     os.fsync(self._file.fileno())
@@ -419,6 +437,7 @@ class FlightRecorder:
                 except Exception as exc:
                     self._fail(exc)
                 else:
+                    self.durable = dict(self.counts)
                     with contextlib.suppress(OSError):  # the file's directory entry: not possible everywhere
                         _fsync_directory(self.path.parent)
                 self._writer = None
@@ -467,12 +486,14 @@ class FlightLog:
     schemas: dict[str, str]  # topic -> schema name
     recovered: bool  # the file had no valid summary/footer and was read record by record
     problem: str | None  # what was wrong, when recovered
+    recording: dict = field(default_factory=dict)  # the recorder's notes at close (what it capped), parsed
 
 
 @dataclass
 class _Collector:
     path: Path
     metadata: dict[str, str] | None = None
+    notes: dict[str, str] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
     schemas: dict[str, str] = field(default_factory=dict)
@@ -482,6 +503,8 @@ class _Collector:
     def add_metadata(self, record: Metadata) -> None:
         if record.name == METADATA_NAME:
             self.metadata = {**(self.metadata or {}), **record.metadata}
+        elif record.name == RECORDING_METADATA_NAME:
+            self.notes.update(record.metadata)
 
     def add_channel(self, channel: Channel, schema: Schema | None) -> None:
         self.counts.setdefault(channel.topic, 0)
@@ -516,18 +539,23 @@ class _Collector:
             why = f"no {METADATA_NAME!r} metadata and no {FRAME_TOPIC} topic"
             raise FlightLogError(f"{self.path}: an MCAP file, but not a flight recorded by avdm-uav ({why})"
                                  + (f"; {problem}" if problem else ""))  # fmt: skip
-        config = {}
-        for key, text in (self.metadata or {}).items():
-            if key not in _RESERVED_KEYS:
-                try:
-                    config[key] = json.loads(text)
-                except ValueError:
-                    config[key] = text
+        config = _parsed({k: v for k, v in (self.metadata or {}).items() if k not in _RESERVED_KEYS})
         by_topic = {t: [item for _, item in sorted(items, key=lambda p: p[0])] for t, items in self.lists.items()}
         mavlink = {t.removeprefix(MAVLINK_TOPIC_PREFIX): v for t, v in by_topic.items() if t.startswith(MAVLINK_TOPIC_PREFIX)}
         return FlightLog(self.path, config, self.attachments, by_topic.get(FRAME_TOPIC, []), by_topic.get(ESTIMATE_TOPIC, []),
                          by_topic.get(COMMAND_TOPIC, []), by_topic.get(EVENT_TOPIC, []), mavlink, self.counts,
-                         self.schemas, recovered, problem)  # fmt: skip
+                         self.schemas, recovered, problem, _parsed(self.notes))  # fmt: skip
+
+
+def _parsed(texts: Mapping[str, str]) -> dict[str, Any]:
+    """A metadata record's JSON texts parsed (a text that is not JSON stays a string)."""
+    out: dict[str, Any] = {}
+    for key, text in texts.items():
+        try:
+            out[key] = json.loads(text)
+        except ValueError:
+            out[key] = text
+    return out
 
 
 _Template = dict[str, "_Template | None"]  # a schema's property names; nested objects' properties

@@ -15,6 +15,15 @@ must never stall on a slow disk, queues the records in memory (``backlog_bytes``
 about 16,000 records of a 66 x 60 frame, 4.1 kB each, some 80 s at 200 Hz) and beyond that
 drops them, counted in ``dropped``.
 
+Faults never reach the flight: a write error in the child (a full disk: ENOSPC, EIO, a file
+limit: EFBIG) stops the file there; the child tells the parent at once ("failed", with what
+the file holds), the parent stops sending and ``status()`` says what was lost. A dead child
+(EPIPE) is the same, seen from the parent. A flood of MAVLink is capped here, before any
+encoding (``logguard.RateCap``: ``PER_TYPE_PER_S`` messages of one type and
+``MAVLINK_BYTES_PER_S`` bytes of packets per second of log time); frames, estimates,
+commands and events are never capped. The counts of what was capped go into the file's
+``avdm-uav.recording`` metadata at close and into ``status()``.
+
 The child ignores SIGINT and SIGTERM (Ctrl-C reaches the whole process group; the flight
 decides when the log ends) and ends the file when its pipe closes. So a companion killed with
 SIGKILL still leaves a complete MCAP, minus the records still in its own memory (the last
@@ -30,6 +39,7 @@ import collections
 import contextlib
 import fcntl
 import logging
+import math
 import os
 import pickle
 import select
@@ -45,7 +55,9 @@ from typing import TYPE_CHECKING, Any, BinaryIO
 import numpy as np
 
 from avdm_common.errors import check_mono8
+from avdm_common.logguard import RateCap
 from avdm_uav.flightlog import (
+    FRAME_TOPIC,
     FlightLogError,
     FlightRecorder,
     check_flush_interval_s,
@@ -68,6 +80,7 @@ BACKLOG_BYTES = 64 * 2**20  # real time: records queued here while the recorder 
 RECORDER_NICE = 10  # the recorder's scheduling niceness: a frame's setpoint never waits behind a zstd chunk
 BATCH_BYTES = 32 * 1024  # records are written to the pipe in batches of about this size ...
 BATCH_S = 0.02  # ... or this age, whichever comes first (one write per ~8 frames instead of 3 per frame)
+MAVLINK_BYTES_PER_S = 128 * 1024  # the flood cap over all MAVLink types, in packet bytes (~6x a PX4's full UDP stream)
 _LEN = struct.Struct("<I")
 _log = logging.getLogger(__name__)
 
@@ -95,12 +108,20 @@ class RecorderProcess:
         self.counts: dict[str, int] = {}
         self.error: str | None = None
         self.dropped = 0
+        self.cap = RateCap(bytes_per_s=MAVLINK_BYTES_PER_S)
+        self.start_log_time_ns = int(start_log_time_ns)
+        self._offered = {"f": 0, "m": 0, "e": 0}  # records the flight handed over, by kind
+        self._durable: dict[str, int] | None = None  # what the file holds for sure, once the child said
+        self._stopped_at_ns: int | None = None
+        self._failed = False  # the child's file stopped: nothing more is sent
+        self._last_ns = int(start_log_time_ns)  # the log time of the last record handed to the pipe
         self._described: set[str] = set()  # MAVLink message types whose properties went to the child
         self._lock = threading.Lock()
         self._closed = False
         self._batch: list[bytes] = []  # framed records not yet written
         self._batch_bytes = 0
         self._batch_t_s = time.monotonic()
+        self._batch_last_ns: int | None = None
         self._backlog: collections.deque[memoryview] = collections.deque()  # real time: what the full pipe did not take yet
         self._backlog_bytes = 0
         package_root = str(Path(__file__).resolve().parent.parent)  # the child imports this very package
@@ -138,35 +159,53 @@ class RecorderProcess:
         e, c = estimate_values(est), command_values(cmd)  # plain values: the child needs no model or controller
         self._send(("f", int(seq), t_s, frame.tobytes(), frame.shape, e, c, bool(sent), ns, bool(active), bool(steady)))
 
-    def mavlink(self, name: str, fields: dict, log_time_ns: int, properties: dict[str, JsonSchema] | None = None) -> None:
-        """A received MAVLink message as a dict of its fields; see ``FlightRecorder.mavlink``."""
+    def mavlink(self, name: str, fields: dict, log_time_ns: int, properties: dict[str, JsonSchema] | None = None,
+                nbytes: int | None = None) -> None:  # fmt: skip
+        """A received MAVLink message as a dict of its fields; see ``FlightRecorder.mavlink``.
+        Capped (``cap``): ``nbytes`` is the message's size for the byte budget (default: its
+        record's size here)."""
         check_mavlink_name(name)
-        self._send(("m", name, fields, check_log_time_ns(log_time_ns), properties))
+        ns = check_log_time_ns(log_time_ns)
+        record = ("m", name, fields, ns, properties)
+        size = nbytes if nbytes is not None else len(pickle.dumps(record, protocol=pickle.HIGHEST_PROTOCOL))
+        with self._lock:
+            if not self.cap.allow(name, size, ns / 1e9):
+                return
+        self._send(record)
 
     def mavlink_message(self, msg: Any, log_time_ns: int) -> None:
         """A received pymavlink message: its fields, and with the first of each type the
         schema properties its own description gives (C types, array lengths, units)."""
         name = msg.get_type()
+        try:
+            nbytes = len(msg.get_msgbuf())
+        except Exception:  # a message built here, never packed
+            nbytes = 64
+        with self._lock:  # a flood is dropped before any encoding
+            if not self.cap.allow(name, nbytes, log_time_ns / 1e9 if isinstance(log_time_ns, int) else math.nan):
+                return
         fields = msg.to_dict()
         fields.pop("mavpackettype", None)
         properties = None
         if name not in self._described:
             self._described.add(name)
             properties = mavlink_properties(msg)
-        self.mavlink(name, fields, log_time_ns, properties)
+        check_mavlink_name(name)
+        self._send(("m", name, fields, check_log_time_ns(log_time_ns), properties))
 
     def event(self, t_s: float, text: str, log_time_ns: int) -> None:
         self._send(("e", t_s, str(text), check_log_time_ns(log_time_ns)))
 
     def _send(self, record: tuple) -> None:
-        if self._tx is None:
-            return
-        data = pickle.dumps(record, protocol=pickle.HIGHEST_PROTOCOL)
+        kind = record[0]
+        data = pickle.dumps(record, protocol=pickle.HIGHEST_PROTOCOL) if self._tx is not None and not self._failed else b""
         with self._lock:  # MAVSDK's threads record telemetry too
-            if self._tx is None:
+            self._offered[kind] += 1
+            if self._tx is None or self._failed:
                 return
             self._batch.append(_LEN.pack(len(data)))
             self._batch.append(data)
+            self._batch_last_ns = record[8] if kind == "f" else record[3]
             self._batch_bytes += len(data) + 4
             if self._batch_bytes >= BATCH_BYTES or time.monotonic() - self._batch_t_s >= BATCH_S:
                 self._flush_batch()
@@ -184,6 +223,9 @@ class RecorderProcess:
         self._batch.clear()
         self._batch_bytes = 0
         self._batch_t_s = time.monotonic()
+        self._poll_replies()
+        if self._failed:
+            return  # the file stopped: what the flight sends now is not recorded (status() counts it)
         try:
             if self.drop_when_behind:
                 self._drain()
@@ -193,10 +235,15 @@ class RecorderProcess:
             self._backlog.append(memoryview(data))
             self._backlog_bytes += len(data)
             self._drain()
-        except OSError as exc:  # the child died: fly on unrecorded
+        except OSError as exc:  # the child died (EPIPE): fly on unrecorded
             self._tx = None
-            self.error = f"recording to {self.path} stopped: the recorder process is gone ({type(exc).__name__}: {exc})"
+            self._stopped_at_ns = self._stopped_at_ns or self._last_ns
+            gone = f"{self.path}: the recorder process is gone ({type(exc).__name__}: {exc}): the recording stopped"
+            self.error = self.error or gone
             _log.error("%s; the flight goes on unrecorded", self.error)
+        else:
+            if self._batch_last_ns is not None:
+                self._last_ns = self._batch_last_ns
 
     def _drain(self) -> None:
         """Writes the backlog: all of it on a blocking pipe, what the pipe takes on a
@@ -223,8 +270,8 @@ class RecorderProcess:
 
     # -- the end ---------------------------------------------------------------------
     def close(self, timeout_s: float = 120.0) -> dict[str, int]:
-        """Ends the file (the child writes what is still queued, the summary and indexes) and
-        returns the counts per topic."""
+        """Ends the file (the child writes what is still queued, what was capped, the summary
+        and indexes) and returns the counts per topic."""
         with self._lock:
             if self._closed:
                 return dict(self.counts)
@@ -232,19 +279,78 @@ class RecorderProcess:
             if self._tx is not None:
                 os.set_blocking(self._tx, True)  # the end: the child catches up, nothing more is dropped
             self._flush_batch()
+            if self._tx is not None and not self._failed:
+                notes = {"mavlink_capped": dict(self.cap.dropped), "mavlink_capped_bytes": self.cap.dropped_bytes,
+                         "mavlink_cap": {"per_type_per_s": self.cap.per_type_per_s, "bytes_per_s": self.cap.bytes_per_s},
+                         "dropped_behind": self.dropped}  # fmt: skip
+                with contextlib.suppress(OSError):
+                    self._write(pickle.dumps(("c", notes), protocol=pickle.HIGHEST_PROTOCOL))
             self._end_records()
         atexit.unregister(self.close)
         reply = self._reply(timeout_s)
+        while reply is not None and reply[0] == "failed":
+            self._note_failure(reply)
+            reply = self._reply(timeout_s)
         if reply is not None and reply[0] == "closed":
-            self.counts, child_error = reply[1], reply[2]
+            self.counts, child_error, self._durable = reply[1], reply[2], reply[3]
+            self._stopped_at_ns = self._stopped_at_ns or reply[4]
             self.error = self.error or child_error
         elif self.error is None:
-            self.error = f"recording to {self.path}: the recorder process ended without finishing the file"
+            self.error = f"{self.path}: the recorder process ended without finishing the file"
         self._reap()
         if self.dropped:
             note = f"{self.dropped} records dropped: the recorder fell behind the flight"
             self.error = f"{self.error}; {note}" if self.error else note
         return dict(self.counts)
+
+    def _poll_replies(self) -> None:
+        """Takes a failure the child reported (never waits: one select)."""
+        if self._failed or self._proc.stdout is None or self._proc.stdout.closed:
+            return
+        with contextlib.suppress(OSError, ValueError):
+            while select.select([self._rx], [], [], 0.0)[0]:
+                reply = self._reply(1.0)  # written whole by one write: all there once readable
+                if reply is None or reply[0] != "failed":
+                    return
+                self._note_failure(reply)
+
+    def _note_failure(self, reply: tuple) -> None:
+        _, error, stopped_at_ns, durable = reply
+        self._failed = True
+        self.error = self.error or error
+        self._stopped_at_ns = self._stopped_at_ns or stopped_at_ns
+        self._durable = durable  # the child has logged the error itself (to the flight's stderr)
+
+    def status(self) -> dict[str, Any]:
+        """What the recording lost, also mid-flight: ``ok`` (every frame, estimate, command and
+        event offered is in the file, or will be at close), ``error`` (one line: the file and
+        the errno), ``stopped_at_s`` (log seconds after the start when the file stopped),
+        ``frames_not_recorded`` and ``messages_not_recorded`` (None: not known, the recorder
+        died before it could say), ``dropped_behind`` (records dropped while the recorder was
+        behind) and ``mavlink_capped`` (by type: the flood cap's)."""
+        with self._lock:
+            self._poll_replies()
+            failed = self.error is not None or self.dropped > 0
+            durable = self._durable
+            if durable is not None:
+                msgs = sum(n for t, n in durable.items() if t != FRAME_TOPIC)
+                offered = 2 * self._offered["f"] + self._offered["m"] + self._offered["e"]
+                frames_lost: int | None = max(0, self._offered["f"] - durable.get(FRAME_TOPIC, 0))
+                msgs_lost: int | None = max(0, offered - msgs)
+            elif failed:
+                frames_lost = msgs_lost = None
+            else:
+                frames_lost = msgs_lost = 0
+            stopped = self._stopped_at_ns
+            return {
+                "ok": not failed and not frames_lost and not msgs_lost,
+                "error": self.error,
+                "stopped_at_s": None if stopped is None else round((stopped - self.start_log_time_ns) / 1e9, 3),
+                "frames_not_recorded": frames_lost,
+                "messages_not_recorded": msgs_lost,
+                "dropped_behind": self.dropped,
+                "mavlink_capped": dict(self.cap.dropped),
+            }
 
     def _reply(self, timeout_s: float) -> tuple | None:
         """The child's next reply, or None if it died or did not answer within ``timeout_s``."""
@@ -333,8 +439,13 @@ def serve(records: BinaryIO, replies: BinaryIO) -> int:
         return 1
     _reply_to_parent(replies, ("ready",))
     bad: str | None = None
+    notes: dict | None = None
+    told = False
     while (record := _read_record(records)) is not None:  # None: the flight closed the pipe or is gone
         kind = record[0]
+        if rec.error is not None and not told:  # the file stopped: the flight hears it now, not at the end
+            _reply_to_parent(replies, ("failed", rec.error, rec.stopped_at_ns, dict(rec.durable)))
+            told = True
         try:
             if kind == "f":
                 _, seq, t_s, pixels, shape, est, cmd, sent, ns, active, steady = record
@@ -345,10 +456,12 @@ def serve(records: BinaryIO, replies: BinaryIO) -> int:
                 rec.mavlink(record[1], record[2], record[3], record[4])
             elif kind == "e":
                 rec.event(record[1], record[2], record[3])
+            elif kind == "c":
+                notes = record[1]
         except Exception as exc:  # one bad record must not lose the rest of the flight
             bad = bad or f"a {kind!r} record could not be written: {type(exc).__name__}: {exc}"
-    counts = rec.close()
-    _reply_to_parent(replies, ("closed", counts, rec.error or bad))
+    counts = rec.close(notes)
+    _reply_to_parent(replies, ("closed", counts, rec.error or bad, dict(rec.durable), rec.stopped_at_ns))
     return 0
 
 

@@ -4,7 +4,9 @@ effective configuration) and ``flight.tlog`` (the MAVLink traffic in both direct
 The same object serves ``avdm-uav fly`` (wall-clock log times) and the SITL (the
 simulation's clock on a wall-clock base). Everything is set up, and every problem with the
 output directory reported, before the flight starts; afterwards nothing here can stop a
-flight (see ``flightlog``).
+flight: a write that fails (a full disk) stops that file, and ``status()`` says what was lost
+(see ``flightlog_process`` and ``mavwire.TlogWriter``). A MAVLink flood is capped in both
+files; the frames, estimates, commands and events never are.
 """
 
 from __future__ import annotations
@@ -88,11 +90,31 @@ class FlightRecording:
     def event(self, t_s: float, text: str) -> None:
         self.mcap.event(t_s, text, self._now_ns())
 
+    def status(self) -> dict[str, Any]:
+        """What the recording lost so far (callable mid-flight; final after ``close()``):
+
+        ``ok``: nothing was lost (the flood cap's drops aside: they are the budget's choice);
+        ``error``: one line per file that stopped, which file and errno (None: none did);
+        ``stopped_at_s``: seconds of the flight's clock after the recording started when the
+        first file stopped; ``frames_not_recorded`` and ``messages_not_recorded`` (estimates,
+        commands, events, telemetry) missing from the MCAP (None: not known, its recorder died
+        before it could say); ``tlog_records_lost``; ``mavlink_capped`` and ``tlog_capped``:
+        what the flood cap left out, by message type."""
+        m, t = self.mcap.status(), self.tlog.status()
+        tlog_stopped = None if t["stopped_at_s"] is None else round(t["stopped_at_s"] - self.mcap.start_log_time_ns / 1e9, 3)
+        stops = [s for s in (m["stopped_at_s"], tlog_stopped) if s is not None]
+        errors = [e for e in (m["error"], t["error"]) if e]
+        return {"ok": bool(m["ok"] and t["ok"]), "error": "; ".join(errors) or None,
+                "stopped_at_s": min(stops) if stops else None, "frames_not_recorded": m["frames_not_recorded"],
+                "messages_not_recorded": m["messages_not_recorded"], "tlog_records_lost": t["lost"],
+                "mavlink_capped": m["mavlink_capped"], "tlog_capped": t["capped"]}  # fmt: skip
+
     def close(self) -> dict[str, Any]:
+        """Ends both files; the files, the counts and ``status()``."""
         counts = self.mcap.close()
         self.tlog.close()
         return {"mcap": str(self.out_dir / MCAP_NAME), "tlog": str(self.out_dir / TLOG_NAME), "counts": counts,
-                "tlog_records": self.tlog.records, "dropped": self.mcap.dropped, "error": self.mcap.error}  # fmt: skip
+                "tlog_records": self.tlog.records, "dropped": self.mcap.dropped, **self.status()}  # fmt: skip
 
 
 def attachments_for(*paths: Path | None) -> dict[str, bytes]:
