@@ -134,6 +134,8 @@ PROFILES = {
             Param("MPC_THR_HOVER", 0.5, _REAL, 0.0, 1.0),
             Param("MIS_TAKEOFF_ALT", 2.5, _REAL, 0.0, 10000.0),  # m above home, for a takeoff without param7
             Param("MAV_SYS_ID", 1, _INT32, 1, 255),
+            Param("COM_DISARM_LAND", 2.0, _REAL, -1.0, 20.0),  # s landed before the auto-disarm (< 0: never)
+            Param("COM_DISARM_PRFLT", 10.0, _REAL, -1.0, 20.0),  # ... when it has not taken off since arming
         ),
         hover_param="MPC_THR_HOVER",
         sysid_param="MAV_SYS_ID",
@@ -159,6 +161,7 @@ PROFILES = {
             Param("GUID_OPTIONS", 0, _INT32, 0, 2**31 - 1),  # bit 3 (8): SET_ATTITUDE_TARGET thrust is thrust
             Param("MOT_THST_HOVER", 0.5, _REAL, 0.0, 1.0),
             Param("SYSID_THISMAV", 1, _INT16, 1, 255),
+            Param("DISARM_DELAY", 10, _INT16, 0, 127),  # s landed outside LAND before the auto-disarm (0: never)
         ),
         hover_param="MOT_THST_HOVER",
         sysid_param="SYSID_THISMAV",

@@ -25,7 +25,21 @@ Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
   user takeoff (GUIDED, LOITER). Climb at MPC_TKO_SPEED 1.5 / 2.5 m/s, then, within
   ``speed / MPC_Z_P`` of the height, a hold of the takeoff height (the position loop brings
   it in); done within 0.1 m (PX4 then switches to Hold). Land descends at
-  0.7 / 0.5 m/s and disarms at the first ground contact (no COM_DISARM_LAND delay).
+  0.7 / 0.5 m/s.
+* Landed (``landed``, EXTENDED_SYS_STATE ``ON_GROUND``) is a land detector, as PX4's and
+  ArduPilot's: a disarmed vehicle touching the ground is landed at once, an armed one after
+  ``LAND_DETECT_S`` (PX4 LNDMC_TRIG_TIME, ArduPilot LAND_DETECTOR_TRIGGER_SEC: 1 s) of ground
+  contact below ``LAND_VZ_M_S``; it is in the air again once it has left the ground.
+* On the ground an armed vehicle idles (zero thrust: PX4's takeoff state machine keeps the
+  rotors at idle, and integrators reset) until it is told to climb: a takeoff, a velocity
+  setpoint with vz < 0 (PX4's offboard ``want_takeoff``: any upward velocity), a climb rate
+  > 0, or an attitude setpoint (PX4 skips the takeoff handling without climb-rate control).
+  So arming in OFFBOARD (PX4 allows it with setpoints streaming) and sending vz < 0 takes
+  off. No spool-up delay (COM_SPOOLUP_TIME) or takeoff ramp (MPC_TKO_RAMP_T) is modelled.
+* Auto-disarm when landed, armed: PX4 after COM_DISARM_LAND (2 s) if it has taken off since
+  arming, else COM_DISARM_PRFLT (10 s), in any mode (negative: never); ArduPilot at once in
+  LAND, else after DISARM_DELAY (10 s; 0: never). The clock starts at the later of landing
+  and arming. A landed, disarmed vehicle can be armed again and take off again.
 * Setpoints are decoded by ``avdm_common.setpoints.from_msg`` (its docstring lists the frames
   and masks accepted) into typed setpoints with every axis they carry, and every axis is
   flown, as a real PX4 or ArduPilot flies it: a velocity on all three axes (vx = vy = 0 is a
@@ -82,6 +96,8 @@ __all__ = ["STREAMS", "EndpointConfig", "Personality", "VehicleEndpoint"]
 EARTH_RADIUS_M = 6378137.0  # the sphere of the JSBSim model: x_m = R * latitude
 FORCE_MAGIC = 21196  # ARM_DISARM param2 that forces a disarm in the air
 TAKEOFF_ACCEPT_M = 0.1  # a takeoff is done this close to its height
+LAND_DETECT_S = 1.0  # ground contact this long (armed) before the land detector says landed
+LAND_VZ_M_S = 0.5  # ... moving vertically slower than this
 EPS_S = 1e-9
 RANGE_MAX_CM = 65000  # DISTANCE_SENSOR: the truth, clamped to what uint16 centimetres hold
 STREAM_IDS = {mw.message_id(name): name for name in STREAMS}
@@ -147,6 +163,11 @@ class VehicleEndpoint:
         self._last_applied_s = math.nan
         self._stopped = True  # ArduPilot: GUIDED has no live setpoint (timed out or none yet)
         self._ignore_reason: str | None = None
+        self._landed = initial.ground_contact  # the land detector's verdict (see the module docstring)
+        self._lifting = not self._landed  # the takeoff gate is open: the rotors fly the controller's output
+        self._taken_off = not self._landed  # left the ground since arming (PX4: COM_DISARM_LAND rather than COM_DISARM_PRFLT)
+        self._contact_since_s = math.nan  # ground contact, armed, since (for the land detector)
+        self._landed_since_s = 0.0 if self._landed else math.nan  # landed (or armed while landed) since
         self._handlers: dict[str, Callable[[MavMessage, float, VehicleState], Replies]] = {
             "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command, "SET_MODE": self._on_set_mode,
             "SET_POSITION_TARGET_LOCAL_NED": self._on_setpoint, "SET_ATTITUDE_TARGET": self._on_setpoint,
@@ -177,6 +198,11 @@ class VehicleEndpoint:
         return self._mode.custom_mode
 
     @property
+    def landed(self) -> bool:
+        """The land detector's verdict: on the ground (EXTENDED_SYS_STATE ``ON_GROUND``)."""
+        return self._landed
+
+    @property
     def latest_setpoint(self) -> Setpoint | None:
         """The last usable setpoint as decoded, with every axis it carries (applied or not)."""
         return self._latest
@@ -193,8 +219,11 @@ class VehicleEndpoint:
         return handler(msg, now_s, state)
 
     def tick(self, now_s: float, state: VehicleState) -> Replies:
-        """What is due at ``now_s``: takeoff/landing progress, failsafes, heartbeat, telemetry."""
+        """What is due at ``now_s``: the land detector, takeoff/landing progress, auto-disarm,
+        failsafes, heartbeat, telemetry."""
+        self._land_detector(now_s, state)
         self._progress(now_s, state)
+        self._auto_disarm(now_s, state)
         self._failsafes(now_s, state)
         out: Replies = []
         if self._is_due("HEARTBEAT", self.config.heartbeat_hz, now_s):
@@ -209,7 +238,22 @@ class VehicleEndpoint:
         flight controller's output (``SimWorld.step`` calls this at the controller's rate)."""
         if not self.armed:
             return DISARMED
+        if not self._lifting:
+            if not self._wants_takeoff():
+                return DISARMED  # landed, armed, not told to climb: the rotors idle
+            self._lifting = True
         return self.controller.control(state, dt_s)
+
+    def _wants_takeoff(self) -> bool:
+        """PX4's ``want_takeoff``: what the autopilot is flying now asks to leave the ground."""
+        fc = self.controller
+        if self._task is Act.TAKEOFF or fc.mode is FcMode.ATTITUDE:
+            return True
+        vel = fc.velocity_setpoint
+        if vel is not None:
+            return vel[2] < 0.0
+        climb = fc.climb_rate_setpoint_m_s
+        return climb is not None and climb > 0.0
 
     # -- modes, takeoff, landing, failsafes ----------------------------------------------
 
@@ -296,10 +340,44 @@ class VehicleEndpoint:
                     self._enter(self._profile.mode(self._profile.hold), now_s, state, behave=False)
             if remaining_m <= capture_m and self.controller.mode is not FcMode.HOLD:
                 self._hold_at(self._takeoff_target_m)  # the position loop brings it in, at <= the takeoff speed
-        elif self._task is Act.LAND and state.ground_contact and self.armed:
+
+    def _land_detector(self, now_s: float, state: VehicleState) -> None:
+        if self._landed:
+            if not state.ground_contact and self.armed and self._lifting:
+                self._landed = False
+                self._taken_off = True
+                self._contact_since_s = math.nan
+                self._event(now_s, "airborne")
+            return
+        if not state.ground_contact or abs(state.vz_up_m_s) > LAND_VZ_M_S:
+            self._contact_since_s = math.nan
+            return
+        if math.isnan(self._contact_since_s):
+            self._contact_since_s = now_s
+        if not self.armed or now_s - self._contact_since_s + EPS_S >= LAND_DETECT_S:
+            self._landed = True
+            self._lifting = False
+            self._landed_since_s = now_s
+            self._event(now_s, "landed")
+
+    def _auto_disarm(self, now_s: float, state: VehicleState) -> None:
+        if not (self.armed and self._landed) or self._task is Act.TAKEOFF:
+            return
+        if self._profile.px4:
+            name = "COM_DISARM_LAND" if self._taken_off else "COM_DISARM_PRFLT"
+            after_s = self._params[name]
+            if after_s < 0:
+                return
+        elif self._mode.act is Act.LAND:
+            name, after_s = "LAND", 0.0
+        else:
+            name, after_s = "DISARM_DELAY", self._params["DISARM_DELAY"]
+            if after_s <= 0:
+                return
+        if now_s - self._landed_since_s + EPS_S >= after_s:
             self.armed = False
             self.controller.disarm()
-            self._event(now_s, "landed: disarmed")
+            self._event(now_s, f"landed: disarmed ({name} {after_s:g} s)")
 
     def _failsafes(self, now_s: float, state: VehicleState) -> None:
         if self._mode.act is not Act.EXTERNAL or self._task is not Act.HOLD:
@@ -337,6 +415,9 @@ class VehicleEndpoint:
             if not self.armed:
                 self.armed = True
                 self.controller.arm()
+                self._taken_off = not self._landed
+                self._lifting = not self._landed
+                self._landed_since_s = now_s  # the auto-disarm's clock starts again
                 self._event(now_s, "armed")
                 self._behave(state)
             return mw.MAV_RESULT_ACCEPTED, []
@@ -542,9 +623,9 @@ class VehicleEndpoint:
     def _landed_state(self, state: VehicleState) -> int:
         if self._task is Act.TAKEOFF:
             return mw.MAV_LANDED_STATE_TAKEOFF
-        if self._task is Act.LAND and not state.ground_contact:
-            return mw.MAV_LANDED_STATE_LANDING
-        return mw.MAV_LANDED_STATE_ON_GROUND if state.ground_contact else mw.MAV_LANDED_STATE_IN_AIR
+        if self._landed:
+            return mw.MAV_LANDED_STATE_ON_GROUND
+        return mw.MAV_LANDED_STATE_LANDING if self._task is Act.LAND else mw.MAV_LANDED_STATE_IN_AIR
 
     def _telemetry(self, name: str, now_s: float, state: VehicleState) -> MavMessage:
         if name == "HIGHRES_IMU":

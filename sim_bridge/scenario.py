@@ -27,13 +27,21 @@ from sim_bridge.jsbsim_vehicle import MultirotorConfig, WindConfig
 from sim_bridge.terrain import TerrainConfig
 from sim_bridge.textures import TextureConfig
 
+MAX_DURATION_S = 3600.0  # the truth table is sized for the whole run (21 float64 a frame: 121 MB at 200 Hz for an hour)
+MAX_START_AGL_M = 1000.0  # the camera looks at the ground: a start far above it is a typo
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
 
 @dataclass(frozen=True)
 class ScenarioConfig:
     name: str = "scenario"
     seed: int = 0  # varies the terrain, the texture's phase, the start position and the sensor noise
     duration_s: float = 60.0  # flight time, calibration included
-    start_agl_m: float = 0.75  # initial height above the ground
+    start_agl_m: float = 0.75  # initial height above the ground (in the air, armed, in Hold)
+    start_landed: bool = False  # true: start at rest on the ground, disarmed, in Hold (start_agl_m unused)
     start_x_m: float = 0.0  # nominal start position along the track
     start_jitter_m: float = 0.5  # the seed moves the start by up to this much either way
     crash_agl_m: float = 0.02  # at or below this height above ground the run ends as crashed
@@ -48,8 +56,11 @@ class ScenarioConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
 
     def __post_init__(self) -> None:
-        require(self.duration_s > 0 and math.isfinite(self.duration_s), "duration_s", f"must be > 0, got {self.duration_s}")
-        require(self.start_agl_m > self.crash_agl_m, "start_agl_m", "must be above crash_agl_m")
+        require(_number(self.duration_s) and 0 < self.duration_s <= MAX_DURATION_S, "duration_s",
+                f"must be in (0, {MAX_DURATION_S:g}] s, got {self.duration_s!r}")  # fmt: skip
+        require(_number(self.start_agl_m) and self.crash_agl_m < self.start_agl_m <= MAX_START_AGL_M, "start_agl_m",
+                f"must be above crash_agl_m ({self.crash_agl_m:g}) and at most {MAX_START_AGL_M:g} m, got {self.start_agl_m!r}")  # fmt: skip
+        require(isinstance(self.start_landed, bool), "start_landed", f"must be true or false, got {self.start_landed!r}")
         require(self.start_jitter_m >= 0, "start_jitter_m", "must be >= 0")
         require(self.crash_agl_m >= 0, "crash_agl_m", "must be >= 0")
         require(self.physics_rate_hz > 0, "physics_rate_hz", "must be > 0")

@@ -27,6 +27,7 @@ lockstep read steps the world until one is due.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -48,7 +49,7 @@ TRUTH_COLUMNS = (
     "wind_d_m_s", "delivered_s",
 )  # fmt: skip
 RAD_TO_DEG = 180.0 / math.pi
-AIRBORNE_AGL_M = 0.1  # a ground start is not a crash until it has been this high
+AIRBORNE_AGL_M = 0.1  # a vehicle on the ground is not flying (no crash to have) until it has been this high
 
 
 class Port(Protocol):
@@ -68,10 +69,20 @@ class SimFrame:
 
 class SimulatedVehicle:
     """The world and its MAVLink personality on a port; ``frames``: how many frames the run has
-    (default: the scenario's duration)."""
+    (default: the scenario's duration).
+
+    A ground start (the scenario's ``start_landed``, or ``endpoint.start_armed`` false) puts
+    the vehicle at rest on its skids, disarmed, in Hold. A crash is a touchdown (ground
+    contact, or ``crash_agl_m``) of a flying vehicle outside LAND. Flying starts once it has
+    been ``AIRBORNE_AGL_M`` above the ground and ends when the autopilot's land detector says
+    landed (a LAND, or a gentle touchdown that never was a crash), so a landed, disarmed
+    vehicle is never a crash, whatever its mode, and can take off again.
+    """
 
     def __init__(self, scenario: Scenario, port: Port, endpoint: EndpointConfig | None = None, frames: int | None = None) -> None:
         endpoint = endpoint if endpoint is not None else EndpointConfig()
+        if scenario.config.start_landed and endpoint.start_armed:
+            endpoint = dataclasses.replace(endpoint, start_armed=False)  # landed means disarmed, on the ground
         self.scenario = scenario
         self.world = SimWorld(scenario, on_ground=not endpoint.start_armed)
         self.endpoint = VehicleEndpoint(endpoint, self.world.controller, self.world.state)
@@ -80,6 +91,7 @@ class SimulatedVehicle:
         self.frames = scenario.frames if frames is None else frames
         self.crashed = False
         self._airborne = self.world.state.agl_m > AIRBORNE_AGL_M
+        self._touching = self.world.state.ground_contact
         self._truth = np.full((self.frames, len(TRUTH_COLUMNS)), np.nan)
         c = scenario.config
         self.latency_s, self.jitter_s = c.frame_latency_s, c.frame_jitter_s
@@ -142,9 +154,14 @@ class SimulatedVehicle:
                           w.lift_n, float(self.endpoint.armed), s.y_m, s.vy_m_s, s.roll_rad * RAD_TO_DEG,
                           s.pitch_rad * RAD_TO_DEG, s.q_rad_s * RAD_TO_DEG, s.p_rad_s * RAD_TO_DEG, wn, we, wd, due)  # fmt: skip
         self.tick(self.clock_offset_s + t)
-        self._airborne = self._airborne or s.agl_m > AIRBORNE_AGL_M
+        ep = self.endpoint
+        if ep.landed:
+            self._airborne = False  # on the ground by the land detector: not flying
+        elif s.agl_m > AIRBORNE_AGL_M:
+            self._airborne = True
         touched = s.agl_m <= self.scenario.config.crash_agl_m or s.ground_contact
-        if self._airborne and touched and self.endpoint.mode_name != "LAND":  # touching down while landing is no crash
+        touchdown, self._touching = touched and not self._touching, touched
+        if self._airborne and touchdown and ep.mode_name != "LAND":  # touching down while landing is no crash
             self.crashed = True
         f = SimFrame(k, t, frame, s, self.clock_offset_s + t, due)
         self._pending.append(f)

@@ -248,9 +248,10 @@ def test_that_a_ground_start_is_disarmed_on_standby_with_the_motors_off() -> Non
     assert rig.ep.actuate(rig.state, 0.01) == NO_THRUST and not rig.fc.armed
     assert rig.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == mav.MAV_RESULT_ACCEPTED
     assert rig.fc.armed and rig.fc.mode is Mode.HOLD
-    act, status = rig.flown()
-    assert act.thrust_n == pytest.approx(MASS_KG * G) and act.moments_n_m == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
-    assert status.armed  # armed on the ground in Hold: the hover thrust, level
+    act, _ = rig.flown()
+    assert act == NO_THRUST  # armed on the ground in Hold: PX4's takeoff state machine idles the rotors
+    rig.run(1.0, fly=True)
+    assert rig.state.ground_contact and rig.ep.landed and rig.ep.armed
 
 
 # -- commands --------------------------------------------------------------------------
@@ -803,11 +804,16 @@ def test_that_land_descends_and_disarms_on_touchdown(personality: Personality, l
     msgs = rig.run(1.0, fly=True)
     assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_LANDING
     assert rig.state.vz_up_m_s == pytest.approx(-land_m_s, rel=0.1)  # at the land speed (the PI overshoots it by ~8 %)
-    msgs = rig.run(6.0, fly=True)
+    touched: list[float] = []
+    msgs = rig.run(7.0, fly=True, each=lambda r: [] if touched or not r.state.ground_contact else touched.append(r.t) or [])
     assert not rig.ep.armed and not rig.fc.armed and rig.state.ground_contact
     assert rig.ep.actuate(rig.state, 0.01) == NO_THRUST
     assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_ON_GROUND
     assert of_type(msgs, "HEARTBEAT")[-1].system_status == mav.MAV_STATE_STANDBY
+    events = dict((e, t) for t, e in rig.ep.events)
+    assert events["landed"] - touched[0] == pytest.approx(1.0, abs=0.02)  # the land detector: 1 s of ground contact
+    disarm = next(t for e, t in events.items() if e.startswith("landed: disarmed"))
+    assert disarm - events["landed"] == pytest.approx(2.0 if personality is PX4 else 0.0, abs=0.02)  # COM_DISARM_LAND; LAND
 
 
 # -- telemetry values ------------------------------------------------------------------
@@ -845,7 +851,8 @@ def test_that_telemetry_matches_the_vehicle_state() -> None:
         assert bit & sys_status.onboard_control_sensors_present & sys_status.onboard_control_sensors_enabled
         assert bit & sys_status.onboard_control_sensors_health
     rig.state = make_state(x_m=100.0, altitude_m=10.0 + SKID_M, terrain_m=10.0, ground_contact=True)
-    assert of_type(rig.run(0.5), "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+    assert of_type(rig.run(0.5), "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_IN_AIR  # not for 1 s yet
+    assert of_type(rig.run(1.0), "EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_ON_GROUND  # the land detector
 
 
 def test_that_time_boot_ms_is_the_personalitys_clock_from_a_boot_at_zero() -> None:
@@ -864,13 +871,20 @@ def test_that_time_boot_ms_is_the_personalitys_clock_from_a_boot_at_zero() -> No
 def test_that_px4_params_are_listed_read_and_set_with_integers_bit_cast() -> None:
     rig = Rig(PX4, system_id=1)
     values = {m.param_id: m for m in rig.send(mav.MAVLink_param_request_list_message(1, 1))}
-    assert set(values) == {"COM_OF_LOSS_T", "MPC_THR_HOVER", "MIS_TAKEOFF_ALT", "MAV_SYS_ID"}
+    assert set(values) == {
+        "COM_OF_LOSS_T",
+        "MPC_THR_HOVER",
+        "MIS_TAKEOFF_ALT",
+        "MAV_SYS_ID",
+        "COM_DISARM_LAND",
+        "COM_DISARM_PRFLT",
+    }
     assert values["COM_OF_LOSS_T"].param_value == pytest.approx(1.0)
     assert values["MPC_THR_HOVER"].param_value == pytest.approx(0.5)
     sysid = values["MAV_SYS_ID"]
     assert sysid.param_type == mav.MAV_PARAM_TYPE_INT32 and struct.unpack("<i", struct.pack("<f", sysid.param_value)) == (1,)
     assert sysid.param_value != 1.0  # bit-cast, not converted
-    assert {m.param_index for m in values.values()} == {0, 1, 2, 3} and {m.param_count for m in values.values()} == {4}
+    assert {m.param_index for m in values.values()} == set(range(6)) and {m.param_count for m in values.values()} == {6}
     [by_id] = rig.send(mav.MAVLink_param_request_read_message(1, 1, b"COM_OF_LOSS_T", -1))
     [by_index] = rig.send(mav.MAVLink_param_request_read_message(1, 1, b"", by_id.param_index))
     assert by_index.param_id == "COM_OF_LOSS_T"
@@ -889,7 +903,7 @@ def test_that_ardupilot_params_travel_as_plain_floats() -> None:
     autopilot_hover = 0.4
     rig = Rig(APM, autopilot=MulticopterConfig(mpc_thr_hover=autopilot_hover))
     values = {m.param_id: m for m in rig.send(mav.MAVLink_param_request_list_message(1, 1))}
-    assert set(values) == {"GUID_TIMEOUT", "GUID_OPTIONS", "MOT_THST_HOVER", "SYSID_THISMAV"}
+    assert set(values) == {"GUID_TIMEOUT", "GUID_OPTIONS", "MOT_THST_HOVER", "SYSID_THISMAV", "DISARM_DELAY"}
     assert values["GUID_TIMEOUT"].param_value == pytest.approx(3.0)
     assert values["MOT_THST_HOVER"].param_value == pytest.approx(autopilot_hover)  # the controller's MPC_THR_HOVER
     assert values["SYSID_THISMAV"].param_value == 1.0 and values["SYSID_THISMAV"].param_type == mav.MAV_PARAM_TYPE_INT16
