@@ -22,7 +22,9 @@ if none). A subscriber raises ``EndOfStream`` on it, and counts frames missing a
 
 Anything else (a wrong number of parts, wrong magic or version, an unknown dtype, a pixel
 count other than ``rows * cols``) is malformed: the subscriber counts it in ``malformed`` and
-skips it; it never raises. Bytes that are not ZeroMQ at all (a raw TCP client writing to the
+skips it; it never raises, unless made with ``report_malformed=True``: then ``receive``
+raises ``MalformedMessage`` (saying what is wrong) once per malformed message, and the next
+``receive`` goes on with the stream, so a caller can count and report each one. Bytes that are not ZeroMQ at all (a raw TCP client writing to the
 publisher's port) are rejected by ZeroMQ's handshake and never reach this code.
 
 Delivery: PUB/SUB drops a message only when a high-water mark is reached; both sides set it
@@ -45,7 +47,7 @@ from typing import Self
 import numpy as np
 import zmq
 
-from avdm_common.errors import FrameError, check_mono8
+from avdm_common.errors import AVDMError, FrameError, check_mono8
 
 __all__ = [
     "DEFAULT_ADDRESS",
@@ -55,6 +57,7 @@ __all__ = [
     "EndOfStream",
     "FramePublisher",
     "FrameSubscriber",
+    "MalformedMessage",
     "StreamFrame",
     "from_msg",
     "to_msg",
@@ -72,6 +75,11 @@ _MAX_SUBSCRIPTION_BYTES = 1024  # the publisher only ever receives subscriptions
 _HANDSHAKE_MS = 5000  # a peer that connects and does not finish the ZeroMQ handshake is dropped
 _MAX_DIM = 0xFFFF
 _MAX_SEQ = 0xFFFF_FFFF_FFFF_FFFF
+
+
+class MalformedMessage(AVDMError, ValueError):
+    """One malformed message was received (and counted, and skipped); the stream goes on.
+    Raised only by a subscriber made with ``report_malformed=True``."""
 
 
 class EndOfStream(Exception):  # an end, not an error: no "Error" suffix
@@ -116,16 +124,28 @@ def _end_msg(last_seq: int, t_s: float) -> list[bytes]:
 
 def from_msg(parts: list[bytes]) -> StreamFrame | _EndMarker | None:
     """A frame, the end marker, or ``None`` for a malformed message (never raises)."""
-    if len(parts) != 2 or len(parts[0]) != HEADER.size:
-        return None
+    msg = _decode(parts)
+    return None if isinstance(msg, str) else msg
+
+
+def _decode(parts: list[bytes]) -> StreamFrame | _EndMarker | str:
+    """A frame, the end marker, or what is wrong with a malformed message (never raises)."""
+    if len(parts) != 2:
+        return f"{len(parts)} message parts, not 2 (header, pixels)"
+    if len(parts[0]) != HEADER.size:
+        return f"a header of {len(parts[0])} bytes, not {HEADER.size}"
     header, pixels = parts
     magic, version, dtype, rows, cols, seq, t_s = HEADER.unpack(header)
     if magic != MAGIC or version != VERSION:
-        return None
+        return f"magic {magic!r} version {version}, not {MAGIC!r} version {VERSION}"
     if dtype == DTYPE_END:
-        return _EndMarker(seq, t_s) if rows == 0 and cols == 0 and len(pixels) == 0 else None
-    if dtype != DTYPE_U8 or rows == 0 or cols == 0 or len(pixels) != rows * cols:
-        return None
+        if rows == 0 and cols == 0 and len(pixels) == 0:
+            return _EndMarker(seq, t_s)
+        return f"an end marker with {rows} x {cols} pixels and {len(pixels)} bytes (it has none)"
+    if dtype != DTYPE_U8:
+        return f"seq {seq}: pixel type {dtype}, not {DTYPE_U8} (uint8 grey)"
+    if rows == 0 or cols == 0 or len(pixels) != rows * cols:
+        return f"seq {seq}: {len(pixels)} pixel bytes for {rows} x {cols} pixels"
     frame = np.frombuffer(pixels, dtype=np.uint8).reshape(rows, cols).copy()
     return StreamFrame(seq, t_s, frame)
 
@@ -244,11 +264,13 @@ class FrameSubscriber:
     Counters: ``received`` frames delivered, ``malformed`` messages skipped, ``missing`` seq
     numbers skipped over after the first frame (including the tail, from the end marker),
     ``out_of_order`` frames whose seq was not above ``last_seq`` (a restarted publisher).
-    After the end marker every ``receive`` raises ``EndOfStream``.
+    After the end marker every ``receive`` raises ``EndOfStream``. ``report_malformed``: see
+    the module docstring.
     """
 
-    def __init__(self, address: str, connect_timeout_s: float = 0.0) -> None:
+    def __init__(self, address: str, connect_timeout_s: float = 0.0, report_malformed: bool = False) -> None:
         self.address = address
+        self.report_malformed = report_malformed
         self._ctx = zmq.Context(io_threads=1)
         self._sock = self._ctx.socket(zmq.SUB)
         self._sock.setsockopt(zmq.RCVHWM, HWM_MESSAGES)
@@ -293,9 +315,11 @@ class FrameSubscriber:
                 if not self._poller.poll(max(0, math.ceil(remaining_ms))):
                     return None
                 parts = self._sock.recv_multipart(zmq.NOBLOCK)
-            msg = from_msg(parts)
-            if msg is None:
+            msg = _decode(parts)
+            if isinstance(msg, str):
                 self.malformed += 1
+                if self.report_malformed:
+                    raise MalformedMessage(f"{self.address}: a malformed frame message, skipped: {msg}")
             elif isinstance(msg, _EndMarker):
                 if self.last_seq is not None and msg.last_seq > self.last_seq:
                     self.missing += msg.last_seq - self.last_seq

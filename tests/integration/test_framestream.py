@@ -27,7 +27,7 @@ from avdm_common.framestream import (
     from_msg,
     to_msg,
 )
-from avdm_uav.camera_sources import EndOfSource, SourceFrame, StreamSource
+from avdm_uav.camera_sources import EndOfSource, MalformedFrame, SourceFrame, StreamSource
 
 ROWS, COLS = 66, 60
 WAIT_S = 5.0  # the longest any single step may take before the test fails
@@ -255,20 +255,56 @@ def test_that_a_stream_source_gives_source_frames_and_then_end_of_source(pub: Fr
         assert pub.wait_for_subscribers(1, timeout_s=WAIT_S)
         assert source.shape is None and source.description.endswith(pub.address)
         pub.publish(100, 0.5, _frame(0))
-        pub.publish(101, 0.505, np.zeros((10, 10), np.uint8))  # another shape: skipped
+        pub.publish(101, 0.505, np.zeros((10, 10), np.uint8))  # another shape: reported once, skipped
         pub.publish(102, 0.51, _frame(2))
         pub.close()
-        got = [source.read(timeout_s=WAIT_S), source.read(timeout_s=WAIT_S)]
+        first = source.read(timeout_s=WAIT_S)
+        with pytest.raises(MalformedFrame, match=r"frame seq 101 is 10 x 10 pixels, the camera's are 66 x 60"):
+            source.read(timeout_s=WAIT_S)
+        got = [first, source.read(timeout_s=WAIT_S)]
         assert got == [
             SourceFrame(got[0].frame, 0.5, 0, 100),  # type: ignore[union-attr]
             SourceFrame(got[1].frame, 0.51, 1, 102),  # type: ignore[union-attr]
         ]
         assert np.array_equal(got[1].frame, _frame(2))  # type: ignore[union-attr]
-        assert source.shape == (ROWS, COLS) and source.wrong_shape == 1
+        assert source.shape == (ROWS, COLS) and source.wrong_shape == 1 and source.malformed == 1
         with pytest.raises(EndOfSource):
             source.read(timeout_s=WAIT_S)
         with pytest.raises(EndOfSource):
             source.read(timeout_s=WAIT_S)
+
+
+def test_that_a_first_stream_frame_of_the_wrong_size_is_a_malformed_frame_when_the_camera_shape_is_known(
+    pub: FramePublisher,
+) -> None:
+    with StreamSource(pub.address, connect_timeout_s=WAIT_S, shape=(ROWS, COLS)) as source:
+        assert pub.wait_for_subscribers(1, timeout_s=WAIT_S)
+        pub.publish(1, 0.5, np.zeros((ROWS + 1, COLS), np.uint8))  # the first frame is the odd one
+        pub.publish(2, 0.505, _frame(2))
+        with pytest.raises(MalformedFrame, match=rf"seq 1 is {ROWS + 1} x {COLS} pixels, the camera's are {ROWS} x {COLS}"):
+            source.read(timeout_s=WAIT_S)
+        got = source.read(timeout_s=WAIT_S)  # the stream goes on with the right frames
+        assert got is not None and got.seq == 2 and got.index == 0 and np.array_equal(got.frame, _frame(2))
+        assert (source.shape, source.wrong_shape, source.malformed) == ((ROWS, COLS), 1, 1)
+
+
+def test_that_a_malformed_message_in_a_stream_source_is_reported_once_and_the_stream_goes_on(
+    raw_pub: tuple[zmq.Socket, str],
+) -> None:
+    raw, address = raw_pub
+    good_header, good_pixels = to_msg(9, 0.5, _frame(9))
+    with StreamSource(address, shape=(ROWS, COLS)) as source:
+        _subscribed(raw)
+        raw.send_multipart([good_header[:5] + b"\x07" + good_header[6:], good_pixels])  # a 16-bit (unknown) dtype
+        raw.send_multipart([good_header, good_pixels[:-1]])
+        raw.send_multipart([good_header, good_pixels])
+        with pytest.raises(MalformedFrame, match=r"seq 9: pixel type 7, not 1 \(uint8 grey\)"):
+            source.read(timeout_s=WAIT_S)
+        with pytest.raises(MalformedFrame, match=rf"seq 9: {ROWS * COLS - 1} pixel bytes for {ROWS} x {COLS} pixels"):
+            source.read(timeout_s=WAIT_S)
+        got = source.read(timeout_s=WAIT_S)
+        assert got is not None and got.seq == 9
+        assert source.malformed == 2 and source.subscriber.malformed == 2 and source.wrong_shape == 0
 
 
 @pytest.mark.parametrize("address", ["tcp://0.0.0.0:0", "tcp://*:5600", "tcp://192.168.1.10:5600", "tcp://eth0:5600"])

@@ -3,26 +3,34 @@
 from __future__ import annotations
 
 import re
+import struct
+import time
+import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from avdm_common import cv
+from avdm_uav import camera_sources
 from avdm_uav.camera_sources import (
+    IMAGE_SUFFIXES,
     EndOfSource,
     FolderSource,
     FrameSource,
+    MalformedFrame,
     SourceError,
     SourceFrame,
     StreamSource,
     VideoSource,
+    image_size_px,
     open_source,
 )
 
 ROWS, COLS = 66, 60
 FPS = 25.0
 ABSENT_DEVICE = 63  # no machine that runs these tests has /dev/video63
+RNG = np.random.default_rng(5)
 
 
 def _frame(i: int, rows: int = ROWS, cols: int = COLS) -> np.ndarray:
@@ -205,3 +213,97 @@ def test_that_open_source_refuses_anything_else_and_lists_the_accepted_forms(spe
 def test_that_open_source_refuses_a_device_that_is_not_a_number() -> None:
     with pytest.raises(SourceError, match=r"'device:abc': a camera device is device:N with N a number"):
         open_source("device:abc")
+
+
+def _png_header_only(path: Path, cols: int, rows: int) -> None:
+    """A PNG whose header claims ``cols`` x ``rows`` pixels, with a token of pixel data: a
+    decompression bomb's header, without the bomb."""
+    ihdr = struct.pack(">II5B", cols, rows, 8, 0, 0, 0, 0)
+    chunk = struct.pack(">I", len(ihdr)) + b"IHDR" + ihdr + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr))
+    data = zlib.compress(bytes(1000))
+    idat = struct.pack(">I", len(data)) + b"IDAT" + data + struct.pack(">I", zlib.crc32(b"IDAT" + data))
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk + idat)
+
+
+def test_that_an_image_of_absurd_size_is_refused_from_its_header_naming_the_file(folder: Path) -> None:
+    _png_header_only(folder / "frame_002.png", 100_000, 100_000)
+    with FolderSource(folder, frame_rate_hz=10.0) as source:
+        assert source.read() is not None and source.read() is not None
+        with pytest.raises(MalformedFrame, match=r"frame_002\.png: 100000 x 100000 pixels \(10000 Mpx\) is more than"):
+            source.read()
+        assert source.malformed == 1
+        got = source.read()  # a flight counts it and goes on with the next image
+        assert got is not None and got.index == 3 and np.array_equal(got.frame, _frame(3))
+
+
+def test_that_an_absurd_first_image_is_an_error_when_the_folder_opens(folder: Path) -> None:
+    _png_header_only(folder / "frame_000.png", 30_000, 30_000)
+    with pytest.raises(SourceError, match=r"frame_000\.png: 30000 x 30000 pixels"):
+        FolderSource(folder, frame_rate_hz=10.0)
+
+
+def test_that_an_image_file_too_large_to_be_a_frame_is_not_read(folder: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(camera_sources, "MAX_IMAGE_BYTES", 1000)  # the frames here are ~100 bytes
+    (folder / "frame_001.png").write_bytes(bytes(2000))
+    with FolderSource(folder, frame_rate_hz=10.0) as source:
+        source.read()
+        with pytest.raises(MalformedFrame, match=r"frame_001\.png: .* MiB is more than an image frame can be"):
+            source.read()
+
+
+def test_that_malformed_images_are_skipped_one_by_one_and_counted(folder: Path) -> None:
+    cv.write_png(folder / "frame_001.png", _frame(1, rows=ROWS + 2))
+    (folder / "frame_002.png").write_bytes(b"not a png")
+    with FolderSource(folder, frame_rate_hz=10.0) as source:
+        got, errors = [], []
+        with pytest.raises(EndOfSource):
+            for _ in range(10):
+                try:
+                    f = source.read()
+                    assert f is not None
+                    got.append(f.index)
+                except MalformedFrame as exc:
+                    errors.append(str(exc))
+    assert got == [0, 3] and source.malformed == 2
+    assert "frame_001.png" in errors[0] and "same size" in errors[0] and "frame_002.png" in errors[1]
+
+
+@pytest.mark.parametrize("kind", ["folder", "video"])
+def test_that_a_folder_or_video_opened_as_a_camera_is_paced_at_its_frame_rate(kind: str, folder: Path, video: Path) -> None:
+    for i in range(4, 10):
+        cv.write_png(folder / f"frame_{i:03d}.png", _frame(i))
+    rate_hz = 20.0 if kind == "folder" else FPS
+    n = 10
+    source = open_source(str(folder), frame_rate_hz=rate_hz) if kind == "folder" else open_source(str(video))
+    with source:
+        t0 = time.monotonic()
+        arrivals, stamps, polls = [], [], 0
+        while len(stamps) < n:
+            f = source.read(timeout_s=0.01)  # as the flight loop polls
+            polls += 1
+            if f is not None:
+                arrivals.append(time.monotonic() - t0)
+                stamps.append(f.t_s)
+    expected_s = (n - 1) / rate_hz
+    assert expected_s - 0.005 <= arrivals[-1] <= expected_s + 0.15  # a camera's pace, not a firehose
+    assert np.allclose(np.diff(stamps), 1.0 / rate_hz, atol=2e-3)  # the source's own clock
+    arrival_steps = np.diff(arrivals)
+    assert arrival_steps.min() >= 1.0 / rate_hz - 0.005  # no burst
+    assert polls > 2 * n  # reads between frames time out (None) instead of blocking
+
+
+def test_that_an_unpaced_folder_is_read_as_fast_as_asked(folder: Path) -> None:
+    with open_source(str(folder), frame_rate_hz=1.0, paced=False) as source:
+        t0 = time.monotonic()
+        frames = _read_all(source)
+    assert len(frames) == 4 and time.monotonic() - t0 < 0.5  # 3 s of frames at 1 Hz
+
+
+def test_that_image_size_is_read_from_the_header_of_every_supported_kind(tmp_path: Path) -> None:
+    bgr = RNG.integers(0, 255, (37, 53, 3), dtype=np.uint8)
+    for suffix in sorted(IMAGE_SUFFIXES):
+        path = tmp_path / f"a{suffix}"
+        cv.write_png(path, bgr[..., 0] if suffix == ".pgm" else bgr)  # imwrite: the suffix picks the format
+        assert image_size_px(path) == (37, 53), suffix
+    (tmp_path / "junk.png").write_bytes(b"junk")
+    assert image_size_px(tmp_path / "junk.png") is None
