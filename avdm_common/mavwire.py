@@ -68,8 +68,8 @@ from avdm_common.logguard import RateCap, write_error
 __all__ = [
     "MavConnection", "MavMessage", "MemoryEndpoint", "MemoryLink", "TlogWriter", "Wire",
     "altitude", "apm_mode", "apm_mode_name", "attitude", "autopilot_version", "command_ack", "command_long",
-    "distance_sensor", "extended_sys_state", "global_position_int", "heartbeat", "home_position", "load_key",
-    "is_autopilot_heartbeat", "local_position_ned", "message_id", "param_request_read", "param_set", "param_value", "ping", "px4_custom_mode",
+    "distance_sensor", "extended_sys_state", "global_position_int", "heartbeat", "home_position",
+    "is_autopilot_heartbeat", "load_key", "local_position_ned", "message_id", "param_request_read", "param_set", "param_value", "ping", "px4_custom_mode",
     "px4_mode", "px4_mode_name", "px4_mode_parts", "read_tlog", "split_packets", "sys_status", "timesync",
 ]  # fmt: skip
 
@@ -595,13 +595,44 @@ class _Transport:
         return msgs
 
 
-class MavConnection(_Transport):
-    """MAVLink over a pymavlink connection URL (UDP, TCP or serial), non-blocking."""
+def _udp_address(text: str) -> tuple[str, int]:
+    """``host:port`` as the (IPv4 address, port) ``recvfrom`` reports."""
+    host, sep, port = text.rpartition(":")
+    try:
+        if not sep or not host:
+            raise ValueError
+        address = (socket.gethostbyname(host), int(port))
+    except (ValueError, OSError):
+        raise ConfigError(f"a UDP peer address is host:port (an IPv4 address or a name), got {text!r}") from None
+    if not 0 < address[1] < 65536:
+        raise ConfigError(f"a UDP peer address is host:port with a port 1-65535, got {text!r}")
+    return address
 
-    def __init__(self, url: str, wire: Wire, tlog: TlogWriter | None = None) -> None:
+
+class MavConnection(_Transport):
+    """MAVLink over a pymavlink connection URL (UDP, TCP or serial), non-blocking.
+
+    UDP talks to one peer, never to everyone pymavlink's ``udpin`` has heard: the ``peer``
+    given (``host:port``), else the source address of the first datagram holding a heartbeat
+    that ``adopt`` accepts (by default any heartbeat not from our own system id; the companion
+    adopts an autopilot's). ``udpin`` sends to that peer only (nothing before one is adopted);
+    ``udpout`` sends to the URL's address and listens to the peer only. Datagrams from other
+    addresses are dropped before they are parsed and counted (``foreign_datagrams``), at most
+    ``FOREIGN_READS_PER_POLL`` per poll, so a flood costs one ``recvfrom`` each and never
+    delays the peer's messages for long. If the adopted peer falls silent for
+    ``peer_timeout_s`` (a vehicle restarted on another port), the next adoptable heartbeat from
+    another address is adopted (``peer_changes``); a given ``peer`` is never replaced.
+    TCP and serial carry one peer anyway.
+    """
+
+    FOREIGN_READS_PER_POLL = 4096
+
+    def __init__(self, url: str, wire: Wire, tlog: TlogWriter | None = None, peer: str | None = None,
+                 adopt: Callable[[MavMessage], bool] | None = None, peer_timeout_s: float = 3.0) -> None:  # fmt: skip
         self.url = url
         self.wire = wire
         self.tlog = tlog
+        fixed = _udp_address(peer) if peer is not None else None
         try:
             self._port = mavutil.mavlink_connection(url, source_system=wire.mav.srcSystem, source_component=wire.mav.srcComponent)
         except Exception as exc:  # pymavlink raises bare exceptions for bad URLs and busy ports
@@ -609,17 +640,55 @@ class MavConnection(_Transport):
         self._datagram = url.startswith("udp")  # udpin:, udpout:, udpbcast:
         self.sent = 0
         self.received = 0
+        udp = isinstance(self._port, mavutil.mavudp)
+        self._sock: socket.socket | None = self._port.port if udp else None
+        self._dest: tuple[str, int] | None = None  # udpout / udpbcast: the URL's address
+        self._broadcast = bool(udp and self._port.broadcast)
+        if udp and not self._port.udp_server:
+            host, port = self._port.destination_addr
+            try:
+                self._dest = (socket.gethostbyname(host), int(port))
+            except OSError as exc:
+                self.close()
+                raise ValueError(f"cannot open MAVLink connection {url!r}: {exc}") from None
+        self.peer: tuple[str, int] | None = fixed
+        self._peer_fixed = fixed is not None
+        self._peer_heard_s = -math.inf
+        own = wire.mav.srcSystem
+        self._adopt = adopt if adopt is not None else (lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() != own)
+        self.peer_timeout_s = peer_timeout_s
+        self._counts = {"foreign_datagrams": 0, "unsent_no_peer": 0, "peer_changes": 0}
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """The parser's (``Wire.counters``) and, over UDP, ``foreign_datagrams`` (from other
+        addresses than the peer's, dropped), ``unsent_no_peer`` (udpin before a peer was
+        adopted) and ``peer_changes``."""
+        return {**self.wire.counters, **self._counts}
 
     def send(self, msg: MavMessage) -> None:
         data = self.wire.pack(msg)
+        if self._sock is not None:
+            target = self.peer if self._dest is None or (self._broadcast and self.peer is not None) else self._dest
+            if target is None:
+                self._counts["unsent_no_peer"] += 1
+                return
+            try:
+                self._sock.sendto(data, target)
+            except OSError:
+                return  # a closed peer, a full buffer: the next send may get through
+            self._sent_packet(data)
+            return
         try:
             self._port.write(data)
         except OSError:
-            return  # udpin: no peer yet; a closed peer: the next send may find it again
+            return  # a closed peer: the next send may find it again
         self._sent_packet(data)
 
     def poll(self, max_reads: int = 64) -> list[MavMessage]:
-        """All messages that have arrived (never blocks)."""
+        """All messages that have arrived (never blocks): at most ``max_reads`` datagrams or reads."""
+        if self._sock is not None:
+            return self._poll_udp(self._sock, max_reads)
         out: list[MavMessage] = []
         for _ in range(max_reads):
             try:
@@ -630,6 +699,37 @@ class MavConnection(_Transport):
                 break
             out.extend(self._parsed(self.wire.parse(bytes(data), datagram=self._datagram)))
         return out
+
+    def _poll_udp(self, sock: socket.socket, max_reads: int) -> list[MavMessage]:
+        out: list[MavMessage] = []
+        reads = foreign = 0
+        while reads < max_reads and foreign < self.FOREIGN_READS_PER_POLL:
+            try:
+                data, addr = sock.recvfrom(65535)
+            except OSError:  # nothing waiting (BlockingIOError), an ICMP error from a closed peer
+                break
+            addr = (addr[0], addr[1])
+            if addr != self.peer and self.peer is not None and not self._may_replace_peer():
+                foreign += 1
+                self._counts["foreign_datagrams"] += 1
+                continue  # dropped unparsed: a stranger's datagram costs a recvfrom, no more
+            reads += 1
+            msgs = self.wire.parse(data, datagram=True)
+            if addr != self.peer:
+                if not any(self._adopt(m) for m in msgs):
+                    if self.peer is not None:  # the peer is silent, but this is not one to adopt either
+                        self._counts["foreign_datagrams"] += 1
+                        continue
+                else:
+                    self._counts["peer_changes"] += self.peer is not None
+                    self.peer = addr
+            if addr == self.peer and msgs:
+                self._peer_heard_s = time.monotonic()
+            out.extend(self._parsed(msgs))
+        return out
+
+    def _may_replace_peer(self) -> bool:
+        return not self._peer_fixed and time.monotonic() - self._peer_heard_s > self.peer_timeout_s
 
     def close(self) -> None:
         with contextlib.suppress(Exception):
@@ -653,6 +753,11 @@ class MemoryEndpoint(_Transport):
         data = self.wire.pack(msg)
         self._out.append(data)
         self._sent_packet(data)
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """The parser's (``Wire.counters``)."""
+        return self.wire.counters
 
     def send_bytes(self, data: bytes) -> None:
         """Raw bytes (for tests: garbage, forged packets)."""

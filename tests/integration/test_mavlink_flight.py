@@ -145,8 +145,10 @@ def test_that_losing_offboard_setpoints_puts_px4_in_hold(tmp_path: Path) -> None
 def test_that_a_signed_vehicle_obeys_the_right_key_only(tmp_path: Path) -> None:
     key = tmp_path / "link.key"
     key.write_bytes(os.urandom(32))
+    key.chmod(0o600)  # a key others can read is refused
     wrong = tmp_path / "wrong.key"
     wrong.write_bytes(os.urandom(32))
+    wrong.chmod(0o600)
     for name, k, expect in (("right", key, True), ("wrong", wrong, False), ("unsigned", None, False)):
         d = tmp_path / name
         d.mkdir()

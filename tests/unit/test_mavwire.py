@@ -10,6 +10,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav  # the real library, as a foreign peer would use it
 
 from avdm_common import mavwire
+from avdm_common.errors import ConfigError
 from avdm_common.mavwire import (
     MemoryLink,
     TlogWriter,
@@ -206,10 +207,16 @@ def test_that_write_stream_gives_each_packet_of_a_datagram_its_own_tlog_record(t
     assert [t for t, _ in records] == [100.0, 100.0] and log.records == 2
 
 
+def _key_file(path: Path, data: bytes, mode: int = 0o600) -> Path:
+    path.write_bytes(data)
+    path.chmod(mode)
+    return path
+
+
 def test_that_a_key_file_is_32_bytes_or_64_hex_digits(tmp_path: Path) -> None:
-    (tmp_path / "raw.key").write_bytes(KEY)
-    (tmp_path / "hex.key").write_text(KEY.hex() + "\n")
-    (tmp_path / "bad.key").write_text("not a key")
+    _key_file(tmp_path / "raw.key", KEY)
+    _key_file(tmp_path / "hex.key", KEY.hex().encode() + b"\n")
+    _key_file(tmp_path / "bad.key", b"not a key")
     assert load_key(tmp_path / "raw.key") == KEY == load_key(tmp_path / "hex.key")
     with pytest.raises(ValueError, match="32 bytes"):
         load_key(tmp_path / "bad.key")
@@ -239,3 +246,87 @@ def test_that_only_the_wire_module_imports_pymavlink_and_only_the_setpoint_codec
                 if m == "mavwire.mav" and rel != "avdm_common/setpoints.py":
                     offenders.append(f"{rel}: mav from avdm_common.mavwire")
     assert offenders == []
+
+
+def test_that_a_key_file_readable_by_others_is_refused_with_a_one_line_error(tmp_path: Path) -> None:
+    for mode in (0o644, 0o640, 0o604, 0o660):
+        key = _key_file(tmp_path / f"k{mode:o}.key", KEY, mode)
+        with pytest.raises(ConfigError, match=r"accessible to group or others \(mode 0\d{3}\): chmod 600") as err:
+            load_key(key)
+        assert "\n" not in str(err.value) and str(key) in str(err.value)
+    assert load_key(_key_file(tmp_path / "own.key", KEY, 0o400)) == KEY
+
+
+def test_that_a_fifo_or_a_device_as_key_file_fails_at_once_without_reading_it(tmp_path: Path) -> None:
+    import os
+    import threading
+
+    fifo = tmp_path / "fifo.key"
+    os.mkfifo(fifo, 0o600)
+    result: list[BaseException] = []
+    t = threading.Thread(target=lambda: result.append(pytest.raises(ConfigError, load_key, fifo).value), daemon=True)
+    t.start()
+    t.join(timeout=5.0)
+    assert not t.is_alive(), "load_key hung on a FIFO"
+    assert "not a FIFO" in str(result[0])
+    with pytest.raises(ConfigError, match="not a character device"):
+        load_key("/dev/zero")  # no MemoryError: it is not even read
+    with pytest.raises(ConfigError, match="not a directory"):
+        load_key(tmp_path)
+    with pytest.raises(ConfigError, match="longer"):
+        load_key(_key_file(tmp_path / "big.key", b"0" * 10_000_000))
+
+
+def test_that_a_right_key_peer_a_day_ahead_is_rejected_and_locks_no_stream_out(monkeypatch: pytest.MonkeyPatch) -> None:
+    day = 86400 * 100_000  # signing timestamps are in 10 us
+    receiver = Wire(1, 1, KEY)
+    ahead = Wire(255, 191, KEY)
+    with monkeypatch.context() as m:
+        m.setattr(mavwire, "_signing_now", _shifted(day))  # its clock, a day ahead
+        future = ahead.pack(hb())
+    assert receiver.parse(future) == []
+    assert receiver.counters["future_timestamp"] == 1
+    # a new stream (another component, today's clock) and our own outgoing timestamp are untouched
+    assert [m.get_type() for m in receiver.parse(Wire(255, 190, KEY).pack(hb()))] == ["HEARTBEAT"]
+    assert receiver.mav.signing.timestamp < mavwire._signing_now() + 100_000
+    # the sender that is a day ahead, back on today's clock (a restart with NTP): accepted
+    assert [m.get_type() for m in receiver.parse(Wire(255, 191, KEY).pack(hb()))] == ["HEARTBEAT"]
+
+
+def _shifted(offset: int) -> object:
+    real = mavwire._signing_now
+    return lambda: real() + offset
+
+
+def test_that_a_restarted_peer_is_accepted_again_on_both_sides() -> None:
+    import time
+
+    companion, vehicle = Wire(255, 191, KEY), Wire(1, 1, KEY)
+    for _ in range(3):
+        assert vehicle.parse(companion.pack(hb())) and companion.parse(vehicle.pack(hb()))
+    time.sleep(0.05)
+    restarted = Wire(1, 1, KEY)  # the vehicle restarts: a new Wire, the same stream ids, a later clock
+    assert [m.get_type() for m in companion.parse(restarted.pack(hb()))] == ["HEARTBEAT"]
+    # and it accepts the companion, which has been running (a new stream to it, judged by its clock)
+    companion.mav.signing.timestamp -= 10 * 60 * 100_000  # even if the companion's counter fell 10 min behind
+    assert [m.get_type() for m in restarted.parse(companion.pack(hb()))] == ["HEARTBEAT"]
+
+
+def test_that_signing_counts_what_it_drops_by_kind(monkeypatch: pytest.MonkeyPatch) -> None:
+    receiver = Wire(1, 1, KEY)
+    sender = Wire(255, 191, KEY)
+    good = sender.pack(hb())
+    assert receiver.parse(good)
+    assert receiver.parse(good) == []  # replayed
+    assert receiver.parse(Wire(255, 191).pack(hb())) == []  # unsigned
+    assert receiver.parse(Wire(255, 191, bytes(32)).pack(hb())) == []  # another key
+    old = Wire(255, 7, KEY)
+    old.mav.signing.timestamp -= 2 * 60 * 100_000
+    with monkeypatch.context() as m:
+        m.setattr(mavwire, "_signing_now", _shifted(-2 * 60 * 100_000))
+        stale = old.pack(hb())  # a recording two minutes old, played back as a new stream
+    assert receiver.parse(stale) == []
+    c = receiver.counters
+    assert (c["replayed"], c["unsigned_rejected"], c["bad_signature"], c["stale_new_stream"]) == (1, 1, 1, 1)
+    assert c["bad_data"] == 4 and c["future_timestamp"] == 0
+    assert Wire(1, 1).counters == {"bad_data": 0}
