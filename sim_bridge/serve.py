@@ -110,6 +110,9 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
         "autopilot": str(opts.autopilot),
         "frames_sent": frames,
         "crashed": vehicle.crashed,
+        "armed_at_end": ep.armed,
+        "landed_at_end": ep.landed,  # the land detector (EXTENDED_SYS_STATE ON_GROUND)
+        "mode_at_end": ep.mode_name,
         "sim_s": frames * frame_dt,
         "wall_s": round(wall, 3),
         "speed": opts.speed,
