@@ -10,7 +10,11 @@ companion meets the simulator. The vehicle's side is read from the scenario file
   (``sim_bridge.simvehicle.LockstepCamera``) and in-memory MAVLink as its link; the same
   seed gives the same flight, bit for bit.
 - ``fly_realtime``: the same flight as two processes, ``avdm-sim serve`` and ``avdm-uav fly``,
-  over loopback UDP and the frame stream.
+  over loopback UDP and the frame stream. The children die with the parent: SIGTERM, SIGINT
+  or SIGHUP to it terminates them (then SIGKILL after ``CHILD_GRACE_S``), and on Linux each
+  child asks the kernel for a SIGTERM when its parent dies (``PR_SET_PDEATHSIG``), so even a
+  SIGKILLed parent leaves no vehicle and no companion behind (the companion's recorder ends
+  when the companion's pipe closes).
 
 Either way the vehicle records its truth (``TRUTH_COLUMNS``) and the companion its trace
 (``COMPANION_COLUMNS``); ``merge_traces`` joins them by frame ``seq`` into the one trace a
@@ -20,16 +24,22 @@ summary (``sim_bridge.summary.summarise``), ``trace.csv`` and the figure are mad
 from __future__ import annotations
 
 import collections
+import ctypes
+import ctypes.util
 import dataclasses
 import json
 import math
+import os
+import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -54,6 +64,8 @@ from sim_bridge.simvehicle import TRUTH_COLUMNS, LockstepCamera, SimulatedVehicl
 from sim_bridge.summary import FlightResult
 
 ORACLE = "oracle"
+CHILD_GRACE_S = 10.0  # a child told to stop (SIGTERM) gets this long to hand back and write its summary
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 TRACE_COLUMNS = TRUTH_COLUMNS + tuple(c for c in COMPANION_COLUMNS if c not in ("seq", "t_s"))  # the one trace schema
 
 
@@ -107,7 +119,7 @@ def make_companion(flight: SitlFlight, vehicle: SimulatedVehicle, telemetry: Veh
     s = flight.settings.settings
     if flight.detector == ORACLE:  # the truth needs no rotation compensation
         return Companion(OracleDetector(vehicle), TerrainFollower(s.controller))
-    return Companion.build(flight.settings.model, s.companion, s.controller, s.camera, telemetry)
+    return Companion.build(flight.settings.model, s.companion, s.controller, s.camera, telemetry, s.confidence)
 
 
 class _SimulationTime:
@@ -167,7 +179,8 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
     link = MavlinkFlightLink(OffboardSession(session_cfg, law, guidance.neutral()), port, Inbox(telemetry, rec).on_message)
     companion = make_companion(flight, vehicle, telemetry)
     pilot = OffboardPilot(companion, link, guidance, telemetry, rec.event if rec is not None else None,
-                          camera=settings.camera if flight.detector != ORACLE else None)  # fmt: skip
+                          camera=settings.camera if flight.detector != ORACLE else None,
+                          supervisor=settings.supervisor)  # fmt: skip
     source = _Progress(camera, progress) if progress is not None else camera
     loop = FlightLoop(pilot, source, camera, rec, hand_back_s=0.0, trace_capacity=vehicle.frames)
     try:
@@ -238,6 +251,49 @@ def _free_port(kind: int) -> int:
         return int(s.getsockname()[1])
 
 
+def _die_with_parent(parent_pid: int) -> Callable[[], None]:
+    """A ``preexec_fn``: the child gets SIGTERM when this process dies, however it dies (Linux
+    ``prctl(PR_SET_PDEATHSIG)``; kept across exec). If the parent is already gone by then, the
+    child exits at once. Elsewhere a no-op: the parent's signal handlers still stop the children."""
+
+    def preexec() -> None:
+        if not sys.platform.startswith("linux"):
+            return
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os._exit(1)
+
+    return preexec
+
+
+class _Stopped(BaseException):
+    """This process was told to stop (SIGTERM, SIGHUP): its children are stopped, then it exits."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"stopped by {signal.Signals(signum).name}")
+        self.signum = signum
+
+
+def _raise_stopped(signum: int, _frame: FrameType | None) -> None:
+    raise _Stopped(signum)
+
+
+def _stop_children(procs: list[subprocess.Popen[bytes]]) -> None:
+    """SIGTERM to each child still running (the companion hands back, the vehicle writes its
+    truth), then SIGKILL to any still running ``CHILD_GRACE_S`` later."""
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    deadline = time.monotonic() + CHILD_GRACE_S
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", autopilot: str = "px4", speed: float = 1.0,
                  quiet: bool = False) -> FlightResult:  # fmt: skip
     """The same flight as two processes: ``avdm-sim serve`` and ``avdm-uav fly`` over loopback.
@@ -261,10 +317,17 @@ def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", auto
                "--seed", str(scenario.config.seed), "--out", str(out / "sim"), "--wait-for-companion", "20"]  # fmt: skip
     t0 = time.perf_counter()
     logs = {n: (out / f"{n}.log").open("w") for n in ("companion", "sim")}
-    fly = subprocess.Popen(fly_cmd, stdout=logs["companion"], stderr=subprocess.STDOUT)
-    sim = subprocess.Popen(sim_cmd, stdout=logs["sim"], stderr=subprocess.STDOUT)
+    old = {}
+    if threading.current_thread() is threading.main_thread():  # only the main thread can install handlers
+        old = {s: signal.signal(s, _raise_stopped) for s in (signal.SIGTERM, signal.SIGHUP)}
+    children: list[subprocess.Popen[bytes]] = []
     bar = Progress(f"sitl --realtime {scenario.config.name}", stream=None if quiet else sys.stderr)
     try:
+        preexec = _die_with_parent(os.getpid())
+        fly = subprocess.Popen(fly_cmd, stdout=logs["companion"], stderr=subprocess.STDOUT, preexec_fn=preexec)
+        children.append(fly)
+        sim = subprocess.Popen(sim_cmd, stdout=logs["sim"], stderr=subprocess.STDOUT, preexec_fn=preexec)
+        children.append(sim)
         while sim.poll() is None:
             if fly.poll() is not None and not (out / "companion" / "fly_summary.json").is_file():
                 sim.terminate()  # the companion died before flying: no need to wait for the vehicle's timeout
@@ -273,12 +336,15 @@ def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", auto
             time.sleep(0.2)
         fly.wait(timeout=30)
         sim.wait(timeout=30)
+    except _Stopped as exc:
+        _stop_children(children)
+        raise SystemExit(128 + exc.signum) from None  # the shell's convention for "killed by this signal"
     except BaseException:
-        for p in (sim, fly):
-            if p.poll() is None:
-                p.terminate()
+        _stop_children(children)
         raise
     finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
         for fh in logs.values():
             fh.close()
         bar.close()
