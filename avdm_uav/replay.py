@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -33,16 +34,85 @@ from avdm_uav.telemetry import VehicleTelemetry
 FEED_AHEAD_S = 0.5  # the logged rates are fed this far ahead of each frame (the history keeps 2 s)
 
 
+class StreamedFrames:
+    """The frames of a video or an image folder, read one at a time each time they are
+    iterated (the source is opened anew), so a long video or a folder of large images never
+    sits in memory: ``(index, t_s, frame)``, resampled by area averaging by ``scale`` if it is
+    not 1. ``shape`` is the (resampled) frames'; after an iteration, ``count`` is how many it
+    gave and ``problem`` what stopped it early (a source that could only be read in part)."""
+
+    def __init__(self, path: Path, frame_rate_hz: float | None, scale: float = 1.0) -> None:
+        self.path, self.scale = path, scale
+        self._requested_rate_hz = frame_rate_hz
+        src = open_source(str(path), frame_rate_hz, paced=False)  # opening checks the first frame
+        try:
+            self.description = src.description
+            self.frame_rate_hz = frame_rate_hz or src.frame_rate_hz
+            assert src.shape is not None  # a video and a folder read their first frame when opened
+            self.source_shape: tuple[int, int] = src.shape
+        finally:
+            src.close()
+        self.count = 0
+        self.problem: str | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return _scaled_shape(self.source_shape, self.scale)
+
+    def with_scale(self, scale: float) -> StreamedFrames:
+        out = StreamedFrames.__new__(StreamedFrames)
+        out.__dict__.update(self.__dict__)
+        out.scale = scale
+        return out
+
+    def __iter__(self) -> Iterator[tuple[int, float, np.ndarray]]:
+        src = open_source(str(self.path), self._requested_rate_hz, paced=False)
+        self.count, self.problem = 0, None
+        size_wh = self.shape[::-1]
+        try:
+            while True:
+                f = src.read(timeout_s=5.0)
+                if f is None:
+                    self.problem = f"{src.description}: no frame within 5 s; stopped there"
+                    return
+                frame = f.frame if self.scale == 1.0 else cv.resize_area(f.frame, size_wh)
+                self.count += 1
+                yield f.index, f.t_s, frame
+        except EndOfSource:
+            pass
+        except SourceError as exc:
+            self.problem = f"{exc} (replayed the {self.count} frames before it)"
+        finally:
+            src.close()
+
+
+def _scaled_shape(shape: tuple[int, int], scale: float) -> tuple[int, int]:
+    if abs(scale - 1.0) <= 1e-9:
+        return shape
+    return max(1, round(shape[0] * scale)), max(1, round(shape[1] * scale))
+
+
 @dataclass
 class ReplayFrames:
-    """What a source gave: frames with their sequence numbers and times, and what was logged."""
+    """What a source gave: frames with their sequence numbers and times, and what was logged.
+
+    A flight log's frames are a list (the log is read whole); a video's or a folder's are
+    ``StreamedFrames``, read as they are replayed: their ``problem`` is known after that."""
 
     kind: str  # "mcap", "video", "folder"
     description: str
-    frames: list[tuple[int, float, np.ndarray]]
+    frames: list[tuple[int, float, np.ndarray]] | StreamedFrames
     frame_rate_hz: float | None
     log: FlightLog | None = None
     problem: str | None = None  # a source that could only be read in part
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols) of the frames."""
+        if isinstance(self.frames, StreamedFrames):
+            return self.frames.shape
+        rows, cols = self.frames[0][2].shape
+        return int(rows), int(cols)
 
 
 @dataclass
@@ -63,7 +133,8 @@ def _same(a: float | None, b: float) -> bool:
 
 def load_frames(source: str | Path, frame_rate_hz: float | None = None, pixel_pitch_in_deg: float | None = None,
                 pixel_pitch_out_deg: float | None = None) -> ReplayFrames:  # fmt: skip
-    """Read every frame of an MCAP flight, a video or an image folder.
+    """The frames of an MCAP flight (read whole), a video or an image folder (read one at a
+    time as they are replayed: ``StreamedFrames``; opening checks the first frame).
 
     ``pixel_pitch_in_deg`` (a video's degrees per pixel) with ``pixel_pitch_out_deg`` (the
     model's) resamples video and folder frames by area averaging to the model's pitch
@@ -77,28 +148,9 @@ def load_frames(source: str | Path, frame_rate_hz: float | None = None, pixel_pi
             raise ConfigError(f"{p}: the flight log holds no camera frames" + (f" ({log.problem})" if log.problem else ""))
         rate = log.config.get("camera", {}).get("frame_rate_hz")
         return ReplayFrames("mcap", f"flight log {p}", logged, rate, log, log.problem if log.recovered else None)
-    src = open_source(str(p), frame_rate_hz)
+    streamed = StreamedFrames(p, frame_rate_hz)
     kind = "folder" if p.is_dir() else "video"
-    frames: list[tuple[int, float, np.ndarray]] = []
-    problem = None
-    try:
-        while True:
-            f = src.read(timeout_s=5.0)
-            if f is None:
-                problem = f"{src.description}: no frame within 5 s; stopped there"
-                break
-            frames.append((f.index, f.t_s, f.frame))
-    except EndOfSource:
-        pass
-    except SourceError as exc:
-        if not frames:
-            raise
-        problem = f"{exc} (replayed the {len(frames)} frames before it)"
-    finally:
-        src.close()
-    if not frames:
-        raise SourceError(f"{src.description}: no frames to replay")
-    read = ReplayFrames(kind, src.description, frames, frame_rate_hz or src.frame_rate_hz, None, problem)
+    read = ReplayFrames(kind, streamed.description, streamed, streamed.frame_rate_hz)
     if pixel_pitch_in_deg is not None and pixel_pitch_out_deg is not None:
         return resampled(read, pixel_pitch_in_deg, pixel_pitch_out_deg)
     return read
@@ -109,6 +161,8 @@ def resampled(frames: ReplayFrames, pixel_pitch_in_deg: float, pixel_pitch_out_d
     scale = pixel_pitch_in_deg / pixel_pitch_out_deg
     if abs(scale - 1.0) <= 1e-9:
         return frames
+    if isinstance(frames.frames, StreamedFrames):
+        return replace(frames, frames=frames.frames.with_scale(frames.frames.scale * scale))
     out = []
     for index, t_s, img in frames.frames:
         h, w = img.shape
@@ -166,7 +220,7 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
     controller), the controller reset where the flight's took charge; ``controller`` defaults
     to the climb-rate law's defaults."""
     if camera is None:
-        rows, cols = frames.frames[0][2].shape
+        rows, cols = frames.shape
         camera = CameraGeometry(rows, cols, model.pixel_pitch_deg, model.frame_rate_hz)
     companion = companion if companion is not None else CompanionConfig(roi_rows=None)
     controller = controller if controller is not None else ControllerConfig()
@@ -196,6 +250,8 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
         est, cmd = pipeline.on_frame(frame, t_s, steady_by_seq.get(seq, True))  # the flight's own steadiness
         estimates.append((seq, t_s, est))
         commands.append(cmd if started else None)
+    if isinstance(frames.frames, StreamedFrames):
+        frames.problem = frames.frames.problem  # known now that the source has been read
     result = ReplayResult(frames, model, detector, estimates)
     result.controller = _controller_doc(result, pipeline.follower, controller, commands)
     return result

@@ -13,12 +13,15 @@ import numpy as np
 from avdm_common.camera import CameraGeometry
 from avdm_common.errors import ConfigError
 from avdm_uav import plots
+from avdm_uav.camera_sources import MAX_IMAGE_PIXELS
 from avdm_uav.companion import CompanionConfig
 from avdm_uav.control import ControllerConfig
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.model import AVDMConfig, DecoderKind
 from avdm_uav.paths import DEFAULT_AVDM_CONFIG, shipped
 from avdm_uav.replay import compare_with_log, load_frames, model_from_log, replay, resampled
+
+MIN_ROWS = 8  # the model's fewest rows along the motion axis
 
 
 def run(
@@ -49,17 +52,19 @@ def run(
     else:
         base = AVDMConfig.from_yaml(config if config is not None else shipped(DEFAULT_AVDM_CONFIG))
         want_pitch = base.decoder.fitted_pixel_pitch_deg or base.pixel_pitch_deg
-        probe = load_frames(source, rate_hz)  # read once for the frame size and rate
-        rows0 = probe.frames[0][2].shape[0]
+        probe = load_frames(source, rate_hz)  # opened for the frame size and rate; read frame by frame in replay
+        rows0 = probe.shape[0]
         pitch_in = pixel_pitch_deg if pixel_pitch_deg is not None else (fov_deg / rows0 if fov_deg is not None else None)
         if pitch_in is not None and not math.isclose(pitch_in, want_pitch, rel_tol=1e-6):
+            option = "--pixel-pitch-deg" if pixel_pitch_deg is not None else "--fov-deg"
+            _check_resampled(source, probe.shape, pitch_in / want_pitch, option)
             frames = resampled(probe, pitch_in, want_pitch)  # to the model's pitch
         else:
             frames = probe
         rate = rate_hz or frames.frame_rate_hz
         if not rate:
             raise ConfigError(f"{source}: the frame rate is unknown; pass --rate")
-        rows, cols = frames.frames[0][2].shape
+        rows, cols = frames.shape
         pitch = want_pitch if pitch_in is not None else base.pixel_pitch_deg
         try:
             model = base.with_camera(pitch, float(rate), rows, cols)
@@ -103,6 +108,16 @@ def run(
         if frames.problem:
             print(f"warning: {frames.problem}", file=sys.stderr)
     return doc
+
+
+def _check_resampled(source: Path, shape: tuple[int, int], scale: float, option: str) -> None:
+    """The frames resampled to the model's pitch must still be a frame the model can take."""
+    rows, cols = max(1, round(shape[0] * scale)), max(1, round(shape[1] * scale))
+    if rows < MIN_ROWS or rows * cols > MAX_IMAGE_PIXELS:
+        raise ConfigError(
+            f"{option}: {source}'s {shape[0]} x {shape[1]} pixels at the model's pitch would be {rows} x {cols} "
+            f"(at least {MIN_ROWS} rows and at most {MAX_IMAGE_PIXELS / 1e6:.0f} Mpx); check the value"
+        )
 
 
 def _document(result: Any, source: Path, config: Path | None) -> dict[str, Any]:
