@@ -3,15 +3,20 @@
 ``MavlinkFlightLink`` runs the sans-IO ``OffboardSession`` over a pymavlink transport (UDP,
 TCP, serial, or in memory for the lockstep SITL). ``MavsdkLink`` (``mavsdk_backend``) does the
 same through MAVSDK. Both offer ``begin``, ``service``, ``set_setpoint``, ``leave``, ``close``,
-``state`` / ``active`` / ``reason`` and ``vehicle`` (armed, mode, in_air, agl).
+``state`` / ``active`` / ``reason``, ``vehicle`` (armed, mode, in_air, agl) and ``counters``
+(what was dropped: foreign heartbeats and messages, garbage, unsigned or wrongly signed packets).
+
+Both stop every setpoint when the vehicle's heartbeat has been missing for
+``SessionConfig.heartbeat_timeout_s`` (``State.LINK_LOST``, ``active`` False) and go through the
+normal entry again when it returns, so a caller re-calibrates when ``active`` is true again.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
-from avdm_common.mavwire import MavConnection, Wire
+from avdm_common.mavwire import MavConnection, Wire, is_autopilot_heartbeat
 from avdm_common.setpoints import Setpoint
 from avdm_uav.control import ControlLaw
 from avdm_uav.link.session import Autopilot, OffboardSession, SessionConfig, State, VehicleView
@@ -55,8 +60,13 @@ class FlightLink(Protocol):
     @property
     def vehicle(self) -> VehicleStatus: ...
     @property
-    def events(self) -> list[tuple[float, str]]:
-        """(time, what happened) along the handshake and the flight."""
+    def events(self) -> Sequence[tuple[float, str]]:
+        """(time, what happened) along the handshake and the flight (the latest ones, bounded)."""
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """What the link dropped and why, by name (``foreign_heartbeats``, ``foreign_messages``,
+        ``bad_data``, ``foreign_datagrams``, ``unsigned_rejected``, ...): all zero on a clean link."""
 
     @property
     def discovered_after_s(self) -> float:
@@ -70,7 +80,9 @@ class FlightLink(Protocol):
 
     def service(self, now_s: float) -> None: ...
     def set_setpoint(self, setpoint: Setpoint) -> None: ...
-    def leave(self, now_s: float) -> None: ...
+    def leave(self, now_s: float, land: bool = False) -> None:
+        """Hand the vehicle back: Hold / Loiter, or with ``land`` LAND."""
+
     def close(self) -> None: ...
 
 
@@ -109,8 +121,13 @@ class MavlinkFlightLink:
         return self.session.activated_at_s
 
     @property
-    def events(self) -> list[tuple[float, str]]:
+    def events(self) -> Sequence[tuple[float, str]]:
         return self.session.events
+
+    @property
+    def counters(self) -> dict[str, int]:
+        port: dict[str, int] = getattr(self.port, "counters", {})
+        return {**self.session.counters, **port}
 
     @property
     def discovered_after_s(self) -> float:
@@ -134,8 +151,8 @@ class MavlinkFlightLink:
     def set_setpoint(self, setpoint: Setpoint) -> None:
         self.session.set_setpoint(setpoint)
 
-    def leave(self, now_s: float) -> None:
-        self.session.leave(now_s)
+    def leave(self, now_s: float, land: bool = False) -> None:
+        self.session.leave(now_s, land=land)
         self.service(now_s)
 
     def close(self) -> None:
@@ -155,18 +172,23 @@ def open_link(
     """A flight link by backend name (``pymavlink`` or ``mavsdk``).
 
     Either fails (``state`` FAILED, ``reason`` "no autopilot heartbeat on URL within S s") when
-    no autopilot is heard within ``session.connect_timeout_s``.
+    no autopilot is heard within ``session.connect_timeout_s``. Over UDP the pymavlink link
+    talks to the address of the first autopilot heartbeat (of ``session.vehicle_system_id`` if
+    set), or to ``session.vehicle_address``, and to nobody else.
     """
     if backend == "pymavlink":
         wire = Wire(session.system_id, session.component_id, key=key)
-        return MavlinkFlightLink(
-            OffboardSession(session, law, neutral, peer=url), MavConnection(url, wire, tlog=tlog), on_message
-        )
+        sysid = session.vehicle_system_id
+        conn = MavConnection(url, wire, tlog=tlog, peer=session.vehicle_address,
+                             adopt=lambda m: is_autopilot_heartbeat(m, sysid), peer_timeout_s=session.heartbeat_timeout_s)  # fmt: skip
+        return MavlinkFlightLink(OffboardSession(session, law, neutral, peer=url), conn, on_message)
     if backend == "mavsdk":
         if key is not None:
             raise ValueError("MAVSDK has no MAVLink signing API: use --backend pymavlink with a signing key")
         from avdm_uav.link.mavsdk_backend import MavsdkLink
 
         return MavsdkLink(url, neutral, session.setpoint_rate_hz, session.arm, session.stream_s,
-                          connect_timeout_s=session.connect_timeout_s, tlog=tlog, on_message=on_message)  # fmt: skip
+                          connect_timeout_s=session.connect_timeout_s, tlog=tlog, on_message=on_message,
+                          heartbeat_timeout_s=session.heartbeat_timeout_s, vehicle_system_id=session.vehicle_system_id,
+                          vehicle_address=session.vehicle_address)  # fmt: skip
     raise ValueError(f"unknown backend {backend!r}; available: pymavlink, mavsdk")

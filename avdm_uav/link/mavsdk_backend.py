@@ -7,17 +7,29 @@ Offboard plugin re-sends the last setpoint at 20 Hz. A command becomes a setpoin
 session's ``setpoint_for`` and MAVSDK's object through ``to_mavsdk``: a velocity goes out as
 ``VelocityNedYaw`` (SET_POSITION_TARGET_LOCAL_NED), thrust as ``Attitude`` (SET_ATTITUDE_TARGET
 with a normalised thrust). MAVSDK has no MAVLink signing API: with this backend the link is
-unsigned. Connection URLs follow MAVSDK's conventions: ``udpin://0.0.0.0:14540``,
+unsigned. Connection URLs follow MAVSDK's conventions: ``udpin://127.0.0.1:14540``,
 ``udpout://``, ``tcpin://``, ``tcpout://``, ``serial://``.
 
-A tlog: MAVSDK's own transports do not hand out the bytes, so with a tlog and a UDP URL the
-link opens MAVSDK's ``raw://`` connection and moves the datagrams itself (``_RawUdp``),
-writing every packet both ways to the tlog. TCP and serial URLs fly without a tlog (the
-flight's MCAP still has the companion's side of it).
+UDP: MAVSDK's own transports do not hand out the bytes, so with a UDP URL the link opens
+MAVSDK's ``raw://`` connection and moves the datagrams itself (``_RawUdp``): it talks to one
+vehicle (the address of the first autopilot heartbeat, of ``vehicle_system_id`` if given, or
+``vehicle_address``), drops and counts everyone else's datagrams before MAVSDK sees them,
+writes every packet both ways to the tlog, and notices the vehicle's heartbeats stopping. TCP
+and serial URLs go through MAVSDK's own transport, fly without a tlog (the flight's MCAP still
+has the companion's side of it) and learn of a lost link from MAVSDK's ``is_connected``.
+
+Link lost (no vehicle heartbeat for ``heartbeat_timeout_s``): ``State.LINK_LOST``, as the
+pymavlink session. MAVSDK's Offboard plugin re-sends the last setpoint at 20 Hz by itself, so
+the raw transport drops every setpoint packet from the moment the heartbeats are overdue (on
+MAVSDK's thread, whatever the flight loop does), and ``Offboard.stop`` is called (in a thread:
+it waits for an ack that cannot come) to stop the re-sending. When the heartbeats return the
+link streams, starts offboard and is ACTIVE again, as at the start.
 """
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import math
 import socket
 import threading
@@ -32,9 +44,14 @@ from mavsdk.plugins.offboard import Attitude, Offboard, OffboardError, VelocityB
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 from avdm_common.errors import AVDMError
-from avdm_common.mavwire import MavMessage, TlogWriter, Wire
+from avdm_common.mavwire import MavMessage, TlogWriter, Wire, is_autopilot_heartbeat, split_packets
 from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityBodySetpoint, VelocityNedSetpoint
-from avdm_uav.link.session import Autopilot, SessionConfig, State, _next_due
+from avdm_uav.link.session import MAX_EVENTS, Autopilot, SessionConfig, State, _next_due
+
+
+def _quietly(call: Callable[[], object]) -> None:
+    with contextlib.suppress(Exception):
+        call()
 
 
 class MavsdkError(AVDMError, RuntimeError):
@@ -82,31 +99,60 @@ def _euler_deg(q_wxyz: tuple[float, float, float, float]) -> tuple[float, float,
     return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
 
 
-class _RawUdp:
-    """MAVSDK's ``raw://`` connection fed from our own UDP socket, every packet into a tlog.
+_SETPOINT_MSG_IDS = frozenset({82, 84, 86})  # SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED, ..._GLOBAL_INT
 
-    ``udpin://host:port`` binds and answers whoever spoke last (like MAVSDK's udpin);
-    ``udpout://host:port`` sends to that address and listens on an ephemeral port.
+
+def _msg_id(packet: bytes) -> int:
+    if packet[0] == 0xFD and len(packet) >= 10:
+        return packet[7] | packet[8] << 8 | packet[9] << 16
+    return packet[5] if len(packet) >= 6 else -1
+
+
+class _RawUdp:
+    """MAVSDK's ``raw://`` connection fed from our own UDP socket: one vehicle, every packet
+    into a tlog (if one is given), setpoints held back while the vehicle is silent.
+
+    ``udpin://host:port`` binds and talks to the address of the first autopilot heartbeat
+    (``vehicle_system_id``'s if given) or to ``vehicle_address``; ``udpout://host:port`` sends
+    to that address, listens on an ephemeral port and hears the adopted address only. Before
+    a vehicle is adopted MAVSDK is given nothing else; once adopted, other addresses'
+    datagrams are dropped and counted. A vehicle silent for ``heartbeat_timeout_s`` may be
+    replaced by the next one heard (a restart on another port), unless ``vehicle_address``.
     """
 
-    def __init__(self, url: str, tlog: TlogWriter, on_message: Callable[[MavMessage, float], None] | None = None) -> None:
+    def __init__(self, url: str, tlog: TlogWriter | None, on_message: Callable[[MavMessage, float], None] | None = None,
+                 heartbeat_timeout_s: float = 3.0, vehicle_system_id: int | None = None,
+                 vehicle_address: str | None = None) -> None:  # fmt: skip
         parts = urlsplit(url)
         if parts.scheme not in ("udpin", "udpout") or parts.hostname is None or parts.port is None:
-            raise ValueError(f"a tlog through MAVSDK needs a udpin://host:port or udpout://host:port URL, got {url!r}")
+            raise ValueError(f"MAVSDK's raw UDP needs a udpin://host:port or udpout://host:port URL, got {url!r}")
         self.tlog = tlog
         self.on_message = on_message
-        self._wire = Wire(255, 190)  # parse only (what the vehicle said, for the flight log)
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.vehicle_system_id = vehicle_system_id
+        self._wire = Wire(255, 190)  # parse only (the vehicle's heartbeats; what it said, for the flight log)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.peer: tuple[str, int] | None = None
+        self.peer: tuple[str, int] | None = None  # where we send (udpout: the URL's address)
+        self.vehicle: tuple[str, int] | None = None  # whom we hear
+        self._fixed = vehicle_address is not None
         try:
+            if vehicle_address is not None:
+                host, _, port = vehicle_address.rpartition(":")
+                self.vehicle = (socket.gethostbyname(host), int(port))
             if parts.scheme == "udpin":
                 self.sock.bind((parts.hostname, parts.port))
+                self.peer = self.vehicle
             else:
                 self.sock.bind(("0.0.0.0", 0))
-                self.peer = (parts.hostname, parts.port)
-        except OSError as exc:
+                self.peer = (socket.gethostbyname(parts.hostname), parts.port)
+        except (OSError, ValueError) as exc:
             self.sock.close()
-            raise MavsdkError(f"cannot open {url}: {exc.strerror}") from None
+            raise MavsdkError(f"cannot open {url} (vehicle address {vehicle_address}): {exc}") from None
+        self.system_id: int | None = vehicle_system_id
+        self.last_heartbeat_s = -math.inf  # time.monotonic() of the vehicle's last heartbeat
+        self.counts = {"foreign_datagrams": 0, "foreign_heartbeats": 0, "setpoints_held_back": 0, "unsent_no_peer": 0,
+                       "peer_changes": 0}  # fmt: skip
+        self.hold_setpoints = False  # set by the link (link lost, handed back): no setpoint goes out
         self.sock.settimeout(0.1)
         self._udpin = parts.scheme == "udpin"
         self._stop = threading.Event()
@@ -125,16 +171,62 @@ class _RawUdp:
         self._thread = threading.Thread(target=self._receive, name="mavsdk-raw-udp", daemon=True)
         self._thread.start()
 
+    def silent(self) -> bool:
+        """An adopted vehicle whose heartbeats are overdue."""
+        return self.system_id is not None and time.monotonic() - self.last_heartbeat_s > self.heartbeat_timeout_s
+
+    @property
+    def counters(self) -> dict[str, int]:
+        return {**self._wire.counters, **self.counts}
+
     def _send(self, data: bytes) -> None:
         peer = self.peer
         if peer is None:
+            self.counts["unsent_no_peer"] += 1
             return  # udpin before the vehicle spoke: nobody to send to yet
+        data = bytes(data)
+        if self.hold_setpoints or self.silent():  # MAVSDK's own re-sending too: nothing moves a vehicle we cannot hear
+            packets = split_packets(data)
+            kept = [pk for pk in packets if _msg_id(pk) not in _SETPOINT_MSG_IDS]
+            if len(kept) < len(packets):
+                self.counts["setpoints_held_back"] += len(packets) - len(kept)
+                data = b"".join(kept)
+                if not data:
+                    return
         try:
-            self.sock.sendto(bytes(data), peer)
+            self.sock.sendto(data, peer)
         except OSError:
             return
         self.datagrams_out += 1
-        self.tlog.write_stream(bytes(data))
+        if self.tlog is not None:
+            self.tlog.write_stream(data)
+
+    def _accept(self, data: bytes, addr: tuple[str, int]) -> list[MavMessage] | None:
+        """The datagram's messages if it is the vehicle's (adopting it by its first heartbeat), else None."""
+        if addr != self.vehicle and self.vehicle is not None and (self._fixed or not self.silent()):
+            self.counts["foreign_datagrams"] += 1
+            return None
+        msgs = self._wire.parse(data, datagram=True)
+        if addr != self.vehicle:
+            beats = [m for m in msgs if is_autopilot_heartbeat(m, self.system_id)]
+            if not beats:
+                self.counts["foreign_datagrams"] += 1
+                return None
+            self.counts["peer_changes"] += self.vehicle is not None
+            self.vehicle = addr
+            self.system_id = beats[0].get_srcSystem()
+            if self._udpin:
+                self.peer = addr
+        for m in msgs:
+            if m.get_type() != "HEARTBEAT":
+                continue
+            if self.system_id is None and is_autopilot_heartbeat(m):
+                self.system_id = m.get_srcSystem()  # a given address: its first autopilot heartbeat names the vehicle
+            if m.get_srcSystem() != self.system_id:
+                self.counts["foreign_heartbeats"] += 1
+            elif is_autopilot_heartbeat(m, self.system_id):
+                self.last_heartbeat_s = time.monotonic()
+        return msgs
 
     def _receive(self) -> None:
         while not self._stop.is_set():
@@ -146,12 +238,14 @@ class _RawUdp:
                 if self._stop.is_set():
                     return
                 continue
-            if self._udpin:
-                self.peer = addr
+            msgs = self._accept(data, (addr[0], addr[1]))
+            if msgs is None:
+                continue  # a stranger's: MAVSDK never sees it
             self.datagrams_in += 1
-            self.tlog.write_stream(data)
+            if self.tlog is not None:
+                self.tlog.write_stream(data)
             if self.on_message is not None:
-                for msg in self._wire.parse(data, datagram=True):
+                for msg in msgs:
                     self.on_message(msg, time.monotonic())
             m = self._mavsdk
             if m is not None and not self._stop.is_set():
@@ -178,6 +272,14 @@ class MavsdkVehicle:
         self.autopilot: Autopilot | None = None
 
 
+class _LinkLost(Exception):
+    """The offboard entry stops: the vehicle fell silent (LINK_LOST), or the link was left."""
+
+
+_LINKED = frozenset({State.STREAMING, State.REQUESTING_MODE, State.ARMING, State.ACTIVE})
+_STOPPED = frozenset({State.LINK_LOST, State.DONE, State.FAILED})  # the entry thread stops at these
+
+
 class MavsdkLink:
     """A flight link through MAVSDK with the same verbs as the pymavlink link."""
 
@@ -185,14 +287,23 @@ class MavsdkLink:
 
     def __init__(self, url: str, neutral: Setpoint, setpoint_rate_hz: float = 20.0, arm: bool = False, stream_s: float = 1.2,
                  connect_timeout_s: float = SessionConfig.connect_timeout_s, tlog: TlogWriter | None = None,
-                 on_message: Callable[[MavMessage, float], None] | None = None) -> None:  # fmt: skip
+                 on_message: Callable[[MavMessage, float], None] | None = None,
+                 heartbeat_timeout_s: float = SessionConfig.heartbeat_timeout_s, vehicle_system_id: int | None = None,
+                 vehicle_address: str | None = None) -> None:  # fmt: skip
         if "://" not in url:
-            raise ValueError(f"MAVSDK connection URLs look like udpin://0.0.0.0:14540, got {url!r}")
+            raise ValueError(f"MAVSDK connection URLs look like udpin://127.0.0.1:14540, got {url!r}")
         self.url = url
-        self.tlog = tlog if url.startswith(("udpin://", "udpout://")) else None
+        self._udp = url.startswith(("udpin://", "udpout://"))
+        if not self._udp and (vehicle_system_id is not None or vehicle_address is not None):
+            raise ValueError("a vehicle system id or address with MAVSDK needs a udpin:// or udpout:// URL")
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.vehicle_system_id = vehicle_system_id
+        self.vehicle_address = vehicle_address
+        self.tlog = tlog if self._udp else None
         self.on_message = on_message  # with a tlog only: the vehicle's messages, as parsed from the raw bytes
         self._raw: _RawUdp | None = None
         self.setpoint: Setpoint = neutral
+        self._neutral = neutral
         self.setpoint_rate_hz = setpoint_rate_hz
         self.arm = arm
         self.stream_s = stream_s
@@ -203,12 +314,43 @@ class MavsdkLink:
         self.setpoints_sent = 0
         self.activated_at_s = math.nan
         self.discovered_after_s = math.nan
-        self.events: list[tuple[float, str]] = []
+        self.events: collections.deque[tuple[float, str]] = collections.deque(maxlen=MAX_EVENTS)
         self._next_s = -math.inf
         self._mavsdk: Mavsdk | None = None
         self._offboard: Offboard | None = None
         self._seen_offboard = False
         self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()  # state changes: the handshake thread's and the flight loop's
+        self._t0 = time.monotonic()
+        self._now0 = 0.0
+        self._connected = True  # MAVSDK's is_connected (TCP, serial)
+        self._link_losses = 0
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """The raw UDP transport's (foreign datagrams and heartbeats, garbage, setpoints held
+        back) and ``other_systems``: systems MAVSDK discovered besides the vehicle."""
+        out = {"link_losses": self._link_losses}
+        if self._raw is not None:
+            out.update(self._raw.counters)
+        m = self._mavsdk
+        if m is not None:
+            with contextlib.suppress(Exception):
+                out["other_systems"] = max(0, int(m.system_count()) - 1)
+        return out
+
+    def _now(self) -> float:
+        return self._now0 + time.monotonic() - self._t0
+
+    def _event(self, text: str) -> None:
+        self.events.append((self._now(), text))
+
+    def _set_state(self, state: State) -> None:
+        """A step of the offboard entry (handshake thread): not once the link is lost."""
+        with self._lock:
+            if self.state in _STOPPED:
+                raise _LinkLost
+            self.state = state
 
     @property
     def active(self) -> bool:
@@ -216,6 +358,8 @@ class MavsdkLink:
 
     def _send(self, setpoint: Setpoint) -> None:
         assert self._offboard is not None
+        if self.state in _STOPPED:
+            raise _LinkLost
         target = to_mavsdk(setpoint)
         if isinstance(target, Attitude):
             self._offboard.set_attitude(target)
@@ -228,12 +372,20 @@ class MavsdkLink:
     def begin(self, now_s: float) -> None:
         """Start the handshake in a thread, so frames keep flowing through the model meanwhile."""
 
+        self._t0, self._now0 = time.monotonic(), now_s
+        self._run(lambda: self._handshake(now_s))
+
+    def _run(self, step: Callable[[], None]) -> None:
         def run() -> None:
             try:
-                self._handshake(now_s)
+                step()
+            except _LinkLost:
+                pass  # LINK_LOST already says why; service() takes it from there
             except Exception as exc:  # reported through state/reason, read by the flight loop
-                self.reason = str(exc)
-                self.state = State.FAILED
+                with self._lock:
+                    if self.state not in _STOPPED:
+                        self.reason = str(exc)
+                        self.state = State.FAILED
 
         self._thread = threading.Thread(target=run, name="mavsdk-handshake", daemon=True)
         self._thread.start()
@@ -243,8 +395,9 @@ class MavsdkLink:
         t0 = time.monotonic()
         m = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
         self._mavsdk = m
-        if self.tlog is not None:
-            self._raw = _RawUdp(self.url, self.tlog, self.on_message)
+        if self._udp:
+            self._raw = _RawUdp(self.url, self.tlog, self.on_message, self.heartbeat_timeout_s, self.vehicle_system_id,
+                                self.vehicle_address)  # fmt: skip
             self._raw.attach(m)
         else:
             result = m.add_any_connection(self.url)
@@ -271,6 +424,11 @@ class MavsdkLink:
         def on_distance(d: object, _ud: object) -> None:
             v.agl_m = float(getattr(d, "current_distance_m", math.nan))
 
+        def on_connected(connected: bool, _ud: object) -> None:
+            self._connected = bool(connected)
+
+        system.subscribe_is_connected(on_connected)
+        self._system = system
         telemetry.subscribe_armed(on_armed)
         telemetry.subscribe_flight_mode(on_mode)
         telemetry.subscribe_in_air(on_in_air)
@@ -282,35 +440,46 @@ class MavsdkLink:
                 self.events.append((now_s + time.monotonic() - t0, f"{set_rate.__name__}({hz:g}) refused: {exc}"))
         self._offboard = Offboard(system)
         self._action = Action(system)
-        self.state = State.STREAMING
+        self._enter_offboard()
+
+    def _enter_offboard(self) -> None:
+        """STREAMING (the neutral setpoint for ``stream_s``), ARMING if asked, REQUESTING_MODE
+        (Offboard.start), ACTIVE: at the start, and again when a lost vehicle is heard again.
+        Raises ``_LinkLost`` as soon as the link is lost meanwhile."""
+        assert self._offboard is not None
+        self._set_state(State.STREAMING)
         # PX4 wants setpoints streaming before OFFBOARD; MAVSDK only re-sends once offboard has
         # started, so stream them here at our rate.
-        t_stream = time.monotonic()
-        while time.monotonic() - t_stream < self.stream_s:
-            self._send(self.setpoint)
-            time.sleep(1.0 / self.setpoint_rate_hz)
-        if self.arm and not v.armed:
-            self.state = State.ARMING
+        self._stream(self.stream_s, self._neutral)
+        if self.arm and not self.vehicle.armed:
+            self._set_state(State.ARMING)
             try:
                 self._action.arm()
             except Exception as exc:  # MAVSDK raises ActionError with the result
                 raise MavsdkError(f"arming failed: {exc}") from None
-        self.state = State.REQUESTING_MODE
+        self._set_state(State.REQUESTING_MODE)
         for attempt in range(1, 4):  # a busy autopilot may not count our stream yet: stream on and ask again
             try:
                 self._offboard.start()
                 break
             except OffboardError as exc:
-                self.events.append((now_s + time.monotonic() - t0, f"Offboard.start attempt {attempt}: {exc}"))
+                self._event(f"Offboard.start attempt {attempt}: {exc}")
                 if attempt == 3:
                     raise MavsdkError(f"Offboard.start failed three times: {exc}") from None
-                t_retry = time.monotonic()
-                while time.monotonic() - t_retry < 0.5:
-                    self._send(self.setpoint)
-                    time.sleep(1.0 / self.setpoint_rate_hz)
-        self.activated_at_s = now_s + (time.monotonic() - t0)
-        self.events.append((self.activated_at_s, "offboard started"))
-        self.state = State.ACTIVE
+                self._stream(0.5, self._neutral)
+        with self._lock:
+            if self.state in _STOPPED:
+                raise _LinkLost
+            self.activated_at_s = self._now()
+            self._seen_offboard = False
+            self.events.append((self.activated_at_s, "offboard started"))
+            self.state = State.ACTIVE
+
+    def _stream(self, seconds: float, setpoint: Setpoint) -> None:
+        t_stream = time.monotonic()
+        while time.monotonic() - t_stream < seconds:
+            self._send(setpoint)
+            time.sleep(1.0 / self.setpoint_rate_hz)
 
     def set_setpoint(self, setpoint: Setpoint) -> None:
         self.setpoint = setpoint
@@ -318,7 +487,40 @@ class MavsdkLink:
     def receive(self, now_s: float) -> None:
         """Nothing to do: MAVSDK's threads (and the raw UDP reader's) take what arrives."""
 
+    def _vehicle_silent(self) -> bool:
+        if self._raw is not None:
+            return self._raw.silent()
+        return not self._connected  # MAVSDK's own heartbeat timeout (3 s)
+
+    def _check_link(self, now_s: float) -> None:
+        """LINK_LOST from STREAMING to ACTIVE when the vehicle's heartbeats are overdue; back
+        through the offboard entry (in a thread) when they return."""
+        if self.state in _LINKED and self._vehicle_silent():
+            with self._lock:
+                if self.state not in _LINKED:
+                    return
+                self.reason = f"no autopilot heartbeat for {self.heartbeat_timeout_s:.1f} s"
+                self.events.append((now_s, f"link lost: {self.reason} (in {self.state})"))
+                self.state = State.LINK_LOST
+                self._link_losses += 1
+            if self._raw is not None:
+                self._raw.hold_setpoints = True
+            offboard = self._offboard
+            if offboard is not None:  # stops MAVSDK's own re-sending; waits for an ack that cannot come
+                threading.Thread(target=lambda: _quietly(offboard.stop), name="mavsdk-offboard-stop", daemon=True).start()
+        elif self.state is State.LINK_LOST and not self._vehicle_silent():
+            if self._thread is not None and self._thread.is_alive():
+                return  # the last entry is still winding down
+            self.events.append((now_s, "autopilot heartbeat back"))
+            self.reason = None
+            if self._raw is not None:
+                self._raw.hold_setpoints = False
+            with self._lock:
+                self.state = State.STREAMING
+            self._run(self._enter_offboard)
+
     def service(self, now_s: float) -> None:
+        self._check_link(now_s)
         if self.state is not State.ACTIVE:
             return
         if now_s >= self._next_s - 1e-9:
@@ -331,13 +533,22 @@ class MavsdkLink:
             self.reason = f"the vehicle left OFFBOARD (now {mode})"
             self.state = State.FAILED
 
-    def leave(self, now_s: float) -> None:
-        if self._offboard is not None and self.state is State.ACTIVE:
+    def leave(self, now_s: float, land: bool = False) -> None:
+        """Hold (``Offboard.stop``: MAVSDK asks PX4 for Hold, ArduPilot for BRAKE) or with
+        ``land`` ``Action.land`` (MAV_CMD_NAV_LAND); no setpoint goes out after it. From
+        LINK_LOST the request is tried too, in case the vehicle hears it."""
+        if self._raw is not None:
+            self._raw.hold_setpoints = True
+        if self.state in (State.ACTIVE, State.LINK_LOST) and self._offboard is not None:
             try:
-                self._offboard.stop()  # MAVSDK switches the vehicle to Hold
-            except OffboardError as exc:
-                self.events.append((now_s, f"Offboard.stop: {exc}"))
-        self.state = State.DONE if self.state is not State.FAILED else self.state
+                if land:
+                    self._action.land()  # the vehicle leaves offboard, and MAVSDK stops re-sending
+                else:
+                    self._offboard.stop()  # MAVSDK switches the vehicle to Hold
+            except Exception as exc:  # OffboardError / ActionError with the result
+                self.events.append((now_s, f"{'Action.land' if land else 'Offboard.stop'}: {exc}"))
+        with self._lock:
+            self.state = State.DONE if self.state is not State.FAILED else self.state
 
     def close(self) -> None:
         if self._thread is not None:

@@ -4,7 +4,14 @@ It is given messages and the time and returns messages to send, so the same logi
 UDP in real time (``avdm-uav fly``) and over an in-memory link in the lockstep SITL.
 
     WAIT_HEARTBEAT -> STREAMING -> REQUESTING_MODE -> ARMING -> ACTIVE -> LEAVING -> DONE
-                                                                   \\-> FAILED (with a reason)
+                          ^     \\------------ LINK_LOST <--------------/    \\-> FAILED (with a reason)
+                          \\----------- (heartbeats back) --/
+
+- The vehicle: the autopilot (component 1, PX4 or ArduPilot) whose heartbeat came first, or
+  the one of ``vehicle_system_id`` when configured. Heartbeats and messages from other system
+  ids are ignored and counted (``counters``), and so are acks addressed to another system:
+  a second vehicle or a stray GCS neither steers nor ends the session. (Without signing,
+  anyone who can send to the companion's port can still pretend to be that system id.)
 
 - WAIT_HEARTBEAT: listen for an autopilot (component 1); PX4 or ArduPilot from HEARTBEAT.
   None by ``connect_timeout_s`` (from time 0 of the session's clock) -> FAILED.
@@ -15,7 +22,14 @@ UDP in real time (``avdm-uav fly``) and over an in-memory link in the lockstep S
   until the heartbeat shows it; refused for ``mode_timeout_s`` -> FAILED.
 - ARMING (only when asked to arm and the vehicle is not armed): ARM_DISARM until armed.
 - ACTIVE: the controller's commands go out at the setpoint rate.
-- LEAVING: DO_SET_MODE Hold (PX4) / Loiter (ArduPilot) until the heartbeat shows it.
+- LINK_LOST (from STREAMING to ACTIVE): no heartbeat from the vehicle for
+  ``heartbeat_timeout_s``. No setpoint goes out at all (our own HEARTBEAT does), so the
+  autopilot's own offboard-loss failsafe can fire; ``reason`` says why, ``active`` is False.
+  When the vehicle's heartbeats return: back to STREAMING, the normal entry (the neutral
+  setpoint, then the mode request, arming if asked), as after the first heartbeat.
+- LEAVING: DO_SET_MODE Hold (PX4) / Loiter (ArduPilot) until the heartbeat shows the vehicle
+  out of OFFBOARD / GUIDED; with ``leave(land=True)`` LAND (PX4 AUTO.LAND / ArduPilot LAND)
+  until the heartbeat shows LAND.
 
 ``tick`` sends the heartbeat and, from STREAMING to ACTIVE, the setpoint when due, then runs
 the state's own step (``_tick_wait_heartbeat`` ... ``_tick_leaving``, each saying what it
@@ -25,6 +39,7 @@ MAVSDK backend uses too, and goes on the wire through ``avdm_common.setpoints.to
 
 from __future__ import annotations
 
+import collections
 import enum
 import math
 from collections.abc import Callable
@@ -33,10 +48,12 @@ from dataclasses import dataclass, field
 from avdm_common import mavwire as mw
 from avdm_common.mavwire import (
     APM_GUIDED,
+    APM_LAND,
     APM_LOITER,
     GUID_OPTIONS_THRUST_BIT,
     PX4_MAIN_AUTO,
     PX4_MAIN_OFFBOARD,
+    PX4_SUB_AUTO_LAND,
     PX4_SUB_AUTO_LOITER,
     MavMessage,
     apm_mode_name,
@@ -71,6 +88,7 @@ class State(enum.StrEnum):
     REQUESTING_MODE = "requesting-mode"
     ARMING = "arming"
     ACTIVE = "active"
+    LINK_LOST = "link-lost"
     LEAVING = "leaving"
     DONE = "done"
     FAILED = "failed"
@@ -84,11 +102,21 @@ class SessionConfig:
     stream_s: float = 1.2  # setpoints streamed before asking for OFFBOARD / GUIDED
     mode_timeout_s: float = 5.0
     connect_timeout_s: float = 15.0  # for the autopilot's first heartbeat (MAVSDK's discovery too)
+    heartbeat_timeout_s: float = 3.0  # no vehicle heartbeat for this long from STREAMING to ACTIVE: LINK_LOST
+    vehicle_system_id: int | None = None  # the vehicle's MAVLink system id; None: the first autopilot heard
+    # UDP: the vehicle's "host:port"; None: the address of its first heartbeat (``MavConnection``'s ``peer``)
+    vehicle_address: str | None = None
     arm: bool = False
     heartbeat_hz: float = 1.0
     # Telemetry the companion flies by, asked for with SET_MESSAGE_INTERVAL when streaming starts:
     # the body rates for rotation compensation, the velocity for the cruise and steadiness.
     streams_hz: tuple[tuple[str, float], ...] = (("ATTITUDE", 100.0), ("LOCAL_POSITION_NED", 50.0))
+
+
+MAX_ACKS = 256  # the latest COMMAND_ACKs kept (the session reads the last few)
+MAX_TEXTS = 256  # the latest STATUSTEXTs kept
+MAX_EVENTS = 1000  # the latest events kept (a flapping link must not grow them without bound)
+MAX_PARAMS = 256  # distinct parameter names kept (the session reads one: GUID_OPTIONS)
 
 
 @dataclass
@@ -104,9 +132,10 @@ class VehicleView:
     first_heartbeat_s: float = math.nan
     in_air: bool | None = None
     agl_m: float = math.nan  # DISTANCE_SENSOR (the simulator's truth; a rangefinder on a real drone)
-    acks: list[tuple[float, int, int]] = field(default_factory=list)  # (t, command, result)
+    # (t, command, result), the latest ones: bounded, as a flood of acks or texts must not grow memory
+    acks: collections.deque[tuple[float, int, int]] = field(default_factory=lambda: collections.deque(maxlen=MAX_ACKS))
     params: dict[str, float] = field(default_factory=dict)
-    texts: list[tuple[float, str]] = field(default_factory=list)
+    texts: collections.deque[tuple[float, str]] = field(default_factory=lambda: collections.deque(maxlen=MAX_TEXTS))
 
     @property
     def mode_name(self) -> str:
@@ -151,13 +180,21 @@ class OffboardSession:
         self._streams_asked_s = -math.inf
         self.setpoints_sent = 0
         self.activated_at_s = math.nan
-        self.events: list[tuple[float, str]] = []
+        self.events: collections.deque[tuple[float, str]] = collections.deque(maxlen=MAX_EVENTS)
+        self._land = False
+        self.counters: dict[str, int] = {
+            "foreign_heartbeats": 0,  # HEARTBEATs from other system ids than the vehicle's
+            "foreign_messages": 0,  # other messages from other system ids
+            "acks_for_others": 0,  # the vehicle's COMMAND_ACKs addressed to another system
+            "link_losses": 0,  # times the vehicle's heartbeats stopped for heartbeat_timeout_s
+        }
         self._steps: dict[State, Callable[[float], list[MavMessage]]] = {
             State.WAIT_HEARTBEAT: self._tick_wait_heartbeat,
             State.STREAMING: self._tick_streaming,
             State.REQUESTING_MODE: self._tick_requesting_mode,
             State.ARMING: self._tick_arming,
             State.ACTIVE: self._tick_active,
+            State.LINK_LOST: self._tick_link_lost,
             State.LEAVING: self._tick_leaving,
         }  # DONE and FAILED: nothing to do
 
@@ -170,10 +207,13 @@ class OffboardSession:
         """A controller command with no cruise around it (``setpoint_for``): for tests and tools."""
         self.setpoint = setpoint_for(command)
 
-    def leave(self, now_s: float) -> None:
-        """Hand control back (Hold / Loiter)."""
+    def leave(self, now_s: float, land: bool = False) -> None:
+        """Hand control back: Hold (PX4) / Loiter (ArduPilot), or with ``land`` LAND (PX4
+        AUTO.LAND, ArduPilot LAND). From LINK_LOST too: the request goes out in case the
+        vehicle hears it, until ``mode_timeout_s``."""
         if self.state in (State.DONE, State.FAILED, State.LEAVING):
             return
+        self._land = land
         if self.vehicle.autopilot is None:
             self._to(State.DONE, now_s)
             return
@@ -182,12 +222,15 @@ class OffboardSession:
     def handle(self, msg: MavMessage, now_s: float) -> None:
         t = msg.get_type()
         v = self.vehicle
+        src = msg.get_srcSystem()
+        wanted = v.system_id or self.config.vehicle_system_id
         if t == "HEARTBEAT":
-            if msg.get_srcComponent() != 1 or msg.autopilot not in (mw.MAV_AUTOPILOT_PX4, mw.MAV_AUTOPILOT_ARDUPILOTMEGA):
+            if wanted is not None and wanted != 0 and src != wanted:
+                self.counters["foreign_heartbeats"] += 1  # another vehicle, a GCS, a spoofer on another id
                 return
-            if v.system_id and msg.get_srcSystem() != v.system_id:
-                return  # another vehicle
-            v.system_id = msg.get_srcSystem()
+            if msg.get_srcComponent() != 1 or msg.autopilot not in (mw.MAV_AUTOPILOT_PX4, mw.MAV_AUTOPILOT_ARDUPILOTMEGA):
+                return  # not an autopilot: a camera, a gimbal, a GCS before a vehicle was adopted
+            v.system_id = src
             v.autopilot = Autopilot.PX4 if msg.autopilot == mw.MAV_AUTOPILOT_PX4 else Autopilot.ARDUPILOT
             v.armed = bool(msg.base_mode & mw.MAV_MODE_FLAG_SAFETY_ARMED)
             v.custom_mode = msg.custom_mode
@@ -195,9 +238,15 @@ class OffboardSession:
             if math.isnan(v.first_heartbeat_s):
                 v.first_heartbeat_s = now_s
             return
-        if v.system_id and msg.get_srcSystem() != v.system_id:
+        if not v.system_id:
+            return  # nothing adopted yet: nobody's acks or telemetry mean anything
+        if src != v.system_id:
+            self.counters["foreign_messages"] += 1
             return
         if t == "COMMAND_ACK":
+            if msg.target_system not in (0, self.config.system_id):
+                self.counters["acks_for_others"] += 1  # another GCS's command: not an answer to ours
+                return
             v.acks.append((now_s, msg.command, msg.result))
         elif t == "EXTENDED_SYS_STATE":
             v.in_air = msg.landed_state in (
@@ -209,7 +258,9 @@ class OffboardSession:
             v.agl_m = msg.current_distance / 100.0
         elif t == "PARAM_VALUE":
             name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
-            v.params[name.rstrip("\x00")] = float(msg.param_value)
+            name = name.rstrip("\x00")
+            if name in v.params or len(v.params) < MAX_PARAMS:
+                v.params[name] = float(msg.param_value)
         elif t == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
             v.texts.append((now_s, text.rstrip("\x00")))
@@ -221,6 +272,7 @@ class OffboardSession:
         the state's step sends. A step that moves on hands over to the next state's step in the
         same tick for the states in ``_STEP_ON_ENTRY``."""
         out = self._heartbeat_due(now_s)
+        self._check_link(now_s)
         state = self.state
         if state in _STREAMING:
             out.extend(self._setpoint_due(now_s))
@@ -230,6 +282,16 @@ class OffboardSession:
                 break
             state = self.state
         return out
+
+    def _check_link(self, now_s: float) -> None:
+        """STREAMING to ACTIVE with no heartbeat from the vehicle for ``heartbeat_timeout_s``:
+        LINK_LOST before any setpoint of this tick goes out."""
+        silent_s = now_s - self.vehicle.last_heartbeat_s
+        if self.state in _STREAMING and silent_s > self.config.heartbeat_timeout_s:
+            self.reason = f"no autopilot heartbeat for {self.config.heartbeat_timeout_s:.1f} s"
+            self.counters["link_losses"] += 1
+            self.events.append((now_s, f"link lost: {self.reason} (in {self.state})"))
+            self._to(State.LINK_LOST, now_s)
 
     def _heartbeat_due(self, now_s: float) -> list[MavMessage]:
         """HEARTBEAT at ``heartbeat_hz``, as an onboard controller, so the autopilot sees its companion."""
@@ -295,7 +357,7 @@ class OffboardSession:
         if self._in_offboard():
             self._to(State.ARMING if c.arm and not v.armed else State.ACTIVE, now_s)
         elif now_s - self._t_state > c.mode_timeout_s:
-            self._fail(now_s, f"the autopilot did not enter {self._offboard_name()} (last acks: {v.acks[-3:]})")
+            self._fail(now_s, f"the autopilot did not enter {self._offboard_name()} (last acks: {list(v.acks)[-3:]})")
         elif now_s - self._last_request_s >= 1.0:
             self._last_request_s = now_s
             return [self._set_mode(offboard=True)]
@@ -322,11 +384,27 @@ class OffboardSession:
             self._fail(now_s, f"the vehicle left {self._offboard_name()} (now {v.mode_name})")
         return []
 
+    def _tick_link_lost(self, now_s: float) -> list[MavMessage]:
+        """Sends nothing (the heartbeat goes out in every state). When the vehicle's heartbeat is
+        back (``handle`` took one within ``heartbeat_timeout_s``): back to STREAMING, the normal
+        entry, asking for the telemetry again (the vehicle may have restarted)."""
+        v = self.vehicle
+        if now_s - v.last_heartbeat_s <= self.config.heartbeat_timeout_s:
+            self.events.append((now_s, f"autopilot heartbeat back after {now_s - self._t_state:.1f} s of link lost"))
+            self.reason = None
+            self._streams_asked = 0
+            self._streams_asked_s = -math.inf
+            self._want_guid_options = v.autopilot is Autopilot.ARDUPILOT and self.law is ControlLaw.THRUST
+            self._to(State.STREAMING, now_s)
+        return []
+
     def _tick_leaving(self, now_s: float) -> list[MavMessage]:
-        """Sends no setpoints, and DO_SET_MODE Hold (PX4) / Loiter (ArduPilot) every 0.5 s. DONE
-        when the heartbeat shows the vehicle out of OFFBOARD / GUIDED, or after ``mode_timeout_s``
-        (handed back as far as the companion can)."""
-        if not self._in_offboard() or now_s - self._t_state > self.config.mode_timeout_s:
+        """Sends no setpoints, and DO_SET_MODE Hold (PX4) / Loiter (ArduPilot) every 0.5 s, or
+        LAND when asked to land. DONE when the heartbeat shows the vehicle out of OFFBOARD /
+        GUIDED (landing: in LAND), or after ``mode_timeout_s`` (handed back as far as the
+        companion can)."""
+        handed_back = self._in_land() if self._land else not self._in_offboard()
+        if handed_back or now_s - self._t_state > self.config.mode_timeout_s:
             self._to(State.DONE, now_s)
         elif now_s - self._last_request_s >= 0.5:
             self._last_request_s = now_s
@@ -353,6 +431,12 @@ class OffboardSession:
     def _offboard_name(self) -> str:
         return "OFFBOARD" if self.vehicle.autopilot is Autopilot.PX4 else "GUIDED"
 
+    def _in_land(self) -> bool:
+        v = self.vehicle
+        if v.autopilot is Autopilot.PX4:
+            return px4_mode_parts(v.custom_mode) == (PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND)
+        return v.custom_mode == APM_LAND
+
     def _in_offboard(self) -> bool:
         v = self.vehicle
         if v.autopilot is Autopilot.PX4:
@@ -364,12 +448,16 @@ class OffboardSession:
         return mw.command_long(v.system_id, v.component_id, command, *params)
 
     def _set_mode(self, offboard: bool) -> MavMessage:
+        """DO_SET_MODE: OFFBOARD / GUIDED, or to hand back Hold / Loiter (LAND when landing)."""
         base = float(mw.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
         if self.vehicle.autopilot is Autopilot.PX4:
             if offboard:
                 return self._command(mw.MAV_CMD_DO_SET_MODE, base, float(PX4_MAIN_OFFBOARD), 0.0)
-            return self._command(mw.MAV_CMD_DO_SET_MODE, base, float(PX4_MAIN_AUTO), float(PX4_SUB_AUTO_LOITER))
-        return self._command(mw.MAV_CMD_DO_SET_MODE, base, float(APM_GUIDED if offboard else APM_LOITER))
+            sub = PX4_SUB_AUTO_LAND if self._land else PX4_SUB_AUTO_LOITER
+            return self._command(mw.MAV_CMD_DO_SET_MODE, base, float(PX4_MAIN_AUTO), float(sub))
+        if offboard:
+            return self._command(mw.MAV_CMD_DO_SET_MODE, base, float(APM_GUIDED))
+        return self._command(mw.MAV_CMD_DO_SET_MODE, base, float(APM_LAND if self._land else APM_LOITER))
 
     def _guid_options(self, now_s: float) -> list[MavMessage]:
         v = self.vehicle

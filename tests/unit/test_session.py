@@ -252,3 +252,134 @@ def test_that_the_session_asks_for_the_telemetry_it_flies_by_and_stops_asking_on
     refused.handle(px4_heartbeat(px4_custom_mode(4, 3), armed=True), 0.0)
     n = sum(m.get_type() == "COMMAND_LONG" for t in (0.0, 0.05, 1.1, 2.2, 3.3) for m in refused.tick(t))
     assert n == 4  # no answer: asked twice, then left alone (a vehicle that cannot is not pestered)
+
+
+# -- link lost, adoption, landing, bounded memory ------------------------------------------
+def _msg(built: Any, system_id: int = 1, component_id: int = 1) -> Any:
+    (parsed,) = Wire(255, 191).parse(Wire(system_id, component_id).pack(built))
+    return parsed
+
+
+def _active_session(**config: Any) -> OffboardSession:
+    """A session that has reached ACTIVE with a PX4 heartbeat every 0.5 s up to t = 2.0."""
+    law = ControlLaw.CLIMB_RATE
+    session = OffboardSession(SessionConfig(stream_s=1.0, **config), law, setpoint_for(level_command(law, 0.5)))
+    offboard = px4_heartbeat(px4_custom_mode(6), armed=True)
+    for i in range(201):
+        t = i / 100
+        if i % 50 == 0:
+            session.handle(px4_heartbeat(px4_custom_mode(4, 3), armed=True) if t < 1.0 else offboard, t)
+        session.tick(t)
+    assert session.state is State.ACTIVE
+    return session
+
+
+def test_that_no_vehicle_heartbeat_for_the_timeout_stops_every_setpoint_but_not_our_heartbeat() -> None:
+    session = _active_session()  # the vehicle's last heartbeat at t = 2.0
+    sent = {round(2.0 + i / 100, 2): [m.get_type() for m in session.tick(2.0 + i / 100)] for i in range(1, 700)}
+    setpoint_times = [t for t, types in sent.items() if "SET_POSITION_TARGET_LOCAL_NED" in types]
+    assert max(setpoint_times) <= 5.0  # the last one 3 s after the last heartbeat, none after
+    assert setpoint_times[-1] >= 4.95  # ... and they went out until then
+    assert session.state is State.LINK_LOST and not session.active
+    assert session.reason == "no autopilot heartbeat for 3.0 s"
+    assert any(e.startswith("link lost: no autopilot heartbeat for 3.0 s") for _, e in session.events)
+    heartbeats = [t for t, types in sent.items() if "HEARTBEAT" in types]
+    assert heartbeats == [3.0, 4.0, 5.0, 6.0, 7.0, 8.0]  # the companion's own heartbeat goes on, at 1 Hz
+    assert all(types in ([], ["HEARTBEAT"]) for t, types in sent.items() if t > 5.0)
+    assert session.counters["link_losses"] == 1
+
+
+def test_that_a_vehicle_heard_again_goes_through_the_normal_entry_and_flies_again() -> None:
+    rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE).run(3.0)
+    assert rig.session.state is State.ACTIVE
+    ep = rig.ep
+
+    class Dead:  # the vehicle process is gone: it neither sends nor answers
+        def tick(self, now_s: float, s: VehicleState) -> list[Any]:
+            return []
+
+        def handle(self, msg: Any, now_s: float, s: VehicleState) -> list[Any]:
+            return []
+
+    rig.ep = Dead()  # type: ignore[assignment]
+    before = rig.session.setpoints_sent
+    rig.run(6.5)
+    assert rig.session.state is State.LINK_LOST
+    lost_at = next(t for t, e in rig.session.events if e.startswith("link lost"))
+    assert 5.5 <= lost_at <= 6.1 and rig.session.setpoints_sent - before <= round((lost_at - 3.0) * 20) + 1
+    frozen = rig.session.setpoints_sent
+    rig.run(8.0)
+    assert rig.session.setpoints_sent == frozen  # nothing streamed into nothing
+    rig.ep = ep  # the vehicle is back (PX4's own offboard-loss failsafe would have put it in Hold)
+    rig.run(12.0)
+    events = [e for _, e in rig.session.events]
+    assert any(e.startswith("autopilot heartbeat back") for e in events)
+    assert events[-3:] == ["link-lost -> streaming", "streaming -> requesting-mode", "requesting-mode -> active"]
+    assert rig.session.state is State.ACTIVE and rig.session.active and rig.session.reason is None
+    assert ep.mode_name == "OFFBOARD"
+
+
+def test_that_another_system_neither_is_adopted_nor_ends_the_session_and_is_counted() -> None:
+    session = _active_session()
+    hold = px4_custom_mode(4, 3)
+    spoof = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 0, hold, 4, 3)
+    session.handle(_msg(spoof, system_id=2), 2.1)  # a HOLD heartbeat from another system id
+    gcs = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)
+    session.handle(_msg(gcs, system_id=254, component_id=190), 2.1)
+    session.handle(_msg(mav.MAVLink_command_ack_message(176, 0, 0, 0, 254, 190), system_id=2), 2.1)
+    session.handle(_msg(mav.MAVLink_command_ack_message(176, 4, 0, 0, 254, 190)), 2.1)  # for another GCS
+    session.tick(2.15)
+    assert session.state is State.ACTIVE and session.vehicle.system_id == 1 and session.vehicle.custom_mode != hold
+    assert session.counters["foreign_heartbeats"] == 2 and session.counters["foreign_messages"] == 1
+    assert session.counters["acks_for_others"] == 1 and list(session.vehicle.acks) == []
+    # and another system's heartbeats do not keep the link alive
+    for i in range(1, 400):
+        session.handle(_msg(spoof, system_id=2), 2.0 + i / 100)
+        session.tick(2.0 + i / 100)
+    assert session.state is State.LINK_LOST
+
+
+def test_that_a_configured_system_id_is_the_one_adopted() -> None:
+    law = ControlLaw.CLIMB_RATE
+    session = OffboardSession(SessionConfig(vehicle_system_id=7), law, setpoint_for(level_command(law, 0.5)))
+    session.handle(px4_heartbeat(px4_custom_mode(4, 3), armed=True), 0.0)  # system 1
+    session.tick(0.0)
+    assert session.state is State.WAIT_HEARTBEAT and session.counters["foreign_heartbeats"] == 1
+    seven = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 5, 4, 3)
+    session.handle(_msg(seven, system_id=7), 0.1)
+    session.tick(0.1)
+    assert session.state is State.STREAMING and session.vehicle.system_id == 7
+    assert session.vehicle.autopilot is Autopilot.ARDUPILOT
+    (sp,) = [m for m in session.tick(0.2) if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    assert sp.target_system == 7
+
+
+@pytest.mark.parametrize(("personality", "mode"), [(Personality.PX4, "LAND"), (Personality.ARDUPILOT, "LAND")])
+def test_that_leaving_with_land_asks_for_land(personality: Personality, mode: str) -> None:
+    rig = Rig(personality, ControlLaw.CLIMB_RATE).run(3.0)
+    assert rig.session.state is State.ACTIVE
+    rig.session.leave(rig.t, land=True)
+    (request,) = [m for m in rig.session.tick(rig.t) if m.get_type() == "COMMAND_LONG"]
+    if personality is Personality.PX4:
+        assert (request.command, request.param2, request.param3) == (mav.MAV_CMD_DO_SET_MODE, 4.0, 6.0)  # AUTO / LAND
+    else:
+        assert (request.command, request.param2) == (mav.MAV_CMD_DO_SET_MODE, 9.0)  # Copter LAND
+    rig.mem.b.send(request)
+    rig.run(4.5)
+    assert rig.session.state is State.DONE and rig.ep.mode_name == mode
+
+
+def test_that_a_flood_of_acks_and_texts_keeps_memory_bounded() -> None:
+    session = _active_session()
+    ack = _msg(mav.MAVLink_command_ack_message(511, 0, 0, 0, 255, 191))
+    text = _msg(mav.MAVLink_statustext_message(6, b"flood"))
+    for i in range(20_000):
+        session.handle(ack, 2.0)
+        session.handle(text, 2.0)
+        session.handle(_msg(mav.MAVLink_param_value_message(f"P{i}".encode(), 1.0, 9, 20_000, i)), 2.0)
+    v = session.vehicle
+    assert len(v.acks) <= 256 and len(v.texts) <= 256 and len(v.params) <= 256
+    for i in range(5_000):  # a link that flaps: each loss and return is an event
+        session.vehicle.last_heartbeat_s = -10.0 if i % 2 else 2.0 + i
+        session.tick(2.0 + i)
+    assert len(session.events) <= 1000
