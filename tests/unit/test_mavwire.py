@@ -264,7 +264,14 @@ def test_that_a_fifo_or_a_device_as_key_file_fails_at_once_without_reading_it(tm
     fifo = tmp_path / "fifo.key"
     os.mkfifo(fifo, 0o600)
     result: list[BaseException] = []
-    t = threading.Thread(target=lambda: result.append(pytest.raises(ConfigError, load_key, fifo).value), daemon=True)
+
+    def load() -> None:
+        try:
+            load_key(fifo)
+        except ConfigError as exc:
+            result.append(exc)
+
+    t = threading.Thread(target=load, daemon=True)
     t.start()
     t.join(timeout=5.0)
     assert not t.is_alive(), "load_key hung on a FIFO"
