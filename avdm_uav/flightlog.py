@@ -205,7 +205,47 @@ def _config_metadata(config: Mapping[str, Any]) -> dict[str, str]:
 
 
 # -- the recorder --------------------------------------------------------------------------
-def _create(path: Path, min_free_bytes: int) -> BinaryIO:
+class _FileSink:
+    """The log file without a user-space buffer: every ``write`` is whole in the operating
+    system when it returns (or raises), so ``tell()`` says what a crash or a full disk can no
+    longer take away. mcap buffers the records itself (a chunk is one write)."""
+
+    def __init__(self, fd: int) -> None:
+        self._fd: int | None = fd
+        self._pos = 0
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        if self._fd is None:
+            raise ValueError("write to a closed flight log")
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            self._pos += n
+            view = view[n:]
+        return len(data)
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        pass
+
+    def fileno(self) -> int:
+        if self._fd is None:
+            raise ValueError("a closed flight log")
+        return self._fd
+
+    @property
+    def closed(self) -> bool:
+        return self._fd is None
+
+    def close(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            os.close(fd)
+
+
+def _create(path: Path, min_free_bytes: int) -> _FileSink:
     """The new, empty log file, after checking its directory and the free space there."""
     parent = path.parent
     existing = next(p for p in (parent, *parent.parents) if p.exists())  # the root always exists
@@ -222,7 +262,7 @@ def _create(path: Path, min_free_bytes: int) -> BinaryIO:
     except OSError as exc:
         raise FlightLogError(f"cannot record the flight to {path}: cannot create the directory {parent} ({exc})") from exc
     try:
-        return open(path, "xb")  # the recorder owns the file until close()
+        return _FileSink(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o644))
     except FileExistsError as exc:
         raise FlightLogError(f"cannot record the flight to {path}: the file exists (a flight log is never overwritten)") from exc
     except OSError as exc:
@@ -282,7 +322,8 @@ class FlightRecorder:
         self._mavlink_properties: dict[str, dict[str, JsonSchema]] = {}  # by message name, until registered
         self._dirty = False
         self._closed = False
-        writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self._durable_pos = 0  # the file's size when ``durable`` was taken
+        writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)  # type: ignore[arg-type]
         try:
             writer.start(profile="", library=f"avdm-uav {__version__} flightlog v{FORMAT_VERSION}; {LIBRARY_IDENTIFIER}")
             self._writer: Writer | None = writer
@@ -371,6 +412,7 @@ class FlightRecorder:
                 channel = self._channels.get(topic)
                 if channel is None:
                     channel = self._register(topic)
+                    self._note_durable()  # the channel record may close a chunk: without this message
                 sequence = (self.counts.get(topic, 0) if seq is None else seq) & 0xFFFF_FFFF
                 self._writer.add_message(channel, log_time, data, log_time, sequence)
             except Exception as exc:
@@ -379,6 +421,13 @@ class FlightRecorder:
             self.counts[topic] = self.counts.get(topic, 0) + 1
             self._last_log_time_ns = log_time
             self._dirty = True
+            self._note_durable()  # a chunk that went out now holds this message
+
+    def _note_durable(self) -> None:
+        """``durable`` = ``counts`` whenever the file grew: every message counted is in the OS."""
+        if self._file.tell() != self._durable_pos:
+            self._durable_pos = self._file.tell()
+            self.durable = dict(self.counts)
 
     def _register(self, topic: str) -> int:
         assert self._writer is not None and topic.startswith(MAVLINK_TOPIC_PREFIX)
@@ -398,7 +447,7 @@ class FlightRecorder:
                     if self._dirty:
                         self._writer.flush()  # finishes the chunk in progress and flushes the stream
                         self._dirty = False
-                        self.durable = dict(self.counts)
+                        self._note_durable()
                     if os.fstat(self._file.fileno()).st_nlink == 0:
                         raise FlightLogError(f"{self.path} was deleted while recording")
                 except Exception as exc:
