@@ -337,3 +337,42 @@ def test_that_signing_counts_what_it_drops_by_kind(monkeypatch: pytest.MonkeyPat
     assert (c["replayed"], c["unsigned_rejected"], c["bad_signature"], c["stale_new_stream"]) == (1, 1, 1, 1)
     assert c["bad_data"] == 4 and c["future_timestamp"] == 0
     assert Wire(1, 1).counters == {"bad_data": 0}
+
+
+def test_that_udpin_talks_to_the_adopted_vehicle_only_and_drops_strangers_unparsed() -> None:
+    import socket
+    import time
+
+    from avdm_common.mavwire import MavConnection, is_autopilot_heartbeat
+
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for s in (vehicle, stranger):
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(0.2)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    conn = MavConnection(f"udpin:127.0.0.1:{port}", Wire(255, 191), adopt=is_autopilot_heartbeat)
+    try:
+        conn.send(hb())  # nobody adopted yet: nobody gets it
+        stranger.sendto(Wire(9, 9).pack(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)), ("127.0.0.1", port))  # a GCS
+        vehicle.sendto(Wire(1, 1).pack(hb()), ("127.0.0.1", port))
+        time.sleep(0.05)
+        assert [m.get_srcSystem() for m in conn.poll()] == [9, 1]  # the GCS is not adopted, the autopilot is
+        assert conn.peer == vehicle.getsockname()
+        for _ in range(100):
+            stranger.sendto(b"\x00", ("127.0.0.1", port))
+        stranger.sendto(Wire(1, 1).pack(hb()), ("127.0.0.1", port))  # the vehicle's ids, another address
+        time.sleep(0.05)
+        assert conn.poll() == []
+        conn.send(hb())
+        assert vehicle.recv(100)  # the vehicle gets it
+        with pytest.raises(TimeoutError):
+            stranger.recv(100)  # the stranger never does
+        c = conn.counters
+        assert c["foreign_datagrams"] == 101 and c["unsent_no_peer"] == 1 and c["bad_data"] == 0
+    finally:
+        conn.close()
+        vehicle.close()
+        stranger.close()
