@@ -276,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument(
         "--connect",
         required=True,
-        help="pymavlink: udpin:0.0.0.0:14540, udpout:..., tcp:..., /dev/ttyUSB0; MAVSDK: udpin://0.0.0.0:14540",
+        help="pymavlink: udpin:127.0.0.1:14540, udpout:..., tcp:..., /dev/ttyUSB0; MAVSDK: udpin://127.0.0.1:14540",
     )
     fl.add_argument(
         "--camera",
