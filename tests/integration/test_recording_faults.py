@@ -16,9 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from avdm_common.mavwire import Wire, heartbeat, read_tlog
-from avdm_uav.flightlog import FRAME_TOPIC, read_flight
-from avdm_uav.flightlog_process import MAVLINK_BYTES_PER_S, RecorderProcess
+from avdm_common.logguard import PER_TYPE_PER_S
+from avdm_common.mavwire import Wire, heartbeat
+from avdm_uav.flightlog import FRAME_TOPIC, MAVLINK_TOPIC_PREFIX, read_flight
+from avdm_uav.flightlog_process import RecorderProcess
 from avdm_uav.recording import FlightRecording
 from tests.integration.test_recorder_process import CONFIG, command_for, estimate_for, frame_for, send_frames
 
@@ -110,6 +111,41 @@ def test_that_a_tlog_on_a_full_disk_and_an_mcap_that_fills_up_never_raise_and_ar
     frames = len(read_flight(out / "flight.mcap").frames)
     assert summary["frames_not_recorded"] == 600 - frames > 0
     assert summary["stopped_at_s"] is not None and 0.0 <= summary["stopped_at_s"] < 10.0
+
+
+def _record_flight(path: Path, flood_hz: int, seconds: int = 5) -> RecorderProcess:
+    """``seconds`` of a 200 Hz flight (log time), the vehicle's heartbeat at 1 Hz, and
+    ``flood_hz`` more HEARTBEAT messages a second (real pymavlink messages, parsed)."""
+    vehicle, companion = Wire(system_id=1, component_id=1), Wire(system_id=255, component_id=190)
+    (msg,) = companion.parse(vehicle.pack(heartbeat(2, 12, 0, 0, 4)), datagram=True)
+    rec = RecorderProcess(path, CONFIG)
+    per_frame = flood_hz // 200
+    for seq in range(200 * seconds):
+        t_ns = 1_000_000_000 + seq * 5_000_000
+        rec.frame(seq, seq * 0.005, frame_for(seq), estimate_for(seq), command_for(seq), True, t_ns)
+        if seq % 200 == 0:
+            rec.event(seq * 0.005, "a second", t_ns)
+        for k in range(per_frame if seq % 200 else per_frame + 1):
+            rec.mavlink_message(msg, t_ns + k)
+    rec.close()
+    return rec
+
+
+def test_that_a_heartbeat_flood_grows_the_mcap_by_a_bounded_amount_and_every_frame_is_kept(tmp_path: Path) -> None:
+    quiet = _record_flight(tmp_path / "quiet.mcap", 0)
+    flooded = _record_flight(tmp_path / "flood.mcap", 20_000)
+    growth = (tmp_path / "flood.mcap").stat().st_size - (tmp_path / "quiet.mcap").stat().st_size
+    per_s = growth / 5
+    print(f"a 20,000/s HEARTBEAT flood grew the MCAP by {per_s / 1000:.1f} kB/s")
+    assert per_s < 25_000  # uncapped: ~1 MB/s (the issue measured 1.4 MB/s over both logs)
+    log = read_flight(tmp_path / "flood.mcap")
+    assert [f.seq for f in log.frames] == list(range(1000)) and len(log.estimates) == len(log.commands) == 1000
+    assert len(log.events) == 5
+    assert len(log.mavlink["HEARTBEAT"]) == 5 * PER_TYPE_PER_S
+    capped = 5 * (20_000 + 1 - PER_TYPE_PER_S)
+    assert log.recording["mavlink_capped"] == {"HEARTBEAT": capped}  # the file says what it left out
+    assert flooded.status()["mavlink_capped"] == {"HEARTBEAT": capped} and flooded.status()["ok"] is True
+    assert quiet.status()["mavlink_capped"] == {} and quiet.counts[MAVLINK_TOPIC_PREFIX + "HEARTBEAT"] == 5
 
 
 def _children(pid: int) -> list[int]:
