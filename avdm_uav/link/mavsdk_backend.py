@@ -325,12 +325,13 @@ class MavsdkLink:
         self._now0 = 0.0
         self._connected = True  # MAVSDK's is_connected (TCP, serial)
         self._link_losses = 0
+        self._raw_counts: dict[str, int] = {}  # the raw transport's, kept when it closes
 
     @property
     def counters(self) -> dict[str, int]:
         """The raw UDP transport's (foreign datagrams and heartbeats, garbage, setpoints held
         back) and ``other_systems``: systems MAVSDK discovered besides the vehicle."""
-        out = {"link_losses": self._link_losses}
+        out = {"link_losses": self._link_losses, **self._raw_counts}
         if self._raw is not None:
             out.update(self._raw.counters)
         m = self._mavsdk
@@ -555,6 +556,7 @@ class MavsdkLink:
             self._thread.join(timeout=self.connect_timeout_s + self.stream_s + 10.0)
         if self._raw is not None:
             self._raw.close()
+            self._raw_counts = self._raw.counters
             self._raw = None
         if self._mavsdk is not None:
             self._mavsdk.destroy()
