@@ -5,6 +5,7 @@ SIGTERM never stop the flight or lose what was already recorded."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -19,7 +20,7 @@ from avdm_common.errors import FrameError
 from avdm_uav.control.config import ControlLaw
 from avdm_uav.control.follower import Command, Phase
 from avdm_uav.flightlog import COMMAND_TOPIC, ESTIMATE_TOPIC, EVENT_TOPIC, FRAME_TOPIC, FlightLogError, read_flight
-from avdm_uav.flightlog_process import PIPE_BYTES, RecorderProcess
+from avdm_uav.flightlog_process import BATCH_BYTES, PIPE_BYTES, RecorderProcess
 from avdm_uav.model.estimate import Estimate, Invalid
 
 CONFIG = {"model": {"tau_s": 0.005}, "scenario": "recorder-process", "seed": 3}
@@ -201,3 +202,58 @@ def test_that_the_recorder_yields_the_cpu_to_the_flight(tmp_path: Path) -> None:
         assert os.getpriority(os.PRIO_PROCESS, rec.pid) == min(19, os.getpriority(os.PRIO_PROCESS, 0) + RECORDER_NICE)
         send_frames(rec, range(5))
     assert rec.counts[FRAME_TOPIC] == 5
+
+
+_PARENT = """
+import subprocess, sys, time
+from pathlib import Path
+from avdm_uav.flightlog_process import RecorderProcess
+from tests.integration.test_recorder_process import CONFIG, send_frames
+rec = RecorderProcess(Path(sys.argv[1]), CONFIG, drop_when_behind=True)
+send_frames(rec, range(100))
+later = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"], start_new_session=True)
+print(rec.pid, later.pid, flush=True)
+time.sleep(60)
+"""
+
+
+def test_that_the_recorder_finishes_its_file_and_exits_when_its_parent_is_killed(tmp_path: Path) -> None:
+    """The recorder's end is the end of its stdin: a parent killed with SIGKILL (nothing of it
+    runs any more) closes it, also while a process the parent started after the recorder
+    (MAVSDK's server, a simulator) lives on: the pipe is not inherited."""
+    import subprocess
+    import sys
+
+    repo = Path(__file__).resolve().parents[2]
+    path = tmp_path / "f.mcap"
+    parent = subprocess.Popen([sys.executable, "-c", _PARENT, str(path)], cwd=repo, stdout=subprocess.PIPE, text=True)
+    later = None
+    try:
+        assert parent.stdout is not None
+        recorder, later = (int(x) for x in parent.stdout.readline().split())
+        time.sleep(0.3)
+        parent.kill()
+        assert parent.wait(timeout=10) == -signal.SIGKILL
+        deadline = time.monotonic() + 20.0
+        while _alive(recorder):
+            assert time.monotonic() < deadline, "the recorder outlived its parent"
+            time.sleep(0.02)
+        assert _alive(later)  # what kept running did not keep the recorder alive
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+        if later is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(later, signal.SIGKILL)
+    log = read_flight(path)
+    assert not log.recovered and log.problem is None  # a whole file: summary and footer
+    seqs = [f.seq for f in log.frames]  # all but the last batch, still in the parent's memory when it died
+    assert seqs == list(range(len(seqs))) and len(seqs) >= 100 - BATCH_BYTES // len(frame_for(0).tobytes()) - 1
+
+
+def _alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie, dead but not yet reaped by its new parent, is not)."""
+    try:
+        return not Path(f"/proc/{pid}/stat").read_text().split(") ")[-1].startswith("Z")
+    except FileNotFoundError:
+        return False
