@@ -15,7 +15,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from sim_bridge.scenario import load_scenario
     from sim_bridge.serve import ServeOptions, serve
 
-    scenario = load_scenario(args.scenario, seed=args.seed)
+    scenario = load_scenario(args.scenario, seed=args.seed, duration_s=args.duration)  # --duration checked as duration_s
     opts = ServeOptions(
         mavlink=args.mavlink,
         autopilot=Personality(args.autopilot),
@@ -68,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (AVDMError, ValueError) as exc:
+    except (AVDMError, ValueError, OSError) as exc:  # a bad input or a port in use: one line, never a traceback
         print(f"avdm-sim {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -54,6 +54,8 @@ Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
   heading; ``time_boot_ms`` is the personality's clock, booted at 0.
 * Unsupported and non-finite setpoints, and setpoints outside OFFBOARD/GUIDED, are counted
   in ``setpoints_ignored``; an event is logged when the reason changes, not for every one.
+  ``events`` is bounded under a flood (of PARAM_SETs, mode changes ...): the first
+  ``MAX_EVENTS / 2`` and the latest ``MAX_EVENTS / 2`` are kept, ``events_dropped`` counts the rest.
 * ``MPC_THR_HOVER`` / ``MOT_THST_HOVER`` report the autopilot's hover thrust (a property
   of the simulated motors): setting them is stored and echoed but changes no physics.
   ``MAV_SYS_ID`` / ``SYSID_THISMAV`` likewise take effect only "after a reboot" (never).
@@ -68,6 +70,7 @@ Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
 
 from __future__ import annotations
 
+import collections
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -96,6 +99,7 @@ __all__ = ["STREAMS", "EndpointConfig", "Personality", "VehicleEndpoint"]
 EARTH_RADIUS_M = 6378137.0  # the sphere of the JSBSim model: x_m = R * latitude
 FORCE_MAGIC = 21196  # ARM_DISARM param2 that forces a disarm in the air
 TAKEOFF_ACCEPT_M = 0.1  # a takeoff is done this close to its height
+MAX_EVENTS = 1000  # events kept: the first half and the latest half
 LAND_DETECT_S = 1.0  # ground contact this long (armed) before the land detector says landed
 LAND_VZ_M_S = 0.5  # ... moving vertically slower than this
 EPS_S = 1e-9
@@ -154,7 +158,9 @@ class VehicleEndpoint:
         self._hold_at()
         self._rates = dict(config.telemetry_hz)
         self._due: dict[str, float] = {}
-        self.events: list[tuple[float, str]] = []
+        self._events_first: list[tuple[float, str]] = []
+        self._events_latest: collections.deque[tuple[float, str]] = collections.deque(maxlen=MAX_EVENTS // 2)
+        self.events_dropped = 0  # events not kept (see MAX_EVENTS)
         self.setpoints_applied = 0
         self.setpoints_ignored = 0
         self.last_setpoint_s = math.nan  # time of the last usable setpoint (applied or not)
@@ -196,6 +202,11 @@ class VehicleEndpoint:
     @property
     def custom_mode(self) -> int:
         return self._mode.custom_mode
+
+    @property
+    def events(self) -> list[tuple[float, str]]:
+        """(time, text) of what happened, in order: the first and the latest ``MAX_EVENTS / 2``."""
+        return [*self._events_first, *self._events_latest]
 
     @property
     def landed(self) -> bool:
@@ -258,7 +269,12 @@ class VehicleEndpoint:
     # -- modes, takeoff, landing, failsafes ----------------------------------------------
 
     def _event(self, now_s: float, text: str) -> None:
-        self.events.append((now_s, text))
+        if len(self._events_first) < MAX_EVENTS // 2:
+            self._events_first.append((now_s, text))
+            return
+        if len(self._events_latest) == self._events_latest.maxlen:
+            self.events_dropped += 1
+        self._events_latest.append((now_s, text))
 
     def _hold_at(self, altitude_m: float | None = None) -> None:
         """Hold (PX4) / Loiter (ArduPilot): brake, then hold the position and the altitude where

@@ -10,6 +10,7 @@ happened, frame by frame) for the SITL summary.
 from __future__ import annotations
 
 import json
+import math
 import signal
 import threading
 import time
@@ -20,10 +21,11 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.errors import AVDMError, ConfigError
 from avdm_common.framestream import FramePublisher
 from avdm_common.mavwire import MavConnection, TlogWriter, Wire, load_key
 from sim_bridge.mavlink_vehicle import EndpointConfig, Personality
-from sim_bridge.scenario import Scenario
+from sim_bridge.scenario import MAX_DURATION_S, Scenario
 from sim_bridge.simvehicle import TRUTH_COLUMNS, SimulatedVehicle
 
 
@@ -52,13 +54,24 @@ class _Stop:
         self.requested = True
 
 
+class NoCompanion(AVDMError):
+    """No companion's heartbeat arrived within ``wait_for_companion_s``."""
+
+
+MAX_WAIT_S = 3600.0
+
+
 def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
-    if not opts.speed > 0:
-        raise ValueError(f"speed must be > 0, got {opts.speed}")
+    if not (opts.speed > 0 and math.isfinite(opts.speed)):
+        raise ConfigError(f"speed: must be a finite number > 0, got {opts.speed}")
+    if not 0 <= opts.wait_for_companion_s <= MAX_WAIT_S:  # NaN fails too
+        raise ConfigError(f"wait_for_companion_s: must be in [0, {MAX_WAIT_S:g}] s, got {opts.wait_for_companion_s}")
     c = scenario.config
     duration = opts.duration_s if opts.duration_s is not None else c.duration_s
+    if not 0 < duration <= MAX_DURATION_S:  # the truth table is allocated for the whole run
+        raise ConfigError(f"duration_s: must be in (0, {MAX_DURATION_S:g}] s, got {duration}")
     key = load_key(opts.signing_key) if opts.signing_key is not None else None
-    tlog = TlogWriter(opts.tlog) if opts.tlog is not None else None
+    tlog = TlogWriter(opts.tlog) if opts.tlog is not None else None  # flood-capped (TlogWriter.cap)
     conn = MavConnection(opts.mavlink, Wire(1, 1, key=key), tlog=tlog)
     endpoint = EndpointConfig(personality=opts.autopilot, start_armed=opts.start_armed)
     vehicle = SimulatedVehicle(scenario, conn, endpoint, frames=round(duration * c.camera.frame_rate_hz))
@@ -76,9 +89,10 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
     try:
         if opts.wait_for_companion_s > 0:  # the personality's clock runs through the wait; the simulation's starts after it
             pre = _wait_for_companion(vehicle, opts.wait_for_companion_s, stop)
-            if pre < 0:
-                raise TimeoutError(f"no companion heartbeat on {opts.mavlink} within {opts.wait_for_companion_s:g} s")
-            vehicle.clock_offset_s = pre
+            if pre < 0 and not stop.requested:
+                raise NoCompanion(f"no companion heartbeat on {opts.mavlink} within {opts.wait_for_companion_s:g} s "
+                                  "(is the companion running, listening where this vehicle sends?)")  # fmt: skip
+            vehicle.clock_offset_s = max(pre, 0.0)
         t0 = time.monotonic()
         while not vehicle.done and not stop.requested:
             wall_due = t0 + (vehicle.world.t_s + frame_dt) / opts.speed
@@ -120,7 +134,9 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
         "setpoints_applied": ep.setpoints_applied,
         "setpoints_ignored": ep.setpoints_ignored,
         "events": [f"{t:.2f}s {e}" for t, e in ep.events],
+        "events_dropped": ep.events_dropped,
         "mavlink_bad_input": conn.wire.bad,
+        "tlog_capped": tlog.cap.dropped_total if tlog is not None else 0,  # packets over the tlog's flood cap
     }
     if opts.out is not None:
         opts.out.mkdir(parents=True, exist_ok=True)

@@ -39,6 +39,7 @@ from avdm_common.errors import ConfigError
 
 X_START_M = -20.0  # the profile starts this far behind the origin
 MAX_SAMPLES = 20_000_000  # a profile finer or longer than this is a config mistake
+MAX_HEIGHT_M = 10_000.0  # |height| (and distance, file profiles) beyond this is a mistake, and overflows the physics
 CSV_HEADER = ("distance_m", "height_m")
 
 E = TypeVar("E", bound=enum.Enum)
@@ -84,9 +85,12 @@ class TerrainConfig:
             object.__setattr__(self, "file", Path(self.file))
         require(finite("lead_in_m") >= 0, "lead_in_m", f"must be >= 0, got {self.lead_in_m}")
         require(finite("length_m") > max(0.0, self.lead_in_m), "length_m", f"must be > lead_in_m and > 0, got {self.length_m}")
-        require(finite("amplitude_m") >= 0, "amplitude_m", f"must be >= 0, got {self.amplitude_m}")
+        require(
+            0 <= finite("amplitude_m") <= MAX_HEIGHT_M, "amplitude_m", f"must be in [0, {MAX_HEIGHT_M:g}], got {self.amplitude_m}"
+        )
         require(finite("wavelength_m") > 0, "wavelength_m", f"must be > 0, got {self.wavelength_m}")
-        require(finite("peak_height_m") >= 0, "peak_height_m", f"must be >= 0, got {self.peak_height_m}")
+        require(0 <= finite("peak_height_m") <= MAX_HEIGHT_M, "peak_height_m",
+                f"must be in [0, {MAX_HEIGHT_M:g}], got {self.peak_height_m}")  # fmt: skip
         require(finite("feature_length_m") > 0, "feature_length_m", f"must be > 0, got {self.feature_length_m}")
         require(finite("sample_m") > 0, "sample_m", f"must be > 0, got {self.sample_m}")
         n = (self.length_m - X_START_M) / self.sample_m
@@ -202,6 +206,8 @@ def read_profile_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
                 raise ConfigError(f"file: {path}: line {number}: {name} is not a number: {field.strip()!r}") from None
             if not math.isfinite(value):
                 raise ConfigError(f"file: {path}: line {number}: {name} must be finite, got {field.strip()!r}")
+            if name == "height_m" and abs(value) > MAX_HEIGHT_M:
+                raise ConfigError(f"file: {path}: line {number}: height_m must be within +-{MAX_HEIGHT_M:g} m, got {value:g}")
             values.append(value)
         if distance and values[0] <= distance[-1]:
             raise ConfigError(

@@ -47,6 +47,7 @@ from sim_bridge.terrain import coerce_enum
 
 MAX_TILE_TEXELS = 4096  # per side of a 2-D tile
 MAX_GRATING_TEXELS = 1_000_000  # along one grating period
+MAX_IMAGE_PIXELS = MAX_TILE_TEXELS * MAX_TILE_TEXELS  # an image texture's pixels: 64 MiB as a float32 tile
 SNOW_VARIATION = 0.06  # snow's intensity varies by this fraction of its brightness
 FINE_ROCK_M = 0.02  # the finest octave of the rock texture
 SNOW_EDGE_TEXELS = 1.0  # width of the antialiased snow line, in texels (roughly)
@@ -241,11 +242,30 @@ def _normalised(a: np.ndarray) -> np.ndarray:
     return (a - np.float32(lo)) / np.float32(hi - lo) if hi > lo else np.zeros_like(a)
 
 
+def image_size(path: Path) -> tuple[int, int]:
+    """(width, height) of an image from its header, without decoding it (Pillow reads only the
+    header until asked for the pixels); a file it cannot identify is not an image."""
+    from PIL import Image, UnidentifiedImageError  # Pillow comes with matplotlib
+
+    limit = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None  # the caller checks the size (and says what it is); restored below
+    try:
+        with Image.open(path) as im:
+            return int(im.size[0]), int(im.size[1])
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+        raise ConfigError(f"file: {path}: not an image OpenCV can read ({type(exc).__name__})") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = limit
+
+
 def _image(config: TextureConfig, rng: np.random.Generator, base_dir: Path | None) -> tuple[np.ndarray, float, float]:
     assert config.file is not None and config.size_m is not None  # checked by TextureConfig
     path = config.file if config.file.is_absolute() or base_dir is None else base_dir / config.file
     if not path.is_file():
         raise ConfigError(f"file: {path}: file not found")
+    width, height = image_size(path)  # from the header: a huge picture is refused before it is decoded
+    require(width * height <= MAX_IMAGE_PIXELS, "file", f"{path}: {width} x {height} pixels, more than the "
+            f"{MAX_IMAGE_PIXELS:,} a ground image may have ({MAX_TILE_TEXELS} x {MAX_TILE_TEXELS})")  # fmt: skip
     picture = cv.read_image(path)
     if picture is None:
         raise ConfigError(f"file: {path}: not an image OpenCV can read")
