@@ -7,7 +7,9 @@ File layout: chunked MCAP, zstd, ``CHUNK_SIZE`` chunks, every message JSON (``me
 encoding "json"``, ``schema encoding "jsonschema"``), so Foxglove and ``mcap cat --json`` read
 it without our code. Before the first chunk: the header, one metadata record ``"avdm-uav"``
 (the flight's config, one JSON text per top-level key, plus ``format_version`` and
-``recorder``) and one attachment per config file. Topics:
+``recorder``) and one attachment per config file; at the end, before the summary, the
+metadata record ``"avdm-uav.recording"`` (``close(notes)``: what the recording capped, read
+back as ``FlightLog.recording``). Topics:
 
     /camera/image      foxglove.RawImage, mono8, data base64; plus our "seq" and "t_s" (the
                        frame's own time); "timestamp" is the message's log time
@@ -38,8 +40,10 @@ recorder in a child process so the flight loop does none of the encoding.
 Errors: the constructor checks the directory, the free space and really creates the file
 (exclusively: a flight log is never overwritten) and raises ``FlightLogError`` before the
 flight. After that, recording never raises into the flight: a failing write (disk full,
-the file closed or deleted) disables the recorder, ``error`` says why, it is logged, and the
-flight goes on. Bad arguments (a frame that is not 2-D uint8, a negative log time) are
+the file closed or deleted) disables the recorder, ``error`` says why (the file and the
+errno), it is logged, and the flight goes on. The file has no user-space buffer (mcap builds
+each chunk in memory and writes it whole), so ``durable`` counts exactly the messages a full
+disk or a kill can no longer take away. Bad arguments (a frame that is not 2-D uint8, a negative log time) are
 programming errors and raise as everywhere in the project.
 """
 

@@ -199,6 +199,7 @@ def test_that_avdm_uav_fly_on_a_full_disk_completes_the_flight_hands_back_and_sa
     recorded = len(read_flight(mcap).frames)
     assert rec["frames_not_recorded"] == summary["frames"] - recorded > 400  # seconds of frames, counted exactly
     assert rec["stopped_at_s"] is not None
+    assert rec["mavlink_capped"] == {} and rec["tlog_capped"] == {}  # a real vehicle's stream is never capped
     assert "ENOSPC" in out and "EFBIG" in out  # said on the terminal too
     assert summary["end"] == "duration reached" and summary["offboard_at_s"] is not None, summary["events"]
     assert summary["link_state"] == "done", summary["events"]  # the vehicle's heartbeat showed it out of OFFBOARD
