@@ -26,12 +26,15 @@ from avdm_common.camera import BODY, CameraGeometry
 from avdm_common.configio import require
 from avdm_common.errors import ConfigError, FrameError
 from avdm_common.setpoints import Setpoint
+from avdm_uav.confidence import ConfidenceConfig, Texture, TextureConfidence
 from avdm_uav.control import Command, ControllerConfig, TerrainFollower, level_command
 from avdm_uav.derotation import Derotator
 from avdm_uav.detectors import Detector, get_detector
+from avdm_uav.frameclock import FrameClock, Stamp
 from avdm_uav.guidance import CruiseConfig, Guidance, SteadyConfig, SteadyFlight
 from avdm_uav.link.flight import FlightLink
-from avdm_uav.model import AVDMConfig, Estimate
+from avdm_uav.model import AVDMConfig, Estimate, Invalid
+from avdm_uav.supervisor import Guard, Supervisor, SupervisorConfig
 from avdm_uav.telemetry import VehicleTelemetry
 
 
@@ -129,11 +132,21 @@ class Companion:
     """Frames in, commands out: the crop, the detector, rotation compensation and the controller."""
 
     def __init__(self, detector: Detector, follower: TerrainFollower, crop: CentreCrop | None = None,
-                 derotator: Derotator | None = None) -> None:  # fmt: skip
+                 derotator: Derotator | None = None, confidence: TextureConfidence | None = None) -> None:  # fmt: skip
         self.detector = detector
         self.follower = follower
         self.crop = crop
         self.derotator = derotator
+        self.confidence = confidence
+        self.texture: Texture | None = None  # the last frame's texture verdict
+
+    def restart_vision(self) -> None:
+        """The camera's clock restarted: the model, the confidence and the filter start again
+        (their state is in the old clock); omega_set stays."""
+        self.detector.reset()
+        if self.confidence is not None:
+            self.confidence.reset()
+        self.follower.rebase()
 
     @property
     def roi_row_offset(self) -> int:
@@ -151,11 +164,13 @@ class Companion:
             return False
         self.crop = moved
         self.detector.reset()
+        if self.confidence is not None:
+            self.confidence.reset()
         return True
 
     @classmethod
     def build(cls, model: AVDMConfig, companion: CompanionConfig, controller: ControllerConfig, camera: CameraGeometry,
-              telemetry: VehicleTelemetry | None = None) -> Companion:  # fmt: skip
+              telemetry: VehicleTelemetry | None = None, confidence: ConfidenceConfig | None = None) -> Companion:  # fmt: skip
         """The companion a flight flies with: ``model`` is the model config for the region of
         interest (``load_settings`` gives it so); the detector by its registry name; rotation
         compensation from ``telemetry``'s body rates and the camera's mounting (none without
@@ -166,7 +181,9 @@ class Companion:
             derotator = Derotator(telemetry, camera.mount, model.window_s, 1.0 / camera.frame_rate_hz, companion.camera_latency_s)
         detector = get_detector(companion.detector, model, shape=roi)
         crop = CentreCrop(camera.shape, roi, NadirRows(camera).offset_rows(0.0))
-        return cls(detector, TerrainFollower(controller), crop, derotator)
+        conf = confidence if confidence is not None else ConfidenceConfig()
+        texture = TextureConfidence(conf, camera.pixel_pitch_deg) if conf.enabled else None
+        return cls(detector, TerrainFollower(controller), crop, derotator, texture)
 
     def on_frame(self, frame: np.ndarray, t_s: float, steady: bool = True) -> tuple[Estimate, Command]:
         """A frame taken at ``t_s`` (the vehicle's clock); ``steady``: the flight is steady
@@ -176,6 +193,13 @@ class Companion:
         est = self.detector.step(frame, t_s)
         if self.derotator is not None:
             est = self.derotator.apply(est, t_s)
+        if self.confidence is not None:
+            rot = math.nan
+            if self.derotator is not None:  # the rotation over the confidence's own lag, not the model's window
+                rot = self.derotator.rotation_deg_s(t_s, self.confidence.config.motion_lag_s)
+            self.texture = tex = self.confidence.update(frame, t_s, rot)
+            if est.valid and not tex.confident:  # noise alone, a uniform grey, stripes along the track
+                est = dataclasses.replace(est, omega_deg_s=math.nan, valid=False, reason=Invalid.NO_TEXTURE)
         if self.crop is not None and self.crop.row_offset:
             est = dataclasses.replace(est, roi_row_offset=self.crop.row_offset)
         return est, self.follower.update(est, t_s, steady)
@@ -187,7 +211,7 @@ FOLLOWER_RESET = "follower reset: calibration starts"  # the event logged when t
 class PilotStep(NamedTuple):
     """What one frame did: its estimate, the controller's command (the neutral one before the
     vehicle was ours), whether a setpoint went out, whether the command is the controller's,
-    and the setpoint the link holds now."""
+    and the setpoint the link holds now (the supervisor's say included)."""
 
     estimate: Estimate
     command: Command
@@ -195,6 +219,7 @@ class PilotStep(NamedTuple):
     active: bool
     setpoint: Setpoint
     steady: bool  # what the controller was told: the flight is steady enough to calibrate on
+    guard: Guard = Guard.NOMINAL  # what the supervisor did with the command
 
 
 class OffboardPilot:
@@ -202,12 +227,16 @@ class OffboardPilot:
 
     Until the link has the vehicle in OFFBOARD / GUIDED it streams the neutral setpoint (a
     hover); from then on the guidance's: the cruise along the course with the controller's
-    vertical command, starting with its calibration, which waits for a steady cruise.
+    vertical command, starting with its calibration, which waits for a steady cruise. The
+    ``Supervisor`` has the last word on every setpoint (frames that stop, vision that goes,
+    the ceiling) and says when to hand the vehicle back; the ``FrameClock`` keeps frames with
+    a broken time from the model and the controller.
     """
 
     def __init__(self, companion: Companion, link: FlightLink, guidance: Guidance, telemetry: VehicleTelemetry,
                  on_event: Callable[[float, str], None] | None = None, steady: SteadyConfig | None = None,
-                 camera: CameraGeometry | None = None) -> None:  # fmt: skip
+                 camera: CameraGeometry | None = None, supervisor: SupervisorConfig | None = None,
+                 land: bool = False) -> None:  # fmt: skip
         self.companion = companion
         self.link = link
         self.guidance = guidance
@@ -215,49 +244,129 @@ class OffboardPilot:
         self.steady = SteadyFlight(steady if steady is not None else SteadyConfig(), guidance)
         c = companion.follower.config
         self.neutral = level_command(c.law, c.hover_thrust)  # the command logged while the neutral setpoint streams
+        self.supervisor = Supervisor(supervisor if supervisor is not None else SupervisorConfig(), c)
+        self.frame_clock = FrameClock()
+        self.land = land  # hand back by landing, not Hold / Loiter
         self.following = False
         self.on_event = on_event
         self._link_state = str(link.state)
         self.nadir = NadirRows(camera) if camera is not None else None
         self._centred = False  # the region of interest was put on the nadir in this cruise
         self._off_since_s = math.nan  # since when the nadir has been 2 rows or more from the region
+        self._setpoint: Setpoint = guidance.neutral()
+        self._calibrated = False
+        self._handed_back = False
+        self._events_seen = 0
+        self._rejected_logged: dict[str, int] = {}
+        self._timers_started = False
+
+    @property
+    def hand_back_reason(self) -> str | None:
+        """Why the supervisor handed the vehicle back (None: it has not)."""
+        return self.supervisor.hand_back_reason
 
     def _event(self, t_s: float, text: str) -> None:
         if self.on_event is not None:
             self.on_event(t_s, text)
 
-    def on_frame(self, frame: np.ndarray, t_s: float, now_s: float) -> PilotStep:
-        """Process a frame taken at ``t_s`` (the vehicle's clock), at ``now_s`` (the loop's).
-
-        What has arrived is handled first, so the frame meets every body rate sent before it
-        was handed over (rotation compensation uses those up to its exposure only: its
-        replay, from the logged rates, removes the same)."""
+    def _poll_link(self, now_s: float, t_s: float) -> bool:
+        """Handle what has arrived; True if the vehicle is ours (read once: MAVSDK's handshake
+        thread may change it meanwhile)."""
         link = self.link
         link.receive(now_s)
         if str(link.state) != self._link_state:
             self._event(t_s, f"link {self._link_state} -> {link.state}" + (f": {link.reason}" if link.reason else ""))
             self._link_state = str(link.state)
-        active = link.active  # read once: MAVSDK's handshake thread may change it meanwhile
+        active = link.active
+        if not active and self.following:  # lost (the link, a mode change): calibrate again when it is back
+            self.following = False
+        return active
+
+    def _take_over(self, t_s: float, now_s: float) -> None:
+        self.companion.follower.reset()  # calibration starts once the vehicle is ours
+        self.guidance.take_over(self.telemetry.heading_deg, t_s)
+        self.steady.reset()
+        self.supervisor.start(now_s, self.telemetry.altitude_m)
+        self._centred = False
+        self._calibrated = False
+        self.following = True
+        self._event(t_s, FOLLOWER_RESET)
+        self._event(t_s, f"cruise {self.guidance.cruise.speed_m_s:g} m/s on course {self.guidance.course_deg:.1f} deg")
+
+    def on_frame(self, frame: np.ndarray, t_s: float, now_s: float) -> PilotStep | None:
+        """Process a frame taken at ``t_s`` (the vehicle's clock), at ``now_s`` (the loop's);
+        None if its time was not believed (``FrameClock``): it never reaches the model.
+
+        What has arrived is handled first, so the frame meets every body rate sent before it
+        was handed over (rotation compensation uses those up to its exposure only: its
+        replay, from the logged rates, removes the same)."""
+        link = self.link
+        active = self._poll_link(now_s, t_s)
         if active and not self.following:
-            self.companion.follower.reset()  # calibration starts once the vehicle is ours
-            self.guidance.take_over(self.telemetry.heading_deg, t_s)
+            self._take_over(t_s, now_s)
+        old_offset = self.frame_clock.offset_s
+        stamp = self.frame_clock.check(t_s, now_s)
+        if stamp not in (Stamp.OK, Stamp.RESTART):
+            n = self._rejected_logged.get(str(stamp), 0)
+            if n < 10 or n % 1000 == 0:  # bounded: a camera that stamps every frame NaN logs no flood
+                self._event(now_s, f"frame {stamp}: t = {t_s!r} s ignored" + (" (further ones counted)" if n == 9 else ""))
+            self._rejected_logged[str(stamp)] = n + 1
+            self._supervise_idle(now_s)
+            link.service(now_s)
+            return None
+        if stamp is Stamp.RESTART:
+            self.companion.restart_vision()
+            self.guidance.shift_clock(old_offset - self.frame_clock.offset_s)
             self.steady.reset()
-            self._centred = False
-            self.following = True
-            self._event(t_s, FOLLOWER_RESET)
-            self._event(t_s, f"cruise {self.guidance.cruise.speed_m_s:g} m/s on course {self.guidance.course_deg:.1f} deg")
+            self._event(now_s, f"the camera's clock restarted (now t = {t_s:.3f} s): the model and the filter start again")
         steady = active and self.steady.update(self.telemetry, t_s)
         if steady:
             self._follow_nadir(t_s)
         est, cmd = self.companion.on_frame(frame, t_s, steady)
+        sup = self.supervisor
         if active:
-            setpoint = self.guidance.setpoint(cmd, self.telemetry, t_s)
+            tel = self.telemetry
+            altitude_m = tel.altitude_m
+            speed = tel.ground_speed_m_s if math.isfinite(tel.ground_speed_m_s) else self.guidance.speed_m_s
+            if not self._calibrated and math.isfinite(cmd.omega_set_deg_s):
+                self._calibrated = True
+                sup.calibrated(cmd.omega_set_deg_s, self.guidance.speed_m_s, altitude_m)
+                if math.isfinite(sup.ceiling_m):
+                    self._event(t_s, f"ceiling {sup.ceiling_m - sup.start_altitude_m:.2f} m above the start")
+            setpoint = self.guidance.setpoint(cmd, tel, t_s)
+            setpoint = sup.on_frame(now_s, est, cmd, setpoint, altitude_m, speed, self.guidance.hold(t_s), steady)
         else:
             cmd, setpoint = self.neutral, self.guidance.neutral()
-        link.set_setpoint(setpoint)
+        self._send(setpoint, now_s)
         before = link.setpoints_sent
         link.service(now_s)
-        return PilotStep(est, cmd, link.setpoints_sent > before, active, setpoint, steady)
+        return PilotStep(est, cmd, link.setpoints_sent > before, active, setpoint, steady, sup.guard)
+
+    def _send(self, setpoint: Setpoint, now_s: float) -> None:
+        self._setpoint = setpoint
+        self.link.set_setpoint(setpoint)
+        self._flush_events()
+        if self.supervisor.hand_back_reason is not None and not self._handed_back:
+            self._handed_back = True
+            if self.land:
+                self.link.leave(now_s, land=True)
+            else:
+                self.link.leave(now_s)
+
+    def _flush_events(self) -> None:
+        events = self.supervisor.stats.events
+        if len(events) < self._events_seen:
+            self._events_seen = 0
+        for t, text in events[self._events_seen :]:
+            self._event(t, text)
+        self._events_seen = len(events)
+
+    def _supervise_idle(self, now_s: float) -> None:
+        held = self.supervisor.tick(now_s, self.link.active, self._setpoint)
+        if held is not None:
+            self._send(held, now_s)
+        else:
+            self._flush_events()
 
     def _follow_nadir(self, t_s: float) -> None:
         """Put the region of interest on the nadir once the cruise is steady (before the
@@ -282,4 +391,14 @@ class OffboardPilot:
             self._off_since_s = math.nan
 
     def idle(self, now_s: float) -> None:
+        """No frame this time round: the supervisor's timers run, the link is serviced."""
+        active = self._poll_link(now_s, now_s)
+        if active and not self.following:  # the timers start when the vehicle is ours, frames or not
+            offset = self.frame_clock.offset_s
+            if math.isfinite(offset):
+                self._take_over(now_s - offset, now_s)  # in the camera's clock
+            elif not math.isfinite(self.supervisor.start_altitude_m) and not self._timers_started:
+                self._timers_started = True
+                self.supervisor.start(now_s, self.telemetry.altitude_m)
+        self._supervise_idle(now_s)
         self.link.service(now_s)

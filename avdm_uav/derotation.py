@@ -43,14 +43,15 @@ class Derotator:
         self.enabled = enabled and mount == BODY
         self.missing = 0  # frames with no rates to remove (counted, left as they are)
 
-    def rotation_deg_s(self, t_s: float) -> float:
+    def rotation_deg_s(self, t_s: float, span_s: float | None = None) -> float:
         """The along-track image motion of the body's rotation for a frame taken at ``t_s``
-        (the frame's time on the vehicle's clock); 0 with a gimbal or when switched off; NaN
+        (the frame's time on the vehicle's clock), averaged over the ``span_s`` before it (the
+        interval one estimate spans by default); 0 with a gimbal or when switched off; NaN
         when no rate is known."""
         if not self.enabled:
             return 0.0
         t_exp = t_s - self.latency_s
-        rates = self.telemetry.mean_rates_rad_s(t_exp - self.span_s, t_exp)
+        rates = self.telemetry.mean_rates_rad_s(t_exp - (self.span_s if span_s is None else span_s), t_exp)
         if rates is None:
             return math.nan
         return rates[1] * RAD_TO_DEG  # q: along the track, the sense of forward flight

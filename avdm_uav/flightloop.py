@@ -28,19 +28,22 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
+from avdm_common.errors import FrameError
 from avdm_common.frames import EndOfSource, FrameSource, SourceFrame
 from avdm_common.mavwire import MavMessage
 from avdm_common.setpoints import VelocityNedSetpoint
+from avdm_uav.camera_sources import MalformedFrame
 from avdm_uav.companion import OffboardPilot
 from avdm_uav.control import Phase
 from avdm_uav.cpu import own_cpu_s, process_cpu_s
 from avdm_uav.link.session import State
 from avdm_uav.model import Invalid
 from avdm_uav.recording import FlightRecording
+from avdm_uav.supervisor import GUARD_CODES
 from avdm_uav.telemetry import RAD_TO_DEG, VehicleTelemetry
 
 __all__ = [
@@ -55,12 +58,14 @@ __all__ = [
     "LoopOutcome",
     "StopFlag",
     "WallClock",
+    "loop_faults",
 ]
 
 COMPANION_COLUMNS = (
     "seq", "t_s", "arrival_s", "omega_est_deg_s", "valid", "contrast", "omega_used_deg_s", "omega_set_deg_s",
     "climb_sp_m_s", "thrust_sp", "phase", "active", "sent", "latency_s", "agl_telemetry_m", "reason",
     "rotation_deg_s", "vn_sp_m_s", "ve_sp_m_s", "pitch_telemetry_deg", "pitch_rate_telemetry_deg_s",
+    "guard", "vz_sp_m_s", "altitude_telemetry_m", "texture_snr",
 )  # fmt: skip
 PHASE_CODES = {p: i for i, p in enumerate(Phase)}  # the trace's phase column
 PHASES = dict(enumerate(Phase))
@@ -145,6 +150,10 @@ class LoopOutcome:
     last_frame_s: float = math.nan
     cpu_s: float = math.nan  # this process's CPU seconds from the first frame to the last (every thread)
     recorder_cpu_at_first_frame_s: float = math.nan  # the recorder process's CPU seconds when the first frame came
+    malformed_frames: int = 0  # frames the camera delivered that could not be used (wrong shape, dtype, ...)
+    rejected_times: dict[str, int] = field(default_factory=dict)  # frames whose timestamp was not believed, by why
+    frame_gaps: int = 0  # jumps in the source's frame numbers (frames that never arrived)
+    malformed_examples: list[str] = field(default_factory=list)  # the first few malformed frames' errors
 
     @property
     def frames_dropped(self) -> int:
@@ -152,6 +161,28 @@ class LoopOutcome:
         if self.first_seq is None or self.last_seq is None:
             return 0
         return max(0, self.last_seq - self.first_seq + 1 - self.frames)
+
+
+def loop_faults(outcome: LoopOutcome, pilot: OffboardPilot) -> dict[str, Any]:
+    """What went wrong on the way, for a summary: frames that never came or could not be used,
+    times not believed, what the supervisor had to do, and the MAVLink link's garbage counters."""
+    sup = pilot.supervisor.stats
+    counters = getattr(pilot.link, "counters", None)
+    return {
+        "frame_gaps": outcome.frame_gaps,
+        "frames_dropped": outcome.frames_dropped,
+        "stale_periods": sup.stale_periods,
+        "longest_frame_gap_s": round(sup.longest_gap_s, 4),
+        "malformed_frames": outcome.malformed_frames,
+        "malformed_examples": list(outcome.malformed_examples),
+        "rejected_timestamps": dict(outcome.rejected_times),
+        "brakes": sup.brakes,
+        "vision_gaps": sup.vision_gaps,
+        "ceiling_cuts": sup.ceiling_cuts,
+        "non_finite_setpoints": sup.non_finite,
+        "unanswered_climbs": sup.unanswered_climbs,
+        "mavlink": dict(counters) if counters else {},
+    }
 
 
 class FlightLoop:
@@ -184,15 +215,28 @@ class FlightLoop:
             except EndOfSource as exc:
                 out.end = str(exc) or "the camera stream ended"
                 break
+            except MalformedFrame as exc:  # the source skipped one frame it could not use: no frame, counted
+                self._malformed(out, exc)
+                continue
             if f is None:
                 self.pilot.idle(clock.now_s())
                 continue
-            self._on_frame(f, out)
+            try:
+                self._on_frame(f, out)
+            except FrameError as exc:  # a frame of the wrong size or type: counted, the flight goes on
+                self._malformed(out, exc)
         if out.frames:
             out.last_frame_s = clock.now_s()
             out.cpu_s = own_cpu_s() - self._cpu0_s
+        out.rejected_times = dict(self.pilot.frame_clock.rejected)
         self._hand_back()
         return out
+
+    def _malformed(self, out: LoopOutcome, exc: Exception) -> None:
+        out.malformed_frames += 1
+        if len(out.malformed_examples) < 5:
+            out.malformed_examples.append(str(exc))
+        self.pilot.idle(self.clock.now_s())
 
     def _why_end(self, now_s: float) -> str | None:
         if self.stop.reason is not None:
@@ -204,21 +248,29 @@ class FlightLoop:
             return f"link failed: {link.reason}"
         if self.pilot.companion.follower.phase is Phase.ABORTED:
             return ABORTED
+        if self.pilot.hand_back_reason is not None:
+            return self.pilot.hand_back_reason
         return None
 
     def _on_frame(self, f: SourceFrame, out: LoopOutcome) -> None:
         clock, link = self.clock, self.pilot.link
         arrival_s = clock.now_s()
         seq = f.seq if f.seq is not None else f.index
+        if out.first_seq is None and math.isnan(self._cpu0_s):
+            self._cpu0_s = own_cpu_s()
+        step = self.pilot.on_frame(f.frame, f.t_s, arrival_s)
+        if step is None:  # its time was not believed: the model never saw it
+            return
+        if out.last_seq is not None and seq > out.last_seq + 1:
+            out.frame_gaps += 1
         if out.first_seq is None:
             out.first_seq = seq
             out.first_frame_s = arrival_s
-            self._cpu0_s = own_cpu_s()
             if self.recording is not None:
                 out.recorder_cpu_at_first_frame_s = process_cpu_s(self.recording.recorder_pid)
         out.last_seq = seq
         out.frames += 1
-        est, cmd, sent, active, setpoint, steady = self.pilot.on_frame(f.frame, f.t_s, arrival_s)
+        est, cmd, sent, active, setpoint, steady, guard = step
         latency_s = clock.now_s() - arrival_s if sent else math.nan
         if sent and active:
             out.latencies_s.append(latency_s)
@@ -230,17 +282,24 @@ class FlightLoop:
         )
         tel = self.pilot.telemetry
         last = tel.rates[-1] if tel.rates else None
+        vz_sp = setpoint.down_m_s if isinstance(setpoint, VelocityNedSetpoint) else math.nan
+        texture = self.pilot.companion.texture
+        texture_snr = texture.snr if texture is not None else math.nan
         self.trace.add((seq, f.t_s, arrival_s, est.omega_deg_s, float(est.valid), est.contrast, cmd.omega_deg_s,
                         cmd.omega_set_deg_s, cmd.climb_rate_m_s, cmd.thrust_norm, PHASE_CODES[cmd.phase], float(active),
                         float(sent), latency_s, link.vehicle.agl_m, reason, est.rotation_deg_s,
                         math.nan if vn_sp is None else vn_sp, math.nan if ve_sp is None else ve_sp,
-                        tel.pitch_rad * RAD_TO_DEG, math.nan if last is None else last.q_rad_s * RAD_TO_DEG))  # fmt: skip
+                        tel.pitch_rad * RAD_TO_DEG, math.nan if last is None else last.q_rad_s * RAD_TO_DEG,
+                        GUARD_CODES[guard], vz_sp, tel.altitude_m, texture_snr))  # fmt: skip
 
     def _hand_back(self) -> None:
         """Hold / Loiter, waited for up to ``hand_back_s`` of the loop's clock."""
         link, clock = self.pilot.link, self.clock
         t_leave = clock.now_s()
-        link.leave(t_leave)
+        if self.pilot.land:
+            link.leave(t_leave, land=True)
+        else:
+            link.leave(t_leave)
         while link.state not in (State.DONE, State.FAILED) and clock.now_s() - t_leave < self.hand_back_s:
             link.service(clock.now_s())
             clock.sleep(0.01)

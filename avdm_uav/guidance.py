@@ -101,6 +101,20 @@ class Guidance:
             return VelocityNedSetpoint(north_m_s, east_m_s, -command.climb_rate_m_s, yaw_deg=self.course_deg)
         return self._attitude(command, telemetry, t_s)
 
+    def hold(self, t_s: float) -> VelocityNedSetpoint:
+        """The altitude held (vz = 0) with the cruise on, whatever the law: what goes out when
+        the vision has nothing to say (the thrust law's lift = weight holds no altitude)."""
+        self._programme(t_s)
+        north_m_s, east_m_s = self.cruise_ne_m_s
+        yaw = self.course_deg if math.isfinite(self.course_deg) else None
+        return VelocityNedSetpoint(north_m_s, east_m_s, 0.0, yaw_deg=yaw)
+
+    def shift_clock(self, delta_s: float) -> None:
+        """The camera's clock restarted ``delta_s`` seconds from where it was: the times kept move with it."""
+        if math.isfinite(self.taken_over_s):
+            self.taken_over_s += delta_s
+        self._last_t_s = math.nan
+
     def _attitude(self, command: Command, telemetry: VehicleTelemetry, t_s: float) -> AttitudeSetpoint:
         c = self.cruise
         course = self.course_deg * DEG_TO_RAD

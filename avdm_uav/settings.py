@@ -19,13 +19,15 @@ from avdm_common.camera import CameraGeometry, geometry_from_section
 from avdm_common.configio import build, load_yaml, require
 from avdm_common.errors import ConfigError
 from avdm_uav.companion import CompanionConfig
+from avdm_uav.confidence import ConfidenceConfig
 from avdm_uav.control import ControllerConfig
 from avdm_uav.model import AVDM, AVDMConfig
+from avdm_uav.supervisor import SupervisorConfig
 
 __all__ = ["SCENARIO_KEYS", "CameraGeometry", "CompanionSettings", "Loaded", "load_settings", "replace_controller"]
 
 SCENARIO_KEYS = {"vehicle", "terrain", "texture", "autopilot", "physics_rate_hz", "start_agl_m"}
-COMPANION_KEYS = ("model", "setpoint_rate_hz", "companion", "controller")  # what a scenario holds for the companion
+COMPANION_KEYS = ("model", "setpoint_rate_hz", "companion", "controller", "confidence", "supervisor")  # what a scenario holds for the companion
 SCENARIO_MODEL = Path("../avdm.yaml")  # a scenario's default model, relative to the scenario file
 
 
@@ -36,6 +38,8 @@ class CompanionSettings:
     companion: CompanionConfig = field(default_factory=CompanionConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     setpoint_rate_hz: float = 20.0  # at most one setpoint per frame
+    confidence: ConfidenceConfig = field(default_factory=ConfidenceConfig)  # texture above the sensor's noise
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)  # frame timeouts, vision lost, the ceiling
 
     def __post_init__(self) -> None:
         require(self.setpoint_rate_hz > 0, "setpoint_rate_hz", "must be > 0")

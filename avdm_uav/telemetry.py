@@ -46,6 +46,7 @@ class VehicleTelemetry:
         self.rates: deque[RateSample] = deque()
         self._times: deque[float] = deque()  # the samples' times, for bisection
         self.velocity_at_s = math.nan  # the companion's clock when the velocity was heard
+        self.position_ned_m = (math.nan, math.nan, math.nan)  # LOCAL_POSITION_NED x, y, z (z down)
         self.messages = 0
         self._gyro_from_imu = False
 
@@ -60,8 +61,14 @@ class VehicleTelemetry:
             self._gyro_from_imu = True  # microsecond stamps and the raw gyro: better than ATTITUDE's
             self._add(RateSample(msg.time_usec / 1e6, float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)))
         elif t == "LOCAL_POSITION_NED":
-            self.velocity_ned_m_s = (float(msg.vx), float(msg.vy), float(msg.vz))
+            v = (float(msg.vx), float(msg.vy), float(msg.vz))
+            if not all(math.isfinite(c) for c in v):
+                return  # a broken message never reaches the cruise or the supervisor
+            self.velocity_ned_m_s = v
             self.velocity_at_s = now_s
+            x = (float(getattr(msg, "x", math.nan)), float(getattr(msg, "y", math.nan)), float(getattr(msg, "z", math.nan)))
+            if all(math.isfinite(c) for c in x):
+                self.position_ned_m = x
         else:
             return
         self.messages += 1
@@ -82,6 +89,17 @@ class VehicleTelemetry:
             self._times.popleft()
 
     # -- queries ----------------------------------------------------------------------------
+    @property
+    def altitude_m(self) -> float:
+        """Height above the local frame's origin (up positive, from LOCAL_POSITION_NED z); NaN until heard."""
+        return -self.position_ned_m[2]
+
+    @property
+    def ground_speed_m_s(self) -> float:
+        """Horizontal speed over the ground; NaN until heard."""
+        vn, ve, _ = self.velocity_ned_m_s
+        return math.hypot(vn, ve)
+
     @property
     def heading_deg(self) -> float:
         """The vehicle's heading (yaw), degrees from north in [0, 360); NaN until heard."""

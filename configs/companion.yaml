@@ -32,7 +32,7 @@ controller:
   mass_kg: 1.0                       # the vehicle's mass (thrust law)
   gravity_m_s2: 9.81
   hover_thrust: 0.5                  # normalised thrust that holds the weight (PX4 MPC_THR_HOVER)
-  hold_s: 0.5                        # hold the last command this long on invalid estimates, then level
+  hold_s: 0.5                        # invalid estimates hold the altitude (never the last command): 'holding', then 'level'
   calibration:
     settle_s: 0.4                    # level flight before averaging
     window_s: 0.5                    # omega_set = mean over this window

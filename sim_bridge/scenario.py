@@ -100,7 +100,7 @@ class Seeds:
         return Seeds(*ints)
 
 
-COMPANION_KEYS = frozenset({"model", "setpoint_rate_hz", "companion", "controller"})  # read by the companion
+COMPANION_KEYS = frozenset({"model", "setpoint_rate_hz", "companion", "controller", "confidence", "supervisor"})  # read by the companion
 
 
 @dataclass(frozen=True)

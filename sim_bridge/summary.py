@@ -6,6 +6,8 @@ height the regulated angular velocity implies at the speed flown (``v`` the spee
 track; at a constant speed, the calibration height); ``agl_max_ratio``, the largest
 ``AGL / h_ref``; and ``flew_away``, true if the vehicle was ever more than 3 ``h_ref`` above
 the ground after calibration (or never calibrated and climbed past 3 start heights).
+``vision_lost`` and ``handed_back``: the companion's supervisor handed the vehicle back to its
+autopilot (the following is judged up to then; the crash and fly-away tests to the end).
 
 ``agl_rel_rms`` is the standard deviation of the height above ground divided by its mean,
 after calibration: how much the height above ground varies, whatever height omega_set
@@ -42,6 +44,8 @@ class FlightResult:
     calibrated_at_s: float
     wall_s: float
     aborted: str | None = None
+    handed_back: str | None = None  # why the companion's supervisor handed the vehicle back (the vision lost ...)
+    handed_back_at_s: float = math.nan  # when (the trace's clock); the flight goes on under the autopilot
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -62,7 +66,11 @@ def summarise(result: FlightResult) -> dict[str, Any]:
     frames = result.frames
     duration = float(t[-1]) if frames else 0.0
     cal = result.calibrated_at_s
-    after = t >= cal if math.isfinite(cal) else np.zeros_like(t, dtype=bool)
+    after_cal = t >= cal if math.isfinite(cal) else np.zeros_like(t, dtype=bool)
+    # the following is judged while the companion flew; after a hand-back the autopilot holds
+    # the vehicle (still judged: a crash or a fly-away there counts like any other)
+    handed_at = result.handed_back_at_s
+    after = after_cal & (t < handed_at) if math.isfinite(handed_at) else after_cal
     agl = tr["agl_m"][after]
     if math.isfinite(cal) and after.any():
         alt_cal = float(tr["altitude_m"][np.argmax(after)])
@@ -78,21 +86,26 @@ def summarise(result: FlightResult) -> dict[str, Any]:
     err = tr["omega_est_deg_s"][after] - tr["omega_true_deg_s"][after]
     wall = result.wall_s
     c = result.scenario.config
-    following = _against_h_ref(tr, after, result.omega_set_deg_s, c.start_agl_m)
+    following = _against_h_ref(tr, after, after_cal, result.omega_set_deg_s, c.start_agl_m)
     rotation = _rotation_error(tr, after)
+    vision_lost = result.handed_back is not None and result.handed_back.startswith("vision lost")
     return {
         "scenario": c.name,
         "detector": result.detector,
         "seed": c.seed,
         "crashed": bool(result.crashed),
+        **following,
+        "vision_lost": bool(vision_lost),
+        "handed_back": result.handed_back,
+        "handed_back_at_s": handed_at,
         "aborted": result.aborted,
+        "agl_max_m": float(np.max(tr["agl_m"])) if frames else math.nan,
         "duration_s": round(duration, 6),
         "agl_min_m": float(np.min(tr["agl_m"])) if frames else math.nan,
         "agl_mean_m": float(np.mean(agl)) if agl.size else math.nan,
         "agl_rel_rms": rel,
         "level_agl_rel_rms": level_rel,
         "following_ratio": ratio,
-        **following,
         **rotation,
         "level_would_crash": bool(level.size and float(np.min(level)) <= c.crash_agl_m),
         "omega_set_deg_s": result.omega_set_deg_s,
@@ -113,19 +126,26 @@ def summarise(result: FlightResult) -> dict[str, Any]:
 
 def one_paragraph(s: dict[str, Any]) -> str:
     """The summary as a sentence or three, for the terminal."""
+    name = f"{s['scenario']} (seed {s['seed']}, {s['detector']})"
     if s["aborted"]:
-        head = f"{s['scenario']} (seed {s['seed']}, {s['detector']}): aborted after {s['duration_s']:.1f} s: {s['aborted']}."
-        return head
+        fate = "CRASHED after the companion let go" if s["crashed"] else "no crash"
+        return f"{name}: ABORTED after {s['duration_s']:.1f} s: {s['aborted']} ({fate})."
     fate = "CRASHED" if s["crashed"] else ("FLEW AWAY" if s["flew_away"] else "completed without crashing")
+    if s.get("vision_lost") and not s["crashed"] and not s["flew_away"]:
+        fate = (f"VISION LOST, handed back to the autopilot at {s['handed_back_at_s']:.1f} s ({s['handed_back']}); "
+                f"no crash, at most {s['agl_max_m']:.2f} m above the ground,")  # fmt: skip
+    elif s.get("handed_back"):
+        fate += f" (handed back at {s['handed_back_at_s']:.1f} s: {s['handed_back']})"
     ratio = s["following_ratio"]
     ratio_text = (
         f"following ratio {ratio:.3f} (0 is perfect, 1 is no better than flying level)"
         if math.isfinite(ratio)
         else "following ratio n/a (level flight would not vary)"
     )
+    following = " while the companion flew" if s.get("handed_back") else ""
     return (
-        f"{s['scenario']} (seed {s['seed']}, {s['detector']}): {fate} in {s['duration_s']:.1f} s of flight. "
-        f"Height above ground against the height omega_set implies (h_ref = v / omega_set): within "
+        f"{name}: {fate} in {s['duration_s']:.1f} s of flight. "
+        f"Height above ground{following} against the height omega_set implies (h_ref = v / omega_set): within "
         f"{100 * s['agl_dev_p95']:.1f}% in 95% of the flight, at most {s['agl_max_ratio']:.2f} h_ref. "
         f"omega_set {s['omega_set_deg_s']:.1f} deg/s after calibration at {s['calibrated_at_s']:.2f} s; height above ground "
         f"{s['agl_mean_m']:.3f} m on average (min {s['agl_min_m']:.3f} m), varying {100 * s['agl_rel_rms']:.1f}% "
@@ -135,8 +155,12 @@ def one_paragraph(s: dict[str, Any]) -> str:
     )
 
 
-def _against_h_ref(tr: dict[str, np.ndarray], after: np.ndarray, omega_set_deg_s: float, start_agl_m: float) -> dict[str, Any]:
-    """The height above ground against ``h_ref = v / omega_set`` after calibration."""
+def _against_h_ref(tr: dict[str, np.ndarray], after: np.ndarray, after_cal: np.ndarray, omega_set_deg_s: float,
+                   start_agl_m: float) -> dict[str, Any]:  # fmt: skip
+    """The height above ground against ``h_ref = v / omega_set`` while following (``after``),
+    and whether the vehicle flew away: above 3 h_ref while following, or above 3 times the
+    largest h_ref of the following at any time after calibration (a hand-back included: a
+    vehicle that climbs on after the companion let go flew away too)."""
     agl = tr["agl_m"]
     if not (math.isfinite(omega_set_deg_s) and omega_set_deg_s > 0 and after.any()):
         away = bool(agl.size and np.nanmax(agl) > 3.0 * start_agl_m)
@@ -145,11 +169,13 @@ def _against_h_ref(tr: dict[str, np.ndarray], after: np.ndarray, omega_set_deg_s
     ok = np.isfinite(h_ref) & (h_ref > 1e-3)
     ratio = agl[after][ok] / h_ref[ok]
     if not ratio.size:
-        return {"agl_dev_p95": math.nan, "agl_max_ratio": math.nan, "flew_away": False}
+        away = bool(np.nanmax(agl[after_cal]) > 3.0 * start_agl_m)
+        return {"agl_dev_p95": math.nan, "agl_max_ratio": math.nan, "flew_away": away}
+    h_top = float(np.max(h_ref[ok]))
     return {
         "agl_dev_p95": float(np.percentile(np.abs(ratio - 1.0), 95)),
         "agl_max_ratio": float(np.max(ratio)),
-        "flew_away": bool(np.any(ratio > 3.0)),
+        "flew_away": bool(np.any(ratio > 3.0) or np.nanmax(agl[after_cal]) > 3.0 * h_top),
     }
 
 

@@ -4,7 +4,8 @@ Ground coordinates are metres, ``x`` forward (the flight direction) and ``y`` to
 A texture is a float32 tile in [0, 1], periodic in both axes, looked up bilinearly:
 texel ``(j, i)`` of ``tile`` (shape ``(ty, tx)``) holds the intensity at ground
 ``x = i * texel_m - origin_x_m``, ``y = j * texel_y_m - origin_y_m``. The seed sets the
-phase offsets ``origin_x_m, origin_y_m`` (and the noise of the procedural textures).
+phase offsets ``origin_x_m, origin_y_m`` (and the noise of the procedural textures), unless
+``origin_m`` puts the tile's first texel at a given ground point.
 
 Kinds:
 
@@ -78,6 +79,7 @@ class TextureConfig:
     size_m: tuple[float, float] | None = None  # kind image: ground size (x extent, y extent), metres
     texel_m: float = 0.005  # texel size of the rasterised tile
     tile_m: float = 40.0  # extent of the periodic tile for 2-D procedural textures
+    origin_m: tuple[float, float] | None = None  # where the tile's first texel lies (x, y); null: seeded phase
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kind", coerce_enum(TextureKind, self.kind, "kind"))
@@ -97,6 +99,14 @@ class TextureConfig:
             n = self.period_m / self.texel_m
             require(n >= 4, "period_m", f"must span at least 4 texels of texel_m = {self.texel_m}, got {n:.3g}")
             require(n <= MAX_GRATING_TEXELS, "texel_m", f"gives {n:.3g} texels per period (at most {MAX_GRATING_TEXELS:,})")
+        if self.origin_m is not None:
+            try:
+                origin = tuple(float(v) for v in self.origin_m)
+            except (TypeError, ValueError):
+                raise ConfigError(f"origin_m: must be [x, y] in metres or null, got {self.origin_m!r}") from None
+            require(len(origin) == 2 and all(math.isfinite(v) and abs(v) <= 1e6 for v in origin), "origin_m",
+                    f"must be [x, y] in metres (finite, |v| <= 1e6) or null, got {self.origin_m!r}")  # fmt: skip
+            object.__setattr__(self, "origin_m", origin)
         if self.kind is TextureKind.IMAGE:
             require(self.file is not None, "file", "is required for kind: image")
             require(self.size_m is not None, "size_m", "is required for kind: image (x extent, y extent in metres)")
@@ -121,6 +131,8 @@ class GroundTexture:
         ty, tx = tile.shape
         self.origin_x_m = float(rng.uniform(0.0, tx * self.texel_m))
         self.origin_y_m = float(rng.uniform(0.0, ty * self.texel_y_m))
+        if config.origin_m is not None:  # a layout that must stay put (a bare patch at a known place)
+            self.origin_x_m, self.origin_y_m = -config.origin_m[0], -config.origin_m[1]
         # The renderer's layout: transposed (a run along y is contiguous, and one image row
         # sees one ground x) with the first texel repeated after the last along each axis.
         # Each column is padded to an odd number of 64-byte cache lines, so neighbouring

@@ -50,6 +50,7 @@ class FlyOptions:
     backend: str = "pymavlink"
     mode: str | None = None  # climb-rate | thrust (default: the config's law)
     arm: bool = False
+    land: bool = False  # hand back by landing (PX4 AUTO.LAND, ArduPilot LAND), not Hold / Loiter
     rate_hz: float | None = None  # default: the config's setpoint rate, at most one per frame
     duration_s: float | None = None
     out: Path | None = None
@@ -114,8 +115,8 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         recording.close()
         raise
     telemetry = VehicleTelemetry()
-    companion = Companion.build(loaded.model, companion_cfg, controller, cam, telemetry)
-    warm_up(Companion.build(loaded.model, companion_cfg, controller, cam), cam)  # compiled before any frame is due
+    companion = Companion.build(loaded.model, companion_cfg, controller, cam, telemetry, settings.confidence)
+    warm_up(Companion.build(loaded.model, companion_cfg, controller, cam, confidence=settings.confidence), cam)  # compiled before any frame is due
     guidance = Guidance(companion_cfg.cruise, law, controller.hover_thrust)
     session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm, connect_timeout_s=opts.connect_timeout_s)
     inbox = Inbox(telemetry, recording)
@@ -134,7 +135,8 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         else {}
     )
     clock = WallClock()
-    pilot = OffboardPilot(companion, link, guidance, telemetry, on_event=recording.event, camera=cam)
+    pilot = OffboardPilot(companion, link, guidance, telemetry, on_event=recording.event, camera=cam,
+                          supervisor=settings.supervisor, land=opts.land)  # fmt: skip
     loop = FlightLoop(pilot, source, clock, recording, duration_s=opts.duration_s, stop=stop)
     try:
         if not opts.quiet:

@@ -44,10 +44,20 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.frames import EndOfSource
 from avdm_common.mavwire import MemoryEndpoint, Wire
 from avdm_uav.companion import Companion, OffboardPilot
 from avdm_uav.control import ControlLaw, Phase, TerrainFollower
-from avdm_uav.flightloop import ABORTED, COMPANION_COLUMNS, NOT_PROCESSED, REASON_CODES, REASONS, FlightLoop, Inbox
+from avdm_uav.flightloop import (
+    ABORTED,
+    COMPANION_COLUMNS,
+    NOT_PROCESSED,
+    REASON_CODES,
+    REASONS,
+    FlightLoop,
+    Inbox,
+    loop_faults,
+)
 from avdm_uav.guidance import Guidance
 from avdm_uav.link.flight import MavlinkFlightLink
 from avdm_uav.link.session import OffboardSession, SessionConfig, State
@@ -184,13 +194,16 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
     source = _Progress(camera, progress) if progress is not None else camera
     loop = FlightLoop(pilot, source, camera, rec, hand_back_s=0.0, trace_capacity=vehicle.frames)
     try:
-        loop.run()
+        outcome = loop.run()
+        handed_back_at_s = camera.now_s() if pilot.hand_back_reason is not None else math.nan
+        _coast(camera, link)
     finally:
         if progress is not None:
             progress(vehicle.frames, vehicle.frames)
         record = rec.close() if rec is not None else None
     trace, reasons = merge_traces(vehicle.truth(), loop.trace.columns())
     f = companion.follower
+    sup = pilot.supervisor
     return FlightResult(
         scenario=flight.scenario,
         detector=companion.detector.name,
@@ -203,12 +216,30 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
         calibrated_at_s=f.calibrated_at_s,
         wall_s=time.perf_counter() - t_wall,
         aborted=_aborted(f.phase is Phase.ABORTED, link.state is State.FAILED, link.reason, link.activated_at_s),
+        handed_back=pilot.hand_back_reason,
+        handed_back_at_s=handed_back_at_s,
         extra={
             "offboard_at_s": link.activated_at_s,
+            "companion_end": outcome.end,
+            "ceiling_above_start_m": sup.ceiling_m - sup.start_altitude_m,
+            "faults": loop_faults(outcome, pilot),
             "setpoints_applied": float(vehicle.endpoint.setpoints_applied),
             **({"recording": record} if record is not None else {}),
         },
     )
+
+
+def _coast(camera: LockstepCamera, link: MavlinkFlightLink) -> None:
+    """After the companion has let go (the vision lost, calibration failed, the link failed), the
+    vehicle flies on with what its autopilot was last told, to the scenario's end: a lockstep
+    flight is judged on the whole flight, as a real one is. The link still carries our
+    heartbeat and the hand-back request; the companion processes no frame."""
+    while True:
+        try:
+            camera.read()
+        except EndOfSource:
+            return
+        link.service(camera.now_s())
 
 
 def _aborted(calibration_failed: bool, link_failed: bool, link_reason: str | None, offboard_at_s: float | None) -> str | None:

@@ -67,7 +67,7 @@ class ControllerConfig:
     min_thrust: float = 0.05
     max_thrust: float = 1.0
     # invalid estimates
-    hold_s: float = 0.5  # hold the last command this long, then level flight
+    hold_s: float = 0.5  # invalid estimates: the altitude held, phase 'holding' this long, then 'level'
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
 

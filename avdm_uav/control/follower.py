@@ -6,9 +6,15 @@ It knows nothing of JSBSim or sockets. Phases:
   estimate settles; then ``omega_set`` = the mean valid estimate over a short window.
 - ``following``: the error ``eps = omega - omega_set`` (omega smoothed by a Kalman filter
   when configured) drives the law; positive eps (the ground is closer) climbs.
-- ``holding``: the estimate is invalid (no texture, too little contrast, ...): the last
-  command computed from a valid estimate is held, never a NaN.
-- ``level``: invalid for longer than ``hold_s``: level flight until valid estimates return.
+- ``holding``: the estimate is invalid (no texture, too little contrast, ...): the altitude
+  is held (climb rate 0, or lift = weight), never the last command (it may be a descent: an
+  estimate that is not there must never drive one), never a NaN.
+- ``level``: invalid for longer than ``hold_s``: the same level flight, labelled so (the
+  companion's supervisor hands the vehicle back after ``vision_lost_s`` of it).
+
+A frame whose time is not finite is not a measurement: the filter is not touched and the
+command is level flight. A law whose output is not finite (a NaN that got in anyway) gives
+level flight and restarts the filter.
 - ``aborted``: calibration found no valid window within ``calibration.max_s``.
 """
 
@@ -98,6 +104,10 @@ class TerrainFollower:
     def update(self, estimate: Estimate, t_s: float, steady: bool = True) -> Command:
         """The command for time ``t_s`` given this frame's estimate; ``steady``: the flight is
         steady enough to calibrate on (at the cruise, not rotating; see ``guidance``)."""
+        if not math.isfinite(t_s):  # not a measurement: the filter and the timers never see it
+            self.invalid_reasons["timestamp-not-finite"] += 1
+            phase = self.phase if self.phase is not Phase.FOLLOWING else Phase.HOLDING
+            return self._level(t_s, phase, math.nan, "timestamp-not-finite")
         if self._t0 is None:
             self._t0 = t_s
         valid = estimate.valid and math.isfinite(estimate.omega_deg_s)
@@ -110,19 +120,31 @@ class TerrainFollower:
             return self._level(t_s, Phase.ABORTED, omega, "calibration-failed")
         if self.phase is Phase.CALIBRATING:
             return self._calibrate(estimate, valid, t_s, omega, steady)
-        if valid:
-            cmd = self._law(t_s, omega, rate)
-            self._last_command = cmd
-            self.phase = Phase.FOLLOWING
-            return cmd
+        if valid and math.isfinite(omega):
+            cmd = self._law(t_s, omega, rate if math.isfinite(rate) else 0.0)
+            if math.isfinite(cmd.climb_rate_m_s if cmd.law is ControlLaw.CLIMB_RATE else cmd.thrust_norm):
+                self._last_command = cmd
+                self.phase = Phase.FOLLOWING
+                return cmd
+            if self._filter is not None:
+                self._filter.reset()
+            valid = False
         reason = str(estimate.reason)
-        if t_s - self._last_valid_s <= self.config.hold_s and self._last_command is not None:
+        if t_s - self._last_valid_s <= self.config.hold_s:
             self.phase = Phase.HOLDING
-            last = self._last_command
-            return Command(t_s, last.law, last.climb_rate_m_s, last.thrust_norm, Phase.HOLDING, omega,
-                           self.omega_set_deg_s, math.nan, reason)  # fmt: skip
+            return self._level(t_s, Phase.HOLDING, omega, reason)
         self.phase = Phase.LEVEL
         return self._level(t_s, Phase.LEVEL, omega, reason)
+
+    def rebase(self) -> None:
+        """The camera's clock restarted: the timers and the filter were in the old one.
+        omega_set stays (the same ground, the same speed); calibration, if under way, starts again."""
+        self._t0 = None
+        self._steady_t0 = None
+        self._window_start, self._window, self._window_frames = None, [], 0
+        self._last_valid_s = -math.inf
+        if self._filter is not None:
+            self._filter.reset()
 
     def _smooth(self, z: float, t_s: float) -> tuple[float, float]:
         if self._filter is None:

@@ -56,7 +56,7 @@ class OmegaFilter:
         kf = self._kf
         assert kf is not None
         dt = t_s - self._t_s
-        if dt <= 0:
+        if not (math.isfinite(dt) and dt > 0):  # NaN passes "dt <= 0": it would poison F, Q and the state
             return
         if not math.isclose(dt, self._dt_s, rel_tol=1e-6):  # the matrices depend on dt only: reuse them
             kf.F = np.array([[1.0, dt], [0.0, 1.0]])
@@ -67,11 +67,15 @@ class OmegaFilter:
 
     def update(self, omega_deg_s: float, t_s: float) -> tuple[float, float]:
         """Fold in a measurement; returns (omega, d omega/dt) at t_s (plus the lead)."""
+        if not (math.isfinite(omega_deg_s) and math.isfinite(t_s)):
+            return self.output()
         if self._kf is None:
             self._start(omega_deg_s, t_s)
         else:
             self._advance(t_s)
             self._kf.update(np.array([omega_deg_s]))
+            if not np.isfinite(self._kf.x).all() or not np.isfinite(self._kf.P).all():
+                self._start(omega_deg_s, t_s)  # never carry a broken state on
         return self.output()
 
     def predict_to(self, t_s: float) -> tuple[float, float]:

@@ -22,6 +22,7 @@ class Invalid(enum.StrEnum):
     GAP = "frame-gap"  # frames were missed: delay lines refilled from this frame on
     RATE_MISMATCH = "frame-interval-too-short"  # frames arrive faster than the configured rate
     NO_FLOW = "no-flow"  # an optical-flow peer found nothing to track
+    NO_TEXTURE = "no-texture-above-noise"  # the companion's confidence: no texture along the motion axis above the noise
 
 
 @dataclass(frozen=True, slots=True)

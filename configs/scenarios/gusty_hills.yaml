@@ -80,7 +80,7 @@ controller:
   max_climb_m_s: 1.5
   max_descent_m_s: 1.0
   rho_n_per_deg_s: 0.04              # thrust law: newtons per deg/s (Table 1)
-  hold_s: 0.5                        # hold the last command this long on invalid estimates, then level
+  hold_s: 0.5                        # invalid estimates hold the altitude (never the last command): 'holding', then 'level'
   calibration:
     settle_s: 0.4                    # level flight before averaging
     window_s: 0.5                    # omega_set = mean over this window

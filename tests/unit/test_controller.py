@@ -86,13 +86,48 @@ def test_that_calibration_in_the_thrust_law_holds_lift_equal_to_weight() -> None
     assert f.update(est(250.0, 0), 0.0).thrust_norm == 0.42
 
 
-def test_that_an_invalid_estimate_holds_the_last_command_with_its_reason() -> None:
-    f, i = calibrated(dataclasses.replace(NO_KF, hold_s=0.1))
-    good = f.update(est(290.0, i), i * DT)
+def test_that_an_invalid_estimate_holds_the_altitude_not_the_last_command() -> None:
+    """Issue 11: the last command may be a descent; an estimate that is not there never drives one."""
+    for omega in (290.0, 200.0):  # a climb, then a descent, before the estimate goes
+        f, i = calibrated(dataclasses.replace(NO_KF, hold_s=0.1))
+        good = f.update(est(omega, i), i * DT)
+        assert good.climb_rate_m_s != 0.0
+        held = f.update(est(math.nan, i + 1, valid=False, reason=Invalid.LOW_CONTRAST), (i + 1) * DT)
+        assert held.phase is Phase.HOLDING and held.climb_rate_m_s == 0.0
+        assert held.reason == "low-contrast"
+
+
+def test_that_the_thrust_law_holds_lift_equal_to_weight_on_an_invalid_estimate() -> None:
+    cfg = dataclasses.replace(NO_KF, law=ControlLaw.THRUST, hover_thrust=0.42, hold_s=0.1)
+    f, i = calibrated(cfg)
+    assert f.update(est(200.0, i), i * DT).thrust_norm < 0.42
     held = f.update(est(math.nan, i + 1, valid=False, reason=Invalid.LOW_CONTRAST), (i + 1) * DT)
-    assert held.phase is Phase.HOLDING and held.climb_rate_m_s == good.climb_rate_m_s
-    assert held.reason == "low-contrast"
-    assert math.isfinite(held.climb_rate_m_s)
+    assert held.thrust_norm == 0.42
+
+
+def test_that_a_nan_timestamp_never_reaches_the_filter_or_the_command() -> None:
+    """Issue 11 item 2: dt = NaN passed ``dt <= 0``, the filter went NaN and the clamp gave full descent."""
+    f, i = calibrated(dataclasses.replace(NO_KF, kalman=dataclasses.replace(NO_KF.kalman, enabled=True)))
+    f.update(est(250.0, i), i * DT)
+    bad = f.update(est(250.0, i + 1), math.nan)
+    assert bad.climb_rate_m_s == 0.0 and bad.reason == "timestamp-not-finite"
+    for k in range(2, 30):
+        cmd = f.update(est(250.0, i + k), (i + k) * DT)
+        assert math.isfinite(cmd.climb_rate_m_s) and abs(cmd.climb_rate_m_s) < 0.05
+    assert cmd.phase is Phase.FOLLOWING and math.isfinite(cmd.omega_deg_s)
+
+
+def test_that_the_filter_ignores_non_finite_measurements_and_times() -> None:
+    from avdm_uav.control.smoothing import OmegaFilter
+
+    kf = OmegaFilter(dataclasses.replace(NO_KF.kalman, enabled=True))
+    kf.update(250.0, 0.0)
+    kf.update(250.0, 0.005)
+    kf.update(math.nan, 0.01)
+    kf.update(250.0, math.nan)
+    assert kf.predict_to(math.nan) == kf.output()
+    omega, rate = kf.update(251.0, 0.015)
+    assert math.isfinite(omega) and math.isfinite(rate) and abs(omega - 250.5) < 2.0
 
 
 def test_that_a_long_run_of_invalid_estimates_levels_off_then_recovers() -> None:

@@ -1,0 +1,301 @@
+"""The supervisor: what the vehicle is told when the vision, the camera or the data go wrong.
+
+Pure logic, like the controller: given the loop's clock, what each frame gave (or that none
+came), the controller's command, the guidance's setpoint and the vehicle's telemetry, it
+returns the setpoint that goes out and, when it is time, the reason to hand the vehicle back.
+Both flight links (pymavlink, MAVSDK) fly what it returns; the link itself stops streaming
+when the autopilot's heartbeat is lost (``avdm_uav.link.session``).
+
+Rules (``SupervisorConfig``):
+
+- **No frame** for ``frame_timeout_s`` (a stalled or frozen camera, a dead stream): brake to a
+  hover at the current altitude (a zero velocity setpoint, whatever the law). Still none after
+  ``vision_lost_s``: hand the vehicle back (Hold / Loiter) and stop streaming. A frame whose
+  timestamp is rejected (``FrameClock``) is no frame.
+- **No usable vision** while following (invalid or low-confidence estimates): the altitude is
+  held (vz = 0, never the last command: that may be a descent) and the cruise goes on, so a
+  short bare patch is crossed (braking would end the motion the vision needs to come back);
+  for ``vision_lost_s`` in a row: brake and hand back.
+- **Vision not answering to height**: a climb at the controller's limit that has risen
+  ``2 h`` (h = v / omega, the height the vision claimed when it began) should have cut omega to
+  a third; if omega has not fallen by even ``unanswered_fall`` (15 %), the vision sees
+  something that is not the ground (noise, a smear, a lens flare): brake (hover at this
+  altitude), then hand back after ``vision_lost_s``. A real slope as steep as the climb limit
+  for 2 h would look the same: braking is what keeps the vehicle off it too.
+- **Ceiling**: never above ``max_altitude_above_start_m`` over the altitude where the
+  companion took the vehicle over (the ground, for a take-off); null: 3 x the calibration
+  height h_cal = v / omega_set above the ground under the calibration (``alt_cal + 2 h_cal``).
+  Climbs are cut to ``(ceiling - altitude) / 1 s``; a thrust-law climb near it becomes a
+  velocity setpoint.
+- **Non-finite anything** (a NaN in the estimate, the filter or the command): never a
+  setpoint: the altitude is held and the event counted.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+from avdm_common.configio import require
+from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityBodySetpoint, VelocityNedSetpoint
+from avdm_uav.control import Command, ControlLaw, ControllerConfig, Phase
+from avdm_uav.model import Estimate
+
+CEILING_TIME_S = 1.0  # climbs are cut to the distance left to the ceiling per this time
+CEILING_CALIBRATION_FACTOR = 3.0  # the default ceiling: this many calibration heights above the ground
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    frame_timeout_s: float = 0.5  # no frame (or no usable vision) this long: brake to a hover
+    vision_lost_s: float = 2.0  # ... this long: hand the vehicle back (Hold / Loiter) and stop streaming
+    max_altitude_above_start_m: float | None = None  # null: 3 x the calibration height above the ground
+    unanswered_climb_heights: float = 2.0  # a limit climb of this many vision heights ...
+    unanswered_fall: float = 0.15  # ... must cut omega by at least this fraction (it should by 2/3)
+    limit_fraction: float = 0.8  # a command at this fraction of the law's maximum climb is "at the limit"
+
+    def __post_init__(self) -> None:
+        for name in ("frame_timeout_s", "vision_lost_s", "unanswered_climb_heights", "unanswered_fall", "limit_fraction"):
+            v = getattr(self, name)
+            require(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, f"must be a finite number > 0, got {v!r}")
+        require(self.vision_lost_s >= self.frame_timeout_s, "vision_lost_s", "must be >= frame_timeout_s")
+        require(
+            self.unanswered_fall < 1.0 and self.limit_fraction <= 1.0, "unanswered_fall", "must be < 1 (and limit_fraction <= 1)"
+        )
+        m = self.max_altitude_above_start_m
+        require(m is None or (isinstance(m, (int, float)) and math.isfinite(m) and m > 0), "max_altitude_above_start_m",
+                f"must be a finite height > 0 in metres, or null (3 x the calibration height), got {m!r}")  # fmt: skip
+
+
+class Guard(enum.StrEnum):
+    """What the supervisor is doing (the trace's ``guard`` column, ``GUARD_CODES``)."""
+
+    NOMINAL = "nominal"  # the guidance's setpoint goes out (maybe with its climb cut at the ceiling)
+    HOLDING = "holding"  # no usable vision for a moment: the altitude held, the cruise on
+    BRAKING = "braking"  # no frame / no vision / vision not answering: a hover at this altitude
+    HANDED_BACK = "handed-back"  # the vehicle was handed back; nothing more is streamed
+
+
+GUARD_CODES = {g: i for i, g in enumerate(Guard)}
+
+
+@dataclass
+class SupervisorStats:
+    brakes: int = 0  # times it braked
+    stale_periods: int = 0  # periods of frame_timeout_s or more without a frame
+    longest_gap_s: float = 0.0  # the longest time without a frame while flying
+    vision_gaps: int = 0  # periods of frame_timeout_s or more without usable vision while following
+    ceiling_cuts: int = 0  # setpoints whose climb the ceiling cut
+    non_finite: int = 0  # setpoints with a NaN / inf that were replaced by a hold
+    unanswered_climbs: int = 0
+    events: list[tuple[float, str]] = field(default_factory=list)
+
+
+class Supervisor:
+    """Owns what goes out when things go wrong; see the module docstring."""
+
+    def __init__(self, config: SupervisorConfig, controller: ControllerConfig) -> None:
+        self.config = config
+        self.controller = controller
+        self.stats = SupervisorStats()
+        self.guard = Guard.NOMINAL
+        self.hand_back_reason: str | None = None
+        self.start_altitude_m = math.nan  # where the companion took over (the ground for a take-off)
+        self.ceiling_m = math.nan  # altitude (up, the local frame) it never climbs past; NaN: none yet
+        self._last_frame_s = math.nan  # the loop's clock at the last accepted frame
+        self._last_vision_s = math.nan  # ... at the last usable estimate while following
+        self._stale = False
+        self._vision_gap = False
+        self._climb: tuple[float, float, float] | None = None  # (altitude, omega, vision height) at a limit climb's start
+        self._brake_since_s = math.nan
+        self._brake_reason = ""
+        self._why = ""
+        self._resume = False  # braked for a missing camera: hold the altitude until the cruise is steady again
+
+    # -- inputs -------------------------------------------------------------------------
+    def start(self, now_s: float, altitude_m: float) -> None:
+        """The companion has the vehicle (or the loop starts): the frame timers run from now."""
+        self._last_frame_s = now_s
+        self._last_vision_s = now_s
+        self.start_altitude_m = altitude_m
+        self.ceiling_m = math.nan
+        m = self.config.max_altitude_above_start_m
+        if m is not None and math.isfinite(altitude_m):
+            self.ceiling_m = altitude_m + m
+
+    def calibrated(self, omega_set_deg_s: float, speed_m_s: float, altitude_m: float) -> None:
+        """omega_set is known: the default ceiling is 3 calibration heights above the ground."""
+        if self.config.max_altitude_above_start_m is not None:
+            if not math.isfinite(self.ceiling_m) and math.isfinite(altitude_m):
+                self.ceiling_m = altitude_m + self.config.max_altitude_above_start_m
+            return
+        h_cal = vision_height_m(speed_m_s, omega_set_deg_s)
+        if math.isfinite(h_cal) and math.isfinite(altitude_m):
+            self.ceiling_m = altitude_m + (CEILING_CALIBRATION_FACTOR - 1.0) * h_cal
+
+    def _event(self, now_s: float, text: str) -> None:
+        self.stats.events.append((now_s, text))
+        if len(self.stats.events) > 1000:
+            del self.stats.events[:500]
+
+    # -- the verbs --------------------------------------------------------------------------
+    def on_frame(self, now_s: float, estimate: Estimate, command: Command, setpoint: Setpoint, altitude_m: float,
+                 speed_m_s: float, hold: Setpoint, steady: bool = True) -> Setpoint:  # fmt: skip
+        """A frame was processed at ``now_s``: the setpoint to send. ``setpoint`` is the
+        guidance's for ``command``; ``hold`` the guidance's altitude hold with the cruise
+        (vz = 0); ``steady``: the cruise is steady (after a brake, the altitude is held until it
+        is: omega is regulated at the cruise speed, and the acceleration back to it reads as a
+        climb of the ground)."""
+        if self.guard is Guard.HANDED_BACK:
+            return brake_setpoint(setpoint)
+        gap = now_s - self._last_frame_s if math.isfinite(self._last_frame_s) else 0.0
+        self.stats.longest_gap_s = max(self.stats.longest_gap_s, gap)
+        self._last_frame_s = now_s
+        self._stale = False
+        following = command.phase in (Phase.FOLLOWING, Phase.HOLDING, Phase.LEVEL)
+        usable = estimate.valid and math.isfinite(estimate.omega_deg_s) and command.phase is Phase.FOLLOWING
+        if usable or not following:
+            self._last_vision_s = now_s
+            self._vision_gap = False
+        if self.guard is Guard.BRAKING and self._brake_reason == "unanswered":
+            return self._braking(now_s, setpoint)
+        if following and math.isfinite(self._last_vision_s):
+            blind_s = now_s - self._last_vision_s
+            if blind_s >= self.config.frame_timeout_s and not self._vision_gap:
+                self._vision_gap = True
+                self.stats.vision_gaps += 1
+                self._event(now_s, f"no usable vision for {blind_s:.2f} s: holding the altitude")
+            if blind_s >= self.config.vision_lost_s:
+                self._hand_back(now_s, f"vision lost: no usable estimate for {blind_s:.2f} s")
+                return brake_setpoint(setpoint)
+        if self.guard is Guard.BRAKING:
+            self._event(now_s, "frames back: the cruise again, the altitude held until it is steady")
+            self._resume = True
+        self.guard = Guard.NOMINAL
+        out = setpoint
+        if self._resume and steady:
+            self._resume = False
+        if (not usable or self._resume) and following:
+            self.guard = Guard.HOLDING
+            out = hold
+        if not setpoint_finite(out):
+            self.stats.non_finite += 1
+            out = hold if setpoint_finite(hold) else brake_setpoint(setpoint)
+        if usable and self._unanswered(now_s, command, estimate, altitude_m, speed_m_s):
+            return self._brake(
+                now_s, setpoint, "the vision is not answering to height: a limit climb did not lower omega", "unanswered"
+            )
+        return self._ceiling(out, hold, altitude_m)
+
+    def tick(self, now_s: float, active: bool, setpoint: Setpoint) -> Setpoint | None:
+        """No frame this time round: the setpoint to hold instead, or None (keep the current one)."""
+        if not active or self.guard is Guard.HANDED_BACK or not math.isfinite(self._last_frame_s):
+            return None
+        gap = now_s - self._last_frame_s
+        if gap < self.config.frame_timeout_s:
+            return None if self.guard is not Guard.BRAKING else self._braking(now_s, setpoint)
+        if not self._stale:
+            self._stale = True
+            self.stats.stale_periods += 1
+        self.stats.longest_gap_s = max(self.stats.longest_gap_s, gap)
+        return self._brake(now_s, setpoint, f"no frame for {gap:.2f} s", "frame")
+
+    # -- helpers ----------------------------------------------------------------------------
+    def _brake(self, now_s: float, setpoint: Setpoint, why: str, kind: str) -> Setpoint:
+        if self.guard is not Guard.BRAKING:
+            self.guard = Guard.BRAKING
+            self.stats.brakes += 1
+            self._brake_since_s = now_s
+            self._brake_reason = kind
+            self._event(now_s, f"brake to a hover: {why}")
+        self._why = why
+        return self._braking(now_s, setpoint)
+
+    def _braking(self, now_s: float, setpoint: Setpoint) -> Setpoint:
+        c = self.config
+        if self._brake_reason == "frame":
+            lost = now_s - self._last_frame_s >= c.vision_lost_s
+        else:  # the vision did not answer: brake, then hand back
+            lost = now_s - self._brake_since_s >= c.vision_lost_s - c.frame_timeout_s
+        if lost:
+            self._hand_back(now_s, f"vision lost: {self._why}")
+        return brake_setpoint(setpoint)
+
+    def _hand_back(self, now_s: float, reason: str) -> None:
+        self.guard = Guard.HANDED_BACK
+        self.hand_back_reason = reason
+        self._event(now_s, f"hand back: {reason}")
+
+    def _unanswered(self, now_s: float, command: Command, estimate: Estimate, altitude_m: float, speed_m_s: float) -> bool:
+        c, k = self.config, self.controller
+        if k.law is ControlLaw.CLIMB_RATE:
+            at_limit = command.climb_rate_m_s >= c.limit_fraction * k.max_climb_m_s
+        else:
+            at_limit = command.thrust_norm >= k.hover_thrust + c.limit_fraction * (k.max_thrust - k.hover_thrust)
+        omega = command.omega_deg_s
+        if not (at_limit and math.isfinite(altitude_m) and math.isfinite(omega) and omega > 0):
+            self._climb = None
+            return False
+        if self._climb is None:
+            h = vision_height_m(speed_m_s, omega)
+            if math.isfinite(h):
+                self._climb = (altitude_m, omega, h)
+            return False
+        alt0, omega0, h0 = self._climb
+        if altitude_m - alt0 < c.unanswered_climb_heights * h0:
+            return False
+        self._climb = None
+        if omega > (1.0 - c.unanswered_fall) * omega0:
+            self.stats.unanswered_climbs += 1
+            return True
+        return False
+
+    def _ceiling(self, out: Setpoint, hold: Setpoint, altitude_m: float) -> Setpoint:
+        if not (math.isfinite(self.ceiling_m) and math.isfinite(altitude_m)):
+            return out
+        room_m_s = max(0.0, (self.ceiling_m - altitude_m) / CEILING_TIME_S)
+        if isinstance(out, (VelocityNedSetpoint, VelocityBodySetpoint)):
+            if -out.down_m_s > room_m_s:
+                self.stats.ceiling_cuts += 1
+                return _with_down(out, -room_m_s)
+            return out
+        # the thrust law: a climb near the ceiling becomes the hold's velocity setpoint
+        if (
+            out.thrust_norm > self.controller.hover_thrust
+            and self.ceiling_m - altitude_m < 0.5
+            and isinstance(hold, (VelocityNedSetpoint, VelocityBodySetpoint))
+        ):
+            self.stats.ceiling_cuts += 1
+            return _with_down(hold, -min(room_m_s, self.controller.max_climb_m_s))
+        return out
+
+
+def _with_down(sp: VelocityNedSetpoint | VelocityBodySetpoint, down_m_s: float) -> Setpoint:
+    if isinstance(sp, VelocityNedSetpoint):
+        return VelocityNedSetpoint(sp.north_m_s, sp.east_m_s, down_m_s, sp.yaw_deg, sp.yaw_rate_deg_s)
+    return VelocityBodySetpoint(sp.forward_m_s, sp.right_m_s, down_m_s, sp.yaw_deg, sp.yaw_rate_deg_s)
+
+
+def vision_height_m(speed_m_s: float, omega_deg_s: float) -> float:
+    """The height the vision implies: h = v / omega (NaN without a speed or a positive omega)."""
+    if not (math.isfinite(speed_m_s) and math.isfinite(omega_deg_s) and omega_deg_s > 0 and speed_m_s > 0):
+        return math.nan
+    return speed_m_s / math.radians(omega_deg_s)
+
+
+def brake_setpoint(setpoint: Setpoint) -> VelocityNedSetpoint:
+    """A hover at the current altitude: zero velocity, the heading kept if the setpoint had one."""
+    yaw = setpoint.yaw_deg if isinstance(setpoint, VelocityNedSetpoint) and setpoint.yaw_deg is not None else None
+    return VelocityNedSetpoint(0.0, 0.0, 0.0, yaw_deg=yaw if yaw is not None and math.isfinite(yaw) else None)
+
+
+def setpoint_finite(sp: Setpoint) -> bool:
+    """Every controlled value of ``sp`` finite."""
+    if isinstance(sp, AttitudeSetpoint):
+        values = [sp.thrust_norm, *(sp.q_wxyz or ()), *(r for r in (sp.body_rates_rad_s or ()) if r is not None)]
+    elif isinstance(sp, VelocityNedSetpoint):
+        values = [v for v in (sp.north_m_s, sp.east_m_s, sp.down_m_s, sp.yaw_deg, sp.yaw_rate_deg_s) if v is not None]
+    else:
+        values = [v for v in (sp.forward_m_s, sp.right_m_s, sp.down_m_s, sp.yaw_deg, sp.yaw_rate_deg_s) if v is not None]
+    return all(math.isfinite(v) for v in values)
