@@ -182,6 +182,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
         backend=args.backend,
         mode=args.mode,
         arm=args.arm,
+        land=args.land,
         rate_hz=args.rate,
         duration_s=args.duration,
         out=args.out,
@@ -288,7 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fl.add_argument("--mode", choices=("climb-rate", "thrust"), default=None, help="the control law (default: the config's)")
     fl.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
-    fl.add_argument("--arm", action="store_true", help="arm the vehicle if it is not armed")
+    fl.add_argument("--arm", action="store_true",
+                    help="arm the vehicle if it is not armed; on the ground it takes off to companion.takeoff_height_m first")  # fmt: skip
+    fl.add_argument("--land", action="store_true", help="hand back by landing (PX4 AUTO.LAND, ArduPilot LAND), not Hold / Loiter")
     fl.add_argument(
         "--rate", type=_number(0, 1000, "Hz"), default=None, help="setpoints per second (default 20, at most one per frame)"
     )

@@ -48,6 +48,8 @@ class CompanionConfig:
     derotation: bool = True  # remove the vehicle's own rotation (body rates over MAVLink) from the estimate
     camera_latency_s: float = 0.0  # a frame's timestamp minus its exposure time (0: it carries its exposure time)
     cruise_steps: tuple[tuple[float, float], ...] = ()  # [[seconds after take-over, speed m/s], ...]: a speed programme
+    takeoff_height_m: float = 0.75  # a vehicle taken over on the ground climbs this high, hovers, then cruises
+    takeoff_climb_m_s: float = 0.5  # ... at this rate
 
     def __post_init__(self) -> None:
         require(self.roi_rows is None or self.roi_rows >= 8, "roi_rows", "must be >= 8 (or null for all rows)")
@@ -71,6 +73,10 @@ class CompanionConfig:
             require(math.isfinite(at_s) and at_s >= 0 and math.isfinite(speed) and 0 <= speed <= 20, "cruise_steps",
                     f"each step is [seconds after take-over >= 0, speed in [0, 20] m/s], got {[at_s, speed]}")  # fmt: skip
         require(list(steps) == sorted(steps), "cruise_steps", "must be in time order")
+        require(math.isfinite(self.takeoff_height_m) and 0.2 <= self.takeoff_height_m <= 100.0, "takeoff_height_m",
+                f"must be in [0.2, 100] m, got {self.takeoff_height_m}")  # fmt: skip
+        require(math.isfinite(self.takeoff_climb_m_s) and 0.1 <= self.takeoff_climb_m_s <= 3.0, "takeoff_climb_m_s",
+                f"must be in [0.1, 3] m/s, got {self.takeoff_climb_m_s}")  # fmt: skip
         object.__setattr__(self, "cruise_steps", steps)
 
     @property
@@ -205,6 +211,63 @@ class Companion:
         return est, self.follower.update(est, t_s, steady)
 
 
+class Takeoff:
+    """From the ground to a steady hover at ``height_m``, by velocity setpoints (PX4's offboard
+    take-off: a climb asked of a landed, armed vehicle), before any cruise or calibration: a
+    vehicle on the ground sees no motion, and calibrating there reads the decoder's ceiling.
+
+    Climb at ``climb_m_s`` until the altitude is ``height_m`` above where it started (slowing
+    over the last 0.3 m), then hover until it is steady (speed under 0.2 m/s, climb under
+    0.1 m/s, body rates under 10 deg/s) for ``SETTLE_S``. Not off the ground (``in_air`` and
+    0.1 m up) within ``TIMEOUT_S``: failed (a disarmed vehicle, a broken motor)."""
+
+    SETTLE_S = 1.0
+    TIMEOUT_S = 20.0
+
+    def __init__(self, height_m: float, climb_m_s: float, ground_altitude_m: float, now_s: float) -> None:
+        self.height_m = height_m
+        self.climb_m_s = climb_m_s
+        self.ground_altitude_m = ground_altitude_m
+        self.started_s = now_s
+        self.airborne = False
+        self._steady_since_s = math.nan
+        self.done = False
+        self.failed: str | None = None
+
+    def setpoint(self, telemetry: VehicleTelemetry, in_air: bool | None, now_s: float) -> Setpoint:
+        from avdm_common.setpoints import VelocityNedSetpoint
+
+        alt = telemetry.altitude_m
+        if not math.isfinite(self.ground_altitude_m) and math.isfinite(alt):
+            self.ground_altitude_m = alt
+        up_m = alt - self.ground_altitude_m if math.isfinite(alt) and math.isfinite(self.ground_altitude_m) else math.nan
+        if not self.airborne and in_air is not False and math.isfinite(up_m) and up_m > 0.1:
+            self.airborne = True
+        if not self.airborne and now_s - self.started_s > self.TIMEOUT_S:
+            self.failed = f"the vehicle did not take off within {self.TIMEOUT_S:g} s (armed? in OFFBOARD?)"
+        left_m = self.height_m - up_m if math.isfinite(up_m) else self.height_m
+        climb = min(self.climb_m_s, max(0.0, left_m / 0.3 * self.climb_m_s)) if left_m > 0.02 else 0.0
+        if not self.airborne:
+            climb = self.climb_m_s  # off the ground first
+        vn, ve, vd = telemetry.velocity_ned_m_s
+        rates = telemetry.rates[-1] if telemetry.rates else None
+        calm = (
+            self.airborne
+            and left_m <= 0.05
+            and math.isfinite(vn)
+            and math.hypot(vn, ve) < 0.2
+            and abs(vd) < 0.1
+            and (rates is None or max(abs(rates.p_rad_s), abs(rates.q_rad_s), abs(rates.r_rad_s)) < math.radians(10.0))
+        )
+        if not calm:
+            self._steady_since_s = math.nan
+        elif not math.isfinite(self._steady_since_s):
+            self._steady_since_s = now_s
+        elif now_s - self._steady_since_s >= self.SETTLE_S:
+            self.done = True
+        return VelocityNedSetpoint(0.0, 0.0, -climb)
+
+
 FOLLOWER_RESET = "follower reset: calibration starts"  # the event logged when the controller is reset
 
 
@@ -236,7 +299,7 @@ class OffboardPilot:
     def __init__(self, companion: Companion, link: FlightLink, guidance: Guidance, telemetry: VehicleTelemetry,
                  on_event: Callable[[float, str], None] | None = None, steady: SteadyConfig | None = None,
                  camera: CameraGeometry | None = None, supervisor: SupervisorConfig | None = None,
-                 land: bool = False) -> None:  # fmt: skip
+                 land: bool = False, takeoff: CompanionConfig | None = None) -> None:  # fmt: skip
         self.companion = companion
         self.link = link
         self.guidance = guidance
@@ -247,6 +310,7 @@ class OffboardPilot:
         self.supervisor = Supervisor(supervisor if supervisor is not None else SupervisorConfig(), c)
         self.frame_clock = FrameClock()
         self.land = land  # hand back by landing, not Hold / Loiter
+        self.companion_config = takeoff if takeoff is not None else CompanionConfig()
         self.following = False
         self.on_event = on_event
         self._link_state = str(link.state)
@@ -259,6 +323,8 @@ class OffboardPilot:
         self._events_seen = 0
         self._rejected_logged: dict[str, int] = {}
         self._timers_started = False
+        self.takeoff: Takeoff | None = None  # under way while not None and not done
+        self.took_off = False
 
     @property
     def hand_back_reason(self) -> str | None:
@@ -280,13 +346,24 @@ class OffboardPilot:
         active = link.active
         if not active and self.following:  # lost (the link, a mode change): calibrate again when it is back
             self.following = False
+            self.takeoff = None
         return active
 
     def _take_over(self, t_s: float, now_s: float) -> None:
+        if self.link.vehicle.in_air is False and not self.took_off:  # on the ground: take off first
+            c = self.companion_config
+            self.takeoff = Takeoff(c.takeoff_height_m, c.takeoff_climb_m_s, self.telemetry.altitude_m, now_s)
+            self.supervisor.start(now_s, self.telemetry.altitude_m)  # the start is the ground
+            self.following = True
+            self._event(t_s, f"on the ground: take off to {c.takeoff_height_m:g} m, hover, then cruise")
+            return
+        self._start_cruise(t_s, now_s, self.telemetry.altitude_m)
+
+    def _start_cruise(self, t_s: float, now_s: float, start_altitude_m: float) -> None:
         self.companion.follower.reset()  # calibration starts once the vehicle is ours
         self.guidance.take_over(self.telemetry.heading_deg, t_s)
         self.steady.reset()
-        self.supervisor.start(now_s, self.telemetry.altitude_m)
+        self.supervisor.start(now_s, start_altitude_m)
         self._centred = False
         self._calibrated = False
         self.following = True
@@ -324,7 +401,20 @@ class OffboardPilot:
             self._follow_nadir(t_s)
         est, cmd = self.companion.on_frame(frame, t_s, steady)
         sup = self.supervisor
-        if active:
+        if active and self.takeoff is not None:
+            to = self.takeoff
+            setpoint = to.setpoint(self.telemetry, self.link.vehicle.in_air, now_s)
+            if to.failed is not None and sup.hand_back_reason is None:
+                sup.hand_back_reason = f"take-off failed: {to.failed}"
+            if to.done:
+                self.takeoff, self.took_off = None, True
+                self._event(
+                    t_s, f"airborne and steady at {self.telemetry.altitude_m - to.ground_altitude_m:.2f} m: the cruise starts"
+                )
+                self._start_cruise(t_s, now_s, to.ground_altitude_m)
+            cmd = self.neutral
+            setpoint = sup.on_frame(now_s, est, cmd, setpoint, self.telemetry.altitude_m, 0.0, setpoint, False)
+        elif active:
             tel = self.telemetry
             altitude_m = tel.altitude_m
             speed = tel.ground_speed_m_s if math.isfinite(tel.ground_speed_m_s) else self.guidance.speed_m_s

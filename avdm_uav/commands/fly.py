@@ -13,6 +13,7 @@ import json
 import math
 import signal
 import statistics
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -29,7 +30,7 @@ from avdm_uav.camera_sources import open_source
 from avdm_uav.companion import Companion, OffboardPilot
 from avdm_uav.control import ControlLaw
 from avdm_uav.cpu import reaped_children_cpu_s
-from avdm_uav.flightloop import FlightLoop, Inbox, LoopOutcome, StopFlag, WallClock
+from avdm_uav.flightloop import FlightLoop, Inbox, LoopOutcome, StopFlag, WallClock, loop_faults
 from avdm_uav.guidance import Guidance
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.link.flight import FlightLink, open_link
@@ -116,7 +117,9 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         raise
     telemetry = VehicleTelemetry()
     companion = Companion.build(loaded.model, companion_cfg, controller, cam, telemetry, settings.confidence)
-    warm_up(Companion.build(loaded.model, companion_cfg, controller, cam, confidence=settings.confidence), cam)  # compiled before any frame is due
+    warm_up(
+        Companion.build(loaded.model, companion_cfg, controller, cam, confidence=settings.confidence), cam
+    )  # compiled before any frame is due
     guidance = Guidance(companion_cfg.cruise, law, controller.hover_thrust)
     session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm, connect_timeout_s=opts.connect_timeout_s)
     inbox = Inbox(telemetry, recording)
@@ -136,7 +139,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     )
     clock = WallClock()
     pilot = OffboardPilot(companion, link, guidance, telemetry, on_event=recording.event, camera=cam,
-                          supervisor=settings.supervisor, land=opts.land)  # fmt: skip
+                          supervisor=settings.supervisor, land=opts.land, takeoff=companion_cfg)  # fmt: skip
     loop = FlightLoop(pilot, source, clock, recording, duration_s=opts.duration_s, stop=stop)
     try:
         if not opts.quiet:
@@ -156,6 +159,10 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "camera": source.description,
         "law": str(law),
         "end": outcome.end,
+        "vision_lost": pilot.hand_back_reason is not None and pilot.hand_back_reason.startswith("vision lost"),
+        "handed_back": pilot.hand_back_reason,
+        "ceiling_above_start_m": pilot.supervisor.ceiling_m - pilot.supervisor.start_altitude_m,
+        "faults": loop_faults(outcome, pilot),
         "link_state": str(link.state),
         "link_reason": link.reason,
         "autopilot": str(link.vehicle.autopilot),
@@ -178,12 +185,16 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "cpu": cpu_use(outcome, reaped_children_cpu_s()),
     }
     summary = json_safe(summary)  # NaN (not measured) is None, in the file and for callers
-    (out / "fly_summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     trace = loop.trace.columns()
-    write_csv(out / TRACE_NAME, trace)
-    if not opts.quiet:
+    if not opts.quiet:  # first: a full disk must not cost the user the summary
         print(one_paragraph(summary))
         print(f"recorded {rec['mcap']} and {rec['tlog']}" + (f"; {rec['error']}" if rec["error"] else ""))
+    for name, write in (("fly_summary.json", lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")),
+                        (TRACE_NAME, lambda p: write_csv(p, trace))):  # fmt: skip
+        try:
+            write(out / name)
+        except OSError as exc:  # the flight is over and handed back; say what could not be kept
+            print(f"fly: could not write {out / name}: {exc.strerror or exc}", file=sys.stderr)
     return FlyResult(summary, trace)
 
 
@@ -229,10 +240,21 @@ def one_paragraph(s: dict[str, Any]) -> str:
         return "n/a" if v is None else f"{v:.2f} ms"
 
     omega = "n/a" if s["omega_set_deg_s"] is None else f"{s['omega_set_deg_s']:.1f} deg/s"
+    f = s.get("faults") or {}
+    faults = [f"{f[k]} {label}" for k, label in (("stale_periods", "stale periods"), ("frame_gaps", "frame gaps"),
+              ("malformed_frames", "malformed frames"), ("brakes", "brakes"), ("ceiling_cuts", "climbs cut at the ceiling"),
+              ("non_finite_setpoints", "non-finite setpoints")) if f.get(k)]  # fmt: skip
+    rejected = sum((f.get("rejected_timestamps") or {}).values())
+    if rejected:
+        faults.append(f"{rejected} frame times not believed")
+    garbage = sum(v for k, v in (f.get("mavlink") or {}).items() if k not in ("link_losses",))
+    if garbage:
+        faults.append(f"{garbage} MAVLink packets ignored")
+    head = "VISION LOST: " if s.get("vision_lost") else ""
     return (
-        f"fly ({s['backend']}, {s['autopilot']}): {s['end']}; link {s['link_state']}"
+        f"fly ({s['backend']}, {s['autopilot']}): {head}{s['end']}; link {s['link_state']}"
         + (f" ({s['link_reason']})" if s["link_reason"] else "")
         + f". {s['frames']} frames ({s['frames_dropped']} dropped), {s['setpoints']} setpoints at {s['setpoint_rate_hz']:g} Hz; "
         f"omega_set {omega}; frame-to-setpoint latency median {ms(s['latency_median_ms'])}, "
-        f"p99 {ms(s['latency_p99_ms'])}; {s['wall_s']:.1f} s."
+        f"p99 {ms(s['latency_p99_ms'])}; {s['wall_s']:.1f} s." + (f" Faults: {', '.join(faults)}." if faults else "")
     )

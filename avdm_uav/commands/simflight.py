@@ -153,7 +153,7 @@ class _Progress:
 
     def read(self, timeout_s: float = 0.0) -> Any:
         f = self.camera.read(timeout_s)
-        if f.index % 200 == 0:
+        if f is not None and f.index % 200 == 0:  # None: a stalled camera delivered nothing this step
             self.progress(f.index, self.camera.vehicle.frames)
         return f
 
@@ -180,7 +180,8 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
                                EndpointConfig(personality=personality))  # fmt: skip
     camera = LockstepCamera(vehicle)
     rec = recording(_SimulationTime(camera)) if recording is not None else None
-    session_cfg = SessionConfig(setpoint_rate_hz=loaded.setpoint_rate_hz)
+    # a vehicle on the ground is armed by the companion (fly --arm), which then takes off
+    session_cfg = SessionConfig(setpoint_rate_hz=loaded.setpoint_rate_hz, arm=flight.scenario.config.start_landed)
     port = MemoryEndpoint(Wire(session_cfg.system_id, session_cfg.component_id), to_vehicle, to_companion,
                           tlog=rec.tlog if rec is not None else None)  # fmt: skip
     law = settings.controller.law
@@ -190,7 +191,7 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
     companion = make_companion(flight, vehicle, telemetry)
     pilot = OffboardPilot(companion, link, guidance, telemetry, rec.event if rec is not None else None,
                           camera=settings.camera if flight.detector != ORACLE else None,
-                          supervisor=settings.supervisor)  # fmt: skip
+                          supervisor=settings.supervisor, takeoff=settings.companion)  # fmt: skip
     source = _Progress(camera, progress) if progress is not None else camera
     loop = FlightLoop(pilot, source, camera, rec, hand_back_s=0.0, trace_capacity=vehicle.frames)
     try:
@@ -341,6 +342,8 @@ def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", auto
     py = sys.executable
     fly_cmd = [py, "-m", "avdm_uav.cli", "fly", "--connect", connect, "--camera", frames_addr, "--config", str(scenario.path),
                "--backend", backend, "--out", str(out / "companion"), "--duration", str(duration / speed + 30.0)]  # fmt: skip
+    if scenario.config.start_landed:
+        fly_cmd.append("--arm")  # on the ground: arm, take off, then cruise
     if flight.detector != flight.settings.settings.companion.detector:
         raise ValueError(f"a real-time flight flies the scenario's detector ({flight.settings.settings.companion.detector})")
     sim_cmd = [py, "-m", "sim_bridge.cli", "serve", str(scenario.path), "--mavlink", f"udpout:127.0.0.1:{udp}", "--frames",
