@@ -183,6 +183,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
         mode=args.mode,
         arm=args.arm,
         land=args.land,
+        vehicle_system_id=args.vehicle_sysid,
+        vehicle_address=args.vehicle_address,
         rate_hz=args.rate,
         duration_s=args.duration,
         out=args.out,
@@ -292,6 +294,14 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--arm", action="store_true",
                     help="arm the vehicle if it is not armed; on the ground it takes off to companion.takeoff_height_m first")  # fmt: skip
     fl.add_argument("--land", action="store_true", help="hand back by landing (PX4 AUTO.LAND, ArduPilot LAND), not Hold / Loiter")
+    fl.add_argument(
+        "--vehicle-sysid",
+        type=_whole(1, 255),
+        default=None,
+        help="fly only this MAVLink system id (default: the first autopilot heard; others are ignored and counted)",
+    )
+    fl.add_argument("--vehicle-address", default=None, metavar="HOST:PORT",
+                    help="UDP: talk only to this address (default: the first autopilot heartbeat's)")  # fmt: skip
     fl.add_argument(
         "--rate", type=_number(0, 1000, "Hz"), default=None, help="setpoints per second (default 20, at most one per frame)"
     )

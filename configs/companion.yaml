@@ -20,6 +20,22 @@ companion:
   derotation: true          # remove the vehicle's rotation (ATTITUDE body rates) from the estimate
   camera_latency_s: 0.0     # frame timestamp minus exposure time (0: the frames carry their exposure time)
   cruise_steps: []          # a speed programme: [[seconds after take-over, speed m/s], ...]
+  takeoff_height_m: 0.75    # taken over on the ground (fly --arm): climb this high, hover until steady, then cruise
+  takeoff_climb_m_s: 0.5    # ... at this rate
+
+confidence:                 # is there texture to fly by? (docs/SAFETY.md): else the estimate is invalid
+  enabled: true
+  min_snr: 1.0              # texture and its motion along the track, each against the sensor's noise
+  noise_floor: 0.0078       # the sensor's noise std at least, fraction of full scale (2 grey levels)
+  min_texture: 0.01         # texture amplitude below this (fraction of full scale) is no texture
+  smoothing_s: 0.05         # time constant of the energies' smoothing
+  motion_lag_s: 0.025       # the motion test compares frames this far apart (at least one frame)
+  max_shift_px: 10          # ... over translations of up to this many pixels
+
+supervisor:                 # what the vehicle is told when things go wrong (docs/SAFETY.md)
+  frame_timeout_s: 0.5      # no frame this long: brake to a hover at this altitude
+  vision_lost_s: 2.0        # no frame, or no usable estimate, this long: hand back (Hold / Loiter) and stop streaming
+  max_altitude_above_start_m: null  # never above this over the take-over altitude; null: 3 calibration heights above the ground
 
 controller:
   law: climb-rate                    # climb-rate (PX4/ArduPilot velocity setpoints) or thrust (the paper's law)

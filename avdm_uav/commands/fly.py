@@ -52,6 +52,8 @@ class FlyOptions:
     mode: str | None = None  # climb-rate | thrust (default: the config's law)
     arm: bool = False
     land: bool = False  # hand back by landing (PX4 AUTO.LAND, ArduPilot LAND), not Hold / Loiter
+    vehicle_system_id: int | None = None  # fly this MAVLink system only (None: the first autopilot heard)
+    vehicle_address: str | None = None  # "host:port": the only UDP peer talked to (None: the first autopilot's)
     rate_hz: float | None = None  # default: the config's setpoint rate, at most one per frame
     duration_s: float | None = None
     out: Path | None = None
@@ -121,7 +123,8 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         Companion.build(loaded.model, companion_cfg, controller, cam, confidence=settings.confidence), cam
     )  # compiled before any frame is due
     guidance = Guidance(companion_cfg.cruise, law, controller.hover_thrust)
-    session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm, connect_timeout_s=opts.connect_timeout_s)
+    session = SessionConfig(setpoint_rate_hz=rate, arm=opts.arm, connect_timeout_s=opts.connect_timeout_s,
+                            vehicle_system_id=opts.vehicle_system_id, vehicle_address=opts.vehicle_address)  # fmt: skip
     inbox = Inbox(telemetry, recording)
     try:
         link: FlightLink = open_link(opts.backend, opts.connect, law, guidance.neutral(), session, key=key,
