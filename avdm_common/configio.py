@@ -1,7 +1,8 @@
 """Loading YAML files into frozen dataclasses, with errors that name the key.
 
 One function does it for every config in the project: :func:`build` walks a dataclass's
-type hints, converts each value and rejects unknown keys. Validation of ranges lives in the
+type hints, converts each value and rejects unknown keys, NaN and infinite numbers, and
+whole numbers past 64 bits (every key, whatever its dataclass). Validation of ranges lives in the
 dataclasses' ``__post_init__``, which raise :class:`ConfigError` naming the field; ``build``
 prefixes the path of the enclosing keys (``decoder.a: must be > 0``).
 """
@@ -21,6 +22,7 @@ import yaml
 from avdm_common.errors import ConfigError
 
 T = TypeVar("T")
+MAX_WHOLE = 2**63 - 1  # the largest whole number a config may hold (a 64-bit seed)
 
 __all__ = ["build", "dump_yaml", "load_yaml", "require", "to_mapping"]
 
@@ -132,6 +134,8 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
             raise ConfigError(f"{key}: must be a whole number, got {value!r}")
         if isinstance(value, float) and not value.is_integer():
             raise ConfigError(f"{key}: must be a whole number, got {value!r}")
+        if abs(value) > MAX_WHOLE:  # 1e308 is "whole": no count, size or seed is that large
+            raise ConfigError(f"{key}: must be a whole number of at most {MAX_WHOLE:.3g} in size, got {value!r}")
         return int(value)
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -139,6 +143,8 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
         out = float(value)
         if math.isnan(out):
             raise ConfigError(f"{key}: must be a number, got NaN")
+        if math.isinf(out):  # no setting of this project is infinite: a limit, rate or time of inf is a typo
+            raise ConfigError(f"{key}: must be a finite number, got {out}")
         return out
     if tp is str:
         if not isinstance(value, str):

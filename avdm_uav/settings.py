@@ -11,6 +11,7 @@ only the mass, gravity and hover thrust the controller must agree with are read 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ from typing import Any
 from avdm_common.camera import CameraGeometry, geometry_from_section
 from avdm_common.configio import build, load_yaml, require
 from avdm_common.errors import ConfigError
+from avdm_uav.camera_sources import MAX_IMAGE_PIXELS
 from avdm_uav.companion import CompanionConfig
 from avdm_uav.confidence import ConfidenceConfig
 from avdm_uav.control import ControllerConfig
@@ -27,8 +29,17 @@ from avdm_uav.supervisor import SupervisorConfig
 __all__ = ["SCENARIO_KEYS", "CameraGeometry", "CompanionSettings", "Loaded", "load_settings", "replace_controller"]
 
 SCENARIO_KEYS = {"vehicle", "terrain", "texture", "autopilot", "physics_rate_hz", "start_agl_m"}
-COMPANION_KEYS = ("model", "setpoint_rate_hz", "companion", "controller", "confidence", "supervisor")  # what a scenario holds for the companion
+COMPANION_KEYS = (
+    "model",
+    "setpoint_rate_hz",
+    "companion",
+    "controller",
+    "confidence",
+    "supervisor",
+)  # what a scenario holds for the companion
 SCENARIO_MODEL = Path("../avdm.yaml")  # a scenario's default model, relative to the scenario file
+MAX_SETPOINT_RATE_HZ = 1000.0  # more than any autopilot takes (PX4 offboard wants >= 2 Hz; 50 Hz is plenty)
+MAX_FRAME_RATE_HZ = 10_000.0  # a faster camera would be a typo: the model's arrays scale with frames per window
 
 
 @dataclass(frozen=True)
@@ -42,7 +53,22 @@ class CompanionSettings:
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)  # frame timeouts, vision lost, the ceiling
 
     def __post_init__(self) -> None:
-        require(self.setpoint_rate_hz > 0, "setpoint_rate_hz", "must be > 0")
+        require(
+            math.isfinite(self.setpoint_rate_hz) and 0 < self.setpoint_rate_hz <= MAX_SETPOINT_RATE_HZ,
+            "setpoint_rate_hz",
+            f"must be in (0, {MAX_SETPOINT_RATE_HZ:g}] Hz, got {self.setpoint_rate_hz}",
+        )
+        cam = self.camera
+        require(
+            cam.rows * cam.cols <= MAX_IMAGE_PIXELS,
+            "camera.rows",
+            f"{cam.rows} x {cam.cols} pixels is more than a camera frame can be (at most {MAX_IMAGE_PIXELS / 1e6:.0f} Mpx)",
+        )
+        require(
+            cam.frame_rate_hz <= MAX_FRAME_RATE_HZ,
+            "camera.frame_rate_hz",
+            f"must be at most {MAX_FRAME_RATE_HZ:g} Hz, got {cam.frame_rate_hz:g}",
+        )
         self.companion.roi_shape(self.camera.rows, self.camera.cols)
 
 
@@ -90,6 +116,20 @@ def _scenario_settings(data: dict[str, Any]) -> CompanionSettings:
     return dataclasses.replace(settings, camera=geometry_from_section(data.get("camera")))
 
 
+MODEL_BOUNDS = {"tau_s": 10.0, "window_s": 60.0, "persistence_mu": 100.0}  # upper bounds: past them the model's
+# history (frames = seconds x frame rate) or its exp(mu i) overflows
+
+
+def _check_model_bounds(model_path: Path) -> None:
+    """The model file's values whose size the model's arrays and exponentials follow; its own
+    checks (``AVDMConfig``) are only for sign, so 1e308 overflowed there without naming the key."""
+    data = load_yaml(model_path)
+    for key, most in MODEL_BOUNDS.items():
+        value = data.get(key)
+        if isinstance(value, int | float) and not isinstance(value, bool) and not value <= most:
+            raise ConfigError(f"model: {model_path}: {key}: must be at most {most:g}, got {value!r}")
+
+
 def load_settings(path: str | Path, detector: str | None = None) -> Loaded:
     """The companion's settings from a companion file or a scenario file; ``detector``
     overrides the configured one."""
@@ -104,8 +144,12 @@ def load_settings(path: str | Path, detector: str | None = None) -> Loaded:
             raise ConfigError(f"model: file not found: {model_path}")
         cam = settings.camera
         rows, cols = settings.companion.roi_shape(cam.rows, cam.cols)
-        model = AVDMConfig.from_yaml(model_path).with_camera(cam.pixel_pitch_deg, cam.frame_rate_hz, rows, cols)
-        AVDM(model)  # a decoder fitted for another camera stops here, with the command to refit
+        _check_model_bounds(model_path)
+        try:
+            model = AVDMConfig.from_yaml(model_path).with_camera(cam.pixel_pitch_deg, cam.frame_rate_hz, rows, cols)
+            AVDM(model)  # a decoder fitted for another camera stops here, with the command to refit
+        except (OverflowError, MemoryError) as exc:  # a value no check above foresaw: still one line, naming the file
+            raise ConfigError(f"model: {model_path}: a value is out of range ({exc or type(exc).__name__})") from None
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None
     return Loaded(settings, model, p)
