@@ -73,5 +73,5 @@ def test_that_bench_run_refuses_what_would_hang_or_exhaust_memory(seconds: float
     from avdm_common.errors import ConfigError
     from avdm_uav.commands import bench
 
-    with pytest.raises(ConfigError, match="bench: (seconds|size)"):
+    with pytest.raises(ConfigError, match=r"bench: (seconds|size)"):
         bench.run(sizes, None, seconds)
