@@ -12,6 +12,7 @@ simulator leaves them alone, so the vehicle process never loads the companion.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,12 +28,57 @@ from sim_bridge.jsbsim_vehicle import MultirotorConfig, WindConfig
 from sim_bridge.terrain import TerrainConfig
 from sim_bridge.textures import TextureConfig
 
-MAX_DURATION_S = 3600.0  # the truth table is sized for the whole run (21 float64 a frame: 121 MB at 200 Hz for an hour)
+MAX_DURATION_S = 3600.0  # the truth table is sized for the whole run (25 float64 a frame: 144 MB at 200 Hz for an hour)
 MAX_START_AGL_M = 1000.0  # the camera looks at the ground: a start far above it is a typo
 
 
 def _number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+class FaultKind(enum.StrEnum):
+    """What a camera fault does (``faults:``; ``sim_bridge.simvehicle.CameraFaults`` applies them)."""
+
+    STALL = "stall"  # no frame from at_s for for_s (null: to the end); the stream stays open, the world flies on
+    NAN_STAMP = "nan-stamp"  # one frame stamped NaN
+    STAMP_AHEAD = "stamp-ahead"  # one frame stamped by_s seconds ahead
+    CLOCK_STEP = "clock-step"  # every frame from at_s on stamped by_s seconds off (< 0: the clock stepped back)
+    RESTART = "restart"  # the camera's clock and frame numbers start again from 0 at at_s
+    WRONG_SHAPE = "wrong-shape"  # one frame of rows x cols pixels (null: half the camera's)
+    FREEZE = "freeze"  # from at_s for for_s (null: to the end) new stamps, the same pixels: a frozen sensor
+
+
+MAX_FAULT_BY_S = 1e6  # a clock 11 days off is as broken as any; more is a typo
+
+
+@dataclass(frozen=True)
+class CameraFault:
+    """One camera fault, by the simulation's clock: it hits the frames exposed at or after
+    ``at_s`` (a one-frame fault: the first such frame handed over, not one lost in a stall)."""
+
+    kind: FaultKind
+    at_s: float  # simulation time it starts, s
+    for_s: float | None = None  # stall, freeze: how long, s (null: to the end of the run)
+    by_s: float | None = None  # stamp-ahead, clock-step: seconds added to the frame's time (stamp-ahead > 0)
+    rows: int | None = None  # wrong-shape: the frame's size (null: half the camera's)
+    cols: int | None = None
+
+    def __post_init__(self) -> None:
+        k = self.kind
+        require(_number(self.at_s) and self.at_s >= 0, "at_s", f"must be a time >= 0 s, got {self.at_s!r}")
+        timed = k in (FaultKind.STALL, FaultKind.FREEZE)
+        require(self.for_s is None or (timed and _number(self.for_s) and self.for_s > 0), "for_s",
+                f"is a duration > 0 s (or null: to the end) for stall and freeze only, got {self.for_s!r} for {k}")  # fmt: skip
+        shifted = k in (FaultKind.STAMP_AHEAD, FaultKind.CLOCK_STEP)
+        require((self.by_s is not None) == shifted, "by_s", f"is needed by stamp-ahead and clock-step, and only by them ({k})")
+        if self.by_s is not None:
+            require(_number(self.by_s) and self.by_s != 0 and abs(self.by_s) <= MAX_FAULT_BY_S, "by_s",
+                    f"must be a non-zero number of seconds within {MAX_FAULT_BY_S:g}, got {self.by_s!r}")  # fmt: skip
+            require(k is not FaultKind.STAMP_AHEAD or self.by_s > 0, "by_s", "must be > 0 for stamp-ahead (ahead, not back)")
+        for key in ("rows", "cols"):
+            v = getattr(self, key)
+            require(v is None or (k is FaultKind.WRONG_SHAPE and 0 < v <= 4096), key,
+                    f"is a size in 1..4096 pixels for wrong-shape only, got {v!r} for {k}")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -54,6 +100,7 @@ class ScenarioConfig:
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     texture: TextureConfig = field(default_factory=TextureConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    faults: tuple[CameraFault, ...] = ()  # camera faults to fly through (none: a healthy camera)
 
     def __post_init__(self) -> None:
         require(_number(self.duration_s) and 0 < self.duration_s <= MAX_DURATION_S, "duration_s",
@@ -74,6 +121,11 @@ class ScenarioConfig:
         for key in ("frame_latency_s", "frame_jitter_s"):
             v = getattr(self, key)
             require(math.isfinite(v) and 0.0 <= v <= 1.0, key, f"must be in [0, 1] s, got {v}")
+        for i, fault in enumerate(self.faults):
+            cam = self.camera
+            shape = (fault.rows or max(1, cam.rows // 2), fault.cols or max(1, cam.cols // 2))
+            require(fault.kind is not FaultKind.WRONG_SHAPE or shape != (cam.rows, cam.cols), f"faults[{i}]",
+                    f"a wrong-shape frame of {shape[0]} x {shape[1]} pixels is the camera's own size")  # fmt: skip
         v, a = self.vehicle, self.autopilot  # the autopilot flies this vehicle: its physical parameters are the vehicle's
         for key, want in (("mass_kg", v.mass_kg), ("gravity_m_s2", v.gravity_m_s2), ("max_thrust_n", v.max_thrust_n),
                           ("max_moment_roll_n_m", v.max_roll_moment_n_m), ("max_moment_pitch_n_m", v.max_pitch_moment_n_m),
@@ -100,7 +152,8 @@ class Seeds:
         return Seeds(*ints)
 
 
-COMPANION_KEYS = frozenset({"model", "setpoint_rate_hz", "companion", "controller", "confidence", "supervisor"})  # read by the companion
+# read by the companion
+COMPANION_KEYS = frozenset({"model", "setpoint_rate_hz", "companion", "controller", "confidence", "supervisor"})
 
 
 @dataclass(frozen=True)

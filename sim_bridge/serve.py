@@ -5,6 +5,12 @@ its autopilot personality (``mavlink_vehicle.VehicleEndpoint``, PX4 or ArduPilot
 MAVLink 2 on a pymavlink connection URL, and each rendered camera frame goes out on the
 frame stream with its simulation timestamp. At the end it writes the truth trace (what
 happened, frame by frame) for the SITL summary.
+
+The scenario's camera faults (``faults:``) are the vehicle's (``SimulatedVehicle``): a stalled
+camera publishes nothing (the stream stays open, no end marker), a wrong-shape frame goes out
+with its own size, a restarted camera's numbers start at 0 again. The one fault the stream
+cannot carry is a NaN time (its writer refuses one): that frame is not sent, and counted in
+``frames_unsent``.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from avdm_common.framestream import FramePublisher
 from avdm_common.mavwire import MavConnection, TlogWriter, Wire, load_key
 from sim_bridge.mavlink_vehicle import EndpointConfig, Personality
 from sim_bridge.scenario import MAX_DURATION_S, Scenario
-from sim_bridge.simvehicle import TRUTH_COLUMNS, SimulatedVehicle
+from sim_bridge.simvehicle import TRUTH_COLUMNS, SimFrame, SimulatedVehicle
 
 
 @dataclass
@@ -80,6 +86,7 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
     old = _install(stop)
     frame_dt = 1.0 / c.camera.frame_rate_hz
     late = 0
+    unsent = 0  # faulty frames the frame stream cannot carry (a NaN time)
     t0 = time.monotonic()
     s0 = vehicle.world.state
     vehicle.world.camera.render(s0.x_m, 0.0, s0.altitude_m, 0)  # warm up (compiled kernels, caches): no late first frames
@@ -106,9 +113,9 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
                 late += 1
             vehicle.step()
             for f in vehicle.deliverable():  # handed over after the camera's latency, stamped with its exposure
-                pub.publish(f.seq, f.stamp_s, f.frame)
+                unsent += _publish(pub, f)
         for f in vehicle.deliverable(all_=not vehicle.crashed):  # the frames still in the camera at the end
-            pub.publish(f.seq, f.stamp_s, f.frame)
+            unsent += _publish(pub, f)
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
@@ -137,6 +144,9 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
         "events_dropped": ep.events_dropped,
         "mavlink_bad_input": conn.wire.bad,
         "tlog_capped": tlog.cap.dropped_total if tlog is not None else 0,  # packets over the tlog's flood cap
+        "camera_faults": [f"{f.kind} at {f.at_s:g} s" for f in c.faults],
+        "frames_withheld": vehicle.faults.withheld,  # frames a stalled camera never handed over
+        "frames_unsent": unsent,  # faulty frames the stream cannot carry (a NaN time): not sent
     }
     if opts.out is not None:
         opts.out.mkdir(parents=True, exist_ok=True)
@@ -146,6 +156,16 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
         print(f"avdm-sim: {frames} frames in {wall:.1f} s, {'CRASHED' if vehicle.crashed else 'no crash'}, "
               f"{ep.setpoints_applied} setpoints applied, {late} frames late")  # fmt: skip
     return summary
+
+
+def _publish(pub: FramePublisher, f: SimFrame) -> int:
+    """One frame on the stream, with the number and time its camera gave it; 1 if the stream
+    cannot carry it (the protocol's writer refuses a NaN time), 0 if sent. A wrong-shape
+    frame goes out with its own rows and columns."""
+    if not math.isfinite(f.stamp_s):
+        return 1
+    pub.publish(f.number, f.stamp_s, f.frame)
+    return 0
 
 
 def _install(handler: _Stop) -> dict[int, Any]:
