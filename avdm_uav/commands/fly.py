@@ -113,7 +113,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
     out = opts.out if opts.out is not None else default_out_dir()
     recording = open_fly_recording(out, loaded, controller, opts)  # any problem with the log: here, before flying
     try:
-        source = open_source(opts.camera, cam.frame_rate_hz)
+        source = open_source(opts.camera, cam.frame_rate_hz, shape=cam.shape)  # a first frame of another size: malformed
     except Exception:
         recording.close()
         raise
