@@ -27,11 +27,12 @@ class CalibrationConfig:
     max_unsteady_s: float = 15.0  # give up if the flight is not steady (at the cruise, not rotating) by then
 
     def __post_init__(self) -> None:
-        require(self.settle_s >= 0, "settle_s", "must be >= 0")
-        require(self.window_s > 0, "window_s", "must be > 0")
+        require(0 <= self.settle_s <= 60, "settle_s", f"must be in [0, 60] s, got {self.settle_s}")
+        require(0 < self.window_s <= 60, "window_s", f"must be in (0, 60] s, got {self.window_s}")
         require(0 < self.min_valid_fraction <= 1, "min_valid_fraction", "must be in (0, 1]")
         require(self.max_s >= self.settle_s + self.window_s, "max_s", "must be at least settle_s + window_s")
-        require(self.max_unsteady_s > 0, "max_unsteady_s", "must be > 0")
+        require(self.max_s <= 600, "max_s", f"must be <= 600 s, got {self.max_s}")
+        require(0 < self.max_unsteady_s <= 600, "max_unsteady_s", f"must be in (0, 600] s, got {self.max_unsteady_s}")
 
 
 @dataclass(frozen=True)
@@ -45,9 +46,15 @@ class KalmanConfig:
     predict_ahead_s: float = 0.0  # report omega this far ahead (compensates known latency)
 
     def __post_init__(self) -> None:
-        require(self.process_noise_deg_s2 > 0, "process_noise_deg_s2", "must be > 0")
-        require(self.measurement_std_deg_s > 0, "measurement_std_deg_s", "must be > 0")
-        require(self.predict_ahead_s >= 0, "predict_ahead_s", "must be >= 0")
+        require(
+            0 < self.process_noise_deg_s2 <= 1e7, "process_noise_deg_s2", f"must be in (0, 1e7], got {self.process_noise_deg_s2}"
+        )
+        require(
+            0 < self.measurement_std_deg_s <= 1e4,
+            "measurement_std_deg_s",
+            f"must be in (0, 1e4] deg/s, got {self.measurement_std_deg_s}",
+        )
+        require(0 <= self.predict_ahead_s <= 1, "predict_ahead_s", f"must be in [0, 1] s, got {self.predict_ahead_s}")
 
 
 @dataclass(frozen=True)
@@ -73,24 +80,30 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         require(
-            _finite(self.climb_gain_m_s_per_deg_s) and self.climb_gain_m_s_per_deg_s > 0,
+            _finite(self.climb_gain_m_s_per_deg_s) and 0 < self.climb_gain_m_s_per_deg_s <= 1,
             "climb_gain_m_s_per_deg_s",
-            "must be > 0",
+            f"must be in (0, 1] m/s per deg/s, got {self.climb_gain_m_s_per_deg_s}",
         )
-        require(_finite(self.derivative_time_s) and self.derivative_time_s >= 0, "derivative_time_s", "must be >= 0")
-        require(self.max_climb_m_s > 0, "max_climb_m_s", "must be > 0")
-        require(self.max_descent_m_s > 0, "max_descent_m_s", "must be > 0")
-        require(_finite(self.rho_n_per_deg_s) and self.rho_n_per_deg_s > 0, "rho_n_per_deg_s", "must be > 0")
-        require(self.thrust_derivative_n_per_deg_s2 >= 0, "thrust_derivative_n_per_deg_s2", "must be >= 0")
-        require(self.mass_kg > 0, "mass_kg", "must be > 0")
-        require(self.gravity_m_s2 > 0, "gravity_m_s2", "must be > 0")
+        require(
+            _finite(self.derivative_time_s) and 0 <= self.derivative_time_s <= 10, "derivative_time_s", "must be in [0, 10] s"
+        )
+        require(0 < self.max_climb_m_s <= 10, "max_climb_m_s", f"must be in (0, 10] m/s, got {self.max_climb_m_s}")
+        require(0 < self.max_descent_m_s <= 10, "max_descent_m_s", f"must be in (0, 10] m/s, got {self.max_descent_m_s}")
+        require(
+            _finite(self.rho_n_per_deg_s) and 0 < self.rho_n_per_deg_s <= 100,
+            "rho_n_per_deg_s",
+            "must be in (0, 100] N per deg/s",
+        )
+        require(0 <= self.thrust_derivative_n_per_deg_s2 <= 100, "thrust_derivative_n_per_deg_s2", "must be in [0, 100]")
+        require(0 < self.mass_kg <= 1000, "mass_kg", f"must be in (0, 1000] kg, got {self.mass_kg}")
+        require(0 < self.gravity_m_s2 <= 100, "gravity_m_s2", f"must be in (0, 100] m/s^2, got {self.gravity_m_s2}")
         require(0 < self.hover_thrust < 1, "hover_thrust", "must be in (0, 1)")
         require(
             0 <= self.min_thrust < self.hover_thrust < self.max_thrust <= 1,
             "max_thrust",
             "need 0 <= min_thrust < hover_thrust < max_thrust <= 1",
         )
-        require(self.hold_s >= 0, "hold_s", "must be >= 0")
+        require(0 <= self.hold_s <= 10, "hold_s", f"must be in [0, 10] s, got {self.hold_s}")
 
     @property
     def max_lift_n(self) -> float:
