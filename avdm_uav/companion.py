@@ -145,10 +145,15 @@ class Companion:
         self.derotator = derotator
         self.confidence = confidence
         self.texture: Texture | None = None  # the last frame's texture verdict
+        self.clock_shift_s = 0.0  # the camera's clock restarts so far: add to a frame's time for the vehicle's clock
 
-    def restart_vision(self) -> None:
-        """The camera's clock restarted: the model, the confidence and the filter start again
-        (their state is in the old clock); omega_set stays."""
+    def restart_vision(self, clock_shift_s: float = 0.0) -> None:
+        """The camera's clock restarted, ``clock_shift_s`` from where it was (add it to a new
+        time for the old clock's): the model, the confidence and the filter start again (their
+        state is in the old clock); omega_set stays; rotation compensation keeps matching
+        frames with the vehicle's rates through the shift."""
+        if math.isfinite(clock_shift_s):
+            self.clock_shift_s += clock_shift_s
         self.detector.reset()
         if self.confidence is not None:
             self.confidence.reset()
@@ -197,12 +202,13 @@ class Companion:
         if self.crop is not None:
             frame = self.crop(frame)
         est = self.detector.step(frame, t_s)
+        t_vehicle_s = t_s + self.clock_shift_s  # the frame's time on the clock the body rates carry
         if self.derotator is not None:
-            est = self.derotator.apply(est, t_s)
+            est = self.derotator.apply(est, t_vehicle_s)
         if self.confidence is not None:
             rot = math.nan
             if self.derotator is not None:  # the rotation over the confidence's own lag, not the model's window
-                rot = self.derotator.rotation_deg_s(t_s, self.confidence.config.motion_lag_s)
+                rot = self.derotator.rotation_deg_s(t_vehicle_s, self.confidence.config.motion_lag_s)
             self.texture = tex = self.confidence.update(frame, t_s, rot)
             if est.valid and not tex.confident:  # noise alone, a uniform grey, stripes along the track
                 est = dataclasses.replace(est, omega_deg_s=math.nan, valid=False, reason=Invalid.NO_TEXTURE)
@@ -392,7 +398,7 @@ class OffboardPilot:
             link.service(now_s)
             return None
         if stamp is Stamp.RESTART:
-            self.companion.restart_vision()
+            self.companion.restart_vision(self.frame_clock.offset_s - old_offset)
             self.guidance.shift_clock(old_offset - self.frame_clock.offset_s)
             self.steady.reset()
             self._event(now_s, f"the camera's clock restarted (now t = {t_s:.3f} s): the model and the filter start again")

@@ -27,7 +27,10 @@ the motion axis):
   best translation along the motion axis (whole pixels up to ``max_shift_px``). A texture
   the vehicle flies over is explained far better by a translation; noise, a bare or static
   scene, and stripes along the track are not explained better than by the rotation alone.
-  The *motion energy* is that improvement, against two frames' noise;
+  The *motion energy* is that improvement, against two frames' noise. It is smoothed, but
+  taken at once when it falls below a quarter of the threshold (clearly nothing moves): a
+  frozen sensor, which repeats the very same pixels, noise and all, has no motion at the
+  first repeat;
 - confident when texture / noise and motion / noise are both >= ``min_snr`` and the
   texture's amplitude is above ``min_texture`` (of full scale). A hover has no motion: no
   estimate is confident there, rightly (v / h is 0 / h).
@@ -128,9 +131,15 @@ class TextureConfidence:
         else:
             self._tex += alpha * (tex - self._tex)
             self._var += alpha * (var - self._var)
-        if math.isfinite(motion):
-            self._motion = motion if math.isnan(self._motion) else self._motion + alpha * (motion - self._motion)
         noise = max(self._var - self._tex, c.noise_floor**2)
+        if math.isfinite(motion):
+            # quick to distrust what clearly does not move (a quarter of the threshold): a frozen
+            # sensor or a scene that stops must not be flown on for the smoothing's time (a
+            # descent at the limit, 0.3 m, was); marginal frames are smoothed as the rest
+            if math.isnan(self._motion) or (motion < self._motion and motion < 0.25 * c.min_snr * 2.0 * noise):
+                self._motion = motion
+            else:
+                self._motion += alpha * (motion - self._motion)
         snr = self._tex / noise
         motion_snr = self._motion / (2.0 * noise) if math.isfinite(self._motion) else math.nan  # two frames' noise
         confident = (
@@ -156,6 +165,8 @@ class TextureConfidence:
             hist.popleft()  # the newest frame old enough stays the oldest kept
         if old is None or old[1].shape != x.shape:
             return math.nan
+        if len(hist) >= 2 and np.array_equal(hist[-2][1], x):
+            return 0.0  # the very same pixels again, noise and all: a frozen sensor, nothing moved
         t_old, prev = old
         rows = x.shape[0]
         rot = rotation_deg_s if math.isfinite(rotation_deg_s) else 0.0

@@ -71,6 +71,7 @@ def summarise(result: FlightResult) -> dict[str, Any]:
     # the vehicle (still judged: a crash or a fly-away there counts like any other)
     handed_at = result.handed_back_at_s
     after = after_cal & (t < handed_at) if math.isfinite(handed_at) else after_cal
+    after = after & _cruising(tr, after_cal, cal)
     agl = tr["agl_m"][after]
     if math.isfinite(cal) and after.any():
         alt_cal = float(tr["altitude_m"][np.argmax(after)])
@@ -153,6 +154,26 @@ def one_paragraph(s: dict[str, Any]) -> str:
         f"{s['frames']} frames at {s['camera_rate_hz']:g} Hz, {s['setpoints']} setpoints, {100 * s['valid_fraction']:.1f}% valid estimates; "
         f"{s['wall_s']:.2f} s wall time ({s['realtime_factor']:.1f}x real time)."
     )
+
+
+BRAKING_CODE = 2  # the trace's guard column: the supervisor's Guard.BRAKING (avdm_uav.supervisor.GUARD_CODES)
+
+
+def _cruising(tr: dict[str, np.ndarray], after_cal: np.ndarray, cal: float) -> np.ndarray:
+    """The frames the companion was following on: those it processed (a stalled camera's were
+    never seen), not while its supervisor braked the vehicle to a hover, and not below half the
+    speed flown at calibration (h_ref = v / omega_set means nothing at a standstill: a hover at
+    the right height would read as a fly-away). A stall, a brake and whatever followed are
+    judged by the crash and fly-away tests over the whole flight instead."""
+    ok = np.ones_like(after_cal, dtype=bool)
+    if "guard" in tr and np.isfinite(tr["guard"]).any():
+        guard = tr["guard"]
+        ok &= np.isfinite(guard) & (guard != BRAKING_CODE)  # frames the companion flew on (a stalled camera's: none)
+    if math.isfinite(cal) and after_cal.any():
+        v_cal = float(tr["vx_m_s"][np.argmax(after_cal)])
+        if v_cal > 0:
+            ok &= tr["vx_m_s"] >= 0.5 * v_cal
+    return ok
 
 
 def _against_h_ref(tr: dict[str, np.ndarray], after: np.ndarray, after_cal: np.ndarray, omega_set_deg_s: float,

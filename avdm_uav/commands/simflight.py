@@ -68,9 +68,9 @@ from avdm_uav.settings import Loaded, load_settings, replace_controller
 from avdm_uav.telemetry import VehicleTelemetry
 from avdm_uav.tracefile import read_csv
 from sim_bridge.mavlink_vehicle import EndpointConfig, Personality
-from sim_bridge.scenario import Scenario, load_scenario
+from sim_bridge.scenario import FaultKind, Scenario, load_scenario
 from sim_bridge.serve import load_truth
-from sim_bridge.simvehicle import TRUTH_COLUMNS, LockstepCamera, SimulatedVehicle
+from sim_bridge.simvehicle import FAULT_BITS, TRUTH_COLUMNS, LockstepCamera, SimulatedVehicle
 from sim_bridge.summary import FlightResult
 
 ORACLE = "oracle"
@@ -257,12 +257,26 @@ def _aborted(calibration_failed: bool, link_failed: bool, link_reason: str | Non
 def merge_traces(
     truth: dict[str, np.ndarray], companion: dict[str, np.ndarray]
 ) -> tuple[dict[str, np.ndarray], list[str | None]]:
-    """The vehicle's truth joined with the companion's trace by frame ``seq`` (``TRACE_COLUMNS``),
+    """The vehicle's truth joined with the companion's trace by frame number (``TRACE_COLUMNS``),
     and each frame's invalid reason. A frame the companion never processed has NaN in its
-    columns, ``valid`` and ``sent`` 0 and the reason ``frame-not-processed``."""
+    columns, ``valid`` and ``sent`` 0 and the reason ``frame-not-processed``.
+
+    The companion knows a frame by the number the camera gave it, which a restarted camera
+    starts again from 0: both sides are in time order, so each companion row is matched to the
+    next truth row, from the last match on, that carries its number."""
     n = len(truth["seq"])
-    index = {int(s): i for i, s in enumerate(companion["seq"])}
-    rows = np.array([index.get(int(s), -1) for s in truth["seq"]], dtype=np.int64)
+    numbers = _camera_numbers(truth)
+    by_number: dict[int, list[int]] = collections.defaultdict(list)
+    for i, num in enumerate(numbers):
+        by_number[int(num)].append(i)
+    rows = np.full(n, -1, dtype=np.int64)
+    last = -1
+    for j, num in enumerate(companion["seq"]):
+        cands = by_number.get(int(num), []) if math.isfinite(num) else []
+        k = next((i for i in cands if i > last), -1)  # (a handful of candidates: one per restart)
+        if k >= 0:
+            rows[k] = j
+            last = k
     seen = rows >= 0
     trace = {c: truth[c] for c in TRUTH_COLUMNS}
     for c in TRACE_COLUMNS[len(TRUTH_COLUMNS) :]:
@@ -272,6 +286,20 @@ def merge_traces(
     trace["reason"][~seen] = REASON_CODES[NOT_PROCESSED]
     reasons = [REASONS.get(int(code)) for code in trace["reason"]]
     return trace, reasons
+
+
+def _camera_numbers(truth: dict[str, np.ndarray]) -> np.ndarray:
+    """The number each frame carried: its index, counted again from 0 after a camera restart
+    (the ``camera_fault`` column marks the frame a restart starts on)."""
+    seq = truth["seq"].astype(np.int64)
+    if "camera_fault" not in truth:
+        return seq
+    code = np.nan_to_num(truth["camera_fault"], nan=0.0).astype(np.int64)
+    restarts = (code & FAULT_BITS[FaultKind.RESTART]) != 0
+    if not restarts.any():
+        return seq
+    start = np.maximum.accumulate(np.where(restarts, seq, 0))
+    return seq - start
 
 
 # -- real time: two processes ---------------------------------------------------------------

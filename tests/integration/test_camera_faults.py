@@ -122,8 +122,6 @@ def test_that_a_camera_stall_brakes_to_a_hover_then_hands_back_without_crashing(
     assert s["frames"] == r.scenario.frames  # the vehicle flew on to the scenario's end (coasting)
 
 
-@pytest.mark.xfail(strict=True, reason="the summary judges the brake as following: h_ref = v / omega_set falls to 0 "
-                   "with the speed, so a hover at 0.93 m scores agl_max_ratio 9.4 and flew_away (issue 11)")  # fmt: skip
 def test_that_a_braked_stall_is_not_summarised_as_a_fly_away() -> None:
     s = summarise(_stall_flight(9.2))
     assert not s["flew_away"] and s["agl_max_ratio"] < 1.5
@@ -183,8 +181,6 @@ def test_that_broken_frame_times_and_a_wrong_size_frame_cost_only_those_frames(m
     assert float(agl.min()) > 0.6 and float(agl.max()) < 1.0  # followed the hills at ~0.8 m throughout
 
 
-@pytest.mark.xfail(strict=True, reason="after a camera clock step or restart the frame times are no longer the "
-                   "telemetry's: the derotator finds no body rates and rotation compensation stops (issue 11)")  # fmt: skip
 def test_that_rotation_compensation_survives_a_camera_clock_step(monkeypatch: pytest.MonkeyPatch) -> None:
     flight = _with_faults(load_flight(STAMPS), 12.0, CameraFault(FaultKind.CLOCK_STEP, 8.0, by_s=-30.0))
     _r, companion = _fly_with_companion_trace(flight, monkeypatch)
@@ -192,8 +188,6 @@ def test_that_rotation_compensation_survives_a_camera_clock_step(monkeypatch: py
     assert np.isfinite(companion["rotation_deg_s"][after]).mean() > 0.9
 
 
-@pytest.mark.xfail(strict=True, reason="merge_traces joins by the camera's frame number, which a restart sets "
-                   "back to 0: the vehicle's frames after a restart find no companion row (issue 11)")  # fmt: skip
 def test_that_the_joined_trace_keeps_the_companions_rows_after_a_camera_restart(monkeypatch: pytest.MonkeyPatch) -> None:
     flight = _with_faults(load_flight(STAMPS), 9.0, CameraFault(FaultKind.RESTART, 7.0))
     r, companion = _fly_with_companion_trace(flight, monkeypatch)
@@ -230,15 +224,16 @@ def test_that_a_frozen_camera_is_no_vision_and_the_vehicle_is_handed_back(monkey
     assert not np.any(sent & (t > s["handed_back_at_s"] + 0.05))
 
 
-@pytest.mark.xfail(strict=True, reason="a frozen sensor reads as 'no motion' only ~0.3 s after the freeze: the model's "
-                   "estimate falls to ~2 deg/s and stays valid, the controller descends at its limit (issue 11)")  # fmt: skip
 def test_that_a_frozen_camera_never_drives_a_descent(monkeypatch: pytest.MonkeyPatch) -> None:
     r, _companion = _frozen_flight(monkeypatch)
     truth = r.trace
     t = truth["t_s"]
     during = (t >= 8.0) & (t < 11.0)
     assert float(np.ptp(truth["altitude_m"][during])) <= 0.1  # the altitude held while the pixels are frozen
-    assert float(truth["agl_m"][during].min()) > 0.5
+    # so the height above ground changes only as the hills under the held altitude do
+    first = int(np.argmax(during))
+    rise = float(truth["terrain_m"][during].max() - truth["terrain_m"][first])
+    assert float(truth["agl_m"][during].min()) >= float(truth["agl_m"][first]) - rise - 0.05
 
 
 def _scenario_with(tmp: Path, base: Path, duration_s: float, faults: list[dict[str, Any]]) -> Path:

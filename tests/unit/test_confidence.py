@@ -79,7 +79,9 @@ def test_that_a_broken_frame_is_not_confident() -> None:
     assert not tc.update(np.zeros((1, COLS), np.uint8), DT).confident
 
 
-@pytest.mark.parametrize(("key", "value"), [("min_snr", -1.0), ("noise_floor", math.nan), ("max_shift_px", 0), ("enabled", "yes")])
+@pytest.mark.parametrize(
+    ("key", "value"), [("min_snr", -1.0), ("noise_floor", math.nan), ("max_shift_px", 0), ("enabled", "yes")]
+)
 def test_that_a_bad_confidence_config_names_its_key(key: str, value: object) -> None:
     with pytest.raises(ConfigError, match=key):
         ConfidenceConfig(**{key: value})  # type: ignore[arg-type]

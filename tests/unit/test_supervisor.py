@@ -173,3 +173,10 @@ def test_that_a_link_not_active_is_left_alone() -> None:
 def test_that_a_bad_supervisor_config_names_its_key(key: str, value: float) -> None:
     with pytest.raises(ConfigError, match=key):
         SupervisorConfig(**{key: value})
+
+
+def test_that_the_sitl_summary_reads_the_guard_codes_the_trace_writes() -> None:
+    from avdm_uav.supervisor import GUARD_CODES
+    from sim_bridge.summary import BRAKING_CODE
+
+    assert GUARD_CODES[Guard.BRAKING] == BRAKING_CODE
