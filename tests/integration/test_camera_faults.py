@@ -127,10 +127,12 @@ def test_that_a_braked_stall_is_not_summarised_as_a_fly_away() -> None:
     assert not s["flew_away"] and s["agl_max_ratio"] < 1.5
 
 
-def test_that_a_real_vehicle_process_with_a_stalled_camera_is_braked_and_handed_back(tmp_path: Path) -> None:
+@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
+def test_that_a_real_vehicle_process_with_a_stalled_camera_is_braked_and_handed_back(tmp_path: Path, backend: str) -> None:
     """``avdm-sim serve`` publishes nothing from the stall on (the stream open) while a real
-    ``avdm-uav fly`` flies it over loopback: the same targets, on the wall clock."""
-    r = fly_realtime(load_flight(STALL), tmp_path, quiet=True)
+    ``avdm-uav fly`` flies it over loopback: the same targets, on the wall clock, with either
+    MAVLink library (MAVSDK's offboard plugin must stop re-sending too)."""
+    r = fly_realtime(load_flight(STALL), tmp_path, backend=backend, quiet=True)
     truth = load_truth(tmp_path / "sim" / "truth.npz")
     measured = _assert_stall_handled(truth, 9.2)
     assert measured["last_vz_setpoint_after_s"] <= 0.5 + 0.1  # the companion's clock is the wall's: a frame or two of slack
