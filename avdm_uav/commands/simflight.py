@@ -288,6 +288,14 @@ def merge_traces(
     return trace, reasons
 
 
+def _handed_back_at_s(fly_summary: dict[str, Any], trace: dict[str, np.ndarray]) -> float:
+    """When a real-time companion handed back, on the trace's clock: its last processed frame."""
+    if not fly_summary.get("handed_back"):
+        return math.nan
+    seen = trace["t_s"][np.isfinite(trace["guard"])] if "guard" in trace else np.array([])
+    return float(seen[-1]) if seen.size else math.nan
+
+
 def _camera_numbers(truth: dict[str, np.ndarray]) -> np.ndarray:
     """The number each frame carried: its index, counted again from 0 after a camera restart
     (the ``camera_fault`` column marks the frame a restart starts on)."""
@@ -417,7 +425,10 @@ def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", auto
     fly_summary = json.loads((out / "companion" / "fly_summary.json").read_text())
     sim_summary = json.loads((out / "sim" / "serve_summary.json").read_text())
     trace, reasons = merge_traces(load_truth(truth_path), read_csv(comp_path))
-    processed = sum(r != NOT_PROCESSED for r in reasons)
+    seen = [r != NOT_PROCESSED for r in reasons]
+    processed = sum(seen)
+    last_seen = max((i for i, v in enumerate(seen) if v), default=-1)
+    after_companion = len(seen) - 1 - last_seen  # the frames taken after the companion let go (a hand-back)
 
     def num(key: str) -> float:
         v = fly_summary[key]
@@ -440,6 +451,8 @@ def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", auto
         omega_set_deg_s=num("omega_set_deg_s"),
         calibrated_at_s=num("calibrated_at_s"),
         wall_s=wall,
+        handed_back=fly_summary.get("handed_back"),
+        handed_back_at_s=_handed_back_at_s(fly_summary, trace),
         aborted=_aborted(
             fly_summary["end"] == ABORTED,
             fly_summary["link_state"] == "failed",
@@ -447,8 +460,12 @@ def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", auto
             fly_summary["offboard_at_s"],
         ),
         extra={
+            "companion_end": fly_summary["end"],
+            "ceiling_above_start_m": fly_summary.get("ceiling_above_start_m"),
+            "faults": fly_summary.get("faults"),
             "frames_processed": processed,
-            "frames_dropped": len(reasons) - processed,
+            "frames_dropped": len(reasons) - processed - after_companion,  # lost on the way while it flew
+            "frames_after_companion": after_companion,
             "latency_median_ms": fly_summary["latency_median_ms"],
             "latency_p99_ms": fly_summary["latency_p99_ms"],
             "setpoints_applied": sim_summary["setpoints_applied"],

@@ -197,3 +197,15 @@ def test_that_a_reset_filter_still_models_the_rate() -> None:
     for k in range(200):
         _omega, rate = f.update(100.0 + 200.0 * k * DT, k * DT)  # a ramp of 200 deg/s per second
     assert rate == pytest.approx(200.0, rel=0.05)  # F and Q were rebuilt for the new filter
+
+
+def test_that_a_nan_timestamp_never_gives_the_thrust_law_minimum_thrust() -> None:
+    cfg = dataclasses.replace(
+        NO_KF, law=ControlLaw.THRUST, hover_thrust=0.42, kalman=dataclasses.replace(NO_KF.kalman, enabled=True)
+    )
+    f, i = calibrated(cfg)
+    f.update(est(250.0, i), i * DT)
+    assert f.update(est(250.0, i + 1), math.nan).thrust_norm == 0.42
+    for k in range(2, 20):
+        cmd = f.update(est(250.0, i + k), (i + k) * DT)
+        assert math.isfinite(cmd.thrust_norm) and abs(cmd.thrust_norm - 0.42) < 0.02
