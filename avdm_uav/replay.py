@@ -25,6 +25,7 @@ from avdm_common.configio import build
 from avdm_common.errors import ConfigError
 from avdm_uav.camera_sources import EndOfSource, SourceError, open_source
 from avdm_uav.companion import FOLLOWER_RESET, Companion, CompanionConfig
+from avdm_uav.confidence import ConfidenceConfig
 from avdm_uav.control import Command, ControlLaw, ControllerConfig, TerrainFollower
 from avdm_uav.flightlog import FlightLog, read_flight
 from avdm_uav.jsonsafe import finite_or_none
@@ -214,7 +215,8 @@ def _rate_messages(log: FlightLog | None) -> list[tuple[float, _Logged]]:
 
 
 def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: CompanionConfig | None = None,
-           camera: CameraGeometry | None = None, controller: ControllerConfig | None = None) -> ReplayResult:  # fmt: skip
+           camera: CameraGeometry | None = None, controller: ControllerConfig | None = None,
+           confidence: ConfidenceConfig | None = None) -> ReplayResult:  # fmt: skip
     """The frames through the companion a flight flies with (``Companion``: the crop to the
     region of interest, the detector, rotation compensation from the logged body rates, the
     controller), the controller reset where the flight's took charge; ``controller`` defaults
@@ -227,7 +229,8 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
     roi = companion.roi_shape(*camera.shape)
     telemetry = VehicleTelemetry()
     pipeline = Companion.build(model.with_camera(model.pixel_pitch_deg, model.frame_rate_hz, *roi),
-                               replace(companion, detector=detector), controller, camera, telemetry)  # fmt: skip
+                               replace(companion, detector=detector), controller, camera, telemetry,
+                               confidence if confidence is not None else confidence_from_log(frames.log))  # fmt: skip
     rates = _rate_messages(frames.log)
     fed = 0
     start = controller_start_seq(frames.log)
@@ -325,6 +328,12 @@ def _controller_doc(result: ReplayResult, follower: TerrainFollower, controller:
         "field": field_name,
         "values": values,
     }
+
+
+def confidence_from_log(log: FlightLog | None) -> ConfidenceConfig:
+    """The texture confidence a flight flew with (the defaults for a log from before it was logged)."""
+    doc = log.config.get("confidence") if log is not None else None
+    return build(ConfidenceConfig, doc) if isinstance(doc, dict) else ConfidenceConfig()
 
 
 def model_from_log(log: FlightLog) -> tuple[AVDMConfig, CompanionConfig, ControllerConfig, CameraGeometry]:

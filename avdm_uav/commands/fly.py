@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from avdm_common.camera import CameraGeometry
+from avdm_common.configio import to_mapping
 from avdm_common.errors import ConfigError
 from avdm_common.mavwire import load_key
 from avdm_uav.camera_sources import open_source
@@ -80,7 +81,8 @@ def open_fly_recording(out: Path, loaded: Loaded, controller: Any, opts: FlyOpti
     cam = loaded.settings.camera
     doc = flight_config(
         loaded.model, loaded.settings.companion, controller, camera_doc(cam),
-        {"mode": "fly", "backend": opts.backend, "connect": opts.connect, "camera_source": opts.camera},
+        {"mode": "fly", "backend": opts.backend, "connect": opts.connect, "camera_source": opts.camera,
+         "confidence": to_mapping(loaded.settings.confidence), "supervisor": to_mapping(loaded.settings.supervisor)},
     )  # fmt: skip
     return FlightRecording(out, doc, attachments_for(loaded.path, loaded.model_path), realtime=True)
 

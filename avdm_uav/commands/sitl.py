@@ -36,7 +36,8 @@ def open_recording(flight: SitlFlight, out: Path) -> Callable[[Callable[[], floa
     s = loaded.settings
     cam = s.camera
     doc = flight_config(loaded.model, s.companion, s.controller, camera_doc(cam),
-                        {"scenario": to_mapping(flight.scenario.config), "mode": "lockstep", "detector": flight.detector})  # fmt: skip
+                        {"scenario": to_mapping(flight.scenario.config), "mode": "lockstep", "detector": flight.detector,
+                         "confidence": to_mapping(s.confidence), "supervisor": to_mapping(s.supervisor)})  # fmt: skip
     attachments = attachments_for(flight.scenario.path, loaded.model_path)
 
     def opener(clock_s: Callable[[], float]) -> FlightRecording:

@@ -97,7 +97,9 @@ def test_that_replaying_a_flight_with_its_own_config_reproduces_every_estimate_a
     assert rc == 0
     c = doc["comparison"]
     assert c["identical"] is True and c["max_abs_diff_deg_s"] == 0.0 and c["validity_differs"] == 0
-    assert c["compared"] == summary["frames"] and c["both_valid"] > 0.9 * summary["frames"]
+    # valid in both wherever there was motion to see: the hover and the acceleration before the
+    # cruise (about a quarter of this 7 s flight) are not confident since issue 11 (docs/SAFETY.md)
+    assert c["compared"] == summary["frames"] and c["both_valid"] > 0.65 * summary["frames"]
     assert doc["controller"]["identical"] is True and doc["controller"]["compared"] > 0
     assert doc["controller"]["omega_set_deg_s"] == pytest.approx(summary["omega_set_deg_s"], rel=1e-12)
     assert all(e["omega_deg_s"] == e["logged_omega_deg_s"] for e in doc["estimates"])
@@ -126,7 +128,8 @@ def test_that_another_config_replays_the_same_frames_and_shows_both(flight, tmp_
     assert doc["detector"] == "avdm"  # the paper config decodes with eq 9
     assert doc["comparison"]["identical"] is False
     logged = [e["logged_omega_deg_s"] for e in doc["estimates"]]
-    assert sum(v is not None for v in logged) > 0.9 * len(logged)  # the flight's own estimates, beside the new ones
+    # the flight's own estimates, beside the new ones (all but the hover before the cruise: no motion to see)
+    assert sum(v is not None for v in logged) > 0.65 * len(logged)
     assert doc["summary"]["frames"] == len(logged)
 
 
