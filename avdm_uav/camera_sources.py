@@ -125,6 +125,25 @@ def _check_size(what: str, rows: int, cols: int) -> None:
         )
 
 
+class _PacedSource(_Closing):
+    """A file source played as a camera: the next frame is handed over when the pacer says it
+    is due on the wall clock (at once without a pacer); ``_next`` reads it."""
+
+    _pending: SourceFrame | None
+    _pacer: _Pacer | None
+
+    def _next(self) -> SourceFrame:
+        raise NotImplementedError
+
+    def read(self, timeout_s: float = 1.0) -> SourceFrame | None:
+        if self._pending is None:
+            self._pending = self._next()
+        if self._pacer is not None and not self._pacer.due(self._pending.t_s, timeout_s):
+            return None
+        f, self._pending = self._pending, None
+        return f
+
+
 class StreamSource(_Closing):
     """Frames from the simulator's frame stream; ``EndOfSource`` when the publisher closes.
 
@@ -174,7 +193,7 @@ class StreamSource(_Closing):
         self.subscriber.close()
 
 
-class VideoSource(_Closing):
+class VideoSource(_PacedSource):
     """A video file (its own timestamps) or a live capture device (monotonic clock since open).
 
     ``source`` is a file path, a device index, or a ``/dev/videoN`` path. For a file, t_s is
@@ -226,14 +245,6 @@ class VideoSource(_Closing):
                 self._reader.close()
                 raise
 
-    def read(self, timeout_s: float = 1.0) -> SourceFrame | None:
-        if self._pending is None:
-            self._pending = self._next()
-        if self._pacer is not None and not self._pacer.due(self._pending.t_s, timeout_s):
-            return None
-        f, self._pending = self._pending, None
-        return f
-
     def _next(self) -> SourceFrame:
         if self._ended:
             raise EndOfSource(f"{self.description}: no more frames")
@@ -262,7 +273,7 @@ class VideoSource(_Closing):
         self._reader.close()
 
 
-class FolderSource(_Closing):
+class FolderSource(_PacedSource):
     """Images in a folder, sorted by file name, at a given frame rate; t_s = index / rate.
 
     Only files named like images (``IMAGE_SUFFIXES``, any case) are read, one at a time; name
@@ -333,14 +344,6 @@ class FolderSource(_Closing):
                 f"{self.paths[0].name} is {self.shape[0]} x {self.shape[1]}: every image must have the same size"
             )
         return frame
-
-    def read(self, timeout_s: float = 1.0) -> SourceFrame | None:
-        if self._pending is None:
-            self._pending = self._next()
-        if self._pacer is not None and not self._pacer.due(self._pending.t_s, timeout_s):
-            return None
-        f, self._pending = self._pending, None
-        return f
 
     def _next(self) -> SourceFrame:
         i = self._index
