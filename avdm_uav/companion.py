@@ -430,7 +430,8 @@ class OffboardPilot:
                 if math.isfinite(sup.ceiling_m):
                     self._event(t_s, f"ceiling {sup.ceiling_m - sup.start_altitude_m:.2f} m above the start")
             setpoint = self.guidance.setpoint(cmd, tel, t_s)
-            setpoint = sup.on_frame(now_s, est, cmd, setpoint, altitude_m, speed, self.guidance.hold(t_s), steady)
+            climb = -tel.velocity_ned_m_s[2]
+            setpoint = sup.on_frame(now_s, est, cmd, setpoint, altitude_m, speed, self.guidance.hold(t_s), steady, climb)
         else:
             cmd, setpoint = self.neutral, self.guidance.neutral()
         self._send(setpoint, now_s)

@@ -141,7 +141,7 @@ class Supervisor:
 
     # -- the verbs --------------------------------------------------------------------------
     def on_frame(self, now_s: float, estimate: Estimate, command: Command, setpoint: Setpoint, altitude_m: float,
-                 speed_m_s: float, hold: Setpoint, steady: bool = True) -> Setpoint:  # fmt: skip
+                 speed_m_s: float, hold: Setpoint, steady: bool = True, climb_m_s: float = 0.0) -> Setpoint:  # fmt: skip
         """A frame was processed at ``now_s``: the setpoint to send. ``setpoint`` is the
         guidance's for ``command``; ``hold`` the guidance's altitude hold with the cruise
         (vz = 0); ``steady``: the cruise is steady (after a brake, the altitude is held until it
@@ -186,7 +186,7 @@ class Supervisor:
             return self._brake(
                 now_s, setpoint, "the vision is not answering to height: a limit climb did not lower omega", "unanswered"
             )
-        return self._ceiling(out, hold, altitude_m)
+        return self._ceiling(out, hold, altitude_m, climb_m_s)
 
     def tick(self, now_s: float, active: bool, setpoint: Setpoint) -> Setpoint | None:
         """No frame this time round: the setpoint to hold instead, or None (keep the current one)."""
@@ -251,7 +251,7 @@ class Supervisor:
             return True
         return False
 
-    def _ceiling(self, out: Setpoint, hold: Setpoint, altitude_m: float) -> Setpoint:
+    def _ceiling(self, out: Setpoint, hold: Setpoint, altitude_m: float, climb_m_s: float = 0.0) -> Setpoint:
         if not (math.isfinite(self.ceiling_m) and math.isfinite(altitude_m)):
             return out
         room_m_s = max(0.0, (self.ceiling_m - altitude_m) / CEILING_TIME_S)
@@ -260,10 +260,12 @@ class Supervisor:
                 self.stats.ceiling_cuts += 1
                 return _with_down(out, -room_m_s)
             return out
-        # the thrust law: a climb near the ceiling becomes the hold's velocity setpoint
+        # the thrust law: a climb that would reach the ceiling within CEILING_TIME_S (its stopping
+        # distance: a full-thrust climb runs at metres per second) becomes the hold's velocity setpoint
+        climb = climb_m_s if math.isfinite(climb_m_s) else 0.0
         if (
             out.thrust_norm > self.controller.hover_thrust
-            and self.ceiling_m - altitude_m < 0.5
+            and self.ceiling_m - altitude_m < 0.5 + max(0.0, climb) * CEILING_TIME_S
             and isinstance(hold, (VelocityNedSetpoint, VelocityBodySetpoint))
         ):
             self.stats.ceiling_cuts += 1

@@ -180,3 +180,16 @@ def test_that_the_sitl_summary_reads_the_guard_codes_the_trace_writes() -> None:
     from sim_bridge.summary import BRAKING_CODE
 
     assert GUARD_CODES[Guard.BRAKING] == BRAKING_CODE
+
+
+def test_that_a_fast_thrust_law_climb_is_caught_by_its_stopping_distance() -> None:
+    """A full-thrust climb at 3 m/s, 2 m under the ceiling: it would overshoot a 0.5 m margin."""
+    ctrl = ControllerConfig(law=ControlLaw.THRUST)
+    s = Supervisor(SupervisorConfig(max_altitude_above_start_m=4.0), ctrl)
+    s.start(0.0, 0.75)
+    s.calibrated(200.0, 3.0, 0.75)
+    thrust = Command(0.0, ControlLaw.THRUST, math.nan, 1.0, Phase.FOLLOWING, 200.0, 200.0, 0.0, None)
+    att = AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), 1.0)
+    assert s.on_frame(0.0, est(), thrust, att, s.ceiling_m - 2.0, 3.0, HOLD, climb_m_s=0.5) == att
+    out = s.on_frame(DT, est(), thrust, att, s.ceiling_m - 2.0, 3.0, HOLD, climb_m_s=3.0)
+    assert isinstance(out, VelocityNedSetpoint) and -out.down_m_s == pytest.approx(1.5)  # the law's max climb
