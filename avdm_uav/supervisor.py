@@ -25,8 +25,8 @@ Rules (``SupervisorConfig``):
 - **Ceiling**: never above ``max_altitude_above_start_m`` over the altitude where the
   companion took the vehicle over (the ground, for a take-off); null: 3 x the calibration
   height h_cal = v / omega_set above the ground under the calibration (``alt_cal + 2 h_cal``).
-  Climbs are cut to ``(ceiling - altitude) / 1 s``; a thrust-law climb near it becomes a
-  velocity setpoint.
+  Climbs are cut to ``(ceiling - altitude) / 0.5 s``; a thrust-law climb that would reach it
+  within its stopping distance becomes a velocity setpoint.
 - **Non-finite anything** (a NaN in the estimate, the filter or the command): never a
   setpoint: the altitude is held and the event counted.
 """
@@ -42,7 +42,8 @@ from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityBodySetpoi
 from avdm_uav.control import Command, ControlLaw, ControllerConfig, Phase
 from avdm_uav.model import Estimate
 
-CEILING_TIME_S = 1.0  # climbs are cut to the distance left to the ceiling per this time
+CEILING_TIME_S = 0.5  # climbs are cut to the distance left to the ceiling per this time (PX4 stops 1.5 m/s in ~0.3 m)
+THRUST_STOP_S = 1.0  # a thrust-law climb is taken over this long before it would reach the ceiling (+ 0.5 m)
 CEILING_CALIBRATION_FACTOR = 3.0  # the default ceiling: this many calibration heights above the ground
 
 
@@ -257,7 +258,8 @@ class Supervisor:
         room_m_s = max(0.0, (self.ceiling_m - altitude_m) / CEILING_TIME_S)
         if isinstance(out, (VelocityNedSetpoint, VelocityBodySetpoint)):
             if -out.down_m_s > room_m_s:
-                self.stats.ceiling_cuts += 1
+                if -out.down_m_s > room_m_s + 0.05:  # counted when it matters
+                    self.stats.ceiling_cuts += 1
                 return _with_down(out, -room_m_s)
             return out
         # the thrust law: a climb that would reach the ceiling within CEILING_TIME_S (its stopping
@@ -265,7 +267,7 @@ class Supervisor:
         climb = climb_m_s if math.isfinite(climb_m_s) else 0.0
         if (
             out.thrust_norm > self.controller.hover_thrust
-            and self.ceiling_m - altitude_m < 0.5 + max(0.0, climb) * CEILING_TIME_S
+            and self.ceiling_m - altitude_m < 0.5 + max(0.0, climb) * THRUST_STOP_S
             and isinstance(hold, (VelocityNedSetpoint, VelocityBodySetpoint))
         ):
             self.stats.ceiling_cuts += 1

@@ -98,7 +98,7 @@ def test_that_the_ceiling_cuts_climbs_to_the_room_left() -> None:
     assert below == sp(1.5)
     # (a climb under the limit: one at the limit over 2 vision heights with omega unchanged would brake)
     near = s.on_frame(DT, est(), cmd(1.0), sp(1.0), s.ceiling_m - 0.3, 3.0, HOLD)
-    assert isinstance(near, VelocityNedSetpoint) and -near.down_m_s == pytest.approx(0.3)
+    assert isinstance(near, VelocityNedSetpoint) and -near.down_m_s == pytest.approx(0.6)  # 0.3 m left, in 0.5 s
     above = s.on_frame(2 * DT, est(), cmd(1.0), sp(1.0), s.ceiling_m + 0.2, 3.0, HOLD)
     assert isinstance(above, VelocityNedSetpoint) and above.down_m_s == 0.0
     down = s.on_frame(3 * DT, est(), cmd(-1.0), sp(-1.0), s.ceiling_m + 0.2, 3.0, HOLD)
@@ -118,7 +118,7 @@ def test_that_the_thrust_law_climbing_at_the_ceiling_becomes_a_velocity_setpoint
     s.calibrated(200.0, 3.0, 0.75)
     thrust = Command(0.0, ControlLaw.THRUST, math.nan, 0.7, Phase.FOLLOWING, 200.0, 200.0, 0.0, None)
     out = s.on_frame(0.0, est(), thrust, AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), 0.7), s.ceiling_m - 0.1, 3.0, HOLD)
-    assert isinstance(out, VelocityNedSetpoint) and -out.down_m_s == pytest.approx(0.1) and out.north_m_s == 3.0
+    assert isinstance(out, VelocityNedSetpoint) and -out.down_m_s == pytest.approx(0.2) and out.north_m_s == 3.0
 
 
 def test_that_a_limit_climb_that_does_not_lower_omega_brakes_then_hands_back() -> None:
