@@ -132,7 +132,7 @@ def test_that_losing_offboard_setpoints_puts_px4_in_hold(tmp_path: Path) -> None
         from avdm_uav.link.session import OffboardSession
 
         original = OffboardSession.leave
-        OffboardSession.leave = lambda self, now_s: None  # type: ignore[method-assign]
+        OffboardSession.leave = lambda self, now_s, land=False: None  # type: ignore[method-assign]
         try:
             fly.run(opts)
         finally:
