@@ -104,7 +104,7 @@ def cmd_gratings(args: argparse.Namespace) -> int:
 def cmd_fit(args: argparse.Namespace) -> int:
     from avdm_uav.commands import fit
     from avdm_uav.model import AVDMConfig
-    from avdm_uav.paths import DEFAULT_AVDM_CONFIG, DEFAULT_PEERS_CONFIG
+    from avdm_uav.paths import DEFAULT_AVDM_CONFIG
 
     src = args.config if args.config is not None else DEFAULT_AVDM_CONFIG
     config = AVDMConfig.from_yaml(src) if src.is_file() else AVDMConfig()
@@ -127,10 +127,17 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from avdm_uav.model import DecoderKind
 
     config = dataclasses.replace(config, decoder=dataclasses.replace(config.decoder, kind=DecoderKind(args.decoder), table=None))
-    out = args.out if args.out is not None else src
-    peers_out = args.peers_out if args.peers_out is not None else (None if args.no_peers else DEFAULT_PEERS_CONFIG)
     command = "avdm-uav fit " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else "avdm-uav fit"
-    fit.run(config, out, _load_peers(None), peers_out, fit.QUICK if args.quick else None, args.acceptance_deg, command.strip())
+    fit.run(
+        config,
+        args.out,
+        _load_peers(None),
+        args.peers_out,
+        fit.QUICK if args.quick else None,
+        args.acceptance_deg,
+        command.strip(),
+        force=args.force,
+    )
     return 0
 
 
@@ -235,9 +242,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     f = sub.add_parser("fit", help="fit the decoders (eq 10 and the calibrated table) for an eye")
     f.add_argument("--config", type=Path, default=None, help="config to start from (default: configs/avdm.yaml)")
-    f.add_argument("--out", type=Path, default=None, help="where to write the fitted config (default: --config)")
-    f.add_argument("--peers-out", type=Path, default=None, help="where to write the peers' fits (default: configs/peers.yaml)")
-    f.add_argument("--no-peers", action="store_true", help="do not write the peers' fits")
+    f.add_argument(
+        "--out", type=Path, required=True, help="where to write the fitted config (required; a new file unless --force)"
+    )
+    fp = f.add_mutually_exclusive_group()
+    fp.add_argument("--peers-out", type=Path, default=None, help="also fit the peers' power laws and write them here")
+    fp.add_argument("--no-peers", action="store_true", help="do not fit or write the peers (the default without --peers-out)")
+    f.add_argument(
+        "--force", action="store_true", help="overwrite an existing --out / --peers-out, a shipped config under configs/ included"
+    )
     f.add_argument("--pixel-pitch-deg", type=_number(0, 30, "deg"), default=None)
     f.add_argument("--frame-rate-hz", type=_number(0, 10_000, "Hz"), default=None)
     f.add_argument("--rows", type=_whole(8, 4096), default=None)

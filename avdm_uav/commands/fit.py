@@ -1,20 +1,30 @@
-"""``avdm-uav fit``: fit every decoder on a grating set for the configured eye."""
+"""``avdm-uav fit``: fit every decoder on a grating set for the configured eye.
+
+It writes only the files it is told to (``--out``, and ``--peers-out`` when given) and never
+replaces an existing file, a shipped config above all, without ``--force``; that is checked
+before the fit (about 70 s) starts, so a refusal costs nothing and writes nothing.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from avdm_common.errors import AVDMError
+from avdm_uav import paths
 from avdm_uav.commands.gratings import eye_for
 from avdm_uav.configfiles import render_avdm_yaml, render_peers_yaml
 from avdm_uav.detectors.config import PeersConfig
 from avdm_uav.experiments.fitting import PEERS_FITTED, FitResult, FitSpec, collect, fit_all
 from avdm_uav.model import AVDMConfig
 from avdm_uav.progress import Progress
+from avdm_uav.stimuli import Eye
 
 QUICK = FitSpec(
     period_nodes_deg=(10.0, 20.0, 40.0, 80.0),
@@ -26,6 +36,63 @@ QUICK = FitSpec(
 )
 
 
+class OutputRefused(AVDMError):
+    """An output of ``fit`` that it will not write: an existing file or a shipped config
+    without ``force``, a directory, or the same file named twice."""
+
+
+def _is_shipped(resolved: Path) -> bool:
+    """Whether a resolved path lies under the package's ``configs/`` (read at call time, so
+    tests can point it elsewhere)."""
+    return resolved.is_relative_to(paths.CONFIG_DIR.resolve())
+
+
+def check_outputs(outputs: dict[str, Path], force: bool = False) -> None:
+    """Raises ``OutputRefused`` (one line naming the file) unless every output may be written.
+
+    ``outputs`` maps the option that named each file (``--out``) to its path. Paths are
+    compared resolved, symlinks followed (a dangling symlink counts as an existing file: writing
+    through it would create its target). An existing file is refused without ``force``; one
+    under the package's ``configs/`` is named as a shipped config. A new file under ``configs/``
+    (``configs/avdm_30hz.yaml``) is fine. A directory, or two options naming one file, are
+    refused even with ``force``.
+    """
+    seen: dict[Path, str] = {}
+    for option, path in outputs.items():
+        resolved = path.resolve()
+        shown = str(path) if resolved == path.absolute() else f"{path} (-> {resolved})"
+        if resolved in seen:
+            raise OutputRefused(f"{option} {shown} is the same file as {seen[resolved]}; give two different files")
+        seen[resolved] = option
+        if resolved.is_dir():
+            raise OutputRefused(f"{option} {shown} is a directory; give a file name")
+        if force or not (os.path.lexists(path) or resolved.exists()):
+            continue
+        if _is_shipped(resolved):
+            raise OutputRefused(f"{option} {shown} is a shipped config (under {paths.CONFIG_DIR}); pass --force to overwrite it")
+        raise OutputRefused(f"{option} {shown} exists; pass --force to overwrite it")
+
+
+def fit_for_eye(
+    config: AVDMConfig,
+    eye: Eye,
+    spec: FitSpec,
+    peers: PeersConfig,
+    fit_peers: bool,
+    command: str,
+    progress: Callable[[int, int], None] | None = None,
+) -> FitResult:
+    """The expensive part (about 70 s with the full spec): render the gratings and fit."""
+    points = collect(config, eye, spec, PEERS_FITTED if fit_peers else (), peers=peers, progress=progress)
+    return fit_all(config, spec, points, peers, command)
+
+
+def _write(path: Path, text: str, force: bool) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w" if force else "x") as f:  # "x": a file that appeared during the fit is not replaced
+        f.write(text)
+
+
 def run(
     config: AVDMConfig,
     out: Path,
@@ -35,15 +102,20 @@ def run(
     acceptance_deg: float | None = None,
     command: str = "avdm-uav fit",
     quiet: bool = False,
+    force: bool = False,
 ) -> FitResult:
+    """Fit the decoders for ``config``'s eye and write the fitted config to ``out`` (and the
+    peers' power laws to ``peers_out`` if given; without it the peers are not fitted).
+    Refuses (``OutputRefused``, before fitting) to replace an existing file without ``force``."""
+    outputs = {"--out": out} | ({"--peers-out": peers_out} if peers_out is not None else {})
+    check_outputs(outputs, force)
     peers = peers if peers is not None else PeersConfig()
     spec = spec if spec is not None else FitSpec()
     eye = eye_for(config, acceptance_deg)
     bar = Progress("fit", stream=None if quiet else sys.stderr)
-    peer_names = PEERS_FITTED if peers_out is not None else ()  # without a file to write, the peers are not fitted
-    points = collect(config, eye, spec, peer_names, peers=peers, progress=bar.update)
+    result = fit_for_eye(config, eye, spec, peers, peers_out is not None, command, progress=bar.update)
     bar.close()
-    result = fit_all(config, spec, points, peers, command)
+    points = result.points
     fitted = dataclasses.replace(config, decoder=result.decoder)
     header = [
         "AVDM configuration: Table 1 of Wang et al., the eye, and the fitted decoders.",
@@ -51,12 +123,13 @@ def run(
         f"on gratings seen by this eye with a Gaussian acceptance angle of {eye.acceptance_deg:g} deg (FWHM).",
         "Load with AVDMConfig.from_yaml(path); every key is checked.",
     ]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(render_avdm_yaml(fitted, header))
+    check_outputs(outputs, force)  # again: nothing written if a file appeared during the fit
+    _write(out, render_avdm_yaml(fitted, header), force)
     if peers_out is not None:
-        peers_out.parent.mkdir(parents=True, exist_ok=True)
-        peers_out.write_text(
-            render_peers_yaml(result.peers, ["Peer detectors of the grating comparison.", f"Power laws fitted by: {command}"])
+        _write(
+            peers_out,
+            render_peers_yaml(result.peers, ["Peer detectors of the grating comparison.", f"Power laws fitted by: {command}"]),
+            force,
         )
     if not quiet:
         t = result.decoder.table
@@ -74,10 +147,9 @@ def run(
             ("hr-balanced", result.peers.hr_balanced.decoder),
             ("c-hr", result.peers.c_hr.decoder),
         ):
-            if peer_names:
+            if peers_out is not None:
                 print(f"{name}: omega = {law.a:.6g} * x^{law.b:.6g}")
         q = np.array([p.q_deg_s / p.omega_deg_s for p in points if math.isfinite(p.q_deg_s)])
-        print(
-            f"{len(points)} gratings; median q/omega {np.median(q):.3f}; wrote {out}" + (f" and {peers_out}" if peers_out else "")
-        )
+        median = f"; median q/omega {np.median(q):.3f}" if q.size else ""
+        print(f"{len(points)} gratings{median}; wrote {out}" + (f" and {peers_out}" if peers_out else ""))
     return result
