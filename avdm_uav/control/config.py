@@ -25,6 +25,8 @@ class CalibrationConfig:
     min_valid_fraction: float = 0.5  # of the window's frames; else the window slides on
     max_s: float = 5.0  # give up (no flight) if no window qualified this long after the flight became steady
     max_unsteady_s: float = 15.0  # give up if the flight is not steady (at the cruise, not rotating) by then
+    max_drift: float = 0.1  # a window whose halves' means differ by more than this fraction is a transient: slide on
+    max_spread: float = 0.2  # ... and one whose estimates spread (std / mean) more than this
 
     def __post_init__(self) -> None:
         require(0 <= self.settle_s <= 60, "settle_s", f"must be in [0, 60] s, got {self.settle_s}")
@@ -32,6 +34,8 @@ class CalibrationConfig:
         require(0 < self.min_valid_fraction <= 1, "min_valid_fraction", "must be in (0, 1]")
         require(self.max_s >= self.settle_s + self.window_s, "max_s", "must be at least settle_s + window_s")
         require(self.max_s <= 600, "max_s", f"must be <= 600 s, got {self.max_s}")
+        require(0 < self.max_drift <= 1, "max_drift", f"must be in (0, 1], got {self.max_drift}")
+        require(0 < self.max_spread <= 1, "max_spread", f"must be in (0, 1], got {self.max_spread}")
         require(0 < self.max_unsteady_s <= 600, "max_unsteady_s", f"must be in (0, 600] s, got {self.max_unsteady_s}")
 
 

@@ -3,7 +3,10 @@
 It knows nothing of JSBSim or sockets. Phases:
 
 - ``calibrating``: level flight (climb rate 0, or lift = weight in the thrust law) while the
-  estimate settles; then ``omega_set`` = the mean valid estimate over a short window.
+  estimate settles; then ``omega_set`` = the mean valid estimate over a short window that is
+  steady: its halves agree within ``max_drift`` and its spread is within ``max_spread`` (a
+  transient, the acceleration out of a hover or a texture boundary, slides the window on; at
+  ``max_s`` the steadiest window seen is taken, and only with none at all does it abort).
 - ``following``: the error ``eps = omega - omega_set`` (omega smoothed by a Kalman filter
   when configured) drives the law; positive eps (the ground is closer) climbs.
 - ``holding``: the estimate is invalid (no texture, too little contrast, ...): the altitude
@@ -78,6 +81,7 @@ class TerrainFollower:
         self._window_start: float | None = None
         self._window: list[float] = []
         self._window_frames = 0
+        self._best: tuple[float, float] | None = None  # (unsteadiness, mean) of the steadiest window refused so far
         self._last_valid_s = -math.inf
         self._last_command: Command | None = None
         self._last_rate = 0.0
@@ -136,12 +140,20 @@ class TerrainFollower:
         self.phase = Phase.LEVEL
         return self._level(t_s, Phase.LEVEL, omega, reason)
 
+    def _calibrated(self, t_s: float, omega: float, omega_set: float) -> Command:
+        self.omega_set_deg_s = omega_set
+        self.calibrated_at_s = t_s
+        self.phase = Phase.FOLLOWING
+        self._last_command = self._level(t_s, Phase.FOLLOWING, omega, None)
+        return self._last_command
+
     def rebase(self) -> None:
         """The camera's clock restarted: the timers and the filter were in the old one.
         omega_set stays (the same ground, the same speed); calibration, if under way, starts again."""
         self._t0 = None
         self._steady_t0 = None
         self._window_start, self._window, self._window_frames = None, [], 0
+        self._best = None
         self._last_valid_s = -math.inf
         if self._filter is not None:
             self._filter.reset()
@@ -170,6 +182,8 @@ class TerrainFollower:
             self._steady_t0 = t_s
         elapsed = t_s - self._steady_t0
         if elapsed > cal.max_s:
+            if self._best is not None:  # windows there were, none steady enough: the steadiest of them
+                return self._calibrated(t_s, omega, self._best[1])
             self.phase = Phase.ABORTED
             return self._level(t_s, Phase.ABORTED, omega, "calibration-failed")
         if elapsed >= cal.settle_s:
@@ -179,11 +193,26 @@ class TerrainFollower:
             if valid:
                 self._window.append(estimate.omega_deg_s)
             if t_s - self._window_start >= cal.window_s:
-                if self._window and len(self._window) >= cal.min_valid_fraction * self._window_frames:
-                    self.omega_set_deg_s = sum(self._window) / len(self._window)
-                    self.calibrated_at_s = t_s
-                    self.phase = Phase.FOLLOWING
-                    self._last_command = self._level(t_s, Phase.FOLLOWING, omega, None)
-                    return self._last_command
+                w = self._window
+                if w and len(w) >= cal.min_valid_fraction * self._window_frames:
+                    mean = sum(w) / len(w)
+                    unsteady = _unsteadiness(w, mean, cal.max_drift, cal.max_spread)
+                    if unsteady <= 1.0:
+                        return self._calibrated(t_s, omega, mean)
+                    if self._best is None or unsteady < self._best[0]:
+                        self._best = (unsteady, mean)
                 self._window_start, self._window, self._window_frames = t_s, [], 0  # slide on
         return self._level(t_s, Phase.CALIBRATING, omega, None if valid else str(estimate.reason))
+
+
+def _unsteadiness(window: list[float], mean: float, max_drift: float, max_spread: float) -> float:
+    """How far a calibration window is from steady, as a multiple of the limits (<= 1: steady):
+    the larger of its halves' drift over ``max_drift`` and its spread (std / mean) over
+    ``max_spread``. A transient (the acceleration out of a hover, a texture boundary, a gust)
+    shows as a drift; omega_set must not come from one."""
+    if mean <= 0 or len(window) < 4:
+        return math.inf
+    h = len(window) // 2
+    first, second = sum(window[:h]) / h, sum(window[h:]) / (len(window) - h)
+    spread = math.sqrt(sum((v - mean) ** 2 for v in window) / len(window)) / mean
+    return max(abs(second - first) / mean / max_drift, spread / max_spread)

@@ -209,3 +209,29 @@ def test_that_a_nan_timestamp_never_gives_the_thrust_law_minimum_thrust() -> Non
     for k in range(2, 20):
         cmd = f.update(est(250.0, i + k), (i + k) * DT)
         assert math.isfinite(cmd.thrust_norm) and abs(cmd.thrust_norm - 0.42) < 0.02
+
+
+def test_that_calibration_never_takes_omega_set_from_a_transient() -> None:
+    """Issue 12: a transient set omega_set 285 against 229 deg/s and the vehicle later descended
+    into a slope. A window whose halves disagree slides on; the steady one after it is taken."""
+    cfg = dataclasses.replace(NO_KF, calibration=CalibrationConfig(settle_s=0.0, window_s=0.5, max_s=5.0))
+    f = TerrainFollower(cfg)
+    k = 0
+    while f.phase is Phase.CALIBRATING:
+        t = k * DT
+        omega = 229.0 + (80.0 * (1.0 - t / 0.5) if t < 0.5 else 0.0)  # a decaying transient, then steady
+        f.update(est(omega, k), t)
+        k += 1
+    assert f.phase is Phase.FOLLOWING and f.omega_set_deg_s == pytest.approx(229.0, rel=0.01)
+    assert f.calibrated_at_s > 0.9  # the first window (the transient) was refused
+
+
+def test_that_calibration_takes_the_steadiest_window_rather_than_abort() -> None:
+    cal = CalibrationConfig(settle_s=0.0, window_s=0.2, max_s=1.0, max_drift=0.01)
+    f = TerrainFollower(dataclasses.replace(NO_KF, calibration=cal))
+    rng = np.random.default_rng(0)
+    for k in range(400):  # noisy enough that no window meets a 1 % drift
+        f.update(est(229.0 + rng.normal(0.0, 20.0), k), k * DT)
+        if f.phase is not Phase.CALIBRATING:
+            break
+    assert f.phase is Phase.FOLLOWING and f.omega_set_deg_s == pytest.approx(229.0, rel=0.05)
