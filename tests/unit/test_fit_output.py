@@ -106,9 +106,10 @@ def test_that_a_shipped_config_is_refused_without_force_and_replaced_with_it(
     assert target.read_bytes() == before
     assert not (tmp_path / "o.yaml").exists() and not (tmp_path / "p.yaml").exists()  # nothing written
 
+    target.write_bytes(before + b"# a line the fit does not write\n")  # (the stub's fit may give the same bytes)
     assert main([*argv, "--force"]) == 0
     assert fits == [True]
-    assert target.read_bytes() != before
+    assert b"a line the fit does not write" not in target.read_bytes()  # replaced
     assert "fitted by" in target.read_text().lower()
 
 
