@@ -25,7 +25,7 @@ import numpy as np
 from avdm_common.camera import BODY, CameraGeometry
 from avdm_common.configio import require
 from avdm_common.errors import ConfigError, FrameError
-from avdm_common.setpoints import Setpoint
+from avdm_common.setpoints import Setpoint, VelocityNedSetpoint
 from avdm_uav.confidence import ConfidenceConfig, Texture, TextureConfidence
 from avdm_uav.control import Command, ControllerConfig, TerrainFollower, level_command
 from avdm_uav.derotation import Derotator
@@ -241,8 +241,6 @@ class Takeoff:
         self.failed: str | None = None
 
     def setpoint(self, telemetry: VehicleTelemetry, in_air: bool | None, now_s: float) -> Setpoint:
-        from avdm_common.setpoints import VelocityNedSetpoint
-
         alt = telemetry.altitude_m
         if not math.isfinite(self.ground_altitude_m) and math.isfinite(alt):
             self.ground_altitude_m = alt
