@@ -121,7 +121,7 @@ class OracleDetector:
         self._i += 1
         w = self.vehicle.world.true_omega_deg_s()
         if not math.isfinite(w):
-            return Estimate(math.nan, False, None, math.nan, math.nan, math.nan, t_s, self._i)
+            return Estimate(math.nan, False, None, math.nan, math.nan, math.nan, t_s, self._i, confidence=0.0)
         return Estimate(w, True, None, math.nan, math.nan, math.nan, t_s, self._i)
 
 

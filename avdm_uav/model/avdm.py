@@ -98,14 +98,18 @@ class AVDM:
         decoded: Decoded = self.decoder.decode(self._out)
         if self._since <= self._warm_up:
             reason = reason if timing is Timing.GAP else Invalid.WARMING_UP
-            return Estimate(math.nan, False, reason, decoded.contrast, decoded.period_deg, decoded.response, t_s, index)
+            return Estimate(
+                math.nan, False, reason, decoded.contrast, decoded.period_deg, decoded.response, t_s, index, confidence=0.0
+            )
         if timing is Timing.FAST:
             return Estimate(
-                math.nan, False, Invalid.RATE_MISMATCH, decoded.contrast, decoded.period_deg, decoded.response, t_s, index
+                math.nan, False, Invalid.RATE_MISMATCH, decoded.contrast, decoded.period_deg, decoded.response, t_s, index,
+                confidence=0.0,
             )
         return Estimate(
             decoded.omega_deg_s, decoded.reason is None, decoded.reason,
             decoded.contrast, decoded.period_deg, decoded.response, t_s, index,
+            confidence=0.0 if decoded.reason is not None else math.nan,
         )  # fmt: skip
 
     def window_aggregate(self) -> np.ndarray:

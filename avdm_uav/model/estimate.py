@@ -33,6 +33,9 @@ class Estimate:
     Positive omega is motion in the preferred direction (the scene moving toward
     increasing row index). ``contrast``, ``period_deg`` and ``response`` are the texture
     and motion layers' outputs averaged over the model's window (NaN where undefined).
+    ``confidence`` in [0, 1] says how far the value can be trusted, from measurable
+    quantities (see ``docs/MODEL.md``, "Confidence"): 0 for every invalid estimate, NaN only
+    where a detector measures nothing of the kind.
     ``rotation_deg_s`` is the image motion of the vehicle's own rotation that rotation
     compensation (``avdm_uav.derotation``) removed from ``omega_deg_s`` (NaN: nothing was).
     """
@@ -47,6 +50,7 @@ class Estimate:
     frame_index: int
     rotation_deg_s: float = math.nan  # the vehicle's rotation removed from omega (NaN: none was)
     roi_row_offset: int = 0  # rows the region of interest was moved from the image centre (toward the rear > 0)
+    confidence: float = math.nan  # in [0, 1]: 0 when invalid; NaN: the detector does not measure it
 
     @staticmethod
     def invalid(
@@ -57,4 +61,4 @@ class Estimate:
         period_deg: float = math.nan,
         response: float = math.nan,
     ) -> Estimate:
-        return Estimate(math.nan, False, reason, contrast, period_deg, response, t_s, frame_index)
+        return Estimate(math.nan, False, reason, contrast, period_deg, response, t_s, frame_index, confidence=0.0)
