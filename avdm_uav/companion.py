@@ -211,7 +211,10 @@ class Companion:
                 rot = self.derotator.rotation_deg_s(t_vehicle_s, self.confidence.config.motion_lag_s)
             self.texture = tex = self.confidence.update(frame, t_s, rot)
             if est.valid and not tex.confident:  # noise alone, a uniform grey, stripes along the track
-                est = dataclasses.replace(est, omega_deg_s=math.nan, valid=False, reason=Invalid.NO_TEXTURE)
+                est = dataclasses.replace(est, omega_deg_s=math.nan, valid=False, reason=Invalid.NO_TEXTURE, confidence=0.0)
+            elif est.valid:  # the model's own confidence (1 if it has none) times the texture's level
+                own = est.confidence if math.isfinite(est.confidence) else 1.0
+                est = dataclasses.replace(est, confidence=own * tex.level)
         if self.crop is not None and self.crop.row_offset:
             est = dataclasses.replace(est, roi_row_offset=self.crop.row_offset)
         return est, self.follower.update(est, t_s, steady)

@@ -36,6 +36,12 @@ the motion axis):
   estimate is confident there, rightly (v / h is 0 / h).
 
 Both energies are smoothed over ``smoothing_s`` so one frame does not flip the verdict.
+
+The verdict's *level* in [0, 1] (``Texture.level``, which the companion multiplies into the
+estimate's ``confidence``) is how far the weakest of the three ratios (texture / noise and
+motion / noise against ``min_snr``, the texture's amplitude against ``min_texture``) clears
+its threshold, on a log scale: 0 at the threshold (or below: not confident), 1 at
+``full_ratio`` times it or more (``log(r) / log(full_ratio)`` between).
 This is pure numpy on the region of interest (30 x 60 pixels: a few microseconds).
 """
 
@@ -59,6 +65,7 @@ class ConfidenceConfig:
     smoothing_s: float = 0.05  # time constant of the energies' smoothing
     motion_lag_s: float = 0.025  # the motion test compares frames this far apart (at least one frame)
     max_shift_px: int = 10  # ... over translations of up to this many pixels along the motion axis
+    full_ratio: float = 4.0  # the level reaches 1 when the weakest ratio is this many times its threshold
 
     def __post_init__(self) -> None:
         require(isinstance(self.enabled, bool), "enabled", f"must be true or false, got {self.enabled!r}")
@@ -67,6 +74,8 @@ class ConfidenceConfig:
         for name in ("min_snr", "noise_floor", "min_texture", "smoothing_s", "motion_lag_s"):
             v = getattr(self, name)
             require(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, f"must be a finite number >= 0, got {v!r}")
+        require(isinstance(self.full_ratio, (int, float)) and math.isfinite(self.full_ratio) and self.full_ratio > 1,
+                "full_ratio", f"must be a finite number > 1, got {self.full_ratio!r}")  # fmt: skip
         require(self.noise_floor <= 0.5 and self.min_texture <= 0.5, "noise_floor",
                 "noise_floor and min_texture are fractions of full scale (<= 0.5)")  # fmt: skip
 
@@ -81,6 +90,17 @@ class Texture:
     snr: float
     confident: bool
     motion_snr: float = math.nan  # the frame-to-frame change's structure over its noise
+    level: float = 0.0  # in [0, 1]: how far the weakest ratio clears its threshold (0: not confident)
+
+
+def clearance(ratio: float, threshold: float, full_ratio: float) -> float:
+    """How far ``ratio`` clears ``threshold``, in [0, 1] on a log scale: 0 at or below it (or
+    NaN), 1 at ``full_ratio`` times it or more; any ratio clears a threshold of 0."""
+    if not ratio >= threshold:
+        return 0.0
+    if threshold <= 0.0 or math.isinf(ratio):
+        return 1.0
+    return min(1.0, math.log(ratio / threshold) / math.log(full_ratio))
 
 
 class TextureConfidence:
@@ -145,7 +165,11 @@ class TextureConfidence:
         confident = (
             snr >= c.min_snr and math.sqrt(self._tex) >= c.min_texture and math.isfinite(motion_snr) and motion_snr >= c.min_snr
         )
-        return Texture(self._tex, noise, snr, confident, motion_snr)
+        level = 0.0
+        if confident:
+            level = min(clearance(snr, c.min_snr, c.full_ratio), clearance(motion_snr, c.min_snr, c.full_ratio),
+                        clearance(math.sqrt(self._tex), c.min_texture, c.full_ratio))  # fmt: skip
+        return Texture(self._tex, noise, snr, confident, motion_snr, level)
 
     def _motion_energy(self, x: np.ndarray, t_s: float, rotation_deg_s: float) -> float:
         """How much better a translation along the motion axis explains the change from the

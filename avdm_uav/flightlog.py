@@ -147,6 +147,7 @@ ESTIMATE_FIELDS = (  # attributes of avdm_uav.model.Estimate
     Field("frame_index", Kind.INTEGER, "the model's frame count"),
     Field("rotation_deg_s", Kind.NUMBER, "the vehicle's rotation removed from omega, deg/s (absent: none was)"),
     Field("roi_row_offset", Kind.INTEGER, "rows the region of interest was moved from the image centre to the nadir"),
+    Field("confidence", Kind.NUMBER, "how sure the estimate is, [0, 1]: 0 when invalid (absent: not measured)"),
 )
 COMMAND_FIELDS = (  # attributes of avdm_uav.control.Command
     Field("law", Kind.STRING, "control law: climb-rate or thrust"),

@@ -65,7 +65,7 @@ COMPANION_COLUMNS = (
     "seq", "t_s", "arrival_s", "omega_est_deg_s", "valid", "contrast", "omega_used_deg_s", "omega_set_deg_s",
     "climb_sp_m_s", "thrust_sp", "phase", "active", "sent", "latency_s", "agl_telemetry_m", "reason",
     "rotation_deg_s", "vn_sp_m_s", "ve_sp_m_s", "pitch_telemetry_deg", "pitch_rate_telemetry_deg_s",
-    "guard", "vz_sp_m_s", "altitude_telemetry_m", "texture_snr",
+    "guard", "vz_sp_m_s", "altitude_telemetry_m", "texture_snr", "confidence",
 )  # fmt: skip
 PHASE_CODES = {p: i for i, p in enumerate(Phase)}  # the trace's phase column
 PHASES = dict(enumerate(Phase))
@@ -290,7 +290,7 @@ class FlightLoop:
                         float(sent), latency_s, link.vehicle.agl_m, reason, est.rotation_deg_s,
                         math.nan if vn_sp is None else vn_sp, math.nan if ve_sp is None else ve_sp,
                         tel.pitch_rad * RAD_TO_DEG, math.nan if last is None else last.q_rad_s * RAD_TO_DEG,
-                        GUARD_CODES[guard], vz_sp, tel.altitude_m, texture_snr))  # fmt: skip
+                        GUARD_CODES[guard], vz_sp, tel.altitude_m, texture_snr, est.confidence))  # fmt: skip
 
     def _hand_back(self) -> None:
         """Hold / Loiter, waited for up to ``hand_back_s`` of the loop's clock."""

@@ -280,6 +280,7 @@ def compare_with_log(result: ReplayResult) -> dict[str, Any]:
             _same(e["omega_deg_s"], est.omega_deg_s)
             and e["valid"] == est.valid
             and (e["reason"] or None) == (None if est.reason is None else str(est.reason))
+            and ("confidence" not in e or _same(e["confidence"], est.confidence))  # logs before it was logged lack it
         )
         if e["omega_deg_s"] is not None and math.isfinite(est.omega_deg_s):
             max_diff = max(max_diff, abs(e["omega_deg_s"] - est.omega_deg_s))

@@ -90,6 +90,7 @@ class SupervisorStats:
     ceiling_cuts: int = 0  # setpoints whose climb the ceiling cut
     non_finite: int = 0  # setpoints with a NaN / inf that were replaced by a hold
     unanswered_climbs: int = 0
+    low_confidence: int = 0  # valid estimates too unsure to fly on (below the controller's min_confidence)
     events: list[tuple[float, str]] = field(default_factory=list)
 
 
@@ -155,7 +156,10 @@ class Supervisor:
         self._last_frame_s = now_s
         self._stale = False
         following = command.phase in (Phase.FOLLOWING, Phase.HOLDING, Phase.LEVEL)
-        usable = estimate.valid and math.isfinite(estimate.omega_deg_s) and command.phase is Phase.FOLLOWING
+        sure = not estimate.confidence < self.controller.min_confidence  # NaN: the detector does not say
+        if estimate.valid and not sure:
+            self.stats.low_confidence += 1
+        usable = estimate.valid and sure and math.isfinite(estimate.omega_deg_s) and command.phase is Phase.FOLLOWING
         if usable or not following:
             self._last_vision_s = now_s
             self._vision_gap = False

@@ -48,6 +48,7 @@ class KalmanConfig:
     process_noise_deg_s2: float = 3000.0  # spectral density of d2 omega/dt2 (deg/s^2 per sqrt(Hz))
     measurement_std_deg_s: float = 8.0  # per-frame estimate noise
     predict_ahead_s: float = 0.0  # report omega this far ahead (compensates known latency)
+    confidence_floor: float = 0.2  # the measurement noise is std / max(confidence, floor): at most 5x the std
 
     def __post_init__(self) -> None:
         require(
@@ -59,6 +60,7 @@ class KalmanConfig:
             f"must be in (0, 1e4] deg/s, got {self.measurement_std_deg_s}",
         )
         require(0 <= self.predict_ahead_s <= 1, "predict_ahead_s", f"must be in [0, 1] s, got {self.predict_ahead_s}")
+        require(0 < self.confidence_floor <= 1, "confidence_floor", f"must be in (0, 1], got {self.confidence_floor}")
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,7 @@ class ControllerConfig:
     max_thrust: float = 1.0
     # invalid estimates
     hold_s: float = 0.5  # invalid estimates: the altitude held, phase 'holding' this long, then 'level'
+    min_confidence: float = 0.1  # a valid estimate less sure than this is not a measurement (held as invalid)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
 
@@ -108,6 +111,7 @@ class ControllerConfig:
             "need 0 <= min_thrust < hover_thrust < max_thrust <= 1",
         )
         require(0 <= self.hold_s <= 10, "hold_s", f"must be in [0, 10] s, got {self.hold_s}")
+        require(0 <= self.min_confidence < 1, "min_confidence", f"must be in [0, 1), got {self.min_confidence}")
 
     @property
     def max_lift_n(self) -> float:

@@ -11,7 +11,9 @@ It knows nothing of JSBSim or sockets. Phases:
   when configured) drives the law; positive eps (the ground is closer) climbs.
 - ``holding``: the estimate is invalid (no texture, too little contrast, ...): the altitude
   is held (climb rate 0, or lift = weight), never the last command (it may be a descent: an
-  estimate that is not there must never drive one), never a NaN.
+  estimate that is not there must never drive one), never a NaN. A valid estimate whose
+  ``confidence`` is below ``min_confidence`` counts as invalid (``low-confidence``); above it,
+  the confidence scales the Kalman filter's measurement noise (``OmegaFilter.update``).
 - ``level``: invalid for longer than ``hold_s``: the same level flight, labelled so (the
   companion's supervisor hands the vehicle back after ``vision_lost_s`` of it).
 
@@ -23,6 +25,7 @@ level flight and restarts the filter.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from collections import Counter
@@ -30,7 +33,7 @@ from dataclasses import dataclass
 
 from avdm_uav.control.config import ControlLaw, ControllerConfig
 from avdm_uav.control.smoothing import OmegaFilter
-from avdm_uav.model.estimate import Estimate
+from avdm_uav.model.estimate import Estimate, Invalid
 
 
 class Phase(enum.StrEnum):
@@ -115,11 +118,15 @@ class TerrainFollower:
         if self._t0 is None:
             self._t0 = t_s
         valid = estimate.valid and math.isfinite(estimate.omega_deg_s)
+        confidence = estimate.confidence if math.isfinite(estimate.confidence) else 1.0
+        if valid and confidence < self.config.min_confidence:  # valid, but too unsure to fly on
+            valid = False
+            estimate = dataclasses.replace(estimate, valid=False, omega_deg_s=math.nan, reason=Invalid.LOW_CONFIDENCE)
         if valid:
             self._last_valid_s = t_s
         else:
             self.invalid_reasons[str(estimate.reason)] += 1
-        omega, rate = self._smooth(estimate.omega_deg_s if valid else math.nan, t_s)
+        omega, rate = self._smooth(estimate.omega_deg_s if valid else math.nan, t_s, confidence)
         if self.phase is Phase.ABORTED:
             return self._level(t_s, Phase.ABORTED, omega, "calibration-failed")
         if self.phase is Phase.CALIBRATING:
@@ -158,11 +165,11 @@ class TerrainFollower:
         if self._filter is not None:
             self._filter.reset()
 
-    def _smooth(self, z: float, t_s: float) -> tuple[float, float]:
+    def _smooth(self, z: float, t_s: float, confidence: float = 1.0) -> tuple[float, float]:
         if self._filter is None:
             return z, 0.0
         if math.isfinite(z):
-            return self._filter.update(z, t_s)
+            return self._filter.update(z, t_s, confidence)
         return self._filter.predict_to(t_s)
 
     def _calibrate(self, estimate: Estimate, valid: bool, t_s: float, omega: float, steady: bool) -> Command:

@@ -23,8 +23,10 @@ def _inverse_1x1(s: np.ndarray) -> np.ndarray:
 class OmegaFilter:
     """Constant-rate Kalman filter on omega: state (omega, d omega/dt), deg/s and deg/s^2.
 
-    ``update`` takes a valid measurement; ``predict_to`` advances without one (an invalid
-    estimate). The filter starts from the first measurement.
+    ``update`` takes a valid measurement and its confidence in [0, 1]: the measurement noise
+    is ``measurement_std_deg_s / max(confidence, confidence_floor)``, so an estimate half as
+    sure weighs a quarter as much; ``predict_to`` advances without one (an invalid estimate).
+    The filter starts from the first measurement.
     """
 
     def __init__(self, config: KalmanConfig) -> None:
@@ -65,15 +67,18 @@ class OmegaFilter:
         kf.predict()
         self._t_s = t_s
 
-    def update(self, omega_deg_s: float, t_s: float) -> tuple[float, float]:
-        """Fold in a measurement; returns (omega, d omega/dt) at t_s (plus the lead)."""
+    def update(self, omega_deg_s: float, t_s: float, confidence: float = 1.0) -> tuple[float, float]:
+        """Fold in a measurement; returns (omega, d omega/dt) at t_s (plus the lead).
+        ``confidence`` NaN (a detector that does not measure it) counts as 1."""
         if not (math.isfinite(omega_deg_s) and math.isfinite(t_s)):
             return self.output()
         if self._kf is None:
             self._start(omega_deg_s, t_s)
         else:
             self._advance(t_s)
-            self._kf.update(np.array([omega_deg_s]))
+            sure = min(1.0, max(confidence, self.config.confidence_floor)) if math.isfinite(confidence) else 1.0
+            std = self.config.measurement_std_deg_s / sure
+            self._kf.update(np.array([omega_deg_s]), R=std * std)
             if not np.isfinite(self._kf.x).all() or not np.isfinite(self._kf.P).all():
                 self._start(omega_deg_s, t_s)  # never carry a broken state on
         return self.output()

@@ -23,6 +23,7 @@ class Invalid(enum.StrEnum):
     RATE_MISMATCH = "frame-interval-too-short"  # frames arrive faster than the configured rate
     NO_FLOW = "no-flow"  # an optical-flow peer found nothing to track
     NO_TEXTURE = "no-texture-above-noise"  # the companion's confidence: no texture along the motion axis above the noise
+    LOW_CONFIDENCE = "low-confidence"  # valid, but its confidence is below the controller's min_confidence
 
 
 @dataclass(frozen=True, slots=True)

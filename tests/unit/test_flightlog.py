@@ -175,11 +175,12 @@ def test_that_fields_left_out_for_nan_read_back_as_none_in_schema_order(tmp_path
     with (tmp_path / "f.mcap").open("rb") as fh:
         ((_, _, message),) = make_reader(fh).iter_messages(topics=[ESTIMATE_TOPIC])
     assert b"null" not in message.data
-    assert json.loads(message.data) == {"seq": 4, "valid": False, "reason": "warming-up", "frame_index": 4, "roi_row_offset": 0}
+    assert json.loads(message.data) == {"seq": 4, "valid": False, "reason": "warming-up", "frame_index": 4, "roi_row_offset": 0,
+                                        "confidence": 0.0}  # fmt: skip
     (got,) = read_flight(tmp_path / "f.mcap").estimates
     assert got == {"seq": 4, "t_s": None, "omega_deg_s": None, "valid": False, "reason": "warming-up", "contrast": None,
                    "period_deg": None, "response": None, "frame_index": 4, "rotation_deg_s": None, "roi_row_offset": 0,
-                   "log_time_ns": 1}  # fmt: skip
+                   "confidence": 0.0, "log_time_ns": 1}  # fmt: skip
     assert list(got) == ["seq", "t_s", *(f.name for f in ESTIMATE_FIELDS), "log_time_ns"]
 
 
