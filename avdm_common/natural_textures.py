@@ -13,8 +13,9 @@ it). The same seed gives the same tile, bit for bit. The caller turns metres int
   ``mean``, standard deviation ``rms`` before the clip to [0, 1] (with the defaults 0.5 and
   0.15 the clip touches 0.09 % of the texels).
 * :func:`random_dots` -- a Boolean model of discs: centres uniform on the tile (Poisson),
-  radii uniform in ``[radius_min, radius_max]``, value 1 inside (antialiased over one texel at
-  the rim) and 0 outside, overlaps merged. The covered fraction is ``coverage`` (in
+  radii uniform in ``[radius_min, radius_max]``, value 1 inside and 0 outside, overlaps merged;
+  rims are grey over about two texels (a one-texel antialiased rim, placed to a fraction of
+  a texel by bilinear splatting). The covered fraction is ``coverage`` (in
   expectation, ``1 - exp(-density * E[pi r^2])``).
 * :func:`grass` -- oriented noise: white noise blurred by an anisotropic Gaussian
   (standard deviations ``blade_length`` along a blade and ``blade_width`` across), in

@@ -62,11 +62,13 @@ def test_that_the_exponent_sets_the_slope_and_the_band_limits_the_structure() ->
 
 
 def test_that_random_dots_cover_the_requested_fraction_with_discs_of_the_requested_size() -> None:
-    tile = nt.random_dots(4, (512, 512), radius_min=3.0, radius_max=3.0, coverage=0.2)
-    covered = float(tile.mean())  # antialiased rims count by area
-    assert covered == pytest.approx(0.2, abs=0.02)
-    # inside a disc 1, outside 0: only the antialiased rims are grey
-    assert float(np.mean((tile > 0.001) & (tile < 0.999))) < 0.1
+    tile = nt.random_dots(4, (512, 512), radius_min=6.0, radius_max=6.0, coverage=0.2)
+    assert float(tile.mean()) == pytest.approx(0.2, abs=0.02)  # antialiased rims count by area
+    # inside a disc 1, outside 0; grey only on rims about two texels wide (the rim's
+    # antialiasing and the sub-texel placement): 2 x 2 pi r of each disc's pi r^2 (0.67 of it)
+    inside, grey = float(np.mean(tile > 0.999)), float(np.mean((tile > 0.001) & (tile < 0.999)))
+    assert inside > 0.1
+    assert grey < 0.8 * 0.2 + 0.02
 
 
 def test_that_grass_is_oriented_along_its_blades() -> None:
