@@ -31,6 +31,7 @@ confidence:                 # is there texture to fly by? (docs/SAFETY.md): else
   smoothing_s: 0.05         # time constant of the energies' smoothing
   motion_lag_s: 0.025       # the motion test compares frames this far apart (at least one frame)
   max_shift_px: 10          # ... over translations of up to this many pixels
+  full_ratio: 4.0           # the estimate's confidence: 0 at the thresholds, 1 at this many times them (log scale)
 
 supervisor:                 # what the vehicle is told when things go wrong (docs/SAFETY.md)
   frame_timeout_s: 0.5      # no frame this long: brake to a hover at this altitude
@@ -49,6 +50,7 @@ controller:
   gravity_m_s2: 9.81
   hover_thrust: 0.5                  # normalised thrust that holds the weight (PX4 MPC_THR_HOVER)
   hold_s: 0.5                        # invalid estimates hold the altitude (never the last command): 'holding', then 'level'
+  min_confidence: 0.1                # a valid estimate less sure than this is held as invalid ('low-confidence')
   calibration:
     settle_s: 0.4                    # level flight before averaging
     window_s: 0.5                    # omega_set = mean over this window
@@ -59,3 +61,4 @@ controller:
     process_noise_deg_s2: 3000.0
     measurement_std_deg_s: 8.0
     predict_ahead_s: 0.0
+    confidence_floor: 0.2            # measurement noise = std / max(confidence, floor)
