@@ -44,6 +44,7 @@ __all__ = ["PATTERNS", "generate", "grass", "gravel", "pink_noise", "radial_powe
 
 FloatTile = NDArray[np.float32]
 MAX_TEXELS = 4096 * 4096  # a tile's texels (64 MiB as float32)
+GRAVEL_BLOCK_ROWS = 256  # gravel is computed in blocks of this many rows
 
 
 def _rng(rng: np.random.Generator | int) -> np.random.Generator:
@@ -229,8 +230,8 @@ def grass(
     fy, fx = _frequencies(ny, nx)
     base = np.fft.rfft2(gen.standard_normal((ny, nx), dtype=np.float32))
     lowpass = np.exp(np.float32(-2.0 * math.pi**2 * (patch_t / 2.0) ** 2) * (fy * fy + fx * fx))
-    fields: list[np.ndarray] = []
-    logits: list[np.ndarray] = []
+    blended = np.zeros((ny, nx), np.float32)
+    total = np.zeros((ny, nx), np.float32)
     for k in range(orientations):
         theta = math.radians(centre + spread_deg * ((k + 0.5) / orientations - 0.5))
         c, s = np.float32(math.cos(theta)), np.float32(math.sin(theta))
@@ -239,16 +240,12 @@ def grass(
         g = np.exp(np.float32(-2.0 * math.pi**2) * (np.float32(length**2) * f_along**2 + np.float32(width**2) * f_across**2))
         field = np.fft.irfft2(base * g, s=(ny, nx)).astype(np.float32)
         field /= np.float32(max(float(field.std()), 1e-12))
-        fields.append(field)
-        weight = np.fft.irfft2(np.fft.rfft2(gen.standard_normal((ny, nx), dtype=np.float32)) * lowpass, s=(ny, nx))
-        logits.append((weight / max(float(weight.std()), 1e-12)).astype(np.float32))
-    stack = np.stack(logits) * np.float32(3.0)  # sharpness of the patches' boundaries
-    stack -= stack.max(axis=0, keepdims=True)
-    np.exp(stack, out=stack)
-    stack /= stack.sum(axis=0, keepdims=True)
-    blended = np.zeros((ny, nx), np.float32)
-    for w, f in zip(stack, fields, strict=True):
-        blended += w * f
+        logit = np.fft.irfft2(np.fft.rfft2(gen.standard_normal((ny, nx), dtype=np.float32)) * lowpass, s=(ny, nx))
+        logit = (logit * (3.0 / max(float(logit.std()), 1e-12))).astype(np.float32)  # 3: sharpness of the patches' edges
+        w = np.exp(logit)  # softmax weights (|logit| stays far below float32's exp overflow at 88)
+        blended += w * field
+        total += w
+    blended /= total
     return _standardised(blended, mean, rms)
 
 
@@ -279,32 +276,35 @@ def gravel(
     jy = gen.random((cy, cx))
     jx = gen.random((cy, cx))
     grey = gen.uniform(0.35, 1.0, (cy, cx)).astype(np.float32)
-    y = np.arange(ny, dtype=np.float64) + 0.5
     x = np.arange(nx, dtype=np.float64) + 0.5
-    iy = np.minimum((y / sy).astype(np.int64), cy - 1)
     ix = np.minimum((x / sx).astype(np.int64), cx - 1)
-    d1 = np.full((ny, nx), np.inf, np.float32)
-    d2 = np.full((ny, nx), np.inf, np.float32)
-    owner = np.zeros((ny, nx), np.int64)
-    for oy in (-1, 0, 1):
-        cell_y = iy + oy  # unwrapped cell row of each texel row's neighbour
-        wy = cell_y % cy
-        for ox in (-1, 0, 1):
-            cell_x = ix + ox
-            wx = cell_x % cx
-            py = (cell_y[:, None] + jy[wy][:, wx]) * sy  # that neighbour's centre, unwrapped
-            px = (cell_x[None, :] + jx[wy][:, wx]) * sx
-            d = np.sqrt((py - y[:, None]) ** 2 + (px - x[None, :]) ** 2).astype(np.float32)
-            nearer = d < d1
-            d2 = np.where(nearer, d1, np.minimum(d2, d))
-            owner = np.where(nearer, wy[:, None] * cx + wx[None, :], owner)
-            d1 = np.where(nearer, d, d1)
-    rim = np.float32(2.0) * d1 / np.maximum(d1 + d2, np.float32(1e-6))  # 0 at a stone's centre, 1 on its border
-    value = grey.ravel()[owner] * (np.float32(1.0) - np.float32(shading) * rim * rim)
-    edge = (d2 - d1) * np.float32(0.5)  # about the distance to the border between two stones
-    mask = np.clip(edge - np.float32(gap / 2.0) + np.float32(0.5), 0.0, 1.0)
-    out = np.float32(gap_value) + mask * (value - np.float32(gap_value))
-    return np.clip(out, 0.0, 1.0).astype(np.float32)
+    out = np.empty((ny, nx), np.float32)
+    for r0 in range(0, ny, GRAVEL_BLOCK_ROWS):  # in blocks of rows, to keep the scratch arrays small
+        y = np.arange(r0, min(ny, r0 + GRAVEL_BLOCK_ROWS), dtype=np.float64) + 0.5
+        iy = np.minimum((y / sy).astype(np.int64), cy - 1)
+        d1 = np.full((y.size, nx), np.inf, np.float32)
+        d2 = np.full((y.size, nx), np.inf, np.float32)
+        owner = np.zeros((y.size, nx), np.int64)
+        for oy in (-1, 0, 1):
+            cell_y = iy + oy  # unwrapped cell row of each texel row's neighbour
+            wy = cell_y % cy
+            for ox in (-1, 0, 1):
+                cell_x = ix + ox
+                wx = cell_x % cx
+                py = (cell_y[:, None] + jy[wy][:, wx]) * sy  # that neighbour's centre, unwrapped
+                px = (cell_x[None, :] + jx[wy][:, wx]) * sx
+                d = np.sqrt((py - y[:, None]) ** 2 + (px - x[None, :]) ** 2).astype(np.float32)
+                nearer = d < d1
+                d2 = np.where(nearer, d1, np.minimum(d2, d))
+                owner = np.where(nearer, wy[:, None] * cx + wx[None, :], owner)
+                d1 = np.where(nearer, d, d1)
+        rim = np.float32(2.0) * d1 / np.maximum(d1 + d2, np.float32(1e-6))  # 0 at a stone's centre, 1 on its border
+        value = grey.ravel()[owner] * (np.float32(1.0) - np.float32(shading) * rim * rim)
+        edge = (d2 - d1) * np.float32(0.5)  # about the distance to the border between two stones
+        mask = np.clip(edge - np.float32(gap / 2.0) + np.float32(0.5), 0.0, 1.0)
+        out[r0 : r0 + y.size] = np.float32(gap_value) + mask * (value - np.float32(gap_value))
+    np.clip(out, 0.0, 1.0, out=out)
+    return out
 
 
 PATTERNS = {"pink": pink_noise, "dots": random_dots, "grass": grass, "gravel": gravel}
