@@ -25,6 +25,28 @@ Kinds:
   forward (+x) and its right to the right (+y), covering ``size_m = (x extent, y extent)``
   and repeating beyond; the picture's pixels are the texels (so ``texel_y_m`` may differ
   from ``texel_m``), its grey values / 255 the intensities (contrast and brightness unused).
+* ``natural``: a seeded natural ground from :mod:`avdm_common.natural_textures`, a
+  ``tile_m`` square of ``texel_m`` texels, its pattern chosen by ``pattern`` and its scale by
+  ``feature_m``: ``pink`` 1/f noise (amplitude spectrum ``f^-1``, wavelengths from 2 texels up
+  to ``feature_m``, default the tile), ``dots`` discs of diameters 2/3 to 4/3 ``feature_m``
+  (default 5 cm) covering 30 % of the ground, ``grass`` blades about ``feature_m`` long
+  (Gaussian sd, default 5 cm) and a tenth as wide in patches leaning different ways,
+  ``gravel`` stones ``feature_m`` across (default 4 cm) with dark gaps a tenth as wide. The
+  generator's value ``t`` in [0, 1] becomes ``I = brightness (1 + C (2 t - 1)) / (1 + C)``
+  as for the gratings (dots: ``t`` is 0 or 1, so ``C`` is their Michelson contrast).
+* ``photo``: a real ground photograph shipped with scikit-image (the optional ``photos``
+  extra; read from the installed package's files, never downloaded), ``photo: grass``,
+  ``gravel`` or ``brick``, grey, laid like ``image`` over ``size_m`` (default: about its real
+  size, ``PHOTO_SIZES_M``) and mirrored into a seamless 2 x 2 tile (so it repeats every
+  ``2 size_m``); grey values / 255 as for ``image``. Without scikit-image it is a
+  ConfigError that says how to install it (:func:`photo_available` tells beforehand).
+
+Any kind may be pre-filtered: ``blur_m`` convolves the tile (periodically) with a Gaussian
+of that standard deviation on the ground, as a mipmap level would. The renderer samples the
+ground at ``supersample`` points per pixel and a texture much finer than their spacing on the
+ground (a 1 mm texel seen from 5 m, where they are 6 cm apart) would alias into noise that a
+real camera, integrating over its pixels, does not see. ``GroundTexture.blurred`` gives the
+same ground pre-filtered for another height.
 
 2-D procedural tiles are capped at ``MAX_TILE_TEXELS`` per side; a finer ``texel_m`` is
 coarsened to fit (a 40 m snow-rock tile has 9.8 mm texels, 64 MiB).
@@ -32,6 +54,7 @@ coarsened to fit (a 40 m snow-rock tile has 9.8 mm texels, 64 MiB).
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass
@@ -60,6 +83,26 @@ class TextureKind(enum.StrEnum):
     CHECKERBOARD = "checkerboard"
     SNOW_ROCK = "snow-rock"
     IMAGE = "image"
+    NATURAL = "natural"
+    PHOTO = "photo"
+
+
+class NaturalPattern(enum.StrEnum):
+    PINK = "pink"
+    DOTS = "dots"
+    GRASS = "grass"
+    GRAVEL = "gravel"
+
+
+class Photo(enum.StrEnum):
+    GRASS = "grass"
+    GRAVEL = "gravel"
+    BRICK = "brick"
+
+
+FEATURE_DEFAULTS_M = {NaturalPattern.DOTS: 0.05, NaturalPattern.GRASS: 0.05, NaturalPattern.GRAVEL: 0.04}  # pink: the tile
+PHOTO_SIZES_M = {Photo.GRASS: (0.5, 0.5), Photo.GRAVEL: (0.4, 0.4), Photo.BRICK: (0.8, 0.8)}  # about what each shows
+PHOTOS_EXTRA = "pip install -e '.[photos]' (scikit-image)"
 
 
 GRATINGS = (TextureKind.SINE, TextureKind.SQUARE)
@@ -80,12 +123,20 @@ class TextureConfig:
     texel_m: float = 0.005  # texel size of the rasterised tile
     tile_m: float = 40.0  # extent of the periodic tile for 2-D procedural textures
     origin_m: tuple[float, float] | None = None  # where the tile's first texel lies (x, y); null: seeded phase
+    pattern: NaturalPattern | None = None  # kind natural: pink | dots | grass | gravel (null: pink)
+    feature_m: float | None = None  # kind natural: the pattern's scale (see the module docstring); null: its default
+    photo: Photo | None = None  # kind photo: grass | gravel | brick (scikit-image's photographs)
+    blur_m: float = 0.0  # Gaussian pre-filter of the tile (sd, metres): detail a camera high above cannot resolve
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kind", coerce_enum(TextureKind, self.kind, "kind"))
+        if self.pattern is not None:
+            object.__setattr__(self, "pattern", coerce_enum(NaturalPattern, self.pattern, "pattern"))
+        if self.photo is not None:
+            object.__setattr__(self, "photo", coerce_enum(Photo, self.photo, "photo"))
         if isinstance(self.file, str):
             object.__setattr__(self, "file", Path(self.file))
-        for name in ("period_m", "contrast", "brightness", "snow_fraction", "rock_scale_m", "texel_m", "tile_m"):
+        for name in ("period_m", "contrast", "brightness", "snow_fraction", "rock_scale_m", "texel_m", "tile_m", "blur_m"):
             value = getattr(self, name)
             require(isinstance(value, (int, float)) and math.isfinite(value), name, f"must be a finite number, got {value!r}")
         require(self.period_m > 0, "period_m", f"must be > 0, got {self.period_m}")
@@ -94,6 +145,7 @@ class TextureConfig:
         require(0 <= self.snow_fraction <= 1, "snow_fraction", f"must be in [0, 1], got {self.snow_fraction}")
         require(self.rock_scale_m > 0, "rock_scale_m", f"must be > 0, got {self.rock_scale_m}")
         require(self.texel_m > 0, "texel_m", f"must be > 0, got {self.texel_m}")
+        require(0 <= self.blur_m <= 10, "blur_m", f"must be in [0, 10] metres, got {self.blur_m}")
         require(self.tile_m >= self.rock_scale_m, "tile_m", f"must be >= rock_scale_m ({self.rock_scale_m}), got {self.tile_m}")
         if self.kind in GRATINGS or self.kind is TextureKind.CHECKERBOARD:
             n = self.period_m / self.texel_m
@@ -107,18 +159,46 @@ class TextureConfig:
             require(len(origin) == 2 and all(math.isfinite(v) and abs(v) <= 1e6 for v in origin), "origin_m",
                     f"must be [x, y] in metres (finite, |v| <= 1e6) or null, got {self.origin_m!r}")  # fmt: skip
             object.__setattr__(self, "origin_m", origin)
+        if self.kind is TextureKind.NATURAL:
+            if self.pattern is None:
+                object.__setattr__(self, "pattern", NaturalPattern.PINK)
+            if self.feature_m is not None:
+                f = self.feature_m
+                require(isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f) and f > 0, "feature_m",
+                        f"must be a finite number > 0 (metres) or null, got {f!r}")  # fmt: skip
+                require(f >= 4 * self.natural_texel_m, "feature_m",
+                        f"must span at least 4 texels of {self.natural_texel_m:.3g} m, got {f!r}")  # fmt: skip
+                require(
+                    f <= self.tile_m / 4, "feature_m", f"must be at most a quarter of tile_m ({self.tile_m / 4:g} m), got {f!r}"
+                )
+        else:
+            require(self.pattern is None, "pattern", f"is only used with kind: natural (kind is {self.kind.value})")
+            require(self.feature_m is None, "feature_m", f"is only used with kind: natural (kind is {self.kind.value})")
+        if self.kind is TextureKind.PHOTO:
+            require(self.photo is not None, "photo", f"is required for kind: photo ({' | '.join(p.value for p in Photo)})")
+        else:
+            require(self.photo is None, "photo", f"is only used with kind: photo (kind is {self.kind.value})")
         if self.kind is TextureKind.IMAGE:
             require(self.file is not None, "file", "is required for kind: image")
             require(self.size_m is not None, "size_m", "is required for kind: image (x extent, y extent in metres)")
-            assert self.size_m is not None
-            require(
-                len(self.size_m) == 2 and all(math.isfinite(s) and s > 0 for s in self.size_m),
-                "size_m",
-                f"must be two positive extents (x, y) in metres, got {self.size_m!r}",
-            )
         else:
             require(self.file is None, "file", f"is only used with kind: image (kind is {self.kind.value})")
-            require(self.size_m is None, "size_m", f"is only used with kind: image (kind is {self.kind.value})")
+        if self.kind in (TextureKind.IMAGE, TextureKind.PHOTO):
+            if self.size_m is not None:
+                require(
+                    len(self.size_m) == 2
+                    and all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in self.size_m),
+                    "size_m",
+                    f"must be two positive extents (x, y) in metres, got {self.size_m!r}",
+                )
+                object.__setattr__(self, "size_m", (float(self.size_m[0]), float(self.size_m[1])))
+        else:
+            require(self.size_m is None, "size_m", f"is only used with kind: image or photo (kind is {self.kind.value})")
+
+    @property
+    def natural_texel_m(self) -> float:
+        """The texel of a natural tile: ``texel_m``, coarsened to fit ``MAX_TILE_TEXELS`` per side."""
+        return self.tile_m / min(max(round(self.tile_m / self.texel_m), 16), MAX_TILE_TEXELS)
 
 
 class GroundTexture:
@@ -133,6 +213,12 @@ class GroundTexture:
         self.origin_y_m = float(rng.uniform(0.0, ty * self.texel_y_m))
         if config.origin_m is not None:  # a layout that must stay put (a bare patch at a known place)
             self.origin_x_m, self.origin_y_m = -config.origin_m[0], -config.origin_m[1]
+        if config.blur_m > 0:
+            tile = blur_tile(tile, self.texel_m, self.texel_y_m, config.blur_m)
+        self._lay(tile)
+
+    def _lay(self, tile: np.ndarray) -> None:
+        ty, tx = tile.shape
         # The renderer's layout: transposed (a run along y is contiguous, and one image row
         # sees one ground x) with the first texel repeated after the last along each axis.
         # Each column is padded to an odd number of 64-byte cache lines, so neighbouring
@@ -147,6 +233,20 @@ class GroundTexture:
         self.texels_padded: NDArray[np.float32] = buf  # (tx + 1, >= ty + 1): what the renderer reads
         self.texels_xy: NDArray[np.float32] = buf[:, :ty1]  # (tx + 1, ty + 1) view, [0, 1]
         self.shape = (ty, tx)  # of the tile
+
+    def blurred(self, blur_m: float) -> GroundTexture:
+        """The same ground (tile, texels and phase) pre-filtered by a Gaussian of standard
+        deviation ``blur_m`` metres on top of the config's own ``blur_m`` (see the module
+        docstring); the config of the copy carries the total."""
+        require(isinstance(blur_m, (int, float)) and math.isfinite(blur_m) and blur_m >= 0, "blur_m",
+                f"must be a finite number >= 0, got {blur_m!r}")  # fmt: skip
+        out = object.__new__(GroundTexture)
+        out.config = dataclasses.replace(self.config, blur_m=math.hypot(self.config.blur_m, blur_m))
+        out.texel_m, out.texel_y_m = self.texel_m, self.texel_y_m
+        out.origin_x_m, out.origin_y_m = self.origin_x_m, self.origin_y_m
+        tile = np.array(self.tile)
+        out._lay(blur_tile(tile, self.texel_m, self.texel_y_m, blur_m) if blur_m > 0 else tile)
+        return out
 
     @property
     def tile(self) -> NDArray[np.float32]:
@@ -168,6 +268,18 @@ class GroundTexture:
         a = t00 + fx * (t10 - t00)
         b = t01 + fx * (t11 - t01)
         return a + fy * (b - a)
+
+
+def blur_tile(tile: np.ndarray, texel_x_m: float, texel_y_m: float, sigma_m: float) -> NDArray[np.float32]:
+    """A periodic tile (ty, tx) convolved with a Gaussian of standard deviation ``sigma_m``
+    on the ground (exact on the torus, by FFT); the values stay in the tile's range."""
+    a = np.asarray(tile, np.float32)
+    ty, tx = a.shape
+    fy = np.fft.fftfreq(ty, d=texel_y_m)[:, None]  # cycles per metre
+    fx = np.fft.rfftfreq(tx, d=texel_x_m)[None, :]
+    gain = np.exp(-2.0 * math.pi**2 * sigma_m**2 * (fy * fy + fx * fx)).astype(np.float32)
+    out = np.fft.irfft2(np.fft.rfft2(a) * gain, s=(ty, tx)).astype(np.float32)
+    return np.clip(out, float(a.min()), float(a.max()))
 
 
 def _levels(config: TextureConfig, s: np.ndarray) -> np.ndarray:
@@ -287,10 +399,65 @@ def _image(config: TextureConfig, rng: np.random.Generator, base_dir: Path | Non
     return tile, config.size_m[0] / h, config.size_m[1] / w
 
 
+def _natural(config: TextureConfig, rng: np.random.Generator, base_dir: Path | None) -> tuple[np.ndarray, float, float]:
+    from avdm_common import natural_textures as nt
+
+    texel = config.natural_texel_m
+    n = round(config.tile_m / texel)
+    pattern = config.pattern
+    feature_tx = (config.feature_m if config.feature_m is not None else FEATURE_DEFAULTS_M.get(pattern, config.tile_m)) / texel  # type: ignore[arg-type]
+    if pattern is NaturalPattern.PINK:
+        t = nt.pink_noise(rng, (n, n), min_period=2.0, max_period=max(2.0, feature_tx))
+    elif pattern is NaturalPattern.DOTS:
+        t = nt.random_dots(rng, (n, n), radius_min=max(0.5, feature_tx / 3.0), radius_max=max(0.5, 2.0 * feature_tx / 3.0))
+    elif pattern is NaturalPattern.GRASS:
+        t = nt.grass(rng, (n, n), blade_length=feature_tx, blade_width=max(1.0, feature_tx / 10.0))
+    else:
+        t = nt.gravel(rng, (n, n), stone=feature_tx, gap=max(1.0, feature_tx / 10.0))
+    return _levels(config, np.float32(2.0) * t - np.float32(1.0)), texel, texel
+
+
+def photo_available() -> bool:
+    """Whether scikit-image, which ships the ``photo`` kind's pictures, is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("skimage") is not None
+
+
+def photo_path(photo: Photo | str) -> Path:
+    """The file of one of scikit-image's photographs, in the installed package (no download)."""
+    import importlib.util
+
+    which = coerce_enum(Photo, photo, "photo")
+    spec = importlib.util.find_spec("skimage")
+    if spec is None or spec.origin is None:
+        raise ConfigError(f"photo: {which.value}: the photographs come with scikit-image, which is not installed: {PHOTOS_EXTRA}")
+    path = Path(spec.origin).parent / "data" / f"{which.value}.png"
+    if not path.is_file():
+        raise ConfigError(f"photo: {which.value}: {path} is missing from the installed scikit-image")
+    return path
+
+
+def _photo(config: TextureConfig, rng: np.random.Generator, base_dir: Path | None) -> tuple[np.ndarray, float, float]:
+    assert config.photo is not None  # checked by TextureConfig
+    path = photo_path(config.photo)
+    picture = cv.read_image(path)
+    if picture is None:
+        raise ConfigError(f"photo: {path}: not an image OpenCV can read")
+    size_x, size_y = config.size_m if config.size_m is not None else PHOTO_SIZES_M[config.photo]
+    h, w = picture.shape
+    tile = (picture[::-1, :].T / np.float32(255.0)).astype(np.float32)  # (y = picture column, x = up the picture)
+    tile = np.concatenate([tile, tile[::-1, :]], axis=0)  # mirrored: seamless across both edges
+    tile = np.concatenate([tile, tile[:, ::-1]], axis=1)
+    return np.ascontiguousarray(tile), size_x / h, size_y / w
+
+
 _BUILDERS = {
     TextureKind.SINE: _grating,
     TextureKind.SQUARE: _grating,
     TextureKind.CHECKERBOARD: _checkerboard,
     TextureKind.SNOW_ROCK: _snow_rock,
     TextureKind.IMAGE: _image,
+    TextureKind.NATURAL: _natural,
+    TextureKind.PHOTO: _photo,
 }
