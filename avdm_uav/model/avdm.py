@@ -13,6 +13,13 @@ from avdm_uav.model.decoder import Decoded, make_decoder
 from avdm_uav.model.estimate import Estimate, Invalid
 from avdm_uav.model.frames import FrameClock, Timing, check_frame
 
+# Frame gaps of up to this many missed frames are bridged: the missed frames are synthesised
+# as the blend of the frames either side and run through the lamina (no estimate for them),
+# so the stream goes on; longer gaps restart the delay lines and the warm-up. (A candidate
+# for a config key.) Limit: see docs/MODEL.md, "Frame gaps".
+MAX_GAP_FILL_FRAMES = 3
+GAP_TAINT_FRAMES = 2  # frames after a bridged gap left out of the window (their motion layer still holds the blend)
+
 
 class AVDM:
     """Texture, motion and decoding layers over a stream of frames.
@@ -20,7 +27,8 @@ class AVDM:
     ``AVDM(config, shape=(rows, cols))``; ``step(frame, t_s=None) -> Estimate``;
     ``reset()``. Frames are 2-D, uint8 (or uint16) or float in [0, 1]. Without timestamps
     frames are taken as consecutive at ``config.frame_rate_hz``; with them, a frame that
-    goes backwards is ignored and a gap refills the delay lines.
+    goes backwards is ignored, a gap of up to ``MAX_GAP_FILL_FRAMES`` missed frames is
+    bridged (the stream goes on) and a longer one refills the delay lines.
     """
 
     name = "avdm"
@@ -45,7 +53,7 @@ class AVDM:
         self._scratch = np.zeros(n, np.float32)
         self._binary = np.zeros(n, np.uint8)
         self._hist = np.zeros((lags, n), np.float32)
-        self._ring = np.zeros((self._window, K.N_STATS), np.float64)
+        self._ring = np.zeros((self._window + 1, K.N_STATS), np.float64)  # the last row: scratch, never averaged
         self._out = np.zeros(K.N_STATS, np.float64)
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
         self._frame_index = -1
@@ -67,21 +75,32 @@ class AVDM:
         self._slot = 0
         self._head = 0
         self._since = 0  # frames processed since the delay lines were last emptied
+        self._rows = 0  # rows written into the window's ring since then
+        self._tainted = 0  # frames still to leave out of the window after a bridged gap
 
     def step(self, frame: np.ndarray, t_s: float | None = None) -> Estimate:
         """Process one frame and return the estimate for it."""
         frame, scale, check_range = check_frame(frame, self.shape)
         self._frame_index += 1
         index = self._frame_index
-        timing, reason, _missed = self._clock.classify(t_s)
+        timing, reason, missed = self._clock.classify(t_s)
         if timing is Timing.IGNORE:
             return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
+        fill = 0
         if timing is Timing.GAP:
-            self._restart()
+            if self._since > 0 and missed <= MAX_GAP_FILL_FRAMES:
+                fill = missed  # bridged: the stream goes on (see kernels.avdm_frame)
+                timing, reason = Timing.NEXT, None
+            else:
+                self._restart()
+        if fill:
+            self._tainted = GAP_TAINT_FRAMES
+        # A frame whose motion layer still holds the synthetic frames writes the scratch row.
+        ring_pos = self._window if self._tainted > 0 else self._rows % self._window
         status = K.avdm_frame(
             frame, scale, check_range, frame.dtype == np.uint8, self._images, self._slot, self._hist, self._head,
-            self._coef, self._delay, self._since > 0, self._scratch, self._binary, self._ring, self._since % self._window,
-            min(self._since + 1, self._window), self._out,
+            self._coef, self._delay, self._since > 0, self._scratch, self._binary, self._ring, ring_pos,
+            max(1, min(self._rows + (ring_pos < self._window), self._window)), self._out, fill,
         )  # fmt: skip
         if status == K.STATUS_NONFINITE:
             self._restart()  # the stream is broken here: refill the delay lines after it
@@ -93,8 +112,12 @@ class AVDM:
                 "(pass uint8, or scale the frame)"
             )
         self._slot ^= 1
-        self._head = (self._head + 1) % self._hist.shape[0]
+        self._head = (self._head + 1 + fill) % self._hist.shape[0]
         self._since += 1
+        if ring_pos < self._window:
+            self._rows += 1
+        else:
+            self._tainted -= 1
         decoded: Decoded = self.decoder.decode(self._out)
         if self._since <= self._warm_up:
             reason = reason if timing is Timing.GAP else Invalid.WARMING_UP
@@ -103,7 +126,14 @@ class AVDM:
             )
         if timing is Timing.FAST:
             return Estimate(
-                math.nan, False, Invalid.RATE_MISMATCH, decoded.contrast, decoded.period_deg, decoded.response, t_s, index,
+                math.nan,
+                False,
+                Invalid.RATE_MISMATCH,
+                decoded.contrast,
+                decoded.period_deg,
+                decoded.response,
+                t_s,
+                index,
                 confidence=0.0,
             )
         return Estimate(

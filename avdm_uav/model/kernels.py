@@ -10,7 +10,9 @@ One call of :func:`avdm_frame` does all per-pixel work of one frame:
    and their energy (the calibrated decoder's normaliser and sharpness, see ``decoder.py``);
 4. the lamina with the persistence term, ``P(t) = I(t) - I(t-1) + sum_i p_i P(t-i)``
    (eq 3-4), into a ring ``hist[L, H*W]`` holding one image per lag;
-5. the ON/OFF correlators between row neighbours (eq 5-6), returned as their two arms.
+5. the ON/OFF correlators between row neighbours (eq 5-6), returned as their two arms, with
+   what the confidence needs (``certainty.py``): the cross-pathway (ON x OFF) products, the
+   ON pathway's share, and the arms and texture over the top and bottom halves of the rows.
 
 Every pass walks the image as one flat array (the pixel below ``p`` is ``p + w``), so the
 loops are long and vectorise even for narrow frames.
@@ -46,7 +48,18 @@ S_CORR_PREF = 3  # mean of P(y,t-d) P(y+1,t) over ON and OFF detectors: preferre
 S_CORR_NULL = 4  # mean of P(y,t) P(y+1,t-d) over ON and OFF detectors: null arm
 S_GRAD = 5  # mean of g(y) g(y+1) over ON and OFF, g the spatial derivative per pixel
 S_GRAD_SQ = 6  # mean of g(y)^2
-N_STATS = 7
+# For the confidence (certainty.py) and the noise gate (avdm.py); same units as the arms:
+S_CROSS_PREF = 7  # mean |P(y,t-d) P(y+1,t)| over pairs of opposite sign (ON x OFF): preferred arm
+S_CROSS_NULL = 8  # the same for the null arm
+S_ON_PREF = 9  # the ON x ON part of S_CORR_PREF (the OFF x OFF part is the rest)
+S_ON_NULL = 10  # the ON x ON part of S_CORR_NULL
+S_TOP_PREF = 11  # S_CORR_PREF over the detectors of the top half of the rows
+S_TOP_NULL = 12
+S_BOT_PREF = 13  # ... and over the bottom half
+S_BOT_NULL = 14
+S_TOP_GRAD = 15  # S_GRAD over the top half of the rows (0 where the half has no pair)
+S_BOT_GRAD = 16  # ... and over the bottom half
+N_STATS = 17
 
 # The spatial derivative along the motion axis is the seven-point central difference
 # (45 d1 - 9 d2 + d3) / 60 with dk = I(y+k) - I(y-k), exact for polynomials to degree 6.
@@ -184,26 +197,31 @@ def _grad_pass_float(img, grad, row):  # pragma: no cover - compiled
             v = g[j]
             acc[0] += v * v
         energy += _lane_sum(acc)
-    prod = 0.0
-    for b0 in range(lo + w, hi, _CHUNK):
-        e = min(hi, b0 + _CHUNK)
-        below = grad[b0:e]
-        above = grad[b0 - w : e - w]
-        m = e - b0
-        full = m - m % LANES
-        acc2[:] = 0.0
-        for j0 in range(0, full, LANES):
-            for k in range(LANES):
-                ab = above[j0 + k] * below[j0 + k]
-                acc2[k] += ab + abs(ab)
-        for j in range(full, m):
-            ab = above[j] * below[j]
-            acc2[0] += ab + abs(ab)
-        prod += _lane_sum(acc2)
-    pairs = hi - lo - w
+    mid = _grad_mid(h, w)
+    halves = np.zeros(2)
+    for half in range(2):
+        start = lo + w if half == 0 else mid
+        stop = mid if half == 0 else hi
+        prod = 0.0
+        for b0 in range(start, stop, _CHUNK):
+            e = min(stop, b0 + _CHUNK)
+            below = grad[b0:e]
+            above = grad[b0 - w : e - w]
+            m = e - b0
+            full = m - m % LANES
+            acc2[:] = 0.0
+            for j0 in range(0, full, LANES):
+                for k in range(LANES):
+                    ab = above[j0 + k] * below[j0 + k]
+                    acc2[k] += ab + abs(ab)
+            for j in range(full, m):
+                ab = above[j] * below[j]
+                acc2[0] += ab + abs(ab)
+            prod += _lane_sum(acc2)
+        halves[half] = prod
     # (ab + |ab|) is twice the rectified product; /2 more for the ON and OFF halves; 60^2
     # undoes the stencil's denominator.
-    row[S_GRAD] = prod / (4.0 * pairs * 3600.0)
+    _grad_rows(row, halves[0], halves[1], lo, mid, hi, w, 4.0 * 3600.0)
     row[S_GRAD_SQ] = energy / ((hi - lo) * 3600.0)
 
 
@@ -243,32 +261,63 @@ def _grad_pass_u8(frame, grad, row):  # pragma: no cover - compiled
         for j in range(e - b0):
             v = np.int64(gg[j])
             energy += v * v
+    mid = _grad_mid(h, w)
+    top = _u8_pair_sum(g, lo + w, mid, w)
+    bottom = _u8_pair_sum(g, mid, hi, w)
+    unit = 3600.0 * 255.0 * 255.0  # 60^2 for the stencil, 255^2 for 8-bit intensity
+    _grad_rows(row, float(top), float(bottom), lo, mid, hi, w, 2.0 * unit)
+    row[S_GRAD_SQ] = energy / ((hi - lo) * unit)
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def _u8_pair_sum(g, start, stop, w):  # pragma: no cover - compiled
+    """Exact sum of the rectified neighbour products of the int32 derivatives g[start:stop]."""
     prod = np.int64(0)
-    for b0 in range(lo + w, hi, _CHUNK):
-        e = min(hi, b0 + _CHUNK)
+    for b0 in range(start, stop, _CHUNK):
+        e = min(stop, b0 + _CHUNK)
         below = g[b0:e]
         above = g[b0 - w : e - w]
         for j in range(e - b0):
             ab = np.int64(above[j]) * np.int64(below[j])
             prod += max(ab, np.int64(0))  # the ON and OFF products: both signs equal
-    pairs = hi - lo - w
-    unit = 3600.0 * 255.0 * 255.0  # 60^2 for the stencil, 255^2 for 8-bit intensity
-    row[S_GRAD] = prod / (2.0 * pairs * unit)
-    row[S_GRAD_SQ] = energy / ((hi - lo) * unit)
+    return prod
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
-def _lamina_pass(img, prev, hist, head, coef, has_prev):  # pragma: no cover - compiled
-    """hist[head] = img - prev + sum_i coef[i] * hist[head - i], four lags per sweep."""
+def _grad_mid(h, w):  # pragma: no cover - compiled
+    """First flat index of the bottom half of the derivative pairs (indexed by their lower pixel)."""
+    lo = GRAD_HALF * w
+    rows = h - 2 * GRAD_HALF - 1  # rows of pairs: lower pixel at GRAD_HALF + 1 .. h - 1 - GRAD_HALF
+    return lo + w + (rows // 2) * w
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def _grad_rows(row, top, bottom, lo, mid, hi, w, unit):  # pragma: no cover - compiled
+    """S_GRAD and its halves from the two halves' sums (``unit``: the sums' scale per pair)."""
+    n_top = mid - lo - w
+    n_bottom = hi - mid
+    row[S_GRAD] = (top + bottom) / ((n_top + n_bottom) * unit)
+    row[S_TOP_GRAD] = top / (n_top * unit) if n_top > 0 else 0.0
+    row[S_BOT_GRAD] = bottom / (n_bottom * unit)
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def _lamina_pass(img, prev, hist, head, coef, has_prev, gain):  # pragma: no cover - compiled
+    """hist[head] = gain (img - prev) + sum_i coef[i] * hist[head - i], four lags per sweep.
+
+    ``gain`` is 1 for a frame that follows its predecessor; ``1 / (k + 1)`` for each of the
+    k + 1 steps across a filled gap of k frames (see ``avdm_frame``). ``x * 1.0f`` is exact.
+    """
     n = img.size
     lags = hist.shape[0]
     m = coef.shape[0] - 1
     cur = hist[head]
     now = img.reshape(n)
     before = prev.reshape(n)
+    g = np.float32(gain)
     if has_prev:
         for p in range(n):
-            cur[p] = now[p] - before[p]
+            cur[p] = (now[p] - before[p]) * g
     else:
         for p in range(n):
             cur[p] = 0.0
@@ -295,43 +344,93 @@ def _lamina_pass(img, prev, hist, head, coef, has_prev):  # pragma: no cover - c
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
 def _correlator_pass(hist, head, delay, w, row):  # pragma: no cover - compiled
-    """Mean ON+OFF correlations between row neighbours: the two arms of eq 6."""
+    """Mean ON+OFF correlations between row neighbours (the two arms of eq 6), their ON
+    part, the cross-pathway products, and the arms over the top and bottom halves of the rows."""
     lags = hist.shape[0]
     cur = hist[head]
     old = hist[(head - delay) % lags]
     n = cur.shape[0] - w
-    pref = 0.0
-    null = 0.0
+    h = cur.shape[0] // w
+    mid = ((h - 1) // 2) * w  # detectors are indexed by their upper pixel, rows 0 .. h-2
+    sums = np.zeros((2, 6))  # per half: same-sign pref, null; cross pref, null; ON pref, null
     ps = np.zeros(LANES, np.float32)
     ns = np.zeros(LANES, np.float32)
-    for b0 in range(0, n, _CHUNK):
-        e = min(n, b0 + _CHUNK)
-        up_old = old[b0:e]  # P(y, t - tau)
-        down = cur[b0 + w : e + w]  # P(y+1, t)
-        up = cur[b0:e]  # P(y, t)
-        down_old = old[b0 + w : e + w]  # P(y+1, t - tau)
-        m = e - b0
-        full = m - m % LANES
-        ps[:] = 0.0
-        ns[:] = 0.0
-        for j0 in range(0, full, LANES):
-            for k in range(LANES):
-                j = j0 + k
-                x = up_old[j] * down[j]
-                z = up[j] * down_old[j]
-                ps[k] += x + abs(x)
-                ns[k] += z + abs(z)
-        for j in range(full, m):
-            x = up_old[j] * down[j]
-            z = up[j] * down_old[j]
-            ps[0] += x + abs(x)
-            ns[0] += z + abs(z)
-        pref += _lane_sum(ps)
-        null += _lane_sum(ns)
-    # (x + |x|) is twice the ON+OFF product; an ON and an OFF detector per pair.
-    detectors = 2.0 * n
-    row[S_CORR_PREF] = pref / (2.0 * detectors)
-    row[S_CORR_NULL] = null / (2.0 * detectors)
+    pc = np.zeros(LANES, np.float32)
+    nc = np.zeros(LANES, np.float32)
+    po = np.zeros(LANES, np.float32)
+    no = np.zeros(LANES, np.float32)
+    for half in range(2):
+        start = 0 if half == 0 else mid
+        stop = mid if half == 0 else n
+        for b0 in range(start, stop, _CHUNK):
+            e = min(stop, b0 + _CHUNK)
+            up_old = old[b0:e]  # P(y, t - tau)
+            down = cur[b0 + w : e + w]  # P(y+1, t)
+            up = cur[b0:e]  # P(y, t)
+            down_old = old[b0 + w : e + w]  # P(y+1, t - tau)
+            m = e - b0
+            full = m - m % LANES
+            ps[:] = 0.0
+            ns[:] = 0.0
+            pc[:] = 0.0
+            nc[:] = 0.0
+            po[:] = 0.0
+            no[:] = 0.0
+            for j0 in range(0, full, LANES):
+                for k in range(LANES):
+                    j = j0 + k
+                    a = up_old[j]
+                    b = down[j]
+                    c = up[j]
+                    d = down_old[j]
+                    x = a * b
+                    z = c * d
+                    ax = abs(x)
+                    az = abs(z)
+                    ps[k] += x + ax
+                    ns[k] += z + az
+                    pc[k] += ax - x
+                    nc[k] += az - z
+                    po[k] += (a + abs(a)) * (b + abs(b))
+                    no[k] += (c + abs(c)) * (d + abs(d))
+            for j in range(full, m):
+                a = up_old[j]
+                b = down[j]
+                c = up[j]
+                d = down_old[j]
+                x = a * b
+                z = c * d
+                ps[0] += x + abs(x)
+                ns[0] += z + abs(z)
+                pc[0] += abs(x) - x
+                nc[0] += abs(z) - z
+                po[0] += (a + abs(a)) * (b + abs(b))
+                no[0] += (c + abs(c)) * (d + abs(d))
+            sums[half, 0] += _lane_sum(ps)
+            sums[half, 1] += _lane_sum(ns)
+            sums[half, 2] += _lane_sum(pc)
+            sums[half, 3] += _lane_sum(nc)
+            sums[half, 4] += _lane_sum(po)
+            sums[half, 5] += _lane_sum(no)
+    # (x + |x|) is twice the ON+OFF product, (|x| - x) twice the ON x OFF one, and
+    # (a + |a|)(b + |b|) four times the ON x ON one; an ON and an OFF detector per pair.
+    scale = np.array([2.0, 2.0, 2.0, 2.0, 4.0, 4.0])
+    for k in range(6):
+        sums[:, k] /= scale[k] * 2.0
+    top = sums[0]
+    bottom = sums[1]
+    n_top = mid
+    n_bottom = n - mid
+    row[S_CORR_PREF] = (top[0] + bottom[0]) / n
+    row[S_CORR_NULL] = (top[1] + bottom[1]) / n
+    row[S_CROSS_PREF] = (top[2] + bottom[2]) / n
+    row[S_CROSS_NULL] = (top[3] + bottom[3]) / n
+    row[S_ON_PREF] = (top[4] + bottom[4]) / n
+    row[S_ON_NULL] = (top[5] + bottom[5]) / n
+    row[S_TOP_PREF] = top[0] / n_top if n_top > 0 else 0.0
+    row[S_TOP_NULL] = top[1] / n_top if n_top > 0 else 0.0
+    row[S_BOT_PREF] = bottom[0] / n_bottom
+    row[S_BOT_NULL] = bottom[1] / n_bottom
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
@@ -353,6 +452,7 @@ def avdm_frame(
     ring_pos,
     n_ring,
     out,
+    fill,
 ):  # pragma: no cover - compiled
     """Process one frame; returns a status code (``STATUS_*``).
 
@@ -361,6 +461,13 @@ def avdm_frame(
     ``out[S_IMIN], out[S_IMAX]`` hold the offending extremes where known.
     ``ring[ring_pos]`` receives this frame's statistics (written in place: every early
     return comes before it); ``out`` the means over the first ``n_ring`` rows of the ring.
+
+    ``fill`` > 0 (with ``has_prev``): that many frames were missed before this one. They are
+    synthesised as the linear blend between the previous frame and this one and run through
+    the lamina into ``hist[head], ..., hist[head + fill - 1]``; this frame goes to
+    ``hist[head + fill]`` (the caller advances its head by ``fill + 1``). Each of the
+    ``fill + 1`` steps sees the same change, ``(img - prev) / (fill + 1)``. The synthetic
+    frames add no row to the ring: the window holds real frames only.
     """
     w = frame.shape[1]
     img = images[slot]
@@ -380,8 +487,12 @@ def avdm_frame(
         _grad_pass_u8(frame, scratch, row)
     else:
         _grad_pass_float(img, scratch, row)
-    _lamina_pass(img, images[1 - slot], hist, head, coef, has_prev)
-    _correlator_pass(hist, head, delay, w, row)
+    lags = hist.shape[0]
+    steps = fill + 1 if has_prev else 1
+    gain = 1.0 / steps
+    for i in range(steps):
+        _lamina_pass(img, images[1 - slot], hist, (head + i) % lags, coef, has_prev, gain)
+    _correlator_pass(hist, (head + steps - 1) % lags, delay, w, row)
     for k in range(N_STATS):
         acc = 0.0
         for j in range(n_ring):
