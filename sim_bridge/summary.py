@@ -8,6 +8,10 @@ track; at a constant speed, the calibration height); ``agl_max_ratio``, the larg
 the ground after calibration (or never calibrated and climbed past 3 start heights).
 ``vision_lost`` and ``handed_back``: the companion's supervisor handed the vehicle back to its
 autopilot (the following is judged up to then; the crash and fly-away tests to the end).
+``agl_cal_dev_p95``: the same percentile of ``|AGL / AGL at calibration - 1|`` (the issue-12
+snow target's metric: it does not forgive a calibration that read the speed wrong).
+``confidence_median`` and ``unsure_fraction``: the estimates' confidence while following, and
+the share of frames with none (invalid) or too little to fly on.
 
 ``agl_rel_rms`` is the standard deviation of the height above ground divided by its mean,
 after calibration: how much the height above ground varies, whatever height omega_set
@@ -81,6 +85,8 @@ def summarise(result: FlightResult) -> dict[str, Any]:
         level = np.array([])
     rel = _rel_rms(agl)
     level_rel = _rel_rms(level)
+    agl_cal = float(tr["agl_m"][np.argmax(after)]) if math.isfinite(cal) and after.any() else math.nan
+    cal_dev = float(np.percentile(np.abs(agl / agl_cal - 1.0), 95)) if agl.size and agl_cal > 0 else math.nan
     ratio = rel / level_rel if math.isfinite(rel) and math.isfinite(level_rel) and level_rel > 1e-9 else math.nan
     valid = tr["valid"][after] if after.any() else tr["valid"]
     reasons = Counter(r for r, a in zip(result.reasons, after, strict=True) if r is not None and a)
@@ -96,6 +102,8 @@ def summarise(result: FlightResult) -> dict[str, Any]:
         "seed": c.seed,
         "crashed": bool(result.crashed),
         **following,
+        "agl_cal_dev_p95": cal_dev,
+        **_confidence(tr, after),
         "vision_lost": bool(vision_lost),
         "handed_back": result.handed_back,
         "handed_back_at_s": handed_at,
@@ -154,6 +162,21 @@ def one_paragraph(s: dict[str, Any]) -> str:
         f"{s['frames']} frames at {s['camera_rate_hz']:g} Hz, {s['setpoints']} setpoints, {100 * s['valid_fraction']:.1f}% valid estimates; "
         f"{s['wall_s']:.2f} s wall time ({s['realtime_factor']:.1f}x real time)."
     )
+
+
+def _confidence(tr: dict[str, np.ndarray], after: np.ndarray) -> dict[str, float]:
+    """The estimates' confidence while following: its median over the frames that have one, and
+    the share of frames with none at all (invalid, 0) or too little to fly on (< 0.1, the
+    controller's default min_confidence); NaN where the trace has no such column."""
+    conf = tr.get("confidence")
+    if conf is None or not after.any():
+        return {"confidence_median": math.nan, "unsure_fraction": math.nan}
+    c = conf[after]
+    known = np.isfinite(c)
+    return {
+        "confidence_median": float(np.median(c[known])) if known.any() else math.nan,
+        "unsure_fraction": float(np.mean(known & (c < 0.1))),
+    }
 
 
 BRAKING_CODE = 2  # the trace's guard column: the supervisor's Guard.BRAKING (avdm_uav.supervisor.GUARD_CODES)
