@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from avdm_common.errors import ConfigError
+from avdm_uav.model import certainty
 from avdm_uav.model import kernels as K
 from avdm_uav.model.config import AVDMConfig
 from avdm_uav.model.decoder import Decoded, make_decoder
@@ -56,6 +57,10 @@ class AVDM:
         self._ring = np.zeros((self._window + 1, K.N_STATS), np.float64)  # the last row: scratch, never averaged
         self._out = np.zeros(K.N_STATS, np.float64)
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
+        self._floor = certainty.evidence_floor(self.shape[0], self.shape[1], self._window)
+        self._deadband = config.decoder.direction_deadband
+        self._alpha = config.alpha
+        self._omegas = [math.nan] * self._window  # the last window's estimates (NaN: invalid), for f_time
         self._frame_index = -1
         self.reset()
 
@@ -77,6 +82,7 @@ class AVDM:
         self._since = 0  # frames processed since the delay lines were last emptied
         self._rows = 0  # rows written into the window's ring since then
         self._tainted = 0  # frames still to leave out of the window after a bridged gap
+        self._omegas[:] = [math.nan] * self._window
 
     def step(self, frame: np.ndarray, t_s: float | None = None) -> Estimate:
         """Process one frame and return the estimate for it."""
@@ -119,28 +125,26 @@ class AVDM:
         else:
             self._tainted -= 1
         decoded: Decoded = self.decoder.decode(self._out)
+        slot = self._since % self._window  # the estimate one window ago is in this slot
+        before, self._omegas[slot] = self._omegas[slot], math.nan
+        why = decoded.reason
         if self._since <= self._warm_up:
-            reason = reason if timing is Timing.GAP else Invalid.WARMING_UP
-            return Estimate(
-                math.nan, False, reason, decoded.contrast, decoded.period_deg, decoded.response, t_s, index, confidence=0.0
-            )
-        if timing is Timing.FAST:
-            return Estimate(
-                math.nan,
-                False,
-                Invalid.RATE_MISMATCH,
-                decoded.contrast,
-                decoded.period_deg,
-                decoded.response,
-                t_s,
-                index,
-                confidence=0.0,
-            )
-        return Estimate(
-            decoded.omega_deg_s, decoded.reason is None, decoded.reason,
-            decoded.contrast, decoded.period_deg, decoded.response, t_s, index,
-            confidence=0.0 if decoded.reason is not None else math.nan,
-        )  # fmt: skip
+            why = reason if timing is Timing.GAP else Invalid.WARMING_UP
+        elif timing is Timing.FAST:
+            why = Invalid.RATE_MISMATCH
+        elif why is None:
+            o = self._out.tolist()
+            evidence = certainty.motion_evidence(o)
+            if evidence < self._floor:
+                why = Invalid.NO_MOTION  # nothing above the spread of noise alone: see certainty.py
+            else:
+                conf = certainty.confidence(o, evidence, self._alpha, self._deadband, self._floor, decoded.omega_deg_s, before)
+                self._omegas[slot] = decoded.omega_deg_s
+                return Estimate(
+                    decoded.omega_deg_s, True, None, decoded.contrast, decoded.period_deg, decoded.response, t_s, index,
+                    confidence=conf,
+                )  # fmt: skip
+        return Estimate(math.nan, False, why, decoded.contrast, decoded.period_deg, decoded.response, t_s, index, confidence=0.0)
 
     def window_aggregate(self) -> np.ndarray:
         """A copy of the last window means (see ``kernels.S_*``); for fitting and tests."""

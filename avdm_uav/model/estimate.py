@@ -16,6 +16,7 @@ class Invalid(enum.StrEnum):
     LOW_CONTRAST = "low-contrast"  # contrast below min_contrast (a uniform frame has 0)
     NO_BOUNDARIES = "no-texture-boundaries"  # no binarised edge along the motion axis
     NON_POSITIVE_RESPONSE = "non-positive-response"  # R <= 0: no usable motion signal
+    NO_MOTION = "no-motion-above-noise"  # the correlators' evidence of motion is within the spread of noise alone
     OUT_OF_RANGE = "out-of-calibrated-range"  # the response lies beyond the decoder's table
     TIMESTAMP_BACKWARDS = "timestamp-not-increasing"  # frame ignored
     TIMESTAMP_NON_FINITE = "timestamp-not-finite"  # frame ignored

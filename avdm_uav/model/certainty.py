@@ -1,0 +1,131 @@
+"""How sure the AVDM is of an estimate: ``Estimate.confidence`` from the model's own statistics.
+
+Pure functions of the window aggregate (``kernels.S_*`` columns, see ``AVDM.window_aggregate``)
+and of the estimate a window earlier; no state, no I/O. Everything is a ratio of quantities
+the layers measure, so it holds for any contrast and brightness.
+
+**Motion evidence** ``E`` (the noise gate, and the first factor). Temporally independent
+sensor noise makes the lamina output ``P`` of neighbouring pixels independent, and the
+rectified product of two independent zero-mean values is *not* zero-mean: a static scene
+with 1 % noise gives both correlator arms a positive response of equal size, which the
+calibrated decoder read as 15-40 deg/s forward (inside its direction dead band). Moving
+texture makes the temporal change of neighbours correlate (same sign for textures coarser
+than a few pixels, opposite for pixel-scale ones), or makes one arm stronger than the other
+(fine gratings, fast motion). So, over the window,
+
+- coherence ``kappa = (S - X) / (S + X)``: ``S`` the same-sign (ON x ON + OFF x OFF, the
+  paper's eq 6 products) and ``X`` the cross-sign (ON x OFF) products of both arms. Noise: 0.
+  A smooth texture moving: close to 1 (noise of equal power halves it). A pixel-scale texture
+  moving: close to -1.
+- direction index ``DI = (pref - null) / (pref + null)``. Noise: 0.
+
+``E = max(|kappa|, |DI|)``. For noise alone both are zero within their sampling spread,
+measured at ``1.4 / sqrt(N)`` (``N`` = detector pairs x window frames) for eyes of 8 x 8 to
+66 x 60; the estimate is invalid (``no-motion-above-noise``) unless ``E`` clears
+``floor = NOISE_GATE / sqrt(N)`` (0.041 for the 66 x 60 eye, 0.060 for 30 x 60: well above
+any static-noise window seen, below the slowest real motion measured, e.g. 0.16 for an
+8-degree grating at 25 deg/s). ``f_motion = (E - floor) / (1 - floor)``, clipped to [0, 1]:
+for smooth textures, about the fraction of the response that is motion rather than noise.
+
+**The other factors**, each 1 when everything agrees and 0.5 at a stated balance point:
+
+- ``f_texture = G / (G + G_floor)``: the texture's rectified gradient energy against that of
+  white noise at ``TEXTURE_NOISE_FLOOR`` (2 grey levels of 255): 0.5 when the texture is no
+  stronger than such noise.
+- ``f_pathways = sqrt(min / max)`` of the ON and the OFF pathway's responses: moving texture
+  drives both alike (each pixel brightens and darkens as edges pass); a change of lighting
+  drives one. 0.5 when one is 4 times the other.
+- ``f_halves = 1 / (1 + (ln(q_top / q_bottom) / ln 1.5)^2)``: the normalised response
+  ``q ~ sqrt(R / G)`` of the top and bottom halves of the rows (0 when their directions
+  disagree). 0.5 when the halves differ by a factor 1.5.
+- ``f_time = 1 / (1 + (ln(omega / omega_before) / ln 2)^2)``: against the estimate one window
+  earlier (independent frames; 1 when there is none). 0.5 when the speed doubled or halved
+  within a window (50 ms); 0 when the sign flipped.
+
+``confidence = f_motion f_texture f_pathways f_halves f_time``, in [0, 1].
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+from avdm_uav.model import kernels as K
+
+NOISE_GATE = 8.0  # the gate on E, in units of 1 / sqrt(N): ~5.7 sampling sigmas of noise alone
+TEXTURE_NOISE_FLOOR = 2.0 / 255.0  # noise std (fraction of full scale) that texture must exceed
+_LN_HALVES = math.log(1.5)
+_LN_TIME = math.log(2.0)
+
+
+def _white_noise_gradient_energy(sigma: float) -> float:
+    """S_GRAD of white Gaussian noise of std ``sigma`` (the seven-point stencil's neighbour
+    products, rectified, halved for the ON and OFF detectors, as ``kernels`` computes it)."""
+    stencil = (1.0, -9.0, 45.0, 0.0, -45.0, 9.0, -1.0)
+    var = sum(c * c for c in stencil) / 3600.0 * sigma**2
+    rho = sum(a * b for a, b in itertools.pairwise(stencil)) / sum(c * c for c in stencil)
+    mean_abs = 2.0 * var / math.pi * (math.sqrt(1.0 - rho * rho) + rho * math.asin(rho))
+    return 0.25 * (mean_abs + rho * var)  # E[(ab)+] / 2
+
+
+G_FLOOR = _white_noise_gradient_energy(TEXTURE_NOISE_FLOOR)
+
+
+def evidence_floor(rows: int, cols: int, window_frames: int) -> float:
+    """The gate on the motion evidence for an eye of ``rows x cols`` and a window of frames."""
+    return min(1.0, NOISE_GATE / math.sqrt(max(1, (rows - 1) * cols * window_frames)))
+
+
+def motion_evidence(o: list[float]) -> float:
+    """``E = max(|kappa|, |DI|)`` of a window aggregate (0 when the arms are empty)."""
+    same = o[K.S_CORR_PREF] + o[K.S_CORR_NULL]
+    cross = o[K.S_CROSS_PREF] + o[K.S_CROSS_NULL]
+    if not same > 0.0:
+        return 0.0
+    kappa = (same - cross) / (same + cross)
+    di = (o[K.S_CORR_PREF] - o[K.S_CORR_NULL]) / same
+    return max(abs(kappa), abs(di))
+
+
+def confidence(
+    o: list[float], evidence: float, alpha: float, deadband: float, floor: float, omega_deg_s: float, omega_before_deg_s: float
+) -> float:
+    """``Estimate.confidence`` of a valid estimate (see the module docstring); in [0, 1].
+
+    ``o``: the window aggregate as a list; ``evidence``: :func:`motion_evidence` of it;
+    ``floor``: :func:`evidence_floor`; ``omega_before_deg_s``: the estimate one window
+    earlier (NaN: none). Written out flat: it runs for every frame of every model."""
+    f_motion = (evidence - floor) / (1.0 - floor) if floor < 1.0 else 0.0
+    grad = o[K.S_GRAD]
+    if not (f_motion > 0.0 and grad > 0.0):
+        return 0.0
+    c = min(1.0, f_motion) * grad / (grad + G_FLOOR)
+    # ON and OFF pathways: the response (stronger arm - alpha weaker) of each
+    p, n = o[K.S_ON_PREF], o[K.S_ON_NULL]
+    on = p - alpha * n if p >= n else n - alpha * p
+    p, n = o[K.S_CORR_PREF] - p, o[K.S_CORR_NULL] - n
+    off = p - alpha * n if p >= n else n - alpha * p
+    if not (on > 0.0 and off > 0.0):
+        return 0.0
+    c *= math.sqrt(off / on if on > off else on / off)
+    # top and bottom halves: R / G of each, signed by its direction
+    g_top, g_bottom = o[K.S_TOP_GRAD], o[K.S_BOT_GRAD]
+    if g_top > 0.0:  # else the top half has no pairs (tiny eyes): no verdict
+        p, n = o[K.S_TOP_PREF], o[K.S_TOP_NULL]
+        r_top = (p - alpha * n if p >= n else n - alpha * p) / g_top
+        top_back = p + n > 0.0 and (p - n) < -deadband * (p + n)
+        p, n = o[K.S_BOT_PREF], o[K.S_BOT_NULL]
+        r_bottom = (p - alpha * n if p >= n else n - alpha * p) / g_bottom if g_bottom > 0.0 else 0.0
+        bottom_back = p + n > 0.0 and (p - n) < -deadband * (p + n)
+        if not (r_top > 0.0 and r_bottom > 0.0) or top_back != bottom_back:
+            return 0.0
+        x = 0.5 * math.log(r_top / r_bottom) / _LN_HALVES  # q is sqrt(R / G)
+        c /= 1.0 + x * x
+    # over time: against the estimate one window earlier
+    if omega_before_deg_s == omega_before_deg_s and omega_before_deg_s != 0.0 and omega_deg_s != 0.0:  # not NaN
+        ratio = omega_deg_s / omega_before_deg_s
+        if not ratio > 0.0:
+            return 0.0
+        x = math.log(ratio) / _LN_TIME
+        c /= 1.0 + x * x
+    return c
