@@ -101,6 +101,14 @@ def cmd_gratings(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_textures(args: argparse.Namespace) -> int:
+    from avdm_uav.commands import textures
+
+    spec = textures.QUICK if args.quick else None
+    textures.run(args.out, args.detectors, _load_avdm(args.config), _load_peers(args.peers), spec, args.jobs)
+    return 0
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
     from avdm_uav.commands import fit
     from avdm_uav.model import AVDMConfig
@@ -239,6 +247,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--quick", action="store_true", help="a small sweep (for smoke tests)")
     g.set_defaults(func=cmd_gratings)
+
+    t = sub.add_parser("textures", help="every detector over flat ground of every texture kind, the simulator's camera")
+    t.add_argument("--out", type=Path, required=True, help="output directory")
+    t.add_argument("--detectors", type=_detectors, default=None, help="comma-separated names (default: all)")
+    t.add_argument("--config", type=Path, default=None, help="model config (default: configs/avdm.yaml)")
+    t.add_argument("--peers", type=Path, default=None, help="peer detectors config (default: configs/peers.yaml)")
+    t.add_argument("--jobs", type=_whole(1, 64), default=2, help="worker processes, one ground each (default: 2)")
+    t.add_argument("--quick", action="store_true", help="a small sweep (for smoke tests)")
+    t.set_defaults(func=cmd_textures)
 
     f = sub.add_parser("fit", help="fit the decoders (eq 10 and the calibrated table) for an eye")
     f.add_argument("--config", type=Path, default=None, help="config to start from (default: configs/avdm.yaml)")
