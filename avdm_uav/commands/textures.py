@@ -252,6 +252,9 @@ def _bias_figure(gms: Sequence[tx.GroundMetrics], path: Path, detectors: Sequenc
             ax.plot(hs, [100 * b for b in g.bias_by_height.values()], marker="o", ms=3, color=colors(grounds.index(g.ground)),
                     ls="--" if g.family == "grating" else "-", label=g.ground)  # fmt: skip
         ax.set_xscale("log")
+        hs = sorted({float(h) for g in gms for h in g.bias_by_height})
+        ax.set_xticks(hs, [f"{h:g}" for h in hs], fontsize=7)
+        ax.minorticks_off()
         ax.set_title(det, fontsize=9)
         ax.set_xlabel("height [m]", fontsize=8)
         ax.set_ylabel("bias [%]", fontsize=8)
