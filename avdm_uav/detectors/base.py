@@ -7,6 +7,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from avdm_uav.model import certainty
 from avdm_uav.model.config import AVDMConfig
 from avdm_uav.model.decoder import contrast_gate, michelson
 from avdm_uav.model.estimate import Estimate, Invalid
@@ -29,7 +30,9 @@ class PeerDetector:
     """Frame checks, timing, warm-up and the contrast gate, as the AVDM does them.
 
     Subclasses implement ``_restart`` (empty their state), ``_update(img)`` (advance one
-    frame, return the windowed response) and ``_omega(response)`` (deg/s or NaN + reason).
+    frame, return the windowed response) and ``_omega(response)`` (deg/s or NaN + reason),
+    and may implement ``_halves()`` (the speeds of the top and bottom halves of the rows, for
+    the confidence: ``certainty.peer_confidence``).
     """
 
     name = "peer"
@@ -43,10 +46,12 @@ class PeerDetector:
         self._clock = FrameClock(eye.frame_interval_s, eye.timestamp_tolerance)
         self._frame_index = -1
         self._since = 0
+        self._omegas = [math.nan] * self._window  # the last window's estimates (NaN: invalid)
 
     def reset(self) -> None:
         self._clock.reset()
         self._since = 0
+        self._omegas[:] = [math.nan] * self._window
         self._restart()
 
     def step(self, frame: np.ndarray, t_s: float | None = None) -> Estimate:
@@ -80,9 +85,23 @@ class PeerDetector:
         if gate is not None:
             return Estimate.invalid(gate, index, t_s, contrast, response=response)
         omega, why = self._omega(response)
+        slot = self._since % self._window
+        before, self._omegas[slot] = self._omegas[slot], math.nan
         if why is not None:
             return Estimate.invalid(why, index, t_s, contrast, response=response)
-        return Estimate(omega, True, None, contrast, math.nan, response, t_s, index)
+        self._omegas[slot] = omega
+        rows_diff = img[1:] - img[:-1]
+        texture = float(np.mean(rows_diff * rows_diff))
+        confidence = certainty.peer_confidence(texture, self._halves(), omega, before) * self._own_confidence(img)
+        return Estimate(omega, True, None, contrast, math.nan, response, t_s, index, confidence=confidence)
+
+    def _halves(self) -> tuple[float, float] | None:
+        """The speeds (deg/s) of the top and bottom halves of the rows; None: not measured."""
+        return None
+
+    def _own_confidence(self, img: np.ndarray) -> float:
+        """A factor of the confidence that only this kind of detector needs (1: none)."""
+        return 1.0
 
     def _restart(self) -> None:
         raise NotImplementedError

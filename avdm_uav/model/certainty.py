@@ -129,3 +129,58 @@ def confidence(
         x = math.log(ratio) / _LN_TIME
         c /= 1.0 + x * x
     return c
+
+
+# --- The peers' confidence (``detectors/base.py``): the same ideas on what a peer measures ------
+# A peer gives a speed for the whole field and, where it can, for the top and bottom halves of
+# the rows. Differences are taken relative to the larger speed plus a small absolute tolerance,
+# so that a speed near zero (a hover, which Farneback reads correctly) is not taken as a
+# disagreement. ``texture_factor`` uses the frame's own row-to-row differences.
+
+PEER_HALVES_REL = 1.0 / 3.0  # halves a factor 1.5 apart: 0.5
+PEER_TIME_REL = 0.5  # the speed doubled or halved within a window: 0.5
+PEER_ABS_TOL_DEG_S = 5.0  # speeds closer than this always agree (the static-scene tolerance)
+
+
+def agreement(a: float, b: float, rel_tol: float, abs_tol: float = PEER_ABS_TOL_DEG_S) -> float:
+    """``1 / (1 + x^2)`` with ``x = (a - b) / (rel_tol max(|a|, |b|) + abs_tol)``; 0 where either is NaN."""
+    x = (a - b) / (rel_tol * max(abs(a), abs(b)) + abs_tol)
+    return 1.0 / (1.0 + x * x) if x == x else 0.0
+
+
+def texture_factor(row_difference_energy: float) -> float:
+    """Mean squared row-to-row difference of a frame against that of white noise at
+    ``TEXTURE_NOISE_FLOOR`` (``2 sigma^2``): 0.5 when the texture is no stronger than it."""
+    floor = 2.0 * TEXTURE_NOISE_FLOOR**2
+    e = row_difference_energy
+    return e / (e + floor) if e > 0.0 else 0.0
+
+
+def peer_confidence(
+    row_difference_energy: float, halves_deg_s: tuple[float, float] | None, omega_deg_s: float, omega_before_deg_s: float
+) -> float:
+    """A peer's confidence: texture x agreement of the halves (if measured) x over time (if there is an earlier estimate)."""
+    c = texture_factor(row_difference_energy)
+    if halves_deg_s is not None:
+        c *= agreement(halves_deg_s[0], halves_deg_s[1], PEER_HALVES_REL)
+    if omega_before_deg_s == omega_before_deg_s:
+        c *= agreement(omega_deg_s, omega_before_deg_s, PEER_TIME_REL)
+    return c
+
+
+def coherence_factor(coherence: float, floor: float) -> float:
+    """``(|c| - floor) / (1 - floor)`` in [0, 1]: a peer's mean response over its detectors'
+    mean magnitude (0 for noise alone, within ~1.4 / sqrt(N)) above the noise gate."""
+    if not (floor < 1.0 and coherence == coherence):
+        return 0.0
+    return min(1.0, max(0.0, (abs(coherence) - floor) / (1.0 - floor)))
+
+
+def two_dimensional_factor(gxx: float, gyy: float, gxy: float) -> float:
+    """``2 l_min / (l_min + l_max)`` of the frame's mean structure tensor ``[[gxx, gxy], [gxy, gyy]]``:
+    1 for texture with gradients in every direction, 0 for 1-D texture (stripes), which a
+    2-D optical flow cannot see move (the aperture problem: Farneback returns zero flow)."""
+    half_trace = 0.5 * (gxx + gyy)
+    root = math.sqrt(max(0.0, 0.25 * (gxx - gyy) ** 2 + gxy * gxy))
+    lo, hi = half_trace - root, half_trace + root
+    return max(0.0, 2.0 * lo / (lo + hi)) if hi > 0.0 else 0.0

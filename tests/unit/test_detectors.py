@@ -134,3 +134,28 @@ def test_that_no_detector_writes_into_the_callers_frame(detector: Detector, dtyp
     for f in frames:
         detector.step(f)
     assert np.array_equal(frames, kept)
+
+
+def test_that_every_detector_gives_a_confidence_in_0_1_and_0_when_invalid(detector: Detector) -> None:
+    frames = grating_frames(Grating(30.0, 250.0, 0.7, Waveform.CHECKERBOARD, 1, 5.0), Eye(), 60)
+    ests = [detector.step(f, i / 200.0) for i, f in enumerate(frames)]
+    for e in ests:
+        assert 0.0 <= e.confidence <= 1.0  # never NaN: every detector measures it
+        assert e.valid or e.confidence == 0.0
+    assert ests[-1].confidence > 0.7  # a checkerboard moving steadily
+
+
+@pytest.mark.parametrize("name", ["hr", "hr-balanced", "c-hr", "farneback"])
+def test_that_the_peers_distrust_frames_of_noise_alone(name: str, shipped_config: AVDMConfig) -> None:
+    det = get_detector(name, shipped_config, PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG))
+    frames = np.random.default_rng(2).random((60, 66, 60)).astype(np.float32)
+    conf = [det.step(f, i / 200.0).confidence for i, f in enumerate(frames)][20:]
+    assert float(np.median(conf)) < 0.1
+
+
+def test_that_farneback_says_it_cannot_see_a_1d_grating_move(shipped_config: AVDMConfig) -> None:
+    det = get_detector("farneback", shipped_config, PeersConfig.from_yaml(DEFAULT_PEERS_CONFIG))
+    frames = grating_frames(Grating(38.0, 300.0, 0.6, Waveform.SINE, 1, 5.0), Eye(), 30)
+    ests = [det.step(f, i / 200.0) for i, f in enumerate(frames)][5:]
+    assert all(abs(e.omega_deg_s) < 10.0 for e in ests)  # the aperture problem: no flow
+    assert all(e.confidence < 0.05 for e in ests)
