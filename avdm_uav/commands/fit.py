@@ -21,8 +21,9 @@ from avdm_uav import paths
 from avdm_uav.commands.gratings import eye_for
 from avdm_uav.configfiles import render_avdm_yaml, render_peers_yaml
 from avdm_uav.detectors.config import PeersConfig
-from avdm_uav.experiments.fitting import PEERS_FITTED, FitResult, FitSpec, collect, fit_all
+from avdm_uav.experiments.fitting import PEERS_FITTED, FitResult, FitSpec, collect, collect_multiscale, fit_all, fit_multiscale
 from avdm_uav.model import AVDMConfig
+from avdm_uav.model.config import MultiscaleConfig
 from avdm_uav.progress import Progress
 from avdm_uav.stimuli import Eye
 
@@ -33,6 +34,7 @@ QUICK = FitSpec(
     phases=1,
     min_measure_s=0.3,
     max_measure_s=0.6,
+    multiscale_widths=(1.0,),
 )
 
 
@@ -82,9 +84,41 @@ def fit_for_eye(
     command: str,
     progress: Callable[[int, int], None] | None = None,
 ) -> FitResult:
-    """The expensive part (about 70 s with the full spec): render the gratings and fit."""
+    """The expensive part (about 4 min with the full spec at 200 frames/s): render the
+    gratings and fit eq 9, the calibrated table, the multiscale decoder's tables (on pooled
+    frames, through several imaging models) and, if asked, the peers."""
     points = collect(config, eye, spec, PEERS_FITTED if fit_peers else (), peers=peers, progress=progress)
-    return fit_all(config, spec, points, peers, command)
+    result = fit_all(config, spec, points, peers, command)
+    ms = fit_multiscale(config, spec, collect_multiscale(config, spec, progress=progress))
+    return dataclasses.replace(result, decoder=dataclasses.replace(result.decoder, multiscale=ms))
+
+
+def render_multiscale_yaml(ms: MultiscaleConfig | None) -> str:
+    """The ``decoder.multiscale`` block, to follow ``render_avdm_yaml``'s output (whose last
+    mapping is ``decoder``)."""
+    if ms is None:
+        return "  multiscale: null  # the multiscale decoder's settings and tables; run `avdm-uav fit`\n"
+    out = [
+        "  multiscale:  # the multiscale decoder (avdm_uav/model/multiscale.py)",
+        f"    factors: {list(ms.factors)}  # pooling factors: the model runs at these multiples of the pitch",
+        f"    max_shift_px: {ms.max_shift_px:g}  # per frame, in a scale's pixels: the finest scale moving at most this is used",
+        f"    min_period_px: {ms.min_period_px:g}  # a scale needs textures at least this many of its pixels per period",
+        f"    min_rows: {ms.min_rows}  # coarser scales than leave this many pooled rows are dropped",
+        "    tables:  # one calibrated table per factor (q -> omega), fitted on pooled frames",
+    ]
+    for k, t in zip(ms.factors, ms.tables, strict=True):
+        out.append(f"      - period_nodes_deg: {_flow(t.period_nodes_deg)}  # factor {k}")
+        out.append(f"        omega_nodes_deg_s: {_flow(t.omega_nodes_deg_s)}")
+        for name, curves in (("smooth", t.smooth), ("edges", t.edges)):
+            out.append(f"        {name}:")
+            out.append(f"          sharpness: {_flow(curves.sharpness)}")
+            out.append("          response_deg_s:")
+            out.extend(f"            - {_flow(row)}" for row in curves.response_deg_s)
+    return "\n".join(out) + "\n"
+
+
+def _flow(values: tuple[float, ...]) -> str:
+    return "[" + ", ".join(repr(float(v)) if not float(v).is_integer() else str(int(v)) for v in values) + "]"
 
 
 def _write(path: Path, text: str, force: bool) -> None:
@@ -124,7 +158,7 @@ def run(
         "Load with AVDMConfig.from_yaml(path); every key is checked.",
     ]
     check_outputs(outputs, force)  # again: nothing written if a file appeared during the fit
-    _write(out, render_avdm_yaml(fitted, header), force)
+    _write(out, render_avdm_yaml(fitted, header) + render_multiscale_yaml(fitted.decoder.multiscale), force)
     if peers_out is not None:
         _write(
             peers_out,
@@ -149,6 +183,11 @@ def run(
         ):
             if peers_out is not None:
                 print(f"{name}: omega = {law.a:.6g} * x^{law.b:.6g}")
+        ms = result.decoder.multiscale
+        if ms is not None and ms.tables:
+            print(
+                f"multiscale: factors {list(ms.factors)}, period nodes per scale {[len(t.period_nodes_deg) for t in ms.tables]}"
+            )
         q = np.array([p.q_deg_s / p.omega_deg_s for p in points if math.isfinite(p.q_deg_s)])
         median = f"; median q/omega {np.median(q):.3f}" if q.size else ""
         print(f"{len(points)} gratings{median}; wrote {out}" + (f" and {peers_out}" if peers_out else ""))

@@ -1,4 +1,9 @@
-"""``avdm-uav gratings``: the paper's grating sweep (Fig 4) for any detectors."""
+"""``avdm-uav gratings``: the paper's grating sweep (Fig 4) for any detectors, then the
+held-out sets (gratings through every imaging model, natural textures) for the same ones.
+
+``run_rates`` measures the frame-rate set for configs fitted at several rates (``avdm-uav fit
+--frame-rate-hz R --tau-s 1/R``). Figures here are drawn with matplotlib (Agg), imported
+when needed, as ``avdm_uav.plots`` does for the sweep's."""
 
 from __future__ import annotations
 
@@ -14,7 +19,20 @@ from avdm_common.configio import to_mapping
 from avdm_uav import plots
 from avdm_uav.detectors import available_detectors
 from avdm_uav.detectors.config import PeersConfig
-from avdm_uav.experiments.gratings import DetectorMetrics, PointResult, SweepSpec, metrics, run_sweep
+from avdm_uav.experiments.gratings import (
+    DetectorMetrics,
+    HeldOutPoint,
+    HeldOutSpec,
+    PointResult,
+    SetMetrics,
+    SweepSpec,
+    heldout_metrics,
+    metrics,
+    rate_metrics,
+    rate_spec,
+    run_heldout,
+    run_sweep,
+)
 from avdm_uav.model import AVDMConfig
 from avdm_uav.progress import Progress
 from avdm_uav.stimuli import Eye
@@ -23,6 +41,17 @@ QUICK = SweepSpec(
     periods_deg=(12.0, 38.0, 72.0),
     omegas_deg_s=(50.0, 200.0, 500.0),
     contrasts=(0.2, 1.0),
+    min_measure_s=0.3,
+    max_measure_s=0.6,
+)
+QUICK_HELDOUT = HeldOutSpec(
+    periods_deg=(19.0, 54.0),
+    omegas_deg_s=(50.0, 300.0),
+    waveforms=(HeldOutSpec().waveforms[1],),
+    imaging=("point", "box"),
+    texture_kinds=("pink",),
+    texture_seeds=(101,),
+    texture_imaging=("box",),
     min_measure_s=0.3,
     max_measure_s=0.6,
 )
@@ -57,6 +86,198 @@ def format_table(ms: Sequence[DetectorMetrics]) -> str:
     return "\n".join(lines)
 
 
+def default_detectors(config: AVDMConfig) -> list[str]:
+    """Every registered detector, less the multiscale one where its tables were never fitted."""
+    ms = config.decoder.multiscale
+    return [d for d in available_detectors() if d != "avdm-ms" or (ms is not None and ms.tables)]
+
+
+def format_sets(ms: Sequence[SetMetrics], title: str) -> str:
+    pct = lambda x: "  n/a" if not math.isfinite(x) else f"{100 * x:5.1f}%"  # noqa: E731
+    detectors = list(dict.fromkeys(m.detector for m in ms))
+    sets = list(dict.fromkeys(m.set for m in ms))
+    by = {(m.set, m.detector): m for m in ms}
+    lines = [
+        title,
+        f"{'set':<22} " + " ".join(f"{d:>17}" for d in detectors),
+        f"{'':<22} " + " ".join(f"{'median / p90':>17}" for _ in detectors),
+    ]
+    for name in sets:
+        cells = []
+        for d in detectors:
+            m = by.get((name, d))
+            cells.append(f"{pct(m.median_rel_error)} / {pct(m.p90_rel_error)}" if m else "")
+        lines.append(f"{name:<22} " + " ".join(f"{c:>17}" for c in cells))
+    return "\n".join(lines)
+
+
+def heldout_figure(ms: Sequence[SetMetrics], path: Path, title: str) -> Path:
+    """Median (bar) and p90 (tick) error per set and detector."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    detectors = list(dict.fromkeys(m.detector for m in ms))
+    sets = list(dict.fromkeys(m.set for m in ms))
+    by = {(m.set, m.detector): m for m in ms}
+    fig, ax = plt.subplots(figsize=(max(7.0, 0.9 * len(sets) * len(detectors) / 2.5), 4.5))
+    width = 0.8 / len(detectors)
+    x = np.arange(len(sets))
+    for j, d in enumerate(detectors):
+        med = [100 * by[(s, d)].median_rel_error if (s, d) in by else np.nan for s in sets]
+        p90 = [100 * by[(s, d)].p90_rel_error if (s, d) in by else np.nan for s in sets]
+        pos = x + (j - (len(detectors) - 1) / 2) * width
+        ax.bar(pos, med, width, label=f"{d} median")
+        ax.scatter(pos, p90, marker="_", s=120, color="k")
+    ax.set_xticks(x, sets, rotation=40, ha="right")
+    ax.set_yscale("symlog", linthresh=5)
+    ax.set_ylabel("|decoded - true| / true, %  (bar: median, tick: p90)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def decoded_figure(results: Sequence[HeldOutPoint], path: Path, title: str) -> Path:
+    """Decoded against true omega, one panel per detector (gratings grey, textures coloured)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    detectors = list(dict.fromkeys(r.detector for r in results))
+    fig, axes = plt.subplots(1, len(detectors), figsize=(4.0 * len(detectors), 4.0), squeeze=False)
+    for ax, d in zip(axes[0], detectors, strict=True):
+        mine = [r for r in results if r.detector == d and math.isfinite(r.omega_decoded_deg_s)]
+        for kind in dict.fromkeys(r.stimulus for r in mine):
+            pts = [r for r in mine if r.stimulus == kind]
+            ax.scatter([r.omega_true_deg_s for r in pts], [r.omega_decoded_deg_s for r in pts], s=8, label=kind, alpha=0.6)
+        top = max(r.omega_true_deg_s for r in results)
+        ax.plot([0, top], [0, top], "k--", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(d)
+        ax.set_xlabel("true omega, deg/s")
+        ax.set_ylabel("decoded omega, deg/s")
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run_heldout_sets(
+    out: Path,
+    detectors: Sequence[str],
+    config: AVDMConfig,
+    peers: PeersConfig,
+    spec: HeldOutSpec | None = None,
+    quiet: bool = False,
+) -> list[SetMetrics]:
+    """The held-out sets for ``config``'s eye: ``heldout.json``, ``heldout.png``, ``heldout_decoded.png``."""
+    spec = spec if spec is not None else HeldOutSpec()
+    eye = eye_for(config, None)
+    bar = Progress("held-out", stream=None if quiet else sys.stderr)
+    t0 = time.perf_counter()
+    results = run_heldout(spec, eye, detectors, config, peers, progress=bar.update)
+    bar.close()
+    ms = heldout_metrics(results)
+    doc = {
+        "eye": to_mapping(eye),
+        "spec": to_mapping(spec),
+        "detectors": list(detectors),
+        "wall_s": round(time.perf_counter() - t0, 2),
+        "metrics": [dataclasses.asdict(m) for m in ms],
+        "points": [dataclasses.asdict(r) | {"aliased": r.aliased} for r in results],
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "heldout.json").write_text(json.dumps(doc, indent=1, allow_nan=True) + "\n")
+    title = f"held-out sets, {eye.rows} x {eye.cols} eye, {eye.pixel_pitch_deg:g} deg/px, {eye.frame_rate_hz:g} frames/s"
+    heldout_figure(ms, out / "heldout.png", title)
+    decoded_figure(
+        [r for r in results if r.set == "textures" and r.imaging != "point"], out / "heldout_decoded.png", "natural textures"
+    )
+    if not quiet:
+        print(
+            format_sets(
+                ms,
+                f"Held-out sets ({title}); gratings at or above temporal Nyquist left out ({sum(r.aliased for r in results) // max(1, len(detectors))} points):",
+            )
+        )
+        print(f"wrote {out / 'heldout.json'}, heldout.png and heldout_decoded.png")
+    return ms
+
+
+def run_rates(
+    out: Path,
+    configs: dict[float, AVDMConfig],
+    detectors: Sequence[str],
+    peers: PeersConfig | None = None,
+    quiet: bool = False,
+) -> list[SetMetrics]:
+    """The frame-rate set (``rate_spec``) for each rate's fitted config: ``rates.json``, ``rates.png``."""
+    peers = peers if peers is not None else PeersConfig()
+    spec = rate_spec()
+    results: list[HeldOutPoint] = []
+    for rate, config in sorted(configs.items()):
+        eye = eye_for(config, None)
+        if eye.frame_rate_hz != rate:
+            raise ValueError(f"the config given for {rate:g} Hz runs at {eye.frame_rate_hz:g} Hz")
+        bar = Progress(f"rates {rate:g} Hz", stream=None if quiet else sys.stderr)
+        results += run_heldout(spec, eye, detectors, config, peers, progress=bar.update)
+        bar.close()
+    ms = rate_metrics(results)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {
+        "spec": to_mapping(spec),
+        "rates_hz": sorted(configs),
+        "detectors": list(detectors),
+        "metrics": [dataclasses.asdict(m) for m in ms],
+        "points": [dataclasses.asdict(r) | {"aliased": r.aliased} for r in results],
+    }
+    (out / "rates.json").write_text(json.dumps(doc, indent=1, allow_nan=True) + "\n")
+    _rates_figure(results, out / "rates.png")
+    if not quiet:
+        print(format_sets(ms, "Frame rates: gratings below temporal Nyquist and natural textures, by speed band:"))
+        print(f"wrote {out / 'rates.json'} and rates.png")
+    return ms
+
+
+def _rates_figure(results: Sequence[HeldOutPoint], path: Path) -> Path:
+    """Median error against speed, one panel per detector, one line per frame rate."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    detectors = list(dict.fromkeys(r.detector for r in results))
+    rates = sorted({r.frame_rate_hz for r in results})
+    fig, axes = plt.subplots(1, len(detectors), figsize=(4.2 * len(detectors), 4.0), squeeze=False, sharey=True)
+    for ax, d in zip(axes[0], detectors, strict=True):
+        for rate in rates:
+            mine = [r for r in results if r.detector == d and r.frame_rate_hz == rate and not r.aliased]
+            speeds = sorted({r.omega_true_deg_s for r in mine})
+            med = [100 * float(np.median([r.relative_error for r in mine if r.omega_true_deg_s == w])) for w in speeds]
+            ax.plot(speeds, med, "o-", ms=3, label=f"{rate:g} Hz")
+        ax.axhline(8, color="grey", lw=0.8, ls=":")
+        ax.set_xscale("log")
+        ax.set_yscale("symlog", linthresh=5)
+        ax.set_title(d)
+        ax.set_xlabel("omega, deg/s")
+        ax.set_ylabel("median error, %")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def run(
     out: Path,
     detectors: Sequence[str] | None = None,
@@ -65,11 +286,16 @@ def run(
     spec: SweepSpec | None = None,
     acceptance_deg: float | None = None,
     quiet: bool = False,
+    heldout: HeldOutSpec | None = None,
+    with_heldout: bool = True,
 ) -> list[DetectorMetrics]:
+    """The sweep (``gratings.json`` and its figures), then, unless ``with_heldout`` is False, the
+    held-out sets (``heldout.json``; with the quick sweep a quick held-out set)."""
     config = config if config is not None else AVDMConfig()
     peers = peers if peers is not None else PeersConfig()
+    quick = spec is QUICK
     spec = spec if spec is not None else SweepSpec()
-    detectors = list(detectors) if detectors else list(available_detectors())
+    detectors = list(detectors) if detectors else default_detectors(config)
     unknown = [d for d in detectors if d not in available_detectors()]
     if unknown:
         raise ValueError(f"unknown detector {unknown[0]!r}; available: {', '.join(available_detectors())}")
@@ -103,4 +329,8 @@ def run(
     if not quiet:
         print(format_table(ms))
         print(f"wrote {out / 'gratings.json'} and figures in {out}")
+    if with_heldout:
+        run_heldout_sets(
+            out, detectors, config, peers, heldout if heldout is not None else (QUICK_HELDOUT if quick else None), quiet
+        )
     return ms

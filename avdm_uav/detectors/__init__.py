@@ -4,7 +4,8 @@
     det = get_detector("hr-balanced", config, peers)
 
 ``avdm`` is the paper's decoder (eq 9), ``avdm-cal`` this project's calibrated decoder on
-the same model layers; ``hr``, ``hr-balanced``, ``c-hr`` and ``farneback`` are the peers.
+the same model layers, ``avdm-ms`` the multiscale decoder (the calibrated decoder at several
+pitches, ``avdm_uav/model/multiscale.py``); ``hr``, ``hr-balanced``, ``c-hr`` and ``farneback`` are the peers.
 """
 
 from __future__ import annotations
@@ -29,6 +30,12 @@ def _avdm(kind: DecoderKind, name: str) -> Factory:
         return model
 
     return make
+
+
+def _avdm_ms(config: AVDMConfig, peers: PeersConfig, shape: tuple[int, int] | None) -> Detector:
+    from avdm_uav.model.multiscale import MultiscaleAVDM
+
+    return MultiscaleAVDM(config, shape)
 
 
 def _hr(config: AVDMConfig, peers: PeersConfig, shape: tuple[int, int] | None) -> Detector:
@@ -58,6 +65,7 @@ def _farneback(config: AVDMConfig, peers: PeersConfig, shape: tuple[int, int] | 
 DETECTORS: dict[str, Factory] = {
     "avdm": _avdm(DecoderKind.PAPER, "avdm"),
     "avdm-cal": _avdm(DecoderKind.CALIBRATED, "avdm-cal"),
+    "avdm-ms": _avdm_ms,
     "hr": _hr,
     "hr-balanced": _hr_balanced,
     "c-hr": _c_hr,

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -19,10 +19,13 @@ from avdm_uav.detectors import get_detector
 from avdm_uav.detectors.config import PeersConfig, PowerLaw
 from avdm_uav.model import AVDM, AVDMConfig, CalibrationTable, DecoderConfig
 from avdm_uav.model import kernels as K
+from avdm_uav.model.config import MultiscaleConfig
 from avdm_uav.model.decoder import michelson, normalised_response, period_from_boundaries
 from avdm_uav.model.estimate import Invalid
-from avdm_uav.model.fit import build_curves, fit_paper_decoder, fit_power_law
-from avdm_uav.stimuli import Eye, Grating, Waveform, grating_frames
+from avdm_uav.model.fit import build_curves, fit_paper_decoder, fit_power_law, usable_period_rows
+from avdm_uav.model.multiscale import scale_config, usable_factors
+from avdm_uav.model.pooling import Pyramid
+from avdm_uav.stimuli import Eye, Grating, Imaging, Waveform, grating_frames
 
 PEERS_FITTED = ("hr", "hr-balanced", "c-hr")
 
@@ -41,6 +44,11 @@ class FitSpec:
     min_measure_s: float = 0.4
     max_measure_s: float = 2.0
     seed: int = 1
+    # The multiscale decoder's fit set: every grating above also seen through each of these
+    # imaging models (FWHM in pitches; 0 is a box pixel), once, at one contrast and phase.
+    multiscale_widths: tuple[float, ...] = (0.75, 1.5, 0.0)
+    multiscale_contrast: float = 0.6
+    multiscale: MultiscaleConfig = field(default_factory=MultiscaleConfig)
 
     def measure_frames(self, g: Grating, rate_hz: float) -> int:
         period_s = g.period_deg / g.omega_deg_s
@@ -136,7 +144,7 @@ def collect(
     return points
 
 
-def _class_curves(spec: FitSpec, points: list[FitPoint], waveform: str):
+def _class_means(spec: FitSpec, points: list[FitPoint], waveform: str) -> tuple[np.ndarray, list[float]]:
     """Geometric-mean q per (period, speed) node and mean sharpness per period node."""
     q = np.full((len(spec.period_nodes_deg), len(spec.omega_nodes_deg_s)), np.nan)
     kappa = []
@@ -147,7 +155,95 @@ def _class_curves(spec: FitSpec, points: list[FitPoint], waveform: str):
             v = [p.q_deg_s for p in mine if p.omega_deg_s == om and p.q_deg_s > 0]
             if v:
                 q[i, j] = math.exp(float(np.mean(np.log(v))))
+    return q, kappa
+
+
+def _class_curves(spec: FitSpec, points: list[FitPoint], waveform: str):
+    """One texture class's curves of the calibrated table (see :func:`build_curves`)."""
+    q, kappa = _class_means(spec, points, waveform)
     return build_curves(spec.period_nodes_deg, spec.omega_nodes_deg_s, q, kappa)
+
+
+def fit_eyes(config: AVDMConfig, widths: tuple[float, ...]) -> list[Eye]:
+    """The imaging models of the multiscale fit set: Gaussian widths in pitches, 0 a box."""
+    phi = config.pixel_pitch_deg
+    base = Eye(config.rows, config.cols, phi, config.frame_rate_hz)
+    return [
+        dataclasses.replace(base, imaging=Imaging.BOX) if w == 0 else dataclasses.replace(base, acceptance_deg=w * phi)
+        for w in widths
+    ]
+
+
+def _settings(config: AVDMConfig, spec: FitSpec) -> MultiscaleConfig:
+    """The multiscale settings to fit: the config's (its tables dropped) or the spec's."""
+    ms = config.decoder.multiscale
+    return dataclasses.replace(ms, tables=()) if ms is not None else spec.multiscale
+
+
+def collect_multiscale(
+    config: AVDMConfig, spec: FitSpec, progress: Callable[[int, int], None] | None = None
+) -> dict[int, list[FitPoint]]:
+    """The multiscale fit set shown to the model at every scale: per pooling factor, the mean
+    q, sharpness and boundary period of each grating (through each imaging model)."""
+    rng = np.random.default_rng(spec.seed + 1000)
+    ms = _settings(config, spec)
+    shape = (config.rows, config.cols)
+    factors = usable_factors(ms, shape)
+    layers = dataclasses.replace(config, decoder=dataclasses.replace(config.decoder, multiscale=ms))
+    cfgs = [scale_config(layers, k, shape, i) for i, k in enumerate(factors)]
+    rate = config.frame_rate_hz
+    settle = round(spec.settle_s * rate)
+    jobs = [
+        (eye, lam, om, wf)
+        for eye in fit_eyes(config, spec.multiscale_widths)
+        for lam in spec.period_nodes_deg
+        for om in spec.omega_nodes_deg_s
+        for wf in (Waveform.SINE, Waveform.SQUARE)
+    ]
+    out: dict[int, list[FitPoint]] = {k: [] for k in factors}
+    for n, (eye, lam, om, wf) in enumerate(jobs):
+        g = Grating(lam, om, spec.multiscale_contrast, wf, 1, float(rng.uniform(0.0, 360.0)))
+        frames = grating_frames(g, eye, settle + spec.measure_frames(g, rate))
+        for k, cfg in zip(factors, cfgs, strict=True):
+            level = Pyramid(shape, k)
+            pooled = np.stack([level.pool(f, 1.0).copy() for f in frames])
+            q, kappa, lam_est, _ = _avdm_features(AVDM(cfg, level.shape), pooled, settle, rate)
+            out[k].append(FitPoint(lam, om, str(wf), g.contrast, q, kappa, lam_est, math.nan, {}))
+        if progress:
+            progress(n + 1, len(jobs))
+    return out
+
+
+def _scale_table(spec: FitSpec, points: list[FitPoint], min_period_deg: float) -> CalibrationTable:
+    """One scale's calibrated table from its points: the period nodes at least
+    ``min_period_deg`` whose response is usable for both texture classes."""
+    periods = [p for p in spec.period_nodes_deg if p >= min_period_deg * 0.999] or [spec.period_nodes_deg[-1]]
+    sub = dataclasses.replace(spec, period_nodes_deg=tuple(periods))
+    rows = None
+    for wf in (Waveform.SINE, Waveform.SQUARE):
+        q, kappa = _class_means(sub, points, str(wf))
+        ok = set(usable_period_rows(q, kappa))
+        rows = ok if rows is None else rows & ok
+    keep = tuple(p for i, p in enumerate(periods) if rows and i in rows)
+    if not keep:
+        raise ValueError(f"multiscale fit: no usable period at or above {min_period_deg:g} deg")
+    sub = dataclasses.replace(spec, period_nodes_deg=keep)
+    return CalibrationTable(
+        period_nodes_deg=keep,
+        omega_nodes_deg_s=spec.omega_nodes_deg_s,
+        smooth=_class_curves(sub, points, str(Waveform.SINE)),
+        edges=_class_curves(sub, points, str(Waveform.SQUARE)),
+    )
+
+
+def fit_multiscale(config: AVDMConfig, spec: FitSpec, points: dict[int, list[FitPoint]]) -> MultiscaleConfig:
+    """The multiscale decoder's tables, one per usable factor, from :func:`collect_multiscale`."""
+    ms = _settings(config, spec)
+    factors = tuple(sorted(points))
+    tables = tuple(
+        _scale_table(spec, points[k], ms.min_period_px * k * config.pixel_pitch_deg if k > 1 else 0.0) for k in factors
+    )
+    return dataclasses.replace(ms, factors=factors, tables=tables)
 
 
 def fit_all(config: AVDMConfig, spec: FitSpec, points: list[FitPoint], peers: PeersConfig, command: str) -> FitResult:

@@ -26,6 +26,7 @@ PAPER_TAU_S = 0.08
 class DecoderKind(enum.StrEnum):
     PAPER = "paper"  # eq 9: a * lambda^b * (1+C)/(2C) * sqrt(R)
     CALIBRATED = "calibrated"  # sqrt(R / G) through a fitted monotone table (see decoder.py)
+    MULTISCALE = "multiscale"  # the calibrated decoder at several pitches, chosen per frame (see multiscale.py)
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,30 @@ class CalibrationTable:
 
 
 @dataclass(frozen=True)
+class MultiscaleConfig:
+    """The multiscale decoder (``avdm_uav/model/multiscale.py``): the model run on the frame
+    box-pooled ``k x k`` for each ``k`` in ``factors`` (pitch ``k phi``), each scale with the
+    calibrated decoder and its own table, blended per frame toward the finest scale on which
+    the image moves at most ``max_shift_px`` of that scale's pixels per frame and whose
+    pixels are at most ``1 / min_period_px`` of the texture's period."""
+
+    factors: tuple[int, ...] = (1, 2, 4)  # pooling factors, increasing, the first 1
+    max_shift_px: float = 0.5  # displacement per frame, in the scale's pixels, a scale is trusted to
+    min_period_px: float = 4.5  # a scale is used only for textures at least this many of its pixels per period
+    min_rows: int = 10  # a scale needs this many pooled rows (coarser factors are dropped for small frames)
+    tables: tuple[CalibrationTable, ...] = ()  # one per factor, fitted on pooled frames (`avdm-uav fit`)
+
+    def __post_init__(self) -> None:
+        f = self.factors
+        require(len(f) >= 1 and f[0] == 1, "factors", f"must start with 1, got {f}")
+        require(all(b > a for a, b in itertools.pairwise(f)), "factors", f"must increase, got {f}")
+        require(_positive(self.max_shift_px), "max_shift_px", f"must be > 0, got {self.max_shift_px}")
+        require(_positive(self.min_period_px), "min_period_px", f"must be > 0, got {self.min_period_px}")
+        require(8 <= self.min_rows <= 4096, "min_rows", f"must be in 8..4096, got {self.min_rows}")
+        require(len(self.tables) in (0, len(f)), "tables", f"needs one table per factor ({len(f)}), got {len(self.tables)}")
+
+
+@dataclass(frozen=True)
 class DecoderConfig:
     """How the response is turned into deg/s, and what camera the fit was made for."""
 
@@ -90,6 +115,7 @@ class DecoderConfig:
     b: float = PAPER_B  # eq 9 exponent of the spatial period
     table: CalibrationTable | None = None  # for kind: calibrated
     direction_deadband: float = 0.01  # calibrated: |direction index| below this counts as preferred
+    multiscale: MultiscaleConfig | None = None  # for kind: multiscale
     fitted_pixel_pitch_deg: float | None = None  # the eye the fit was made for; None: paper values
     fitted_frame_rate_hz: float | None = None
     fitted_tau_s: float | None = None

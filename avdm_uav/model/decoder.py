@@ -194,7 +194,10 @@ class BlendedTable:
 
 
 def make_decoder(config: AVDMConfig, rows: int) -> Decoder:
-    if config.decoder.kind is DecoderKind.CALIBRATED:
+    """The decoder of one AVDM instance. A ``multiscale`` config gives the calibrated decoder
+    here: one instance is one scale; ``avdm_uav.model.multiscale.MultiscaleAVDM`` (detector
+    ``avdm-ms``) composes the scales."""
+    if config.decoder.kind in (DecoderKind.CALIBRATED, DecoderKind.MULTISCALE):
         return CalibratedDecoder(config, rows)
     return PaperDecoder(config, rows)
 

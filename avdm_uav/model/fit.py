@@ -83,6 +83,21 @@ def fit_power_law(omega_deg_s: Sequence[float] | np.ndarray, x: Sequence[float] 
     return float(math.exp(log_a)), float(b)
 
 
+def usable_period_rows(mean_q_deg_s: np.ndarray, sharpness: Sequence[float], min_rise: float = 1e-3) -> list[int]:
+    """Indices of the period rows :func:`build_curves` can use: a finite positive response at
+    the slowest speed that rises at least once, and a sharpness in (0, 1]. (At a coarse scale
+    of the multiscale decoder, periods of a few pooled pixels alias and fail this.)"""
+    q = np.asarray(mean_q_deg_s, dtype=np.float64)
+    out = []
+    for i, row in enumerate(q):
+        k = float(sharpness[i])
+        if not (math.isfinite(k) and 0.0 < k <= 1.0 and math.isfinite(row[0]) and row[0] > 0):
+            continue
+        if len(row) > 1 and math.isfinite(row[1]) and row[1] > row[0] * (1.0 + min_rise):
+            out.append(i)
+    return out
+
+
 def build_curves(
     period_nodes_deg: Sequence[float],
     omega_nodes_deg_s: Sequence[float],

@@ -1,0 +1,163 @@
+"""The multiscale decoder: the AVDM at several pitches, blended per frame by image speed.
+
+A neighbour correlator with a one-frame delay measures motion well only while the image
+moves a fraction of a pixel per frame: beyond about half a pixel the delayed signal samples
+the texture's autocorrelation far from its peak, the persistence filter rolls the temporal
+frequency off, and beyond a pixel it aliases. The remedy is the correlator at a larger
+separation: the frame box-pooled ``k x k`` (:mod:`avdm_uav.model.pooling`) is what an eye
+of pitch ``k phi`` with square pixels sees, and the model runs on it unchanged
+(``AVDMConfig.with_camera``), with the calibrated decoder and a table fitted for that scale
+on pooled frames (``avdm-uav fit``). Each scale's normalised response ``q = s sqrt(R / G)``
+tends to omega for any texture when the displacement per frame at that scale is small; the
+table only corrects what remains.
+
+Per frame, from the scales' estimates (finest first):
+
+1. a reference speed ``w`` from the coarsest valid scale (the one least likely to be
+   saturated), refined once from the blend below;
+2. the ideal scale level ``L = log2(w dt / (phi max_shift_px))``, the level (``log2 k``) at
+   which the image moves ``max_shift_px`` of that scale's pixels per frame; clamped to the
+   finest scale below and, above, to the coarsest scale with at least ``min_period_px`` of its
+   pixels per texture period (the period from the finest valid scale: a texture finer than
+   that aliases in the coarse scale's pooled pixels);
+3. omega blended linearly between the two scales bracketing ``L`` (only valid ones).
+
+The estimate is invalid when no scale is valid (with the finest scale's reason). Its
+``contrast``, ``period_deg`` and ``response`` are the finest scale's; its confidence is the
+blend's (where the scales give one).
+
+Limits (see docs/MODEL.md): the coarsest scale must keep ``min_rows`` rows, so the speed at
+which the coarsest scale still moves less than a pixel per frame is
+``k_max phi rate``; beyond that, and for gratings whose temporal frequency exceeds half the
+frame rate (any detector: temporal aliasing), the estimate saturates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from avdm_common.errors import ConfigError
+from avdm_uav.model.avdm import AVDM
+from avdm_uav.model.config import AVDMConfig, DecoderConfig, DecoderKind, MultiscaleConfig
+from avdm_uav.model.estimate import Estimate
+from avdm_uav.model.frames import check_frame
+from avdm_uav.model.pooling import Pyramid, pooled_shape
+
+
+def scale_config(config: AVDMConfig, factor: int, shape: tuple[int, int], table_index: int) -> AVDMConfig:
+    """The model config of one scale: the eye at ``factor`` times the pitch, the calibrated
+    decoder with that scale's table (or, unfitted, the paper decoder for its layers only)."""
+    ms = config.decoder.multiscale
+    rows, cols = pooled_shape(shape, factor)
+    eye = config.with_camera(config.pixel_pitch_deg * factor, config.frame_rate_hz, rows, cols)
+    if ms is None or not ms.tables:
+        return dataclasses.replace(eye, decoder=DecoderConfig())
+    d = config.decoder
+    decoder = DecoderConfig(
+        kind=DecoderKind.CALIBRATED,
+        table=ms.tables[table_index],
+        direction_deadband=d.direction_deadband,
+        fitted_pixel_pitch_deg=None if d.fitted_pixel_pitch_deg is None else d.fitted_pixel_pitch_deg * factor,
+        fitted_frame_rate_hz=d.fitted_frame_rate_hz,
+        fitted_tau_s=d.fitted_tau_s,
+        fitted_by=d.fitted_by,
+    )
+    return dataclasses.replace(eye, decoder=decoder)
+
+
+def usable_factors(ms: MultiscaleConfig, shape: tuple[int, int]) -> tuple[int, ...]:
+    """The pooling factors a frame of ``shape`` allows (at least ``min_rows`` pooled rows; the
+    finest scale always)."""
+    return tuple(k for i, k in enumerate(ms.factors) if i == 0 or (shape[0] // k >= ms.min_rows and shape[1] // k >= 1))
+
+
+class MultiscaleAVDM:
+    """``step(frame, t_s) -> Estimate`` over AVDM instances at several pitches."""
+
+    name = "avdm-ms"
+
+    def __init__(self, config: AVDMConfig, shape: tuple[int, int] | None = None) -> None:
+        ms = config.decoder.multiscale
+        if ms is None:
+            raise ConfigError("decoder.multiscale: the multiscale decoder needs its settings; run `avdm-uav fit`")
+        if not ms.tables:
+            raise ConfigError("decoder.multiscale.tables: the multiscale decoder needs fitted tables; run `avdm-uav fit`")
+        self.config = config
+        self.settings = ms
+        self.shape = shape if shape is not None else (config.rows, config.cols)
+        self.factors = usable_factors(ms, self.shape)
+        self.models = [
+            AVDM(scale_config(config, k, self.shape, i), pooled_shape(self.shape, k)) for i, k in enumerate(self.factors)
+        ]
+        self._levels_px = [Pyramid(self.shape, k) for k in self.factors]
+        self._levels = np.log2(np.asarray(self.factors, np.float64))
+        self._shift_unit = config.frame_interval_s / (config.pixel_pitch_deg * ms.max_shift_px)
+
+    def reset(self) -> None:
+        for m in self.models:
+            m.reset()
+
+    @property
+    def memory_bytes(self) -> int:
+        return sum(m.memory_bytes for m in self.models) + sum(p.nbytes for p in self._levels_px)
+
+    def step(self, frame: np.ndarray, t_s: float | None = None) -> Estimate:
+        """Process one frame at every scale and return the blended estimate."""
+        checked, scale, check_range = check_frame(frame, self.shape)
+        if check_range and checked.size and np.isfinite(checked).all() and not (checked.min() >= 0.0 and checked.max() <= 1.0):
+            lo, hi = float(checked.min()), float(checked.max())
+            raise ValueError(f"float frames must hold intensities in [0, 1]; this one spans [{lo:.4g}, {hi:.4g}]")
+        estimates = [
+            model.step(level.pool(checked, scale), t_s) for model, level in zip(self.models, self._levels_px, strict=True)
+        ]
+        return self.blend(estimates)
+
+    def blend(self, estimates: list[Estimate]) -> Estimate:
+        """The per-frame choice of scales (see the module docstring)."""
+        first = estimates[0]
+        valid = [i for i, e in enumerate(estimates) if e.valid]
+        if not valid:
+            return first
+        allowed = self._allowed(estimates, valid)
+        top = allowed[-1]
+        omega = estimates[top].omega_deg_s
+        for _ in range(2):
+            level = math.log2(max(abs(omega) * self._shift_unit, 1e-12))
+            omega, weights = self._interpolate(estimates, allowed, level)
+        conf = [estimates[i].confidence for i, _ in weights]
+        confidence = (
+            sum(w * c for (_, w), c in zip(weights, conf, strict=True)) if all(math.isfinite(c) for c in conf) else math.nan
+        )
+        return Estimate(
+            omega, True, None, first.contrast, first.period_deg, first.response, first.t_s, first.frame_index,
+            confidence=confidence,
+        )  # fmt: skip
+
+    def _allowed(self, estimates: list[Estimate], valid: list[int]) -> list[int]:
+        """The valid scales whose pixels are fine enough for the texture: the finest valid
+        scale always; a coarser one if its own period estimate spans ``min_period_px`` of its
+        pixels and every finer valid scale's does too (a texture that aliases at one scale
+        aliases at every coarser one, where its boundary count can look coarse again)."""
+        out = valid[:1]
+        phi = self.config.pixel_pitch_deg * self.settings.min_period_px
+        for i in valid[1:]:
+            period = estimates[i].period_deg
+            if not (math.isfinite(period) and period >= phi * self.factors[i]):
+                break
+            out.append(i)
+        return out
+
+    def _interpolate(self, estimates: list[Estimate], allowed: list[int], level: float) -> tuple[float, list[tuple[int, float]]]:
+        levels = [self._levels[i] for i in allowed]
+        if level <= levels[0]:
+            return estimates[allowed[0]].omega_deg_s, [(allowed[0], 1.0)]
+        if level >= levels[-1]:
+            return estimates[allowed[-1]].omega_deg_s, [(allowed[-1], 1.0)]
+        j = int(np.searchsorted(levels, level, side="right")) - 1
+        lo, hi = allowed[j], allowed[j + 1]
+        t = (level - levels[j]) / (levels[j + 1] - levels[j])
+        omega = (1.0 - t) * estimates[lo].omega_deg_s + t * estimates[hi].omega_deg_s
+        return omega, [(lo, 1.0 - t), (hi, t)]

@@ -1,0 +1,59 @@
+"""The multiscale decoder's pyramid: box pooling and a binomial blur along the motion axis
+(compiled).
+
+``pool(frame, k, scale, out)`` averages each ``k x k`` block of pixels into one (what an eye
+of ``k`` times the pitch with square pixels sees), then blurs the pooled image along the
+motion axis with the binomial kernel ``[1, 2, 1] / 4`` ("valid": two rows fewer), so that
+neighbouring pixels' receptive fields overlap whatever the camera's imaging model: with
+square pixels (or point sampling) a sharp edge changes one pixel at a time and a neighbour
+correlator, which needs both neighbours to change together, hardly sees it. Output float32
+in [0, 1]. Sums run in float64 in a fixed order: the same frame gives the same bits.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+BLUR_ROWS = 2  # rows the blur's "valid" convolution takes off
+
+
+@nb.njit(cache=True, nogil=True)
+def _pool(frame, k, scale, row_buf, out):  # pragma: no cover - compiled
+    h, w = out.shape
+    inv = scale / (k * k)
+    for i in range(h + BLUR_ROWS):
+        for j in range(w):
+            acc = 0.0
+            for a in range(i * k, i * k + k):
+                for b in range(j * k, j * k + k):
+                    acc += frame[a, b]
+            row_buf[i, j] = acc * inv
+    for i in range(h):
+        for j in range(w):
+            out[i, j] = np.float32(0.25 * row_buf[i, j] + 0.5 * row_buf[i + 1, j] + 0.25 * row_buf[i + 2, j])
+
+
+def pooled_shape(shape: tuple[int, int], k: int) -> tuple[int, int]:
+    """The shape of a frame of ``shape`` pooled by ``k`` (whole blocks only) and blurred."""
+    return shape[0] // k - BLUR_ROWS, shape[1] // k
+
+
+class Pyramid:
+    """One level: ``level.pool(frame, scale)`` -> the pooled, blurred frame (a reused buffer)."""
+
+    def __init__(self, shape: tuple[int, int], k: int) -> None:
+        self.k = k
+        self.shape = pooled_shape(shape, k)
+        self._rows = np.zeros((self.shape[0] + BLUR_ROWS, self.shape[1]), np.float64)
+        self._out = np.zeros(self.shape, np.float32)
+
+    @property
+    def nbytes(self) -> int:
+        return self._rows.nbytes + self._out.nbytes
+
+    def pool(self, frame: NDArray, scale: float) -> NDArray[np.float32]:
+        """``frame`` (rows, cols) of stored values times ``scale`` -> intensities in [0, 1]."""
+        _pool(frame, self.k, scale, self._rows, self._out)
+        return self._out
