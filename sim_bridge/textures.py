@@ -56,6 +56,8 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import importlib.machinery
+import importlib.util
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -419,17 +421,22 @@ def _natural(config: TextureConfig, rng: np.random.Generator, base_dir: Path | N
 
 def photo_available() -> bool:
     """Whether scikit-image, which ships the ``photo`` kind's pictures, is installed."""
-    import importlib.util
+    return _skimage_spec() is not None
 
-    return importlib.util.find_spec("skimage") is not None
+
+def _skimage_spec() -> importlib.machinery.ModuleSpec | None:
+    """scikit-image's import spec, without importing it; None where it is not installed."""
+
+    try:
+        return importlib.util.find_spec("skimage")
+    except (ImportError, ValueError):  # ValueError: blocked (sys.modules["skimage"] is None) or half-imported
+        return None
 
 
 def photo_path(photo: Photo | str) -> Path:
     """The file of one of scikit-image's photographs, in the installed package (no download)."""
-    import importlib.util
-
     which = coerce_enum(Photo, photo, "photo")
-    spec = importlib.util.find_spec("skimage")
+    spec = _skimage_spec()
     if spec is None or spec.origin is None:
         raise ConfigError(f"photo: {which.value}: the photographs come with scikit-image, which is not installed: {PHOTOS_EXTRA}")
     path = Path(spec.origin).parent / "data" / f"{which.value}.png"

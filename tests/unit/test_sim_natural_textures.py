@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +15,7 @@ from avdm_common.configio import build
 from avdm_common.errors import ConfigError
 from avdm_common.natural_textures import radial_power_spectrum
 from sim_bridge.textures import GroundTexture, NaturalPattern, TextureConfig, TextureKind, photo_available
+from tests.conftest import REPO
 
 SMALL = {"tile_m": 2.56, "texel_m": 0.01}  # 256 x 256 texels
 
@@ -88,3 +93,33 @@ def test_that_a_photo_is_laid_mirrored_into_a_seamless_tile(photo: str) -> None:
     assert ground.texel_m == pytest.approx(1.0 / 512) and ground.texel_y_m == pytest.approx(2.0 / 512)
     assert np.array_equal(tile[:512], tile[512:][::-1]) and np.array_equal(tile[:, :512], tile[:, 512:][:, ::-1])
     assert float(tile.min()) >= 0.0 and float(tile.max()) <= 1.0 and float(tile.std()) > 0.05
+
+
+@pytest.mark.slow  # a fresh interpreter and a small sweep: about 10 s
+def test_that_without_scikit_image_a_photo_is_a_config_error_and_the_sweep_skips_the_photos(tmp_path: Path) -> None:
+    """In a fresh interpreter where scikit-image cannot be imported (Python's own blocking:
+    ``sys.modules["skimage"] = None``), not a stand-in for it."""
+    script = f"""
+import sys
+sys.modules["skimage"] = None
+from avdm_common.errors import ConfigError
+from sim_bridge.textures import GroundTexture, TextureConfig, photo_available
+assert not photo_available()
+try:
+    GroundTexture(TextureConfig(kind="photo", photo="grass"))
+except ConfigError as exc:
+    print("ERROR", exc)
+from avdm_uav.commands import textures
+from avdm_uav.experiments.textures import TexturesSpec
+spec = TexturesSpec(grounds=("photo-grass", "sine"), heights_m=(1.0,), omegas_deg_s=(100.0,), measure_s=0.05, faults=False)
+textures.run(__import__("pathlib").Path({str(tmp_path)!r}), ["farneback"], spec=spec, quiet=False)
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    assert (
+        "ERROR photo: grass: the photographs come with scikit-image, which is not installed: pip install -e '.[photos]'"
+        in done.stdout
+    )
+    assert "textures: skipped grounds photo-grass: scikit-image is not installed" in done.stderr
+    doc = json.loads((tmp_path / "textures.json").read_text())
+    assert list(doc["grounds"]) == ["sine"] and "photo-grass" in doc["skipped"]
