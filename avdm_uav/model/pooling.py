@@ -7,7 +7,8 @@ motion axis with the binomial kernel ``[1, 2, 1] / 4`` ("valid": two rows fewer)
 neighbouring pixels' receptive fields overlap whatever the camera's imaging model: with
 square pixels (or point sampling) a sharp edge changes one pixel at a time and a neighbour
 correlator, which needs both neighbours to change together, hardly sees it. Output float32
-in [0, 1]. Sums run in float64 in a fixed order: the same frame gives the same bits.
+in [0, 1]. Sums run in float32 in a fixed order (exact for 8-bit pixels up to 16 x 16 blocks): the same
+frame gives the same bits.
 """
 
 from __future__ import annotations
@@ -20,19 +21,40 @@ BLUR_ROWS = 2  # rows the blur's "valid" convolution takes off
 
 
 @nb.njit(cache=True, nogil=True)
-def _pool(frame, k, scale, row_buf, out):  # pragma: no cover - compiled
+def _pool(frame, k, scale, rows, out):  # pragma: no cover - compiled
+    """rows[i] = the k x k block means of pooled row i (float32); out = rows blurred [1, 2, 1] / 4."""
     h, w = out.shape
-    inv = scale / (k * k)
-    for i in range(h + BLUR_ROWS):
-        for j in range(w):
-            acc = 0.0
+    if k == 1:
+        sc = np.float32(scale)
+        for i in range(h + BLUR_ROWS):
+            src = frame[i]
+            r = rows[i]
+            for j in range(w):
+                r[j] = np.float32(src[j]) * sc
+    else:
+        inv = np.float32(scale / (k * k))
+        wide = np.zeros(w * k, np.float32)
+        for i in range(h + BLUR_ROWS):
+            wide[:] = 0.0
             for a in range(i * k, i * k + k):
-                for b in range(j * k, j * k + k):
-                    acc += frame[a, b]
-            row_buf[i, j] = acc * inv
+                src = frame[a, : w * k]
+                for j in range(w * k):  # contiguous: vectorises
+                    wide[j] += np.float32(src[j])
+            r = rows[i]
+            for j in range(w):
+                acc = np.float32(0.0)
+                for b in range(k):
+                    acc += wide[j * k + b]
+                r[j] = acc * inv
+    q = np.float32(0.25)
+    hf = np.float32(0.5)
     for i in range(h):
+        o = out[i]
+        r0 = rows[i]
+        r1 = rows[i + 1]
+        r2 = rows[i + 2]
         for j in range(w):
-            out[i, j] = np.float32(0.25 * row_buf[i, j] + 0.5 * row_buf[i + 1, j] + 0.25 * row_buf[i + 2, j])
+            o[j] = q * r0[j] + hf * r1[j] + q * r2[j]
 
 
 def pooled_shape(shape: tuple[int, int], k: int) -> tuple[int, int]:
@@ -46,7 +68,7 @@ class Pyramid:
     def __init__(self, shape: tuple[int, int], k: int) -> None:
         self.k = k
         self.shape = pooled_shape(shape, k)
-        self._rows = np.zeros((self.shape[0] + BLUR_ROWS, self.shape[1]), np.float64)
+        self._rows = np.zeros((self.shape[0] + BLUR_ROWS, self.shape[1]), np.float32)
         self._out = np.zeros(self.shape, np.float32)
 
     @property
