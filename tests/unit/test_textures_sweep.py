@@ -51,7 +51,8 @@ def test_that_the_sweep_writes_its_table_and_farneback_reads_1_over_f_ground_nea
     p = sweep[0]
     assert p["omega_nadir_deg_s"] == 150.0 and p["omega_roi_deg_s"] == pytest.approx(150.0 * doc["truth"]["roi_cos2"])
     assert p["textured"] and p["valid_fraction"] > 0.9
-    assert p["omega_decoded_deg_s"] == pytest.approx(p["omega_roi_deg_s"], rel=0.12)  # Farneback's own few per cent
+    # Farneback pools its inner rows only (border_px 4), whose mean cos^2 is 4.2 % above the region's: +5 % here
+    assert p["omega_decoded_deg_s"] == pytest.approx(p["omega_roi_deg_s"], rel=0.08)
     static = next(q for q in points if q["case"] == "static" and q["detector"] == "farneback")
     assert static["omega_nadir_deg_s"] == 0.0 and static["omega_roi_deg_s"] == 0.0
     drop = next(q for q in points if q["case"] == "drop" and q["detector"] == "farneback")
