@@ -10,6 +10,7 @@ the grating sweep's figures, which take grating points).
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import math
 import os
@@ -166,6 +167,9 @@ def run(
                 skipped[g] = f"scikit-image is not installed ({PHOTOS_EXTRA})"
             grounds = [g for g in grounds if g not in photos]
     spec = dataclasses.replace(spec, grounds=tuple(grounds))
+    if jobs > 1 and importlib.util.find_spec("dask") is None:
+        say(f"textures: Dask (the sweep extra: pip install -e '.[sweep]') is not installed: one process, not {jobs}")
+        jobs = 1
     bar = Progress("textures", stream=None if quiet else sys.stderr)
     t0 = time.perf_counter()
     results = tx.run_sweep(spec, names, config, peers, jobs=jobs, progress=bar.update)
