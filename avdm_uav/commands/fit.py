@@ -103,7 +103,7 @@ def render_multiscale_yaml(ms: MultiscaleConfig | None) -> str:
         f"    factors: {list(ms.factors)}  # pooling factors: the model runs at these multiples of the pitch",
         f"    max_shift_px: {ms.max_shift_px:g}  # per frame, in a scale's pixels: the finest scale moving at most this is used",
         f"    min_period_px: {ms.min_period_px:g}  # a scale needs textures at least this many of its pixels per period",
-        f"    min_rows: {ms.min_rows}  # coarser scales than leave this many pooled rows are dropped",
+        f"    min_rows: {ms.min_rows}  # coarser scales leaving fewer pooled rows than this are dropped",
         "    tables:  # one calibrated table per factor (q -> omega), fitted on pooled frames",
     ]
     for k, t in zip(ms.factors, ms.tables, strict=True):

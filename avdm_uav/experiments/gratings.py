@@ -226,8 +226,8 @@ def metrics(results: Iterable[PointResult]) -> list[DetectorMetrics]:
 # pitches and box pixels, and no natural texture at all.
 
 IMAGING_MODELS = ("point", "box", "gauss0.5", "gauss1", "gauss2")
-HELDOUT_OMEGAS_DEG_S = (25.0, 50.0, 100.0, 200.0, 300.0, 400.0, 550.0, 700.0)
-TEXTURE_IMAGING = ("box", "gauss1", "gauss2")  # cameras; point sampling is reported apart
+HELDOUT_OMEGAS_DEG_S = (25.0, 50.0, 100.0, 220.0, 400.0, 700.0)
+TEXTURE_IMAGING = ("box", "gauss1")  # cameras; point sampling is reported apart
 
 
 def imaging_eye(eye: Eye, label: str) -> Eye:
@@ -249,11 +249,11 @@ class HeldOutSpec:
     waveforms: tuple[Waveform, ...] = (Waveform.SINE, Waveform.SQUARE, Waveform.CHECKERBOARD)
     imaging: tuple[str, ...] = IMAGING_MODELS
     texture_kinds: tuple[str, ...] = ()  # () : every kind this installation renders
-    texture_seeds: tuple[int, ...] = (101, 102, 103)
+    texture_seeds: tuple[int, ...] = (101, 102)
     texture_imaging: tuple[str, ...] = (*TEXTURE_IMAGING, "point")
     settle_s: float = 0.15
     min_measure_s: float = 0.5
-    max_measure_s: float = 2.0
+    max_measure_s: float = 1.0
     seed: int = 11  # grating phases
 
     def kinds(self) -> tuple[str, ...]:
@@ -405,10 +405,11 @@ def rate_spec() -> HeldOutSpec:
     held-out periods and every natural texture kind at two seeds, 25-700 deg/s."""
     return HeldOutSpec(
         periods_deg=(19.0, 38.0, 72.0),
+        omegas_deg_s=(25.0, 50.0, 100.0, 220.0, 300.0, 400.0, 550.0, 700.0),
         waveforms=(Waveform.SINE, Waveform.SQUARE),
         imaging=("gauss1",),
         texture_seeds=(101, 102),
-        texture_imaging=("gauss1",),
+        texture_imaging=("box",),
     )
 
 

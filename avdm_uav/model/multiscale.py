@@ -7,7 +7,7 @@ frequency off, and beyond a pixel it aliases. The remedy is the correlator at a 
 separation: the frame box-pooled ``k x k`` (:mod:`avdm_uav.model.pooling`) is what an eye
 of pitch ``k phi`` with square pixels sees, and the model runs on it unchanged
 (``AVDMConfig.with_camera``), with the calibrated decoder and a table fitted for that scale
-on pooled frames (``avdm-uav fit``). Each scale's normalised response ``q = s sqrt(R / G)``
+on pooled frames (``avdm-uav fit``; without a fit, each scale is decoded by q alone). Each scale's normalised response ``q = s sqrt(R / G)``
 tends to omega for any texture when the displacement per frame at that scale is small; the
 table only corrects what remains.
 
@@ -39,10 +39,11 @@ import math
 
 import numpy as np
 
-from avdm_common.errors import ConfigError
+from avdm_uav.model import kernels as K
 from avdm_uav.model.avdm import AVDM
 from avdm_uav.model.config import AVDMConfig, DecoderConfig, DecoderKind, MultiscaleConfig
-from avdm_uav.model.estimate import Estimate
+from avdm_uav.model.decoder import normalised_response
+from avdm_uav.model.estimate import Estimate, Invalid
 from avdm_uav.model.frames import check_frame
 from avdm_uav.model.pooling import Pyramid, pooled_shape
 
@@ -81,10 +82,10 @@ class MultiscaleAVDM:
 
     def __init__(self, config: AVDMConfig, shape: tuple[int, int] | None = None) -> None:
         ms = config.decoder.multiscale
-        if ms is None:
-            raise ConfigError("decoder.multiscale: the multiscale decoder needs its settings; run `avdm-uav fit`")
-        if not ms.tables:
-            raise ConfigError("decoder.multiscale.tables: the multiscale decoder needs fitted tables; run `avdm-uav fit`")
+        if ms is None:  # unfitted: the default scales, each decoded by q alone
+            ms = MultiscaleConfig()
+            config = dataclasses.replace(config, decoder=dataclasses.replace(config.decoder, multiscale=ms))
+        self.fitted = bool(ms.tables)
         self.config = config
         self.settings = ms
         self.shape = shape if shape is not None else (config.rows, config.cols)
@@ -113,7 +114,23 @@ class MultiscaleAVDM:
         estimates = [
             model.step(level.pool(checked, scale), t_s) for model, level in zip(self.models, self._levels_px, strict=True)
         ]
+        if not self.fitted:
+            estimates = [self._by_q(m, e) for m, e in zip(self.models, estimates, strict=True)]
         return self.blend(estimates)
+
+    def _by_q(self, model: AVDM, est: Estimate) -> Estimate:
+        """Without fitted tables a scale's omega is its normalised response q (which tends to
+        omega while the image moves a small part of a pixel per frame), signed by the
+        direction index as the calibrated decoder does."""
+        if not est.valid:
+            return est
+        out = model.window_aggregate()
+        q, _ = normalised_response(model.config, out)
+        if not math.isfinite(q):
+            return Estimate.invalid(Invalid.NON_POSITIVE_RESPONSE, est.frame_index, est.t_s, est.contrast, est.period_deg)
+        pref, null = float(out[K.S_CORR_PREF]), float(out[K.S_CORR_NULL])
+        sign = -1.0 if (pref - null) / (pref + null) < -model.config.decoder.direction_deadband else 1.0
+        return dataclasses.replace(est, omega_deg_s=sign * q)
 
     def blend(self, estimates: list[Estimate]) -> Estimate:
         """The per-frame choice of scales (see the module docstring)."""

@@ -9,7 +9,6 @@ import math
 import numpy as np
 import pytest
 
-from avdm_common.errors import ConfigError
 from avdm_uav.detectors import get_detector
 from avdm_uav.experiments.fitting import FitSpec, collect_multiscale, fit_multiscale
 from avdm_uav.experiments.gratings import HeldOutSpec, heldout_jobs
@@ -59,9 +58,12 @@ def test_that_small_frames_drop_the_scales_they_cannot_hold() -> None:
     assert usable_factors(ms, (12, 60)) == (1,)
 
 
-def test_that_the_multiscale_decoder_needs_its_fit() -> None:
-    with pytest.raises(ConfigError, match="multiscale"):
-        MultiscaleAVDM(AVDMConfig())
+def test_that_without_a_fit_each_scale_is_decoded_by_its_normalised_response() -> None:
+    det = MultiscaleAVDM(AVDMConfig())
+    assert not det.fitted and det.factors == (1, 2, 4)
+    frames = grating_frames(Grating(54.0, 120.0, 0.5, Waveform.SINE, 1, 3.0), Eye(), 60)
+    values = [e.omega_deg_s for e in (det.step(f) for f in frames) if e.valid]
+    assert values and float(np.mean(values)) == pytest.approx(120.0, rel=0.08)
 
 
 @pytest.mark.parametrize(
