@@ -133,13 +133,12 @@ class AVDM:
         elif timing is Timing.FAST:
             why = Invalid.RATE_MISMATCH
         elif why is None:
-            o = self._out.tolist()
-            evidence = certainty.motion_evidence(o)
-            if evidence < self._floor:
+            omega = decoded.omega_deg_s
+            conf = certainty.assess(self._out, self._alpha, self._deadband, self._floor, omega, before)
+            if conf == certainty.NOISE_ONLY:
                 why = Invalid.NO_MOTION  # nothing above the spread of noise alone: see certainty.py
             else:
-                conf = certainty.confidence(o, evidence, self._alpha, self._deadband, self._floor, decoded.omega_deg_s, before)
-                self._omegas[slot] = decoded.omega_deg_s
+                self._omegas[slot] = omega
                 return Estimate(
                     decoded.omega_deg_s, True, None, decoded.contrast, decoded.period_deg, decoded.response, t_s, index,
                     confidence=conf,

@@ -32,7 +32,7 @@ for smooth textures, about the fraction of the response that is motion rather th
 - ``f_texture = G / (G + G_floor)``: the texture's rectified gradient energy against that of
   white noise at ``TEXTURE_NOISE_FLOOR`` (2 grey levels of 255): 0.5 when the texture is no
   stronger than such noise.
-- ``f_pathways = sqrt(min / max)`` of the ON and the OFF pathway's responses: moving texture
+- ``f_pathways = sqrt(min / max)`` of the ON and the OFF pathway's products: moving texture
   drives both alike (each pixel brightens and darkens as edges pass); a change of lighting
   drives one. 0.5 when one is 4 times the other.
 - ``f_halves = 1 / (1 + (ln(q_top / q_bottom) / ln 1.5)^2)``: the normalised response
@@ -49,6 +49,9 @@ from __future__ import annotations
 
 import itertools
 import math
+
+import numba as nb
+import numpy as np
 
 from avdm_uav.model import kernels as K
 
@@ -76,45 +79,60 @@ def evidence_floor(rows: int, cols: int, window_frames: int) -> float:
     return min(1.0, NOISE_GATE / math.sqrt(max(1, (rows - 1) * cols * window_frames)))
 
 
-def motion_evidence(o: list[float]) -> float:
+NOISE_ONLY = -1.0  # what ``assess`` returns when the motion evidence is below the gate
+
+
+def motion_evidence(o: np.ndarray) -> float:
     """``E = max(|kappa|, |DI|)`` of a window aggregate (0 when the arms are empty)."""
     same = o[K.S_CORR_PREF] + o[K.S_CORR_NULL]
-    cross = o[K.S_CROSS_PREF] + o[K.S_CROSS_NULL]
+    cross = o[K.S_CROSS]
     if not same > 0.0:
         return 0.0
     kappa = (same - cross) / (same + cross)
     di = (o[K.S_CORR_PREF] - o[K.S_CORR_NULL]) / same
-    return max(abs(kappa), abs(di))
+    return float(max(abs(kappa), abs(di)))
 
 
-def confidence(
-    o: list[float], evidence: float, alpha: float, deadband: float, floor: float, omega_deg_s: float, omega_before_deg_s: float
-) -> float:
-    """``Estimate.confidence`` of a valid estimate (see the module docstring); in [0, 1].
+@nb.njit(cache=True, nogil=True)
+def assess(o, alpha, deadband, floor, omega_deg_s, omega_before_deg_s):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``Estimate.confidence`` of a decoded estimate (see the module docstring), in [0, 1], or
+    ``NOISE_ONLY`` when its motion evidence is below ``floor`` (:func:`evidence_floor`).
 
-    ``o``: the window aggregate as a list; ``evidence``: :func:`motion_evidence` of it;
-    ``floor``: :func:`evidence_floor`; ``omega_before_deg_s``: the estimate one window
-    earlier (NaN: none). Written out flat: it runs for every frame of every model."""
-    f_motion = (evidence - floor) / (1.0 - floor) if floor < 1.0 else 0.0
+    ``o``: the window aggregate (float64, ``kernels.S_*`` columns); ``omega_before_deg_s``:
+    the estimate one window earlier (NaN: none). Compiled (strict IEEE, no fastmath: the same
+    bits in every build) because it runs for every frame of every model; ``assess.py_func``
+    is the same code in Python."""
+    pref = o[K.S_CORR_PREF]
+    null = o[K.S_CORR_NULL]
+    same = pref + null
+    if not same > 0.0:
+        return NOISE_ONLY
+    cross = o[K.S_CROSS]
+    kappa = (same - cross) / (same + cross)
+    di = (pref - null) / same
+    evidence = max(abs(kappa), abs(di))
+    if evidence < floor:
+        return NOISE_ONLY
     grad = o[K.S_GRAD]
-    if not (f_motion > 0.0 and grad > 0.0):
+    if not grad > 0.0:
         return 0.0
-    c = min(1.0, f_motion) * grad / (grad + G_FLOOR)
-    # ON and OFF pathways: the response (stronger arm - alpha weaker) of each
-    p, n = o[K.S_ON_PREF], o[K.S_ON_NULL]
-    on = p - alpha * n if p >= n else n - alpha * p
-    p, n = o[K.S_CORR_PREF] - p, o[K.S_CORR_NULL] - n
-    off = p - alpha * n if p >= n else n - alpha * p
+    c = min(1.0, (evidence - floor) / (1.0 - floor)) * grad / (grad + G_FLOOR)
+    # ON and OFF pathways: the ON x ON and the OFF x OFF products of both arms
+    on = o[K.S_ON]
+    off = same - on
     if not (on > 0.0 and off > 0.0):
         return 0.0
     c *= math.sqrt(off / on if on > off else on / off)
     # top and bottom halves: R / G of each, signed by its direction
-    g_top, g_bottom = o[K.S_TOP_GRAD], o[K.S_BOT_GRAD]
+    g_top = o[K.S_TOP_GRAD]
+    g_bottom = o[K.S_BOT_GRAD]
     if g_top > 0.0:  # else the top half has no pairs (tiny eyes): no verdict
-        p, n = o[K.S_TOP_PREF], o[K.S_TOP_NULL]
+        p = o[K.S_TOP_PREF]
+        n = o[K.S_TOP_NULL]
         r_top = (p - alpha * n if p >= n else n - alpha * p) / g_top
         top_back = p + n > 0.0 and (p - n) < -deadband * (p + n)
-        p, n = o[K.S_BOT_PREF], o[K.S_BOT_NULL]
+        p = o[K.S_BOT_PREF]
+        n = o[K.S_BOT_NULL]
         r_bottom = (p - alpha * n if p >= n else n - alpha * p) / g_bottom if g_bottom > 0.0 else 0.0
         bottom_back = p + n > 0.0 and (p - n) < -deadband * (p + n)
         if not (r_top > 0.0 and r_bottom > 0.0) or top_back != bottom_back:

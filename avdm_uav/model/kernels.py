@@ -1,4 +1,4 @@
-"""Compiled per-frame kernels of the AVDM (the only module that imports numba).
+"""Compiled per-frame kernels of the AVDM (with ``certainty.assess``, the only numba code).
 
 One call of :func:`avdm_frame` does all per-pixel work of one frame:
 
@@ -49,17 +49,15 @@ S_CORR_NULL = 4  # mean of P(y,t) P(y+1,t-d) over ON and OFF detectors: null arm
 S_GRAD = 5  # mean of g(y) g(y+1) over ON and OFF, g the spatial derivative per pixel
 S_GRAD_SQ = 6  # mean of g(y)^2
 # For the confidence (certainty.py) and the noise gate (avdm.py); same units as the arms:
-S_CROSS_PREF = 7  # mean |P(y,t-d) P(y+1,t)| over pairs of opposite sign (ON x OFF): preferred arm
-S_CROSS_NULL = 8  # the same for the null arm
-S_ON_PREF = 9  # the ON x ON part of S_CORR_PREF (the OFF x OFF part is the rest)
-S_ON_NULL = 10  # the ON x ON part of S_CORR_NULL
-S_TOP_PREF = 11  # S_CORR_PREF over the detectors of the top half of the rows
-S_TOP_NULL = 12
-S_BOT_PREF = 13  # ... and over the bottom half
-S_BOT_NULL = 14
-S_TOP_GRAD = 15  # S_GRAD over the top half of the rows (0 where the half has no pair)
-S_BOT_GRAD = 16  # ... and over the bottom half
-N_STATS = 17
+S_CROSS = 7  # mean |P(y,t-d) P(y+1,t)| + |P(y,t) P(y+1,t-d)| over pairs of opposite sign (ON x OFF), both arms
+S_ON = 8  # the ON x ON part of S_CORR_PREF + S_CORR_NULL (the OFF x OFF part is the rest)
+S_TOP_PREF = 9  # S_CORR_PREF over the detectors of the top half of the rows
+S_TOP_NULL = 10
+S_BOT_PREF = 11  # ... and over the bottom half
+S_BOT_NULL = 12
+S_TOP_GRAD = 13  # S_GRAD over the top half of the rows (0 where the half has no pair)
+S_BOT_GRAD = 14  # ... and over the bottom half
+N_STATS = 15
 
 # The spatial derivative along the motion axis is the seven-point central difference
 # (45 d1 - 9 d2 + d3) / 60 with dk = I(y+k) - I(y-k), exact for polynomials to degree 6.
@@ -352,13 +350,11 @@ def _correlator_pass(hist, head, delay, w, row):  # pragma: no cover - compiled
     n = cur.shape[0] - w
     h = cur.shape[0] // w
     mid = ((h - 1) // 2) * w  # detectors are indexed by their upper pixel, rows 0 .. h-2
-    sums = np.zeros((2, 6))  # per half: same-sign pref, null; cross pref, null; ON pref, null
+    sums = np.zeros((2, 4))  # per half: same-sign pref, null; cross-sign (both arms); ON x ON (both arms)
     ps = np.zeros(LANES, np.float32)
     ns = np.zeros(LANES, np.float32)
-    pc = np.zeros(LANES, np.float32)
-    nc = np.zeros(LANES, np.float32)
-    po = np.zeros(LANES, np.float32)
-    no = np.zeros(LANES, np.float32)
+    xs = np.zeros(LANES, np.float32)
+    os_ = np.zeros(LANES, np.float32)
     for half in range(2):
         start = 0 if half == 0 else mid
         stop = mid if half == 0 else n
@@ -372,10 +368,8 @@ def _correlator_pass(hist, head, delay, w, row):  # pragma: no cover - compiled
             full = m - m % LANES
             ps[:] = 0.0
             ns[:] = 0.0
-            pc[:] = 0.0
-            nc[:] = 0.0
-            po[:] = 0.0
-            no[:] = 0.0
+            xs[:] = 0.0
+            os_[:] = 0.0
             for j0 in range(0, full, LANES):
                 for k in range(LANES):
                     j = j0 + k
@@ -389,10 +383,8 @@ def _correlator_pass(hist, head, delay, w, row):  # pragma: no cover - compiled
                     az = abs(z)
                     ps[k] += x + ax
                     ns[k] += z + az
-                    pc[k] += ax - x
-                    nc[k] += az - z
-                    po[k] += (a + abs(a)) * (b + abs(b))
-                    no[k] += (c + abs(c)) * (d + abs(d))
+                    xs[k] += (ax - x) + (az - z)
+                    os_[k] += (a + abs(a)) * (b + abs(b)) + (c + abs(c)) * (d + abs(d))
             for j in range(full, m):
                 a = up_old[j]
                 b = down[j]
@@ -402,31 +394,26 @@ def _correlator_pass(hist, head, delay, w, row):  # pragma: no cover - compiled
                 z = c * d
                 ps[0] += x + abs(x)
                 ns[0] += z + abs(z)
-                pc[0] += abs(x) - x
-                nc[0] += abs(z) - z
-                po[0] += (a + abs(a)) * (b + abs(b))
-                no[0] += (c + abs(c)) * (d + abs(d))
+                xs[0] += (abs(x) - x) + (abs(z) - z)
+                os_[0] += (a + abs(a)) * (b + abs(b)) + (c + abs(c)) * (d + abs(d))
             sums[half, 0] += _lane_sum(ps)
             sums[half, 1] += _lane_sum(ns)
-            sums[half, 2] += _lane_sum(pc)
-            sums[half, 3] += _lane_sum(nc)
-            sums[half, 4] += _lane_sum(po)
-            sums[half, 5] += _lane_sum(no)
+            sums[half, 2] += _lane_sum(xs)
+            sums[half, 3] += _lane_sum(os_)
     # (x + |x|) is twice the ON+OFF product, (|x| - x) twice the ON x OFF one, and
     # (a + |a|)(b + |b|) four times the ON x ON one; an ON and an OFF detector per pair.
-    scale = np.array([2.0, 2.0, 2.0, 2.0, 4.0, 4.0])
-    for k in range(6):
-        sums[:, k] /= scale[k] * 2.0
+    sums[:, 0] /= 4.0
+    sums[:, 1] /= 4.0
+    sums[:, 2] /= 4.0
+    sums[:, 3] /= 8.0
     top = sums[0]
     bottom = sums[1]
     n_top = mid
     n_bottom = n - mid
     row[S_CORR_PREF] = (top[0] + bottom[0]) / n
     row[S_CORR_NULL] = (top[1] + bottom[1]) / n
-    row[S_CROSS_PREF] = (top[2] + bottom[2]) / n
-    row[S_CROSS_NULL] = (top[3] + bottom[3]) / n
-    row[S_ON_PREF] = (top[4] + bottom[4]) / n
-    row[S_ON_NULL] = (top[5] + bottom[5]) / n
+    row[S_CROSS] = (top[2] + bottom[2]) / n
+    row[S_ON] = (top[3] + bottom[3]) / n
     row[S_TOP_PREF] = top[0] / n_top if n_top > 0 else 0.0
     row[S_TOP_NULL] = top[1] / n_top if n_top > 0 else 0.0
     row[S_BOT_PREF] = bottom[0] / n_bottom
