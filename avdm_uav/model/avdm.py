@@ -29,7 +29,9 @@ class AVDM:
     ``reset()``. Frames are 2-D, uint8 (or uint16) or float in [0, 1]. Without timestamps
     frames are taken as consecutive at ``config.frame_rate_hz``; with them, a frame that
     goes backwards is ignored, a gap of up to ``MAX_GAP_FILL_FRAMES`` missed frames is
-    bridged (the stream goes on) and a longer one refills the delay lines.
+    bridged (the stream goes on) and a longer one refills the delay lines. Every valid
+    estimate carries a confidence (``certainty.assess``); a window whose correlators show
+    nothing above the spread of noise alone is invalid (``no-motion-above-noise``).
     """
 
     name = "avdm"

@@ -42,7 +42,14 @@ for smooth textures, about the fraction of the response that is motion rather th
   earlier (independent frames; 1 when there is none). 0.5 when the speed doubled or halved
   within a window (50 ms); 0 when the sign flipped.
 
-``confidence = f_motion f_texture f_pathways f_halves f_time``, in [0, 1].
+``confidence = f_motion f_texture f_pathways f_halves f_time``, in [0, 1]. Invalid estimates
+have 0. Suggested use: >= 0.7 trust; 0.3-0.7 use with the measurement noise scaled by
+1 / confidence; < 0.3 no measurement. It does not see temporal aliasing (a texture too fast
+for the correlator reads slow, consistently).
+
+The peers' confidence (``peer_confidence``, end of the module) applies the same ideas to
+what a peer measures. ``assess`` is compiled (numba, strict IEEE): it runs for every frame
+of every model.
 """
 
 from __future__ import annotations
