@@ -199,9 +199,9 @@ def run_heldout_sets(
     (out / "heldout.json").write_text(json.dumps(doc, indent=1, allow_nan=True) + "\n")
     title = f"held-out sets, {eye.rows} x {eye.cols} eye, {eye.pixel_pitch_deg:g} deg/px, {eye.frame_rate_hz:g} frames/s"
     heldout_figure(ms, out / "heldout.png", title)
-    decoded_figure(
-        [r for r in results if r.set == "textures" and r.imaging != "point"], out / "heldout_decoded.png", "natural textures"
-    )
+    textures = [r for r in results if r.set == "textures" and r.imaging != "point"]
+    if textures:
+        decoded_figure(textures, out / "heldout_decoded.png", "natural textures")
     if not quiet:
         print(
             format_sets(
