@@ -14,7 +14,10 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 COMPANION_CORE = ("avdm_uav.model", "avdm_uav.detectors", "avdm_uav.control", "avdm_uav.companion", "avdm_uav.recording",
                   "avdm_uav.flightlog")  # fmt: skip
-SIMULATOR_USERS = {"avdm_uav.commands.sitl", "avdm_uav.commands.compare", "avdm_uav.commands.simflight"}
+SIMULATOR_USERS = {
+    "avdm_uav.commands.sitl", "avdm_uav.commands.compare", "avdm_uav.commands.simflight",
+    "avdm_uav.commands.textures", "avdm_uav.experiments.textures",  # the texture sweep renders with the simulator's camera
+}  # fmt: skip
 
 
 def _loaded_after(code: str) -> set[str]:
