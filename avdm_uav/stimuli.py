@@ -230,13 +230,31 @@ class TextureKind(enum.StrEnum):
     DOTS = "dots"  # random discs on a plain ground
     GRASS = "grass"  # oriented blades (procedural, avdm_common.natural_textures)
     GRAVEL = "gravel"  # stones with dark gaps (procedural, avdm_common.natural_textures)
+    PHOTO_GRASS = "photo-grass"  # scikit-image's bundled photographs, where it is installed
+    PHOTO_GRAVEL = "photo-gravel"
+    PHOTO_BRICK = "photo-brick"
+
+
+_PHOTOS = {TextureKind.PHOTO_GRASS: "grass", TextureKind.PHOTO_GRAVEL: "gravel", TextureKind.PHOTO_BRICK: "brick"}
+
+
+def _skimage_data():  # the optional dependency (extra "photos"): None where it is missing
+    try:
+        from skimage import data
+    except ImportError:
+        return None
+    return data
 
 
 def texture_kinds() -> tuple[TextureKind, ...]:
-    """The kinds this installation can render (grass and gravel need their generators)."""
+    """The kinds this installation can render (grass and gravel need their generators, the
+    photographs scikit-image; nothing is ever downloaded)."""
     from avdm_common import natural_textures as nt
 
-    return tuple(k for k in TextureKind if k in (TextureKind.PINK, TextureKind.DOTS) or hasattr(nt, str(k)))
+    photos = _skimage_data() is not None
+    return tuple(
+        k for k in TextureKind if k in (TextureKind.PINK, TextureKind.DOTS) or hasattr(nt, str(k)) or (photos and k in _PHOTOS)
+    )
 
 
 @dataclass(frozen=True)
@@ -308,6 +326,20 @@ def texture_tile(texture: Texture, eye: Eye) -> NDArray[np.float32]:
         return nt.grass(rng, shape, blade_length=scale_tx, blade_width=max(1.0, scale_tx / 8.0))
     if kind is TextureKind.GRAVEL and hasattr(nt, "gravel"):
         return nt.gravel(rng, shape, stone=scale_tx, gap=max(1.0, scale_tx / 10.0))
+    data = _skimage_data()
+    if kind in _PHOTOS and data is not None:
+        # One photograph pixel per texel; mirrored so the tile repeats without seams; the
+        # seed picks the starting row and column.
+        photo = np.asarray(getattr(data, _PHOTOS[kind])(), np.float32)
+        photo = photo.mean(axis=2) if photo.ndim == 3 else photo
+        photo /= 255.0
+        mirrored = np.concatenate([photo, photo[::-1]], axis=0)
+        mirrored = np.concatenate([mirrored, mirrored[:, ::-1]], axis=1)
+        my, mx = mirrored.shape
+        y0, x0 = int(rng.integers(my)), int(rng.integers(mx))
+        rows = (y0 + np.arange(shape[0])) % my
+        cols = (x0 + np.arange(shape[1])) % mx
+        return np.ascontiguousarray(mirrored[np.ix_(rows, cols)])
     raise ConfigError(f"texture kind {kind!r} needs avdm_common.natural_textures.{kind}, which this installation lacks")
 
 
