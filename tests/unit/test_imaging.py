@@ -65,7 +65,7 @@ def test_that_the_three_models_differ_at_edges_and_agree_on_a_wide_sine() -> Non
 def test_that_the_default_eye_keeps_the_gaussian_and_zero_width_means_point_sampling() -> None:
     assert Eye().imaging is Imaging.GAUSSIAN and Eye().label == "gauss1"
     assert POINT.label == "point" and BOX.label == "box"
-    assert Eye(imaging="box").imaging is Imaging.BOX  # a YAML string is accepted  # type: ignore[arg-type]
+    assert Eye(imaging="box").imaging is Imaging.BOX  # type: ignore[arg-type]  # a YAML string is accepted
 
 
 def test_that_a_box_checkerboard_is_the_product_of_two_box_square_waves() -> None:
