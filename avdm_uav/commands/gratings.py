@@ -87,9 +87,8 @@ def format_table(ms: Sequence[DetectorMetrics]) -> str:
 
 
 def default_detectors(config: AVDMConfig) -> list[str]:
-    """Every registered detector, less the multiscale one where its tables were never fitted."""
-    ms = config.decoder.multiscale
-    return [d for d in available_detectors() if d != "avdm-ms" or (ms is not None and ms.tables)]
+    """Every registered detector (``avdm-ms`` without fitted tables decodes by q alone)."""
+    return list(available_detectors())
 
 
 def format_sets(ms: Sequence[SetMetrics], title: str) -> str:
