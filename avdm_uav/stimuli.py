@@ -241,7 +241,7 @@ _PHOTOS = {TextureKind.PHOTO_GRASS: "grass", TextureKind.PHOTO_GRAVEL: "gravel",
 def _skimage_data():  # the optional dependency (extra "photos"): None where it is missing
     try:
         from skimage import data
-    except ImportError:
+    except (ImportError, ValueError):  # not installed, or blocked (sys.modules entry None)
         return None
     return data
 
