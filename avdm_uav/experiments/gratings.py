@@ -378,14 +378,16 @@ def heldout_metrics(results: Iterable[HeldOutPoint]) -> list[SetMetrics]:
     for det in dict.fromkeys(r.detector for r in rs):
         mine = [r for r in rs if r.detector == det]
         grat = [r for r in mine if r.set == "gratings" and not r.aliased]
-        out.append(_summary("gratings", det, grat))
+        if grat:
+            out.append(_summary("gratings", det, grat))
         for im in dict.fromkeys(r.imaging for r in grat):
             out.append(_summary(f"gratings/{im}", det, [r for r in grat if r.imaging == im]))
         for wf in dict.fromkeys(r.stimulus for r in grat):
             out.append(_summary(f"gratings/{wf}", det, [r for r in grat if r.stimulus == wf]))
         tex = [r for r in mine if r.set == "textures"]
         cams = [r for r in tex if r.imaging != "point"]
-        out.append(_summary("textures", det, cams))
+        if cams:
+            out.append(_summary("textures", det, cams))
         for kind in dict.fromkeys(r.stimulus for r in cams):
             out.append(_summary(f"textures/{kind}", det, [r for r in cams if r.stimulus == kind]))
         point = [r for r in tex if r.imaging == "point"]
