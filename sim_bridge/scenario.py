@@ -46,6 +46,7 @@ class FaultKind(enum.StrEnum):
     RESTART = "restart"  # the camera's clock and frame numbers start again from 0 at at_s
     WRONG_SHAPE = "wrong-shape"  # one frame of rows x cols pixels (null: half the camera's)
     FREEZE = "freeze"  # from at_s for for_s (null: to the end) new stamps, the same pixels: a frozen sensor
+    DROP = "drop"  # from at_s for for_s (null: to the end) one frame in `every` lost (a busy USB bus): its number skipped
 
 
 MAX_FAULT_BY_S = 1e6  # a clock 11 days off is as broken as any; more is a typo
@@ -62,13 +63,18 @@ class CameraFault:
     by_s: float | None = None  # stamp-ahead, clock-step: seconds added to the frame's time (stamp-ahead > 0)
     rows: int | None = None  # wrong-shape: the frame's size (null: half the camera's)
     cols: int | None = None
+    every: int | None = None  # drop: one frame in this many is lost (the first one at at_s)
 
     def __post_init__(self) -> None:
         k = self.kind
         require(_number(self.at_s) and self.at_s >= 0, "at_s", f"must be a time >= 0 s, got {self.at_s!r}")
-        timed = k in (FaultKind.STALL, FaultKind.FREEZE)
+        timed = k in (FaultKind.STALL, FaultKind.FREEZE, FaultKind.DROP)
         require(self.for_s is None or (timed and _number(self.for_s) and self.for_s > 0), "for_s",
-                f"is a duration > 0 s (or null: to the end) for stall and freeze only, got {self.for_s!r} for {k}")  # fmt: skip
+                f"is a duration > 0 s (or null: to the end) for stall, freeze and drop only, got {self.for_s!r} for {k}")  # fmt: skip
+        e = self.every
+        require((e is not None) == (k is FaultKind.DROP), "every", f"is needed by drop, and only by it ({k})")
+        require(e is None or (isinstance(e, int) and not isinstance(e, bool) and 2 <= e <= 1000), "every",
+                f"must be a whole number of frames in 2..1000 (one in every that many is lost), got {e!r}")  # fmt: skip
         shifted = k in (FaultKind.STAMP_AHEAD, FaultKind.CLOCK_STEP)
         require((self.by_s is not None) == shifted, "by_s", f"is needed by stamp-ahead and clock-step, and only by them ({k})")
         if self.by_s is not None:

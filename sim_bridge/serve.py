@@ -145,7 +145,7 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
         "mavlink_bad_input": conn.wire.bad,
         "tlog_capped": tlog.cap.dropped_total if tlog is not None else 0,  # packets over the tlog's flood cap
         "camera_faults": [f"{f.kind} at {f.at_s:g} s" for f in c.faults],
-        "frames_withheld": vehicle.faults.withheld,  # frames a stalled camera never handed over
+        "frames_withheld": vehicle.faults.withheld,  # frames a stalled camera (or a drop) never handed over
         "frames_unsent": unsent,  # faulty frames the stream cannot carry (a NaN time): not sent
     }
     if opts.out is not None:

@@ -115,7 +115,8 @@ class CameraFaults:
 
     Pure bookkeeping on the simulation's clock (no I/O, no randomness): ``take`` gets a frame's
     index, exposure time, the time it would carry and its pixels, and returns what the camera
-    hands over. A fault starts at the first frame exposed at or after its ``at_s``; a one-frame
+    hands over. A fault starts at the first frame exposed at or after its ``at_s`` (a drop loses
+    that frame and every ``every``-th after it, the numbers skipped); a one-frame
     fault (nan-stamp, stamp-ahead, wrong-shape) waits for a frame that is handed over. A
     restart makes the camera's clock ``t - at_s`` and its numbers start at 0 (later clock-steps
     add to that clock; earlier ones went with the old one).
@@ -130,6 +131,7 @@ class CameraFaults:
         self._frozen: NDArray[np.uint8] | None = None  # the pixels a frozen sensor keeps giving
         self._previous: NDArray[np.uint8] | None = None  # the last frame's pixels as taken
         self.withheld = 0  # frames a stall kept
+        self._drop_first: dict[int, int] = {}  # drop fault -> the index of its first frame
 
     @staticmethod
     def _active(fault: CameraFault, t_s: float) -> bool:
@@ -147,6 +149,11 @@ class CameraFaults:
             elif f.kind is FaultKind.FREEZE and self._active(f, t_s):
                 frozen = True
                 code |= FAULT_BITS[f.kind]
+            elif f.kind is FaultKind.DROP and self._active(f, t_s):
+                first = self._drop_first.setdefault(i, index)
+                if (index - first) % (f.every or 1) == 0:
+                    deliver = False  # lost on the way: the camera's number and clock go on without it
+                    code |= FAULT_BITS[f.kind]
             elif f.kind in (FaultKind.CLOCK_STEP, FaultKind.RESTART) and i not in self._started and t_s >= f.at_s - 1e-9:
                 self._started.add(i)
                 code |= FAULT_BITS[f.kind]

@@ -106,3 +106,18 @@ def test_that_the_shipped_fault_scenarios_load_with_their_faults() -> None:
     for path in sorted((CONFIGS / "scenarios").glob("faults_*.yaml")):
         kinds |= {f.kind for f in load_scenario(path).config.faults}
     assert kinds == set(FaultKind)
+
+
+def test_that_a_drop_loses_one_frame_in_every_from_its_start_and_skips_its_number() -> None:
+    frames = _take((CameraFault(FaultKind.DROP, 0.5, for_s=0.5, every=10),), 1.2)
+    lost = [(k, t) for k, t, f in frames if not f.deliver]
+    assert [k for k, _t in lost] == list(range(99, 199, 10))  # the frame at 0.5 s and every 10th after, until 1.0 s
+    assert all(fault_names(f.fault) == ["drop"] for _k, _t, f in frames if not f.deliver)
+    kept = [f for _k, _t, f in frames if f.deliver]
+    assert [f.camera_seq for f in kept] == [k for k, _t, f in frames if f.deliver]  # the numbers go on: a gap, not a restart
+    with pytest.raises(ConfigError, match="every"):
+        CameraFault(FaultKind.DROP, 0.5)
+    with pytest.raises(ConfigError, match="every"):
+        CameraFault(FaultKind.STALL, 0.5, every=10)
+    with pytest.raises(ConfigError, match="every"):
+        CameraFault(FaultKind.DROP, 0.5, every=1)
