@@ -277,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--acceptance-deg", type=_number(0, 90, "deg"), default=None, help="acceptance angle FWHM (default: the pitch)"
     )
     f.add_argument(
-        "--decoder", choices=("calibrated", "paper"), default="calibrated", help="the decoder the written config selects"
+        "--decoder", choices=("calibrated", "paper", "multiscale"), default="calibrated", help="the decoder the written config selects"
     )
     f.add_argument("--quick", action="store_true", help="a coarse fit (for smoke tests)")
     f.set_defaults(func=cmd_fit)

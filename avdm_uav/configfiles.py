@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from avdm_uav.detectors.config import PeersConfig, PowerLaw
-from avdm_uav.model.config import AVDMConfig, TextureCurves
+from avdm_uav.model.config import AVDMConfig, MultiscaleConfig, TextureCurves
 
 
 def _num(x: float) -> str:
@@ -86,7 +86,7 @@ def render_avdm_yaml(config: AVDMConfig, header: Sequence[str] = ()) -> str:
         ]
         out += _curves("smooth", t.smooth, "measured on sine gratings")
         out += _curves("edges", t.edges, "measured on square gratings")
-    return "\n".join(out) + "\n"
+    return "\n".join(out) + "\n" + render_multiscale_yaml(d.multiscale)
 
 
 def _law(p: PowerLaw, indent: str) -> list[str]:
@@ -128,3 +128,31 @@ def render_peers_yaml(peers: PeersConfig, header: Sequence[str] = ()) -> str:
         f"  border_px: {f.border_px}  # flow this close to the edge is not averaged",
     ]
     return "\n".join(out) + "\n"
+
+
+def render_multiscale_yaml(ms: MultiscaleConfig | None) -> str:
+    """The ``decoder.multiscale`` block, to follow ``render_avdm_yaml``'s output (whose last
+    mapping is ``decoder``)."""
+    if ms is None:
+        return "  multiscale: null  # the multiscale decoder's settings and tables; run `avdm-uav fit`\n"
+    out = [
+        "  multiscale:  # the multiscale decoder (avdm_uav/model/multiscale.py)",
+        f"    factors: {list(ms.factors)}  # pooling factors: the model runs at these multiples of the pitch",
+        f"    max_shift_px: {ms.max_shift_px:g}  # per frame, in a scale's pixels: the finest scale moving at most this is used",
+        f"    min_period_px: {ms.min_period_px:g}  # a scale needs textures at least this many of its pixels per period",
+        f"    min_rows: {ms.min_rows}  # coarser scales leaving fewer pooled rows than this are dropped",
+        "    tables:  # one calibrated table per factor (q -> omega), fitted on pooled frames",
+    ]
+    for k, t in zip(ms.factors, ms.tables, strict=True):
+        out.append(f"      - period_nodes_deg: {_exact_flow(t.period_nodes_deg)}  # factor {k}")
+        out.append(f"        omega_nodes_deg_s: {_exact_flow(t.omega_nodes_deg_s)}")
+        for name, curves in (("smooth", t.smooth), ("edges", t.edges)):
+            out.append(f"        {name}:")
+            out.append(f"          sharpness: {_exact_flow(curves.sharpness)}")
+            out.append("          response_deg_s:")
+            out.extend(f"            - {_exact_flow(row)}" for row in curves.response_deg_s)
+    return "\n".join(out) + "\n"
+
+
+def _exact_flow(values: Sequence[float]) -> str:
+    return "[" + ", ".join(repr(float(v)) if not float(v).is_integer() else str(int(v)) for v in values) + "]"

@@ -23,7 +23,6 @@ from avdm_uav.configfiles import render_avdm_yaml, render_peers_yaml
 from avdm_uav.detectors.config import PeersConfig
 from avdm_uav.experiments.fitting import PEERS_FITTED, FitResult, FitSpec, collect, collect_multiscale, fit_all, fit_multiscale
 from avdm_uav.model import AVDMConfig
-from avdm_uav.model.config import MultiscaleConfig
 from avdm_uav.progress import Progress
 from avdm_uav.stimuli import Eye
 
@@ -93,34 +92,6 @@ def fit_for_eye(
     return dataclasses.replace(result, decoder=dataclasses.replace(result.decoder, multiscale=ms))
 
 
-def render_multiscale_yaml(ms: MultiscaleConfig | None) -> str:
-    """The ``decoder.multiscale`` block, to follow ``render_avdm_yaml``'s output (whose last
-    mapping is ``decoder``)."""
-    if ms is None:
-        return "  multiscale: null  # the multiscale decoder's settings and tables; run `avdm-uav fit`\n"
-    out = [
-        "  multiscale:  # the multiscale decoder (avdm_uav/model/multiscale.py)",
-        f"    factors: {list(ms.factors)}  # pooling factors: the model runs at these multiples of the pitch",
-        f"    max_shift_px: {ms.max_shift_px:g}  # per frame, in a scale's pixels: the finest scale moving at most this is used",
-        f"    min_period_px: {ms.min_period_px:g}  # a scale needs textures at least this many of its pixels per period",
-        f"    min_rows: {ms.min_rows}  # coarser scales leaving fewer pooled rows than this are dropped",
-        "    tables:  # one calibrated table per factor (q -> omega), fitted on pooled frames",
-    ]
-    for k, t in zip(ms.factors, ms.tables, strict=True):
-        out.append(f"      - period_nodes_deg: {_flow(t.period_nodes_deg)}  # factor {k}")
-        out.append(f"        omega_nodes_deg_s: {_flow(t.omega_nodes_deg_s)}")
-        for name, curves in (("smooth", t.smooth), ("edges", t.edges)):
-            out.append(f"        {name}:")
-            out.append(f"          sharpness: {_flow(curves.sharpness)}")
-            out.append("          response_deg_s:")
-            out.extend(f"            - {_flow(row)}" for row in curves.response_deg_s)
-    return "\n".join(out) + "\n"
-
-
-def _flow(values: tuple[float, ...]) -> str:
-    return "[" + ", ".join(repr(float(v)) if not float(v).is_integer() else str(int(v)) for v in values) + "]"
-
-
 def _write(path: Path, text: str, force: bool) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w" if force else "x") as f:  # "x": a file that appeared during the fit is not replaced
@@ -158,7 +129,7 @@ def run(
         "Load with AVDMConfig.from_yaml(path); every key is checked.",
     ]
     check_outputs(outputs, force)  # again: nothing written if a file appeared during the fit
-    _write(out, render_avdm_yaml(fitted, header) + render_multiscale_yaml(fitted.decoder.multiscale), force)
+    _write(out, render_avdm_yaml(fitted, header), force)
     if peers_out is not None:
         _write(
             peers_out,
