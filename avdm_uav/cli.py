@@ -11,7 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from avdm_common.errors import AVDMError
+from avdm_common.errors import AVDMError, ConfigError
 
 
 def _detectors(text: str) -> list[str]:
@@ -96,9 +96,34 @@ def _load_peers(path: Path | None):
 def cmd_gratings(args: argparse.Namespace) -> int:
     from avdm_uav.commands import gratings
 
+    if args.rates:  # the frame-rate set only, each rate with its own fitted config
+        configs = {rate: _load_avdm(path) for rate, path in args.rates.items()}
+        for rate, config in configs.items():
+            if config.frame_rate_hz != rate:
+                raise ConfigError(f"--rates: the config given for {rate:g} Hz runs at {config.frame_rate_hz:g} Hz; "
+                                  f"fit one with `avdm-uav fit --frame-rate-hz {rate:g} --tau-s {1 / rate:.6g} --out ...`")  # fmt: skip
+        detectors = args.detectors or gratings.default_detectors(next(iter(configs.values())))
+        gratings.run_rates(args.out, configs, detectors, _load_peers(args.peers))
+        return 0
     spec = gratings.QUICK if args.quick else None
-    gratings.run(args.out, args.detectors, _load_avdm(args.config), _load_peers(args.peers), spec, args.acceptance_deg)
+    gratings.run(args.out, args.detectors, _load_avdm(args.config), _load_peers(args.peers), spec, args.acceptance_deg,
+                 with_heldout=not args.no_heldout)  # fmt: skip
     return 0
+
+
+def _rate_configs(text: str) -> dict[float, Path]:
+    """``30=a.yaml,60=b.yaml``: a fitted model config per frame rate."""
+    out: dict[float, Path] = {}
+    for part in text.split(","):
+        rate, sep, path = part.partition("=")
+        try:
+            hz = float(rate)
+        except ValueError:
+            hz = math.nan
+        if not sep or not path or not (math.isfinite(hz) and 0 < hz <= 10000):
+            raise argparse.ArgumentTypeError(f"expected RATE_HZ=CONFIG.yaml[,...], got {part!r}")
+        out[hz] = Path(path)
+    return out
 
 
 def cmd_textures(args: argparse.Namespace) -> int:
@@ -246,6 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--acceptance-deg", type=_number(0, 90, "deg"), default=None, help="ommatidial acceptance angle FWHM (default: the pitch)"
     )
     g.add_argument("--quick", action="store_true", help="a small sweep (for smoke tests)")
+    g.add_argument("--no-heldout", action="store_true", help="the sweep only, not the held-out sets after it")
+    g.add_argument("--rates", type=_rate_configs, default=None, metavar="HZ=YAML,...",
+                   help="instead of the sweep: the frame-rate set, each rate with its fitted config (rates.json, rates.png)")  # fmt: skip
     g.set_defaults(func=cmd_gratings)
 
     t = sub.add_parser("textures", help="every detector over flat ground of every texture kind, the simulator's camera")
@@ -277,7 +305,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--acceptance-deg", type=_number(0, 90, "deg"), default=None, help="acceptance angle FWHM (default: the pitch)"
     )
     f.add_argument(
-        "--decoder", choices=("calibrated", "paper", "multiscale"), default="calibrated", help="the decoder the written config selects"
+        "--decoder",
+        choices=("calibrated", "paper", "multiscale"),
+        default="calibrated",
+        help="the decoder the written config selects",
     )
     f.add_argument("--quick", action="store_true", help="a coarse fit (for smoke tests)")
     f.set_defaults(func=cmd_fit)

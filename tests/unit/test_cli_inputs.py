@@ -3,9 +3,12 @@ before any work (issue #11 item 12)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from avdm_uav.cli import main
+from tests.conftest import CONFIGS
 
 
 def _usage_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
@@ -75,3 +78,22 @@ def test_that_bench_run_refuses_what_would_hang_or_exhaust_memory(seconds: float
 
     with pytest.raises(ConfigError, match=r"bench: (seconds|size)"):
         bench.run(sizes, None, seconds)
+
+
+@pytest.mark.parametrize("value", ["30", "30=", "=a.yaml", "nan=a.yaml", "0=a.yaml", "30=a.yaml,x"])
+def test_that_bad_rate_configs_are_one_line(value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    err = _usage_error(["gratings", "--out", "o", "--rates", value], capsys)
+    assert err.startswith("avdm-uav gratings: error: argument --rates") and "RATE_HZ=CONFIG.yaml" in err
+
+
+def test_that_a_rate_config_for_another_rate_is_refused_before_any_work(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from avdm_uav.cli import build_parser
+
+    args = build_parser().parse_args(["gratings", "--out", str(tmp_path / "o"), "--rates", "30=configs/avdm.yaml,60=b.yaml"])
+    assert args.rates == {30.0: Path("configs/avdm.yaml"), 60.0: Path("b.yaml")}
+    assert main(["gratings", "--out", str(tmp_path / "o"), "--rates", f"30={CONFIGS / 'avdm.yaml'}"]) == 2
+    err = capsys.readouterr().err
+    assert "runs at 200 Hz" in err and "--frame-rate-hz 30" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
