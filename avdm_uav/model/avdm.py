@@ -56,6 +56,7 @@ class AVDM:
         self._scratch = np.zeros(n, np.float32)
         self._binary = np.zeros(n, np.uint8)
         self._hist = np.zeros((lags, n), np.float32)
+        self._lags = lags
         self._ring = np.zeros((self._window + 1, K.N_STATS), np.float64)  # the last row: scratch, never averaged
         self._out = np.zeros(K.N_STATS, np.float64)
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
@@ -90,10 +91,27 @@ class AVDM:
         """Process one frame and return the estimate for it."""
         frame, scale, check_range = check_frame(frame, self.shape)
         self._frame_index += 1
-        index = self._frame_index
         timing, reason, missed = self._clock.classify(t_s)
+        why, omega, decoded, conf = self.advance(frame, scale, check_range, frame.dtype == np.uint8, timing, reason, missed)
+        return as_estimate(why, omega, decoded, conf, t_s, self._frame_index)
+
+    def advance(
+        self,
+        frame: np.ndarray,
+        scale: float,
+        check_range: bool,
+        integer_texture: bool,
+        timing: Timing,
+        reason: Invalid | None,
+        missed: int,
+    ) -> tuple[Invalid | None, float, Decoded | None, float]:
+        """One checked frame, already classified by a clock (``step`` without the checks and
+        without the Estimate): ``(reason, omega_deg_s, decoded, confidence)``, reason None
+        when valid, decoded None when the frame was not processed. For ``step`` and for
+        composites that run several instances on one stream (``MultiscaleAVDM``, which holds
+        the clock); ``as_estimate`` turns the result into the Estimate ``step`` returns."""
         if timing is Timing.IGNORE:
-            return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
+            return reason or Invalid.TIMESTAMP_BACKWARDS, math.nan, None, 0.0
         fill = 0
         if timing is Timing.GAP:
             if self._since > 0 and missed <= MAX_GAP_FILL_FRAMES:
@@ -104,33 +122,37 @@ class AVDM:
         if fill:
             self._tainted = GAP_TAINT_FRAMES
         # A frame whose motion layer still holds the synthetic frames writes the scratch row.
-        ring_pos = self._window if self._tainted > 0 else self._rows % self._window
+        window = self._window
+        rows = self._rows
+        ring_pos = window if self._tainted > 0 else rows % window
         status = K.avdm_frame(
-            frame, scale, check_range, frame.dtype == np.uint8, self._images, self._slot, self._hist, self._head,
+            frame, scale, check_range, integer_texture, self._images, self._slot, self._hist, self._head,
             self._coef, self._delay, self._since > 0, self._scratch, self._binary, self._ring, ring_pos,
-            max(1, min(self._rows + (ring_pos < self._window), self._window)), self._out, fill,
+            max(1, min(rows + (ring_pos < window), window)), self._out, fill,
         )  # fmt: skip
-        if status == K.STATUS_NONFINITE:
-            self._restart()  # the stream is broken here: refill the delay lines after it
-            return Estimate.invalid(Invalid.NON_FINITE, index, t_s)
-        if status == K.STATUS_OUT_OF_RANGE:
+        if status != K.STATUS_OK:
+            if status == K.STATUS_NONFINITE:
+                self._restart()  # the stream is broken here: refill the delay lines after it
+                return Invalid.NON_FINITE, math.nan, None, 0.0
             lo, hi = self._out[K.S_IMIN], self._out[K.S_IMAX]
             raise ValueError(
                 f"float frames must hold intensities in [0, 1]; this one spans [{lo:.4g}, {hi:.4g}] "
                 "(pass uint8, or scale the frame)"
             )
         self._slot ^= 1
-        self._head = (self._head + 1 + fill) % self._hist.shape[0]
-        self._since += 1
-        if ring_pos < self._window:
-            self._rows += 1
+        self._head = (self._head + 1 + fill) % self._lags
+        self._since = since = self._since + 1
+        if ring_pos < window:
+            self._rows = rows + 1
         else:
             self._tainted -= 1
         decoded: Decoded = self.decoder.decode(self._out)
-        slot = self._since % self._window  # the estimate one window ago is in this slot
-        before, self._omegas[slot] = self._omegas[slot], math.nan
+        slot = since % window  # the estimate one window ago is in this slot
+        omegas = self._omegas
+        before = omegas[slot]
+        omegas[slot] = math.nan
         why = decoded.reason
-        if self._since <= self._warm_up:
+        if since <= self._warm_up:
             why = reason if timing is Timing.GAP else Invalid.WARMING_UP
         elif timing is Timing.FAST:
             why = Invalid.RATE_MISMATCH
@@ -140,13 +162,22 @@ class AVDM:
             if conf == certainty.NOISE_ONLY:
                 why = Invalid.NO_MOTION  # nothing above the spread of noise alone: see certainty.py
             else:
-                self._omegas[slot] = omega
-                return Estimate(
-                    decoded.omega_deg_s, True, None, decoded.contrast, decoded.period_deg, decoded.response, t_s, index,
-                    confidence=conf,
-                )  # fmt: skip
-        return Estimate(math.nan, False, why, decoded.contrast, decoded.period_deg, decoded.response, t_s, index, confidence=0.0)
+                omegas[slot] = omega
+                return None, omega, decoded, conf
+        return why, math.nan, decoded, 0.0
 
     def window_aggregate(self) -> np.ndarray:
         """A copy of the last window means (see ``kernels.S_*``); for fitting and tests."""
         return self._out.copy()
+
+
+def as_estimate(
+    why: Invalid | None, omega_deg_s: float, decoded: Decoded | None, confidence: float, t_s: float | None, index: int
+) -> Estimate:
+    """The Estimate of ``AVDM.advance``'s result for frame ``index`` at ``t_s``."""
+    if decoded is None:
+        return Estimate.invalid(why or Invalid.NON_FINITE, index, t_s)
+    d = decoded
+    if why is None:
+        return Estimate(omega_deg_s, True, None, d.contrast, d.period_deg, d.response, t_s, index, confidence=confidence)
+    return Estimate(math.nan, False, why, d.contrast, d.period_deg, d.response, t_s, index, confidence=0.0)

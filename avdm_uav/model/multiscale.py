@@ -34,18 +34,19 @@ frame rate (any detector: temporal aliasing), the estimate saturates.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 
 import numpy as np
 
 from avdm_uav.model import kernels as K
-from avdm_uav.model.avdm import AVDM
+from avdm_uav.model.avdm import AVDM, as_estimate
 from avdm_uav.model.config import AVDMConfig, DecoderConfig, DecoderKind, MultiscaleConfig
-from avdm_uav.model.decoder import normalised_response
+from avdm_uav.model.decoder import Decoded, normalised_response
 from avdm_uav.model.estimate import Estimate, Invalid
-from avdm_uav.model.frames import check_frame
-from avdm_uav.model.pooling import Pyramid, pooled_shape
+from avdm_uav.model.frames import FrameClock, Timing, check_frame
+from avdm_uav.model.pooling import Pyramids, pooled_shape
 
 
 def scale_config(config: AVDMConfig, factor: int, shape: tuple[int, int], table_index: int) -> AVDMConfig:
@@ -76,7 +77,13 @@ def usable_factors(ms: MultiscaleConfig, shape: tuple[int, int]) -> tuple[int, .
 
 
 class MultiscaleAVDM:
-    """``step(frame, t_s) -> Estimate`` over AVDM instances at several pitches."""
+    """``step(frame, t_s) -> Estimate`` over AVDM instances at several pitches.
+
+    The frame is checked and its timestamp classified once (one clock for every scale: they
+    see the same stream), every scale is pooled in one compiled call
+    (:class:`~avdm_uav.model.pooling.Pyramids`) and advanced with ``AVDM.advance``, and only
+    the blended estimate is built: the same estimates as stepping each scale's ``AVDM.step``
+    on its pooled frame, without their per-call checks."""
 
     name = "avdm-ms"
 
@@ -93,17 +100,24 @@ class MultiscaleAVDM:
         self.models = [
             AVDM(scale_config(config, k, self.shape, i), pooled_shape(self.shape, k)) for i, k in enumerate(self.factors)
         ]
-        self._levels_px = [Pyramid(self.shape, k) for k in self.factors]
+        self._pyramids = Pyramids(self.shape, self.factors)
         self._levels = np.log2(np.asarray(self.factors, np.float64))
+        self._level_list = self._levels.tolist()
         self._shift_unit = config.frame_interval_s / (config.pixel_pitch_deg * ms.max_shift_px)
+        phi = config.pixel_pitch_deg * ms.min_period_px
+        self._min_period_deg = [phi * k for k in self.factors]  # the coarse scales' period limits
+        self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
+        self._frame_index = -1
+        self._q = [_QDecoder(m) for m in self.models]
 
     def reset(self) -> None:
+        self._clock.reset()
         for m in self.models:
             m.reset()
 
     @property
     def memory_bytes(self) -> int:
-        return sum(m.memory_bytes for m in self.models) + sum(p.nbytes for p in self._levels_px)
+        return sum(m.memory_bytes for m in self.models) + self._pyramids.nbytes
 
     def step(self, frame: np.ndarray, t_s: float | None = None) -> Estimate:
         """Process one frame at every scale and return the blended estimate."""
@@ -111,70 +125,109 @@ class MultiscaleAVDM:
         if check_range and checked.size and np.isfinite(checked).all() and not (checked.min() >= 0.0 and checked.max() <= 1.0):
             lo, hi = float(checked.min()), float(checked.max())
             raise ValueError(f"float frames must hold intensities in [0, 1]; this one spans [{lo:.4g}, {hi:.4g}]")
-        estimates = [
-            model.step(level.pool(checked, scale), t_s) for model, level in zip(self.models, self._levels_px, strict=True)
+        self._frame_index += 1
+        index = self._frame_index
+        timing, reason, missed = self._clock.classify(t_s)
+        if timing is Timing.IGNORE:  # every scale ignores it, state untouched
+            return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
+        pooled = self._pyramids.pool(checked, scale)
+        results = [
+            model.advance(level, 1.0, True, False, timing, reason, missed)
+            for model, level in zip(self.models, pooled, strict=True)
         ]
         if not self.fitted:
-            estimates = [self._by_q(m, e) for m, e in zip(self.models, estimates, strict=True)]
-        return self.blend(estimates)
-
-    def _by_q(self, model: AVDM, est: Estimate) -> Estimate:
-        """Without fitted tables a scale's omega is its normalised response q (which tends to
-        omega while the image moves a small part of a pixel per frame), signed by the
-        direction index as the calibrated decoder does."""
-        if not est.valid:
-            return est
-        out = model.window_aggregate()
-        q, _ = normalised_response(model.config, out)
-        if not math.isfinite(q):
-            return Estimate.invalid(Invalid.NON_POSITIVE_RESPONSE, est.frame_index, est.t_s, est.contrast, est.period_deg)
-        pref, null = float(out[K.S_CORR_PREF]), float(out[K.S_CORR_NULL])
-        sign = -1.0 if (pref - null) / (pref + null) < -model.config.decoder.direction_deadband else 1.0
-        return dataclasses.replace(est, omega_deg_s=sign * q)
+            results = [q.by_q(r) for q, r in zip(self._q, results, strict=True)]
+        return self._blend(results, t_s, index)
 
     def blend(self, estimates: list[Estimate]) -> Estimate:
-        """The per-frame choice of scales (see the module docstring)."""
+        """The per-frame choice of scales (see the module docstring), from each scale's Estimate."""
         first = estimates[0]
         valid = [i for i, e in enumerate(estimates) if e.valid]
         if not valid:
             return first
-        allowed = self._allowed(estimates, valid)
-        top = allowed[-1]
-        omega = estimates[top].omega_deg_s
-        for _ in range(2):
-            level = math.log2(max(abs(omega) * self._shift_unit, 1e-12))
-            omega, weights = self._interpolate(estimates, allowed, level)
-        conf = [estimates[i].confidence for i, _ in weights]
-        confidence = (
-            sum(w * c for (_, w), c in zip(weights, conf, strict=True)) if all(math.isfinite(c) for c in conf) else math.nan
+        omega, confidence = self._choose(
+            [e.omega_deg_s for e in estimates], [e.period_deg for e in estimates], [e.confidence for e in estimates], valid
         )
         return Estimate(
             omega, True, None, first.contrast, first.period_deg, first.response, first.t_s, first.frame_index,
             confidence=confidence,
         )  # fmt: skip
 
-    def _allowed(self, estimates: list[Estimate], valid: list[int]) -> list[int]:
+    def _blend(self, results: list[Result], t_s: float | None, index: int) -> Estimate:
+        """``blend`` over ``AVDM.advance`` results: only the blended Estimate is built."""
+        valid = [i for i, r in enumerate(results) if r[0] is None]
+        first = results[0]
+        if not valid:
+            return as_estimate(*first, t_s, index)
+        nan = math.nan
+        periods = [nan if r[2] is None else r[2].period_deg for r in results]
+        omega, confidence = self._choose([r[1] for r in results], periods, [r[3] for r in results], valid)
+        d = first[2]
+        if d is None:  # the finest scale saw non-finite pixels outside the coarser scales' blocks
+            return Estimate(omega, True, None, nan, nan, nan, t_s, index, confidence=confidence)
+        return Estimate(omega, True, None, d.contrast, d.period_deg, d.response, t_s, index, confidence=confidence)
+
+    def _choose(self, omegas: list[float], periods: list[float], confs: list[float], valid: list[int]) -> tuple[float, float]:
+        """(omega, confidence) of the blend from the scales' omegas, periods and confidences."""
+        allowed = self._allowed(periods, valid)
+        omega = omegas[allowed[-1]]
+        for _ in range(2):
+            level = math.log2(max(abs(omega) * self._shift_unit, 1e-12))
+            omega, weights = self._interpolate(omegas, allowed, level)
+        conf = [confs[i] for i, _ in weights]
+        confidence = (
+            sum(w * c for (_, w), c in zip(weights, conf, strict=True)) if all(math.isfinite(c) for c in conf) else math.nan
+        )
+        return omega, confidence
+
+    def _allowed(self, periods: list[float], valid: list[int]) -> list[int]:
         """The valid scales whose pixels are fine enough for the texture: the finest valid
         scale always; a coarser one if its own period estimate spans ``min_period_px`` of its
         pixels and every finer valid scale's does too (a texture that aliases at one scale
         aliases at every coarser one, where its boundary count can look coarse again)."""
         out = valid[:1]
-        phi = self.config.pixel_pitch_deg * self.settings.min_period_px
         for i in valid[1:]:
-            period = estimates[i].period_deg
-            if not (math.isfinite(period) and period >= phi * self.factors[i]):
+            period = periods[i]
+            if not (math.isfinite(period) and period >= self._min_period_deg[i]):
                 break
             out.append(i)
         return out
 
-    def _interpolate(self, estimates: list[Estimate], allowed: list[int], level: float) -> tuple[float, list[tuple[int, float]]]:
-        levels = [self._levels[i] for i in allowed]
+    def _interpolate(self, omegas: list[float], allowed: list[int], level: float) -> tuple[float, list[tuple[int, float]]]:
+        levels = [self._level_list[i] for i in allowed]
         if level <= levels[0]:
-            return estimates[allowed[0]].omega_deg_s, [(allowed[0], 1.0)]
+            return omegas[allowed[0]], [(allowed[0], 1.0)]
         if level >= levels[-1]:
-            return estimates[allowed[-1]].omega_deg_s, [(allowed[-1], 1.0)]
-        j = int(np.searchsorted(levels, level, side="right")) - 1
+            return omegas[allowed[-1]], [(allowed[-1], 1.0)]
+        j = bisect.bisect_right(levels, level) - 1
         lo, hi = allowed[j], allowed[j + 1]
         t = (level - levels[j]) / (levels[j + 1] - levels[j])
-        omega = (1.0 - t) * estimates[lo].omega_deg_s + t * estimates[hi].omega_deg_s
+        omega = (1.0 - t) * omegas[lo] + t * omegas[hi]
         return omega, [(lo, 1.0 - t), (hi, t)]
+
+
+Result = tuple[Invalid | None, float, Decoded | None, float]  # AVDM.advance's
+
+
+class _QDecoder:
+    """Without fitted tables a scale's omega is its normalised response q (which tends to
+    omega while the image moves a small part of a pixel per frame), signed by the
+    direction index as the calibrated decoder does."""
+
+    def __init__(self, model: AVDM) -> None:
+        self.model = model
+        self.config = model.config
+        self.deadband = model.config.decoder.direction_deadband
+
+    def by_q(self, result: Result) -> Result:
+        why, _, decoded, conf = result
+        if why is not None or decoded is None:
+            return result
+        out = self.model._out  # the window aggregate, read in place
+        q, _ = normalised_response(self.config, out)
+        if not math.isfinite(q):
+            d = decoded
+            return Invalid.NON_POSITIVE_RESPONSE, math.nan, Decoded(math.nan, None, d.contrast, d.period_deg, math.nan), 0.0
+        pref, null = float(out[K.S_CORR_PREF]), float(out[K.S_CORR_NULL])
+        sign = -1.0 if (pref - null) / (pref + null) < -self.deadband else 1.0
+        return None, sign * q, decoded, conf

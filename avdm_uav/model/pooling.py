@@ -57,6 +57,18 @@ def _pool(frame, k, scale, rows, out):  # pragma: no cover - compiled
             o[j] = q * r0[j] + hf * r1[j] + q * r2[j]
 
 
+@nb.njit(cache=True, nogil=True)
+def _pool_levels(frame, factors, scale, rows_flat, out_flat, shapes, rows_at, out_at):  # pragma: no cover - compiled
+    """``_pool`` for every level in one call: level i is ``factors[i]``, its buffers the
+    slices ``rows_flat[rows_at[i]:]`` and ``out_flat[out_at[i]:]`` of shape ``shapes[i]``."""
+    for i in range(factors.shape[0]):
+        h = shapes[i, 0]
+        w = shapes[i, 1]
+        rows = rows_flat[rows_at[i] : rows_at[i] + (h + BLUR_ROWS) * w].reshape(h + BLUR_ROWS, w)
+        out = out_flat[out_at[i] : out_at[i] + h * w].reshape(h, w)
+        _pool(frame, factors[i], scale, rows, out)
+
+
 def pooled_shape(shape: tuple[int, int], k: int) -> tuple[int, int]:
     """The shape of a frame of ``shape`` pooled by ``k`` (whole blocks only) and blurred."""
     return shape[0] // k - BLUR_ROWS, shape[1] // k
@@ -79,3 +91,33 @@ class Pyramid:
         """``frame`` (rows, cols) of stored values times ``scale`` -> intensities in [0, 1]."""
         _pool(frame, self.k, scale, self._rows, self._out)
         return self._out
+
+
+class Pyramids:
+    """Every level at once: ``levels.pool(frame, scale)`` -> the pooled, blurred frames of
+    ``factors`` (reused buffers, the same bits as ``Pyramid.pool`` level by level), in one
+    compiled call."""
+
+    def __init__(self, shape: tuple[int, int], factors: tuple[int, ...]) -> None:
+        self.factors = tuple(factors)
+        self.shapes = [pooled_shape(shape, k) for k in self.factors]
+        sizes_out = [h * w for h, w in self.shapes]
+        sizes_rows = [(h + BLUR_ROWS) * w for h, w in self.shapes]
+        self._factors = np.asarray(self.factors, np.int64)
+        self._shapes = np.asarray(self.shapes, np.int64).reshape(len(self.factors), 2)
+        self._out_at = np.concatenate(([0], np.cumsum(sizes_out)[:-1])).astype(np.int64)
+        self._rows_at = np.concatenate(([0], np.cumsum(sizes_rows)[:-1])).astype(np.int64)
+        self._rows = np.zeros(sum(sizes_rows), np.float32)
+        self._out = np.zeros(sum(sizes_out), np.float32)
+        self.outputs = [
+            self._out[a : a + n].reshape(s) for a, n, s in zip(self._out_at.tolist(), sizes_out, self.shapes, strict=True)
+        ]
+
+    @property
+    def nbytes(self) -> int:
+        return self._rows.nbytes + self._out.nbytes
+
+    def pool(self, frame: NDArray, scale: float) -> list[NDArray[np.float32]]:
+        """``frame`` (rows, cols) of stored values times ``scale`` -> each level's intensities in [0, 1]."""
+        _pool_levels(frame, self._factors, scale, self._rows, self._out, self._shapes, self._rows_at, self._out_at)
+        return self.outputs
