@@ -1,4 +1,5 @@
-"""``avdm-uav bench``: AVDM.step against OpenCV Farneback on the same frames, one core."""
+"""``avdm-uav bench``: AVDM.step and the multiscale detector ``avdm-ms`` against OpenCV
+Farneback on the same frames, one core."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import numpy as np
 
 from avdm_common import cv
 from avdm_common.errors import ConfigError
+from avdm_uav.detectors import get_detector
 from avdm_uav.detectors.config import FarnebackConfig
 from avdm_uav.model import AVDM, AVDMConfig
 
@@ -29,6 +31,10 @@ class BenchRow:
     avdm_us_per_frame: float
     farneback_us_per_frame: float
     avdm_memory_bytes: int
+    ms_fps: float  # avdm-ms (get_detector("avdm-ms", config)): every scale, pooling and blend
+    ms_ratio: float  # Farneback's time per frame over avdm-ms's
+    ms_us_per_frame: float
+    ms_memory_bytes: int
 
 
 def texture_frames(shape: tuple[int, int], n: int, seed: int = 0, speed_px: float = 0.75) -> np.ndarray:
@@ -69,22 +75,31 @@ def _time(fn, frames: np.ndarray, min_s: float) -> float:
 def bench_size(shape: tuple[int, int], config: AVDMConfig, seconds: float = 1.0, rounds: int = 5) -> BenchRow:
     frames = texture_frames(shape, 200)
     model = AVDM(config, shape)
+    ms = get_detector("avdm-ms", config, None, shape)
     fb = FarnebackConfig()
 
     def avdm_step(i: int) -> None:
         model.step(frames[i])
 
+    def ms_step(i: int) -> None:
+        ms.step(frames[i])
+
     def farneback_step(i: int) -> None:
         cv.farneback_flow(frames[i - 1], frames[i], fb.pyr_scale, fb.levels, fb.winsize, fb.iterations, fb.poly_n, fb.poly_sigma)
 
     avdm_step(1)
-    farneback_step(1)  # warm both (JIT compile, OpenCV buffers)
-    a_times, f_times = [], []
+    ms_step(1)
+    farneback_step(1)  # warm all three (JIT compile, OpenCV buffers)
+    a_times, m_times, f_times = [], [], []
     for _ in range(rounds):  # interleaved rounds; the median resists a busy neighbour
         a_times.append(_time(avdm_step, frames, seconds / rounds))
+        m_times.append(_time(ms_step, frames, seconds / rounds))
         f_times.append(_time(farneback_step, frames, seconds / rounds))
-    a, f = statistics.median(a_times), statistics.median(f_times)
-    return BenchRow(shape[0], shape[1], 1.0 / a, 1.0 / f, f / a, a * 1e6, f * 1e6, model.memory_bytes)
+    a, m, f = statistics.median(a_times), statistics.median(m_times), statistics.median(f_times)
+    return BenchRow(
+        shape[0], shape[1], 1.0 / a, 1.0 / f, f / a, a * 1e6, f * 1e6, model.memory_bytes,
+        1.0 / m, f / m, m * 1e6, int(getattr(ms, "memory_bytes", 0)),
+    )  # fmt: skip
 
 
 def run(
@@ -100,11 +115,16 @@ def run(
             raise ConfigError(f"bench: size {n_cols}x{n_rows} is out of range (at least 8 rows, at most {MAX_PIXELS} pixels)")
     config = config if config is not None else AVDMConfig()
     rows = [bench_size(s, config, seconds) for s in sizes]
-    print("AVDM.step vs OpenCV Farneback, same frames, single thread (median of 5 interleaved rounds)")
-    print(f"{'size':>9}  {'AVDM fps':>10}  {'Farneback fps':>13}  {'ratio':>6}  {'AVDM us':>8}  {'state KiB':>9}")
+    print("AVDM.step and avdm-ms vs OpenCV Farneback, same frames, single thread (median of 5 interleaved rounds)")
+    print(
+        f"{'size':>9}  {'AVDM fps':>10}  {'ratio':>6}  {'AVDM us':>8}  {'avdm-ms fps':>11}  {'ratio':>6}  {'ms us':>8}"
+        f"  {'Farneback fps':>13}  {'state KiB':>9}  {'ms KiB':>8}"
+    )
     for r in rows:
         print(
-            f"{r.cols:>4}x{r.rows:<4}  {r.avdm_fps:>10.0f}  {r.farneback_fps:>13.0f}  {r.ratio:>5.1f}x  {r.avdm_us_per_frame:>8.1f}  {r.avdm_memory_bytes / 1024:>9.1f}"
+            f"{r.cols:>4}x{r.rows:<4}  {r.avdm_fps:>10.0f}  {r.ratio:>5.1f}x  {r.avdm_us_per_frame:>8.1f}"
+            f"  {r.ms_fps:>11.0f}  {r.ms_ratio:>5.1f}x  {r.ms_us_per_frame:>8.1f}  {r.farneback_fps:>13.0f}"
+            f"  {r.avdm_memory_bytes / 1024:>9.1f}  {r.ms_memory_bytes / 1024:>8.1f}"
         )
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
