@@ -305,6 +305,9 @@ def _lamina_pass(img, prev, hist, head, coef, has_prev, gain):  # pragma: no cov
 
     ``gain`` is 1 for a frame that follows its predecessor; ``1 / (k + 1)`` for each of the
     k + 1 steps across a filled gap of k frames (see ``avdm_frame``). ``x * 1.0f`` is exact.
+    The image is done ``_CHUNK`` pixels at a time, every lag for one chunk before the next,
+    so the output chunk stays in L1 while the lags stream past once (each pixel sees the
+    same operations in the same order as lag by lag over the whole image: the same bits).
     """
     n = img.size
     lags = hist.shape[0]
@@ -313,31 +316,37 @@ def _lamina_pass(img, prev, hist, head, coef, has_prev, gain):  # pragma: no cov
     now = img.reshape(n)
     before = prev.reshape(n)
     g = np.float32(gain)
-    if has_prev:
-        for p in range(n):
-            cur[p] = (now[p] - before[p]) * g
-    else:
-        for p in range(n):
-            cur[p] = 0.0
-    i = 1
-    while i + 3 <= m:
-        c1 = coef[i]
-        c2 = coef[i + 1]
-        c3 = coef[i + 2]
-        c4 = coef[i + 3]
-        q1 = hist[(head - i) % lags]
-        q2 = hist[(head - i - 1) % lags]
-        q3 = hist[(head - i - 2) % lags]
-        q4 = hist[(head - i - 3) % lags]
-        for p in range(n):
-            cur[p] += c1 * q1[p] + c2 * q2[p] + c3 * q3[p] + c4 * q4[p]
-        i += 4
-    while i <= m:
-        ci = coef[i]
-        q = hist[(head - i) % lags]
-        for p in range(n):
-            cur[p] += ci * q[p]
-        i += 1
+    for b0 in range(0, n, _CHUNK):
+        e = min(n, b0 + _CHUNK)
+        length = e - b0
+        out = cur[b0:e]
+        if has_prev:
+            a = now[b0:e]
+            z = before[b0:e]
+            for p in range(length):
+                out[p] = (a[p] - z[p]) * g
+        else:
+            for p in range(length):
+                out[p] = 0.0
+        i = 1
+        while i + 3 <= m:
+            c1 = coef[i]
+            c2 = coef[i + 1]
+            c3 = coef[i + 2]
+            c4 = coef[i + 3]
+            q1 = hist[(head - i) % lags, b0:e]
+            q2 = hist[(head - i - 1) % lags, b0:e]
+            q3 = hist[(head - i - 2) % lags, b0:e]
+            q4 = hist[(head - i - 3) % lags, b0:e]
+            for p in range(length):
+                out[p] += c1 * q1[p] + c2 * q2[p] + c3 * q3[p] + c4 * q4[p]
+            i += 4
+        while i <= m:
+            ci = coef[i]
+            q = hist[(head - i) % lags, b0:e]
+            for p in range(length):
+                out[p] += ci * q[p]
+            i += 1
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
