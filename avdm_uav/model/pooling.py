@@ -33,19 +33,29 @@ def _pool(frame, k, scale, rows, out):  # pragma: no cover - compiled
                 r[j] = np.float32(src[j]) * sc
     else:
         inv = np.float32(scale / (k * k))
-        wide = np.zeros(w * k, np.float32)
+        wk = w * k
+        wide = np.zeros(wk, np.float32)
+        zero = np.float32(0.0)
         for i in range(h + BLUR_ROWS):
-            wide[:] = 0.0
+            for j in range(wk):
+                wide[j] = 0.0
             for a in range(i * k, i * k + k):
-                src = frame[a, : w * k]
-                for j in range(w * k):  # contiguous: vectorises
+                src = frame[a]
+                for j in range(wk):  # contiguous: vectorises
                     wide[j] += np.float32(src[j])
             r = rows[i]
-            for j in range(w):
-                acc = np.float32(0.0)
-                for b in range(k):
-                    acc += wide[j * k + b]
-                r[j] = acc * inv
+            if k == 2:  # the loop below with k = 2 and 4, unrolled (the same sums in the same order)
+                for j in range(w):
+                    r[j] = ((zero + wide[2 * j]) + wide[2 * j + 1]) * inv
+            elif k == 4:
+                for j in range(w):
+                    r[j] = ((((zero + wide[4 * j]) + wide[4 * j + 1]) + wide[4 * j + 2]) + wide[4 * j + 3]) * inv
+            else:
+                for j in range(w):
+                    acc = zero
+                    for b in range(k):
+                        acc += wide[j * k + b]
+                    r[j] = acc * inv
     q = np.float32(0.25)
     hf = np.float32(0.5)
     for i in range(h):
