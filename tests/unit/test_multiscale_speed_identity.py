@@ -1,13 +1,15 @@
 """Speed work must not change a single bit: ``avdm-ms``, ``avdm`` and ``avdm-cal`` give the
 estimates recorded in ``data/estimates_identity.npz`` on seeded streams.
 
-The fixture was recorded from the code before the multiscale decoder's speed-up (commit
-c6b3a95) by running this module as a script (``python -m tests.unit.test_multiscale_speed_identity``),
-which rewrites it; do that only for a change that is *meant* to change estimates, and say so.
+The fixture was recorded from the model code before the multiscale decoder's speed-up
+(``avdm_uav/model`` as of commit 42249a5) by running this module as a script
+(``python -m tests.unit.test_multiscale_speed_identity``), which rewrites it; do that only for
+a change that is *meant* to change estimates, and say so.
 
 The streams: sine and square gratings (``avdm_uav.stimuli``, float and uint8), a 1/f-noise
 texture, the bench's drifting texture at 320 x 240, and the companion's 30-row eye, with
-timestamps that drop one frame, drop three (bridged), drop six (a restart), repeat one
+an eye of 66 x 61 in uint16 whose NaN lies outside the coarser scales' blocks (only the
+finest scale sees it) and which is reset mid-stream, with timestamps that drop one frame, drop three (bridged), drop six (a restart), repeat one
 (ignored) and give one that is not finite; one NaN frame in each stream; one stream without
 timestamps. Every detector runs with the shipped config (``configs/avdm.yaml``, fitted
 multiscale tables) and ``avdm-ms`` also unfitted (each scale decoded by q alone).
@@ -49,6 +51,12 @@ def _streams() -> dict[str, np.ndarray]:
         "pink-300dps-f32": texture_frames(Texture(TextureKind.PINK, 300.0, seed=3), eye, N_FRAMES),
         "pink-150dps-30rows-u8": _u8(texture_frames(Texture(TextureKind.PINK, 150.0, seed=5), small, N_FRAMES)),
         "bench-texture-320x240-u8": bench_texture_frames((240, 320), 60, seed=2, speed_px=1.3),
+        # 61 columns and 66 rows leave the last column and rows out of the coarser scales'
+        # blocks: its NaN frame has the NaN there (only the finest scale sees it), and the
+        # detector is reset at frame 120.
+        "edge-pink-250dps-66x61-u16": np.rint(
+            texture_frames(Texture(TextureKind.PINK, 250.0, seed=9), Eye(66, 61), N_FRAMES) * 65535.0
+        ).astype(np.uint16),
     }
 
 
@@ -84,12 +92,14 @@ def _record(name: str, stream: str, frames: np.ndarray, config: AVDMConfig) -> d
     det = _detector(name, config, frames.shape[1:])
     timed = not stream.startswith("bench")  # the bench stream runs without timestamps
     times = _timestamps(len(frames)) if timed else [None] * len(frames)
-    nan_at = len(frames) // 2 + 3
+    nan_at = 45 if stream.startswith("edge") else len(frames) // 2 + 3
     estimates = []
     for i, (frame, t_s) in enumerate(zip(frames, times, strict=True)):
         if i == nan_at:
-            frame = frame.astype(np.float32) / (255.0 if frame.dtype == np.uint8 else 1.0)
-            frame[frame.shape[0] // 3, 7] = np.nan
+            frame = frame.astype(np.float32) / {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(frame.dtype, 1.0)
+            frame[(-1, -1) if stream.startswith("edge") else (frame.shape[0] // 3, 7)] = np.nan
+        if i == 120 and stream.startswith("edge"):
+            det.reset()
         estimates.append(det.step(frame, t_s))
     out = {f: np.array([getattr(e, f) for e in estimates], np.float64) for f in FIELDS}
     out["valid"] = np.array([e.valid for e in estimates])
