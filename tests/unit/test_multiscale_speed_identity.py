@@ -7,12 +7,12 @@ The fixture was recorded from the model code before the multiscale decoder's spe
 a change that is *meant* to change estimates, and say so.
 
 The streams: sine and square gratings (``avdm_uav.stimuli``, float and uint8), a 1/f-noise
-texture, the bench's drifting texture at 320 x 240, and the companion's 30-row eye, with
-an eye of 66 x 61 in uint16 whose NaN lies outside the coarser scales' blocks (only the
-finest scale sees it) and which is reset mid-stream, with timestamps that drop one frame, drop three (bridged), drop six (a restart), repeat one
-(ignored) and give one that is not finite; one NaN frame in each stream; one stream without
-timestamps. Every detector runs with the shipped config (``configs/avdm.yaml``, fitted
-multiscale tables) and ``avdm-ms`` also unfitted (each scale decoded by q alone).
+texture, the bench's drifting texture at 320 x 240 (no timestamps), the companion's 30-row
+eye, and a 66 x 61 uint16 eye whose NaN lies outside the coarser scales' blocks (only the
+finest scale sees it) and which is reset mid-stream. Timestamps drop one frame, drop three
+(bridged), drop six (a restart), repeat one (ignored) and give one that is not finite; each
+stream has one NaN frame. Every detector runs with the shipped config (``configs/avdm.yaml``,
+fitted multiscale tables) and ``avdm-ms`` also unfitted (each scale decoded by q alone).
 """
 
 from __future__ import annotations
@@ -149,5 +149,5 @@ def test_that_the_estimates_are_bit_identical_to_the_recorded_ones(recorded: dic
 
 if __name__ == "__main__":  # re-record the fixture (only for a change meant to change estimates)
     FIXTURE.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(FIXTURE, **record_all())
+    np.savez_compressed(FIXTURE, **record_all())  # type: ignore[arg-type]  # numpy stubs: the names could be allow_pickle
     print(f"wrote {FIXTURE}")
