@@ -183,7 +183,10 @@ class Supervisor:
             self._resume = False
         if (not usable or self._resume) and following:
             self.guard = Guard.HOLDING
-            out = hold
+            # the follower's blind climb (its Kalman prediction, up only) goes out; anything else is held
+            blind_climb = (not self._resume and command.phase is Phase.HOLDING and isinstance(setpoint, VelocityNedSetpoint)
+                           and setpoint_finite(setpoint) and setpoint.down_m_s < 0.0)  # fmt: skip
+            out = setpoint if blind_climb else hold
         if not setpoint_finite(out):
             self.stats.non_finite += 1
             out = hold if setpoint_finite(hold) else brake_setpoint(setpoint)

@@ -16,7 +16,8 @@ from tests.conftest import CONFIGS
 @pytest.mark.slow
 @pytest.mark.parametrize(("name", "seed"), [("bare_uniform", 7), ("bare_noise", 8), ("bare_stripes_along", 9)])
 def test_that_bare_ground_is_vision_lost_not_a_fly_away(name: str, seed: int) -> None:
-    r = fly_lockstep(load_flight(CONFIGS / "scenarios" / f"{name}.yaml", seed=seed, duration_s=24.0))
+    flight = load_flight(CONFIGS / "scenarios" / f"{name}.yaml", seed=seed, duration_s=24.0)
+    r = fly_lockstep(flight)
     s = summarise(r)
     assert not s["crashed"] and not s["flew_away"]
     assert s["vision_lost"] and s["handed_back"].startswith("vision lost")
@@ -26,8 +27,11 @@ def test_that_bare_ground_is_vision_lost_not_a_fly_away(name: str, seed: int) ->
     # never above the ceiling (3 calibration heights above the ground), and not even near it
     climb = float(max(r.trace["altitude_m"]) - r.trace["altitude_m"][0])
     assert climb < s["ceiling_above_start_m"]
-    # no climb at all beyond following the hills (0.4 m peak to peak) before the bare ground
-    assert float(max(r.trace["altitude_m"])) - s["calibration_altitude_m"] < 0.5
+    # no climb beyond following the hills (0.4 m peak to peak) and one blind climb on the way onto
+    # the bare ground (issue 12: holding goes on climbing as the Kalman prediction asks, at most
+    # blind_climb_max_m_s for hold_s, so a slope under a bare patch is not flown into)
+    c = flight.settings.settings.controller
+    assert float(max(r.trace["altitude_m"])) - s["calibration_altitude_m"] < 0.5 + c.blind_climb_max_m_s * c.hold_s
     assert s["duration_s"] > 23.0  # judged to the end: the autopilot held it after the hand-back
     text = one_paragraph(s)
     assert text.split(": ", 1)[1].startswith("VISION LOST") and "completed" not in text
