@@ -22,8 +22,7 @@ Per frame, from the scales' estimates (finest first):
    that aliases in the coarse scale's pooled pixels);
 3. omega blended linearly between the two scales bracketing ``L`` (only valid ones).
 
-The estimate is invalid when no scale is valid (with the finest scale's reason); a scale whose
-confidence is 0 does not count as valid (``no-motion-above-noise`` if that leaves none). Its
+The estimate is invalid when no scale is valid (with the finest scale's reason). Its
 ``contrast``, ``period_deg`` and ``response`` are the finest scale's; its confidence is the
 blend's (where the scales give one).
 
@@ -143,10 +142,8 @@ class MultiscaleAVDM:
     def blend(self, estimates: list[Estimate]) -> Estimate:
         """The per-frame choice of scales (see the module docstring), from each scale's Estimate."""
         first = estimates[0]
-        valid = [i for i, e in enumerate(estimates) if e.valid and not e.confidence <= 0.0]
+        valid = [i for i, e in enumerate(estimates) if e.valid]
         if not valid:
-            if any(e.valid for e in estimates):  # valid, with no confidence at all: noise (see _blend)
-                return Estimate.invalid(Invalid.NO_MOTION, first.frame_index, first.t_s, first.contrast, first.period_deg)
             return first
         omega, confidence = self._choose(
             [e.omega_deg_s for e in estimates], [e.period_deg for e in estimates], [e.confidence for e in estimates], valid
@@ -158,17 +155,9 @@ class MultiscaleAVDM:
 
     def _blend(self, results: list[Result], t_s: float | None, index: int) -> Estimate:
         """``blend`` over ``AVDM.advance`` results: only the blended Estimate is built."""
-        valid = [i for i, r in enumerate(results) if r[0] is None and not r[3] <= 0.0]
+        valid = [i for i, r in enumerate(results) if r[0] is None]
         first = results[0]
         if not valid:
-            if any(r[0] is None for r in results):
-                # Valid scales with no confidence at all: the [1, 2, 1] blur of the pooled scales
-                # correlates the sensor noise of neighbouring rows, which can carry a static scene's
-                # noise past the correlators' noise gate (its halves and its time then disagree:
-                # confidence 0). Not motion.
-                d = first[2]
-                contrast, period = (math.nan, math.nan) if d is None else (d.contrast, d.period_deg)
-                return Estimate.invalid(Invalid.NO_MOTION, index, t_s, contrast, period)
             return as_estimate(*first, t_s, index)
         nan = math.nan
         periods = [nan if r[2] is None else r[2].period_deg for r in results]
