@@ -67,10 +67,10 @@ from avdm_common.logguard import RateCap, write_error
 
 __all__ = [
     "MavConnection", "MavMessage", "MemoryEndpoint", "MemoryLink", "TlogWriter", "Wire",
-    "altitude", "apm_mode", "apm_mode_name", "attitude", "autopilot_version", "command_ack", "command_long",
-    "distance_sensor", "extended_sys_state", "global_position_int", "heartbeat", "home_position",
+    "altitude", "apm_mode", "apm_mode_name", "attitude", "autopilot_version", "battery_status", "command_ack", "command_long",
+    "distance_sensor", "extended_sys_state", "global_position_int", "gps_raw_int", "heartbeat", "home_position",
     "is_autopilot_heartbeat", "load_key", "local_position_ned", "message_id", "param_request_read", "param_set", "param_value", "ping", "px4_custom_mode",
-    "px4_mode", "px4_mode_name", "px4_mode_parts", "read_tlog", "split_packets", "sys_status", "timesync",
+    "px4_mode", "px4_mode_name", "px4_mode_parts", "read_tlog", "split_packets", "sys_status", "timesync", "vfr_hud",
 ]  # fmt: skip
 
 _log = logging.getLogger(__name__)
@@ -174,6 +174,7 @@ MAV_MODE_FLAG_GUIDED_ENABLED: Final[int] = mav.MAV_MODE_FLAG_GUIDED_ENABLED
 MAV_MODE_FLAG_STABILIZE_ENABLED: Final[int] = mav.MAV_MODE_FLAG_STABILIZE_ENABLED
 MAV_MODE_FLAG_MANUAL_INPUT_ENABLED: Final[int] = mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
 MAV_MODE_FLAG_SAFETY_ARMED: Final[int] = mav.MAV_MODE_FLAG_SAFETY_ARMED
+MAV_MODE_FLAG_AUTO_ENABLED: Final[int] = mav.MAV_MODE_FLAG_AUTO_ENABLED
 MAV_CMD_COMPONENT_ARM_DISARM: Final[int] = mav.MAV_CMD_COMPONENT_ARM_DISARM
 MAV_CMD_DO_SET_MODE: Final[int] = mav.MAV_CMD_DO_SET_MODE
 MAV_CMD_NAV_TAKEOFF: Final[int] = mav.MAV_CMD_NAV_TAKEOFF
@@ -200,6 +201,13 @@ MAV_SYS_STATUS_SENSOR_3D_MAG: Final[int] = mav.MAV_SYS_STATUS_SENSOR_3D_MAG
 MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE: Final[int] = mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
 MAV_SYS_STATUS_SENSOR_GPS: Final[int] = mav.MAV_SYS_STATUS_SENSOR_GPS
 MAV_SYS_STATUS_PREARM_CHECK: Final[int] = mav.MAV_SYS_STATUS_PREARM_CHECK
+MAV_SYS_STATUS_SENSOR_BATTERY: Final[int] = mav.MAV_SYS_STATUS_SENSOR_BATTERY
+GPS_FIX_TYPE_3D_FIX: Final[int] = mav.GPS_FIX_TYPE_3D_FIX
+MAV_BATTERY_FUNCTION_ALL: Final[int] = mav.MAV_BATTERY_FUNCTION_ALL
+MAV_BATTERY_TYPE_LIPO: Final[int] = mav.MAV_BATTERY_TYPE_LIPO
+MAV_BATTERY_CHARGE_STATE_OK: Final[int] = mav.MAV_BATTERY_CHARGE_STATE_OK
+MAV_BATTERY_CHARGE_STATE_LOW: Final[int] = mav.MAV_BATTERY_CHARGE_STATE_LOW
+MAV_BATTERY_CHARGE_STATE_CRITICAL: Final[int] = mav.MAV_BATTERY_CHARGE_STATE_CRITICAL
 MAV_PROTOCOL_CAPABILITY_MAVLINK2: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
 MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED: Final[int] = mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
@@ -334,6 +342,32 @@ def sys_status(
         onboard_control_sensors_present, onboard_control_sensors_enabled, onboard_control_sensors_health, load,
         voltage_battery, current_battery, battery_remaining, *(0,) * 6,
     )  # fmt: skip
+
+
+def gps_raw_int(
+    time_usec: int, fix_type: int, lat: int, lon: int, alt: int, eph: int, epv: int, vel: int, cog: int,
+    satellites_visible: int,
+) -> MavMessage:  # fmt: skip
+    """GPS_RAW_INT (#24): us since boot, GPS_FIX_TYPE, degE7, mm AMSL, eph/epv in cm (HDOP/VDOP x 100),
+    ground speed cm/s, course over ground cdeg (0..35999; 65535 unknown)."""
+    return mav.MAVLink_gps_raw_int_message(time_usec, fix_type, lat, lon, alt, eph, epv, vel, cog, satellites_visible)
+
+
+def vfr_hud(airspeed: float, groundspeed: float, heading: int, throttle: int, alt: float, climb: float) -> MavMessage:
+    """VFR_HUD (#74): m/s, heading in whole deg (0..359), throttle in %, alt m AMSL, climb m/s up."""
+    return mav.MAVLink_vfr_hud_message(airspeed, groundspeed, heading, throttle, alt, climb)
+
+
+def battery_status(
+    battery_id: int, battery_function: int, battery_type: int, temperature: int, voltages: Sequence[int],
+    current_battery: int, current_consumed: int, energy_consumed: int, battery_remaining: int, time_remaining: int,
+    charge_state: int,
+) -> MavMessage:  # fmt: skip
+    """BATTERY_STATUS (#147): cdegC (INT16_MAX unknown), cell voltages mV (10; UINT16_MAX unused),
+    cA, mAh, hJ, %, s (0 unknown), MAV_BATTERY_CHARGE_STATE."""
+    return mav.MAVLink_battery_status_message(battery_id, battery_function, battery_type, temperature, list(voltages),
+                                              current_battery, current_consumed, energy_consumed, battery_remaining,
+                                              time_remaining, charge_state)  # fmt: skip
 
 
 def extended_sys_state(vtol_state: int, landed_state: int) -> MavMessage:

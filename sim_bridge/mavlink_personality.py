@@ -1,9 +1,10 @@
 """What differs between the simulated PX4 and ArduPilot Copter: modes, params, speeds, answers.
 
 Data, not behaviour: ``PROFILES`` maps each ``Personality`` to its flight modes (custom_mode
-numbers, what each does), its parameters (names, types, ranges), its takeoff and landing
-speeds and the MAV_RESULT it gives for a refused mode change. ``EndpointConfig`` is the
-configuration of ``sim_bridge.mavlink_vehicle.VehicleEndpoint``.
+numbers, what each does, the HEARTBEAT base_mode flags each shows), its parameters (names,
+types, ranges), its takeoff and landing speeds and the MAV_RESULT it gives for a refused mode
+change. ``EndpointConfig`` is the configuration of ``sim_bridge.mavlink_vehicle.VehicleEndpoint``
+(with its battery, ``sim_bridge.battery.BatteryConfig``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from avdm_common import mavwire as mw
 from avdm_common.configio import require
 from avdm_common.errors import ConfigError
 from avdm_common.mavwire import apm_mode, apm_mode_name, px4_mode, px4_mode_name
+from sim_bridge.battery import BatteryConfig
 
 __all__ = ["DEFAULT_RATES_HZ", "PROFILES", "STREAMS", "Act", "EndpointConfig", "Mode", "Param", "Personality", "Profile"]
 
@@ -30,10 +32,16 @@ DEFAULT_RATES_HZ = {
     "EXTENDED_SYS_STATE": 2.0,
     "DISTANCE_SENSOR": 20.0,
     "HOME_POSITION": 0.2,
+    "GPS_RAW_INT": 5.0,
+    "VFR_HUD": 4.0,
+    "BATTERY_STATUS": 1.0,
     "HIGHRES_IMU": 0.0,  # off until asked for (SET_MESSAGE_INTERVAL); up to the frame rate
 }
 STREAMS = tuple(DEFAULT_RATES_HZ)  # the telemetry messages the vehicle can stream
 APM_GUIDED_FLAGS = mw.MAV_MODE_FLAG_STABILIZE_ENABLED | mw.MAV_MODE_FLAG_GUIDED_ENABLED | mw.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+APM_MANUAL_FLAGS = mw.MAV_MODE_FLAG_STABILIZE_ENABLED | mw.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED  # ArduCopter's non-navigating modes
+# PX4's auto_mode_flags (mavlink get_mavlink_navigation_mode): every AUTO mode and OFFBOARD
+PX4_AUTO_FLAGS = mw.MAV_MODE_FLAG_AUTO_ENABLED | mw.MAV_MODE_FLAG_STABILIZE_ENABLED | mw.MAV_MODE_FLAG_GUIDED_ENABLED
 
 
 class Personality(enum.StrEnum):
@@ -48,6 +56,7 @@ class Act(enum.Enum):
     EXTERNAL = "external"  # follow the companion's setpoints (PX4 OFFBOARD, ArduPilot GUIDED)
     TAKEOFF = "takeoff"
     LAND = "land"
+    MANUAL = "manual"  # the pilot's sticks (ArduPilot STABILIZE); no RC here: throttle 0, the motors idle
 
 
 @dataclass(frozen=True)
@@ -59,10 +68,10 @@ class Mode:
     base_flags: int = 0  # HEARTBEAT base_mode bits besides CUSTOM_MODE_ENABLED and SAFETY_ARMED
 
     @classmethod
-    def px4(cls, name: str, act: Act, user_takeoff: bool) -> Mode:
+    def px4(cls, name: str, act: Act, user_takeoff: bool, base_flags: int = PX4_AUTO_FLAGS) -> Mode:
         """A PX4 mode by its name in pymavlink's table (``mavwire.px4_mode``: HOLD, OFFBOARD, ...)."""
         custom_mode = px4_mode(name)
-        return cls(px4_mode_name(custom_mode), custom_mode, act, user_takeoff)
+        return cls(px4_mode_name(custom_mode), custom_mode, act, user_takeoff, base_flags)
 
     @classmethod
     def ardupilot(cls, name: str, act: Act, user_takeoff: bool, base_flags: int) -> Mode:
@@ -152,8 +161,9 @@ PROFILES = {
         modes=(  # ArduCopter's base_mode: STABILIZE and MANUAL_INPUT always, GUIDED in the navigating modes
             Mode.ardupilot("LOITER", Act.HOLD, True, APM_GUIDED_FLAGS),
             Mode.ardupilot("GUIDED", Act.EXTERNAL, True, APM_GUIDED_FLAGS),
-            Mode.ardupilot("LAND", Act.LAND, False, APM_GUIDED_FLAGS & ~mw.MAV_MODE_FLAG_GUIDED_ENABLED),
+            Mode.ardupilot("LAND", Act.LAND, False, APM_MANUAL_FLAGS),
             Mode.ardupilot("BRAKE", Act.HOLD, False, APM_GUIDED_FLAGS),
+            Mode.ardupilot("STABILIZE", Act.MANUAL, False, APM_MANUAL_FLAGS),
         ),
         hold="LOITER",
         params=(
@@ -210,9 +220,8 @@ class EndpointConfig:
     home_lon_deg: float = 8.545594
     home_amsl_m: float = 488.0
     start_armed: bool = True  # airborne, armed, in Hold/Loiter; False: on the ground, disarmed
-    offboard_stream_s: float = 1.0  # PX4: setpoints must have streamed this long before OFFBOARD is accepted
-    offboard_min_rate_hz: float = 2.0  # ... with no gap longer than 1 / this
     params: dict[str, float] = field(default_factory=dict)  # start values of the personality's params, by name
+    battery: BatteryConfig = field(default_factory=BatteryConfig)  # the pack SYS_STATUS and BATTERY_STATUS report
 
     def __post_init__(self) -> None:
         try:
@@ -229,13 +238,12 @@ class EndpointConfig:
             ("home_lat_deg", lambda v: -90 <= v <= 90, "in [-90, 90]"),
             ("home_lon_deg", lambda v: -180 <= v <= 180, "in [-180, 180]"),
             ("home_amsl_m", lambda v: True, "finite"),
-            ("offboard_stream_s", lambda v: v >= 0, ">= 0"),
-            ("offboard_min_rate_hz", lambda v: v > 0, "> 0"),
         )
         for key, ok, what in numbers:
             v = getattr(self, key)
             require(finite(v) and ok(v), key, f"must be {what}, got {v!r}")
         require(isinstance(self.start_armed, bool), "start_armed", f"must be true or false, got {self.start_armed!r}")
+        require(isinstance(self.battery, BatteryConfig), "battery", f"must be a BatteryConfig, got {self.battery!r}")
         require(isinstance(self.telemetry_hz, dict), "telemetry_hz", "must be a mapping of message name to Hz")
         for name, hz in self.telemetry_hz.items():
             require(name in STREAMS, f"telemetry_hz.{name}", f"not a stream; the streams are {list(STREAMS)}")

@@ -12,14 +12,25 @@ Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
 * Home is the ground under the start point (``initial.x_m``, ``initial.terrain_m``), at
   ``home_amsl_m``; it does not move when arming. Local NED and relative altitudes are from it.
 * Refused mode changes answer as the autopilots do: PX4 ``TEMPORARILY_REJECTED`` (its
-  Commander for any denied transition, OFFBOARD without a setpoint stream included),
+  Commander for any denied transition, OFFBOARD without a recent setpoint included),
   ArduPilot ``FAILED``. Refused disarm (in the air, not forced) and takeoff answer
   ``DENIED`` for both, as specified (real PX4 says TEMPORARILY_REJECTED, ArduPilot FAILED).
   The SET_MODE message is acked with command 176 (PX4) or 11 (ArduPilot, its own quirk).
-* The PX4 OFFBOARD precondition counts usable setpoints only (supported mask, finite
-  value): the stream starts again after a gap longer than ``1 / offboard_min_rate_hz``.
-  Entering OFFBOARD applies the latest streamed setpoint (as PX4 does); entering GUIDED
-  holds the altitude until the first setpoint (as ArduPilot does).
+* PX4 OFFBOARD is accepted once a usable setpoint (supported mask, finite values) arrived
+  within ``COM_OF_LOSS_T`` (1 s by default), as PX4's Commander checks it
+  (``HealthAndArmingChecks/checks/offboardCheck.cpp``: the last offboard_control_mode is
+  recent): one setpoint and then ``Offboard.start()`` at once, as MAVSDK's examples do, is
+  enough; none, or only an older one, is refused. The same signal, lost for longer than
+  COM_OF_LOSS_T, is the offboard failsafe (back to Hold). Entering OFFBOARD applies the latest
+  setpoint (as PX4 does); entering GUIDED holds the altitude until the first setpoint (as
+  ArduPilot does).
+* ArduPilot STABILIZE is accepted, as ArduCopter accepts it from a GCS with no RC receiver and
+  the RC failsafe off (FS_THR_ENABLE 0, which a companion-only copter needs to arm at all;
+  with the failsafe on, the copter would be in RC failsafe and refuse it, "in RC failsafe").
+  With no sticks the pilot's throttle is zero: the motors idle (no thrust), level, so an
+  armed copter on the ground stays there (and auto-disarms after DISARM_DELAY) and one in the
+  air falls. No takeoff in STABILIZE; setpoints are ignored. PX4 refuses its manual modes
+  without manual control (TEMPORARILY_REJECTED), as any mode it does not have here.
 * Takeoff: ``param7`` is the height above home (PX4 proper reads AMSL). PX4 with NaN (what
   MAVSDK sends) uses ``MIS_TAKEOFF_ALT``; ArduPilot needs a finite height and a mode with a
   user takeoff (GUIDED, LOITER). Climb at MPC_TKO_SPEED 1.5 / 2.5 m/s, then, within
@@ -51,7 +62,17 @@ Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
 * Telemetry is the state's truth (no sensor noise modelled): ATTITUDE with its angles and
   body rates, HIGHRES_IMU (off until SET_MESSAGE_INTERVAL asks for it; up to one a tick) with
   the specific force and rates, LOCAL_POSITION_NED and GLOBAL_POSITION_INT with east and
-  heading; ``time_boot_ms`` is the personality's clock, booted at 0.
+  heading; GPS_RAW_INT a 3D fix (12 satellites, HDOP 0.8, VDOP 1.2) at the same latitude,
+  longitude and AMSL altitude, the horizontal ground speed and the course over ground
+  (UINT16_MAX below 0.1 m/s); VFR_HUD the air speed (against the true wind), ground speed,
+  heading, throttle (the rotors' thrust in % of the maximum), AMSL altitude and climb rate;
+  ``time_boot_ms`` is the personality's clock, booted at 0.
+* The battery (``sim_bridge.battery``: a 4S LiPo by default, drained by the rotors' thrust,
+  its voltage sagging with the current) is reported in SYS_STATUS (``voltage_battery`` mV,
+  ``current_battery`` cA, ``battery_remaining`` %) and BATTERY_STATUS (the cells' voltages,
+  current, mAh and energy drawn, remaining %, time remaining, charge state LOW at 15 %,
+  CRITICAL at 7 %: PX4's BAT_LOW_THR and BAT_CRIT_THR). It drains, but nothing acts on it (no
+  low-battery failsafe).
 * Unsupported and non-finite setpoints, and setpoints outside OFFBOARD/GUIDED, are counted
   in ``setpoints_ignored``; an event is logged when the reason changes, not for every one.
   ``events`` is bounded under a flood (of PARAM_SETs, mode changes ...): the first
@@ -65,7 +86,7 @@ Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
   these are refused: PX4 HOLD, OFFBOARD, TAKEOFF, LAND; ArduPilot LOITER, GUIDED, LAND and
   BRAKE (what MAVSDK's Offboard.stop asks a copter for; it holds, like LOITER).
 * Simplified: GUIDED flies velocity setpoints from the ground (real ArduPilot wants a
-  takeoff first); no land detector outside LAND; no battery (SYS_STATUS says unknown).
+  takeoff first); no RC input (RC_CHANNELS_OVERRIDE is not obeyed); no battery failsafe.
 """
 
 from __future__ import annotations
@@ -78,6 +99,7 @@ from dataclasses import dataclass
 from avdm_common import mavwire as mw
 from avdm_common.mavwire import GUID_OPTIONS_THRUST_BIT, MavMessage, px4_custom_mode, px4_mode_parts
 from avdm_common.setpoints import Setpoint, SetpointRejected, VelocityBodySetpoint, VelocityNedSetpoint, from_msg
+from sim_bridge.battery import Battery
 from sim_bridge.flight_control import FlightController
 from sim_bridge.flight_control import Mode as FcMode
 from sim_bridge.mavlink_personality import (
@@ -106,7 +128,12 @@ EPS_S = 1e-9
 RANGE_MAX_CM = 65000  # DISTANCE_SENSOR: the truth, clamped to what uint16 centimetres hold
 STREAM_IDS = {mw.message_id(name): name for name in STREAMS}
 SENSORS = (mw.MAV_SYS_STATUS_SENSOR_3D_GYRO | mw.MAV_SYS_STATUS_SENSOR_3D_ACCEL | mw.MAV_SYS_STATUS_SENSOR_3D_MAG
-           | mw.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mw.MAV_SYS_STATUS_SENSOR_GPS | mw.MAV_SYS_STATUS_PREARM_CHECK)  # fmt: skip
+           | mw.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mw.MAV_SYS_STATUS_SENSOR_GPS | mw.MAV_SYS_STATUS_PREARM_CHECK
+           | mw.MAV_SYS_STATUS_SENSOR_BATTERY)  # fmt: skip
+GPS_SATELLITES, GPS_EPH_CM, GPS_EPV_CM = 12, 80, 120  # GPS_RAW_INT: a good 3D fix (HDOP 0.8, VDOP 1.2)
+COG_MIN_M_S = 0.1  # below this ground speed the course over ground is unknown (UINT16_MAX)
+UINT16_MAX, INT16_MAX = 0xFFFF, 0x7FFF
+BATTERY_LOW, BATTERY_CRITICAL = 0.15, 0.07  # PX4 BAT_LOW_THR, BAT_CRIT_THR: BATTERY_STATUS charge_state
 CAPABILITIES = (mw.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mw.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
                 | mw.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mw.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | mw.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)  # fmt: skip
@@ -164,7 +191,7 @@ class VehicleEndpoint:
         self.setpoints_applied = 0
         self.setpoints_ignored = 0
         self.last_setpoint_s = math.nan  # time of the last usable setpoint (applied or not)
-        self._stream_start_s = math.nan
+        self.battery = Battery(config.battery, controller.config.mass_kg * controller.config.gravity_m_s2)
         self._latest: Setpoint | None = None  # the last usable setpoint, as decoded
         self._last_applied_s = math.nan
         self._stopped = True  # ArduPilot: GUIDED has no live setpoint (timed out or none yet)
@@ -191,6 +218,7 @@ class VehicleEndpoint:
             "ATTITUDE": self._attitude, "LOCAL_POSITION_NED": self._local_position, "GLOBAL_POSITION_INT": self._global_position,
             "ALTITUDE": self._altitude, "SYS_STATUS": self._sys_status, "EXTENDED_SYS_STATE": self._extended_sys_state,
             "DISTANCE_SENSOR": self._distance_sensor, "HOME_POSITION": self._home_position,
+            "GPS_RAW_INT": self._gps_raw_int, "VFR_HUD": self._vfr_hud, "BATTERY_STATUS": self._battery_status,
         }  # fmt: skip
 
     # -- public API ---------------------------------------------------------------------
@@ -245,9 +273,12 @@ class VehicleEndpoint:
         return out
 
     def actuate(self, state: VehicleState, dt_s: float) -> Actuators:
-        """What the rotors are told over the next ``dt_s``: nothing while disarmed, else the
-        flight controller's output (``SimWorld.step`` calls this at the controller's rate)."""
-        if not self.armed:
+        """What the rotors are told over the next ``dt_s``: nothing while disarmed (or in
+        ArduPilot's STABILIZE: no RC, throttle 0), else the flight controller's output
+        (``SimWorld.step`` calls this at the controller's rate). The battery delivers the
+        rotors' thrust now over ``dt_s``."""
+        self.battery.draw(state.thrust_n, dt_s)
+        if not self.armed or self._mode.act is Act.MANUAL:
             return DISARMED
         if not self._lifting:
             if not self._wants_takeoff():
@@ -294,15 +325,14 @@ class VehicleEndpoint:
             return self._takeoff(math.nan, now_s, state)
         if mode is self._mode:
             return mw.MAV_RESULT_ACCEPTED
-        if mode.act is Act.EXTERNAL and self._profile.px4 and not self._offboard_ready(now_s):
-            self._event(now_s, "offboard rejected: no setpoint stream")
+        if mode.act is Act.EXTERNAL and self._profile.px4 and not self._offboard_signal(now_s):
+            self._event(now_s, f"offboard rejected: no setpoint within COM_OF_LOSS_T ({self._params['COM_OF_LOSS_T']:g} s)")
             return self._profile.mode_rejected
         return self._enter(mode, now_s, state)
 
-    def _offboard_ready(self, now_s: float) -> bool:
-        c = self.config
-        return (now_s - self.last_setpoint_s <= 1.0 / c.offboard_min_rate_hz + EPS_S
-                and now_s - self._stream_start_s + EPS_S >= c.offboard_stream_s)  # fmt: skip
+    def _offboard_signal(self, now_s: float) -> bool:
+        """PX4's offboard signal: a usable setpoint arrived within COM_OF_LOSS_T (never: NaN, False)."""
+        return now_s - self.last_setpoint_s <= self._params["COM_OF_LOSS_T"]
 
     def _enter(self, mode: Mode, now_s: float, state: VehicleState, behave: bool = True) -> int:
         if mode is not self._mode:
@@ -311,12 +341,17 @@ class VehicleEndpoint:
         self._task = mode.act if mode.act in (Act.TAKEOFF, Act.LAND) else Act.HOLD
         if behave:
             self._behave(state)
+        if mode.act is Act.MANUAL and self.armed and not self._landed:
+            self._event(now_s, f"{mode.name} with no RC: throttle 0, the motors idle")
         return mw.MAV_RESULT_ACCEPTED
 
     def _behave(self, state: VehicleState) -> None:
         """Set the autopilot to what the mode does now (on entering it, or on arming)."""
         act = self._mode.act
-        if act is Act.LAND:
+        if act is Act.MANUAL:
+            self._stopped = True
+            self._hold_at()  # what the controller would fly on leaving it; the rotors idle meanwhile (actuate)
+        elif act is Act.LAND:
             self.controller.set_climb_rate(-self._profile.land_m_s)
         elif act is Act.EXTERNAL and self._profile.px4 and self._latest is not None:
             self._apply(self._latest, state)
@@ -399,7 +434,7 @@ class VehicleEndpoint:
         if self._mode.act is not Act.EXTERNAL or self._task is not Act.HOLD:
             return
         if self._profile.px4:
-            if not now_s - self.last_setpoint_s <= self._params["COM_OF_LOSS_T"]:  # NaN (never) counts as lost
+            if not self._offboard_signal(now_s):
                 self._event(now_s, "offboard-loss")
                 self._enter(self._profile.mode(self._profile.hold), now_s, state)
         elif not self._stopped and now_s - self._last_applied_s > self._params["GUID_TIMEOUT"]:
@@ -520,8 +555,6 @@ class VehicleEndpoint:
         return []
 
     def _setpoint(self, sp: Setpoint, now_s: float, state: VehicleState) -> Replies:
-        if not now_s - self.last_setpoint_s <= 1.0 / self.config.offboard_min_rate_hz + EPS_S:
-            self._stream_start_s = now_s  # a new stream (the first, or after a gap)
         self.last_setpoint_s = now_s
         self._latest = sp
         if self._task is Act.TAKEOFF:
@@ -668,12 +701,17 @@ class VehicleEndpoint:
         east_m = s.y_m - self._home_y_m
         return mw.local_position_ned(ms, north_m, east_m, -rel_m, s.vx_m_s, s.vy_m_s, -s.vz_up_m_s)
 
-    def _global_position(self, ms: int, s: VehicleState) -> MavMessage:
+    def _lat_lon_e7(self, s: VehicleState) -> tuple[int, int]:
+        """Latitude and longitude (degE7) of the state, on the sphere around home."""
         c = self.config
-        north_m, rel_m, amsl_m = self._heights(s)
+        north_m, east_m = s.x_m - self._home_x_m, s.y_m - self._home_y_m
         lat_e7 = round((c.home_lat_deg + math.degrees(north_m / EARTH_RADIUS_M)) * 1e7)
-        east_m = s.y_m - self._home_y_m
         lon_e7 = round((c.home_lon_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(c.home_lat_deg))))) * 1e7)
+        return lat_e7, lon_e7
+
+    def _global_position(self, ms: int, s: VehicleState) -> MavMessage:
+        _, rel_m, amsl_m = self._heights(s)
+        lat_e7, lon_e7 = self._lat_lon_e7(s)
         vx_cm_s, vy_cm_s, vz_cm_s = (max(-32768, min(32767, round(v * 100.0))) for v in (s.vx_m_s, s.vy_m_s, -s.vz_up_m_s))
         hdg_cdeg = round(math.degrees(s.yaw_rad) % 360.0 * 100.0) % 36000
         return mw.global_position_int(
@@ -685,9 +723,54 @@ class VehicleEndpoint:
         terrain_amsl_m = self.config.home_amsl_m + s.terrain_m - self._home_alt_m
         return mw.altitude(ms * 1000, amsl_m, amsl_m, rel_m, rel_m, terrain_amsl_m, s.agl_m)
 
+    def _gps_raw_int(self, ms: int, s: VehicleState) -> MavMessage:
+        """A 3D fix at the GLOBAL_POSITION_INT position; ground speed and course from the velocity."""
+        _, _, amsl_m = self._heights(s)
+        lat_e7, lon_e7 = self._lat_lon_e7(s)
+        speed_m_s = math.hypot(s.vx_m_s, s.vy_m_s)
+        cog_cdeg = (
+            round(math.degrees(math.atan2(s.vy_m_s, s.vx_m_s)) % 360.0 * 100.0) % 36000
+            if speed_m_s >= COG_MIN_M_S
+            else UINT16_MAX
+        )
+        vel_cm_s = min(UINT16_MAX - 1, round(speed_m_s * 100.0))
+        return mw.gps_raw_int(ms * 1000, mw.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7, round(amsl_m * 1000.0), GPS_EPH_CM, GPS_EPV_CM,
+                              vel_cm_s, cog_cdeg, GPS_SATELLITES)  # fmt: skip
+
+    def _vfr_hud(self, ms: int, s: VehicleState) -> MavMessage:
+        _, _, amsl_m = self._heights(s)
+        wn, we, wd = s.wind_ned_m_s
+        airspeed_m_s = math.sqrt((s.vx_m_s - wn) ** 2 + (s.vy_m_s - we) ** 2 + (-s.vz_up_m_s - wd) ** 2)
+        heading_deg = round(math.degrees(s.yaw_rad) % 360.0) % 360
+        throttle_pct = max(0, min(100, round(100.0 * s.thrust_n / self.controller.config.max_thrust_n)))
+        return mw.vfr_hud(airspeed_m_s, math.hypot(s.vx_m_s, s.vy_m_s), heading_deg, throttle_pct, amsl_m, s.vz_up_m_s)
+
+    def _battery_fields(self) -> tuple[int, int, int]:
+        """(voltage mV, current cA, remaining %) as SYS_STATUS and BATTERY_STATUS carry them."""
+        b = self.battery
+        return (
+            min(UINT16_MAX - 1, round(b.voltage_v * 1000.0)),
+            min(INT16_MAX, round(b.current_a * 100.0)),
+            round(b.remaining * 100.0),
+        )
+
     def _sys_status(self, ms: int, s: VehicleState) -> MavMessage:
-        unknown_mv, unknown_ca, unknown_pct = 0xFFFF, -1, -1  # no battery model
-        return mw.sys_status(SENSORS, SENSORS, SENSORS, 100, unknown_mv, unknown_ca, unknown_pct)
+        mv, ca, pct = self._battery_fields()
+        return mw.sys_status(SENSORS, SENSORS, SENSORS, 100, mv, ca, pct)
+
+    def _battery_status(self, ms: int, s: VehicleState) -> MavMessage:
+        b = self.battery
+        _, ca, pct = self._battery_fields()
+        cell_mv = min(UINT16_MAX - 1, round(b.cell_voltage_v * 1000.0))
+        cells = [cell_mv] * b.config.cells + [UINT16_MAX] * (10 - b.config.cells)  # 10 slots; more cells: the rest in none
+        cells = cells[:10]
+        left_s = b.time_remaining_s
+        time_remaining_s = min(2**31 - 1, round(left_s)) if math.isfinite(left_s) else 0  # 0: unknown
+        remaining = b.remaining
+        charge = (mw.MAV_BATTERY_CHARGE_STATE_CRITICAL if remaining <= BATTERY_CRITICAL
+                  else mw.MAV_BATTERY_CHARGE_STATE_LOW if remaining <= BATTERY_LOW else mw.MAV_BATTERY_CHARGE_STATE_OK)  # fmt: skip
+        return mw.battery_status(0, mw.MAV_BATTERY_FUNCTION_ALL, mw.MAV_BATTERY_TYPE_LIPO, INT16_MAX, cells, ca,
+                                 round(b.drawn_mah), round(b.energy_j / 100.0), pct, time_remaining_s, charge)  # fmt: skip
 
     def _extended_sys_state(self, ms: int, s: VehicleState) -> MavMessage:
         return mw.extended_sys_state(mw.MAV_VTOL_STATE_UNDEFINED, self._landed_state(s))

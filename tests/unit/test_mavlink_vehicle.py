@@ -152,9 +152,9 @@ class Rig:
             self.velocity(vz_down_m_s)
 
     def offboard(self) -> None:
-        """PX4 into OFFBOARD (after the setpoint stream it demands), ArduPilot into GUIDED."""
+        """PX4 into OFFBOARD (after a setpoint, as it demands), ArduPilot into GUIDED."""
         if self.ep.config.personality is PX4:
-            self.stream_setpoints(1.0, 5.0)
+            self.velocity(-0.5)
             assert self.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED
         else:
             assert self.set_mode(APM_GUIDED).result == mav.MAV_RESULT_ACCEPTED
@@ -224,7 +224,8 @@ def test_that_the_px4_heartbeat_shows_an_armed_quadrotor_in_hold_at_2_hz() -> No
     hb = beats[-1]
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
     assert hb.type == mav.MAV_TYPE_QUADROTOR and hb.autopilot == mav.MAV_AUTOPILOT_PX4
-    assert hb.base_mode == CUSTOM | mav.MAV_MODE_FLAG_SAFETY_ARMED
+    auto = mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
+    assert hb.base_mode == CUSTOM | auto | mav.MAV_MODE_FLAG_SAFETY_ARMED  # PX4's auto_mode_flags in Hold (AUTO_LOITER)
     assert hb.custom_mode == HOLD and px4_mode_parts(hb.custom_mode) == (4, 3)
     assert hb.system_status == mav.MAV_STATE_ACTIVE
     assert rig.ep.mode_name == "HOLD" and rig.ep.custom_mode == HOLD
@@ -334,22 +335,36 @@ def test_that_the_old_set_mode_message_changes_the_mode_and_is_acked() -> None:
 # -- offboard and setpoints ------------------------------------------------------------
 
 
-def test_that_px4_refuses_offboard_without_a_setpoint_stream() -> None:
+def test_that_px4_refuses_offboard_with_no_setpoint_or_only_one_older_than_com_of_loss_t() -> None:
     rig = Rig(PX4)
-    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
-    rig.stream_setpoints(0.6, 5.0)  # too short
-    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
-    rig.t += 5.0
-    rig.stream_setpoints(2.0, 1.0)  # too slow: every gap restarts the stream
+    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED  # none yet
+    rig.stream_setpoints(3.0, 5.0)  # a long stream, then silence
+    rig.t += 1.05  # the last one is older than COM_OF_LOSS_T (1 s)
     assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
     rig.t += 5.0
-    rig.stream_setpoints(1.0, 5.0)
-    rig.t += 0.8  # the stream has stopped
+    rig.velocity(math.nan)  # not a usable setpoint: no signal
     assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
     assert rig.ep.mode_name == "HOLD" and rig.fc.mode is Mode.HOLD
+    assert any(e.startswith("offboard rejected: no setpoint within COM_OF_LOSS_T (1 s)") for _, e in rig.ep.events)
 
 
-def test_that_px4_accepts_offboard_after_one_second_of_setpoints_at_5_hz() -> None:
+def test_that_px4_accepts_offboard_right_after_one_setpoint_as_mavsdks_example_starts_it() -> None:
+    rig = Rig(PX4)
+    rig.t = 3.0
+    rig.velocity(-0.4)  # one setpoint, then Offboard.start() at once
+    assert rig.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED
+    assert rig.ep.mode_name == "OFFBOARD"
+    late = Rig(PX4)
+    late.velocity(-0.4)
+    late.t += 0.95  # still within COM_OF_LOSS_T
+    assert late.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_ACCEPTED
+    short = Rig(PX4, params={"COM_OF_LOSS_T": 0.2})
+    short.velocity(-0.4)
+    short.t += 0.3  # COM_OF_LOSS_T is the window
+    assert short.set_mode(PX4_MAIN_OFFBOARD).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+
+
+def test_that_px4_entering_offboard_flies_the_latest_of_a_stream_of_setpoints() -> None:
     rig = Rig(PX4)
     rig.stream_setpoints(1.0, 5.0, vz_down_m_s=-0.4)
     assert rig.ep.setpoints_applied == 0 and rig.ep.setpoints_ignored == 6
@@ -954,10 +969,10 @@ def test_that_garbage_and_messages_for_another_system_are_ignored_without_raisin
     [
         ({"heartbeat_hz": 0.5}, "heartbeat_hz"),
         ({"system_id": 0}, "system_id"),
-        ({"telemetry_hz": {"VFR_HUD": 4.0}}, "telemetry_hz.VFR_HUD"),
+        ({"telemetry_hz": {"RAW_IMU": 4.0}}, "telemetry_hz.RAW_IMU"),
         ({"telemetry_hz": {"ATTITUDE": -1.0}}, "telemetry_hz.ATTITUDE"),
         ({"home_lat_deg": 91.0}, "home_lat_deg"),
-        ({"offboard_min_rate_hz": 0.0}, "offboard_min_rate_hz"),
+        ({"battery": {"cells": 4}}, "battery"),
         ({"personality": "inav"}, "personality"),
         ({"params": {"GUID_TIMEOUT": 2.0}}, "params.GUID_TIMEOUT"),  # an ArduPilot param on PX4
         ({"params": {"COM_OF_LOSS_T": math.nan}}, "params.COM_OF_LOSS_T"),
@@ -973,3 +988,100 @@ def test_that_a_partial_telemetry_config_keeps_the_other_default_rates() -> None
     assert cfg.personality is APM and cfg.telemetry_hz["ATTITUDE"] == 50.0 and cfg.telemetry_hz["SYS_STATUS"] == 1.0
     msgs = Rig(APM, telemetry_hz={"HOME_POSITION": 0.0}).run(10.0)
     assert of_type(msgs, "HOME_POSITION") == [] and len(of_type(msgs, "SYS_STATUS")) == 10
+
+
+# -- GPS, HUD, battery -----------------------------------------------------------------
+
+
+def test_that_gps_raw_int_is_a_3d_fix_where_global_position_int_says_with_the_ground_speed_and_course() -> None:
+    rig = Rig(PX4, state=make_state(x_m=50.0, y_m=-20.0, altitude_m=8.0, terrain_m=2.0), home_amsl_m=400.0)
+    rig.state = make_state(x_m=80.0, y_m=-10.0, altitude_m=9.5, terrain_m=2.5, vx_m_s=3.0, vy_m_s=-4.0, vz_up_m_s=0.5)
+    msgs = rig.run(1.0)
+    gps, gpi = of_type(msgs, "GPS_RAW_INT"), of_type(msgs, "GLOBAL_POSITION_INT")[-1]
+    assert len(gps) == 5  # 5 Hz
+    g = gps[-1]
+    assert g.fix_type == mav.GPS_FIX_TYPE_3D_FIX and g.satellites_visible >= 6 and 0 < g.eph < 200 and 0 < g.epv < 300
+    assert (g.lat, g.lon, g.alt) == (gpi.lat, gpi.lon, gpi.alt) and g.alt == 407_500  # 7.5 m above home at 400 m
+    assert g.vel == 500  # |(3, -4)| m/s, in cm/s
+    assert g.cog == round((360.0 + math.degrees(math.atan2(-4.0, 3.0))) * 100)  # towards north-west: 306.87 deg
+    assert [m.time_usec for m in gps] == [10_000 + 200_000 * k for k in range(5)]  # us since boot, the personality's clock
+    rig.state = make_state(x_m=80.0, altitude_m=9.5, terrain_m=2.5)
+    assert of_type(rig.run(0.2), "GPS_RAW_INT")[-1].cog == 65535  # standing still: no course
+
+
+def test_that_vfr_hud_has_the_speeds_heading_throttle_altitude_and_climb() -> None:
+    fc_max_n = MulticopterConfig().max_thrust_n
+    rig = Rig(PX4, home_amsl_m=100.0)
+    rig.state = make_state(altitude_m=6.0, vx_m_s=3.0, vy_m_s=0.0, vz_up_m_s=-0.8, yaw_rad=math.radians(-90.0),
+                           wind_ned_m_s=(-2.0, 0.0, 0.0), thrust_n=0.6 * fc_max_n)  # fmt: skip
+    hud = of_type(rig.run(1.0), "VFR_HUD")
+    assert len(hud) == 4  # 4 Hz
+    h = hud[-1]
+    assert h.groundspeed == pytest.approx(3.0) and h.airspeed == pytest.approx(
+        math.hypot(5.0, 0.8), rel=1e-6
+    )  # into a 2 m/s headwind
+    assert h.heading == 270 and h.throttle == 60 and h.alt == pytest.approx(106.0) and h.climb == pytest.approx(-0.8)
+
+
+def test_that_the_battery_reads_a_full_4s_pack_sagging_under_thrust_and_draining_over_time() -> None:
+    rig = Rig(PX4)
+    hover = make_state(thrust_n=HOVER_N)
+    rig.state = hover
+    for _ in range(100):
+        rig.ep.actuate(hover, 0.01)
+    sys_status = of_type(rig.run(1.0), "SYS_STATUS")[-1]
+    assert 16_000 < sys_status.voltage_battery < 16_800  # a full 4S pack (16.8 V at rest) in a hover: ~16.5 V
+    assert 500 < sys_status.current_battery < 1200  # 5-12 A: ~120 W at ~16.5 V
+    assert sys_status.battery_remaining == 100
+    assert sys_status.onboard_control_sensors_health & mav.MAV_SYS_STATUS_SENSOR_BATTERY
+    hover_mv = sys_status.voltage_battery
+    climb = make_state(thrust_n=2 * HOVER_N)  # twice the weight: 2.8x the power
+    rig.ep.actuate(climb, 0.01)
+    [_, climbing] = rig.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, 1, 0, 0, 0, 0, 0, 0))
+    assert climbing.get_type() == "SYS_STATUS"
+    assert climbing.voltage_battery < hover_mv - 300 and climbing.current_battery > 2.5 * sys_status.current_battery
+    for _ in range(600):  # 10 minutes of hover
+        rig.ep.actuate(hover, 1.0)
+    rig.t += 600.0
+    [_, drained] = rig.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, 147, 0, 0, 0, 0, 0, 0))
+    assert drained.get_type() == "BATTERY_STATUS" and drained.type == mav.MAV_BATTERY_TYPE_LIPO
+    cells = [v for v in drained.voltages if v != 65535]
+    assert len(cells) == 4 and 3700 < cells[0] < 3950 and cells == [cells[0]] * 4  # 40 % gone: ~3.85 V a cell, sagging
+    assert 1150 < drained.current_consumed < 1450  # mAh: 600 s x ~123 W / 15.5-16.5 V
+    assert drained.battery_remaining == pytest.approx(100 * (1 - drained.current_consumed / 3000), abs=1)
+    assert drained.energy_consumed > 600  # hJ: 10 min at ~120 W is 72 kJ
+    assert 300 < drained.time_remaining < 900 and drained.charge_state == mav.MAV_BATTERY_CHARGE_STATE_OK
+    assert drained.current_battery == pytest.approx(100 * rig.ep.battery.current_a, abs=1)
+
+
+def test_that_the_new_streams_follow_set_message_interval_and_answer_request_message() -> None:
+    rig = Rig(APM)
+    for msg_id, name in ((24, "GPS_RAW_INT"), (74, "VFR_HUD"), (147, "BATTERY_STATUS")):
+        assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 100_000).result == mav.MAV_RESULT_ACCEPTED
+        assert len(of_type(rig.run(2.0), name)) == 20, name
+        assert rig.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1).result == mav.MAV_RESULT_ACCEPTED
+        assert of_type(rig.run(2.0), name) == [], name
+        replies = rig.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, msg_id, 0, 0, 0, 0, 0, 0))
+        assert [r.get_type() for r in replies] == ["COMMAND_ACK", name]
+
+
+def test_that_ardupilot_accepts_stabilize_with_no_rc_and_idles_the_motors_so_a_flying_copter_falls() -> None:
+    rig = Rig(APM)
+    assert rig.set_mode(0).result == mav.MAV_RESULT_ACCEPTED  # STABILIZE
+    hb = of_type(rig.run(1.0), "HEARTBEAT")[-1]
+    assert hb.custom_mode == 0 and rig.ep.mode_name == "STABILIZE"
+    assert hb.base_mode & mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED and not hb.base_mode & mav.MAV_MODE_FLAG_GUIDED_ENABLED
+    assert rig.ep.actuate(rig.state, 0.01) == NO_THRUST  # no sticks: throttle 0
+    assert any("STABILIZE with no RC: throttle 0" in e for _, e in rig.ep.events)
+    rig.velocity(-1.0, VELOCITY_MASK_APM)
+    assert rig.ep.setpoints_ignored == 1  # not GUIDED
+    assert rig.set_mode(APM_GUIDED).result == mav.MAV_RESULT_ACCEPTED  # and back: the controller flies again
+    act, _ = rig.flown()
+    assert act.thrust_n > 0.5 * HOVER_N
+    ground = ground_rig(APM)
+    assert ground.set_mode(0).result == mav.MAV_RESULT_ACCEPTED  # disarmed on the ground
+    assert ground.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == mav.MAV_RESULT_ACCEPTED
+    assert ground.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0).result == mav.MAV_RESULT_DENIED  # no takeoff
+    ground.run(11.0, fly=True)
+    assert ground.state.ground_contact and not ground.ep.armed  # idle on the ground, then DISARM_DELAY disarms it
+    assert Rig(PX4).set_mode(7).result == mav.MAV_RESULT_TEMPORARILY_REJECTED  # PX4 STABILIZED: no manual control here
