@@ -233,6 +233,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
         cruise_m_s=args.cruise_m_s,
         course_deg=args.course_deg,
         derotation=False if args.no_derotation else None,
+        optical_flow=args.optical_flow,
+        optical_flow_rate_hz=args.optical_flow_rate,
     )
     result = fly.run(opts)
     return 0 if result.summary["link_state"] in ("done",) else 1
@@ -382,6 +384,10 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--course-deg", type=_course, default=None, metavar="D|auto",
                     help="course over the ground, degrees from north, or auto: the heading when the companion takes over")  # fmt: skip
     fl.add_argument("--no-derotation", action="store_true", help="do not remove the vehicle's rotation from the estimate")
+    fl.add_argument("--optical-flow", choices=("px4", "ardupilot", "off"), default=None,
+                    help="also be the autopilot's optical-flow sensor: OPTICAL_FLOW_RAD (px4) or OPTICAL_FLOW (ardupilot) (default: the config's companion.optical_flow)")  # fmt: skip
+    fl.add_argument("--optical-flow-rate", type=_number(0, 1000, "Hz"), default=None, metavar="HZ",
+                    help="flow messages per second (default: the config's companion.optical_flow_rate_hz; null there: one per frame)")  # fmt: skip
     fl.set_defaults(func=cmd_fly)
 
     r = sub.add_parser("replay", help="the model and controller over a recorded flight (MCAP), a video or a folder of images")

@@ -18,18 +18,20 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from avdm_common.camera import BODY, CameraGeometry
 from avdm_common.configio import require
 from avdm_common.errors import ConfigError, FrameError
+from avdm_common.flowmsgs import FlowMessage, to_msg
 from avdm_common.setpoints import Setpoint, VelocityNedSetpoint
 from avdm_uav.confidence import ConfidenceConfig, Texture, TextureConfidence
 from avdm_uav.control import Command, ControllerConfig, TerrainFollower, level_command
 from avdm_uav.derotation import Derotator
 from avdm_uav.detectors import Detector, get_detector
+from avdm_uav.flowsensor import FlowOutput, FlowSensor, flow_output
 from avdm_uav.frameclock import FrameClock, Stamp
 from avdm_uav.guidance import CruiseConfig, Guidance, SteadyConfig, SteadyFlight
 from avdm_uav.link.flight import FlightLink
@@ -50,6 +52,8 @@ class CompanionConfig:
     cruise_steps: tuple[tuple[float, float], ...] = ()  # [[seconds after take-over, speed m/s], ...]: a speed programme
     takeoff_height_m: float = 0.75  # a vehicle taken over on the ground climbs this high, hovers, then cruises
     takeoff_climb_m_s: float = 0.5  # ... at this rate
+    optical_flow: Any = FlowOutput.OFF  # (a FlowOutput; Any as YAML reads a bare off as false) px4 (OPTICAL_FLOW_RAD) | ardupilot (OPTICAL_FLOW) | off: the companion as the EKF's flow sensor
+    optical_flow_rate_hz: float | None = None  # flow messages per second (null: one per frame)
 
     def __post_init__(self) -> None:
         require(self.roi_rows is None or self.roi_rows >= 8, "roi_rows", "must be >= 8 (or null for all rows)")
@@ -78,6 +82,10 @@ class CompanionConfig:
         require(math.isfinite(self.takeoff_climb_m_s) and 0.1 <= self.takeoff_climb_m_s <= 3.0, "takeoff_climb_m_s",
                 f"must be in [0.1, 3] m/s, got {self.takeoff_climb_m_s}")  # fmt: skip
         object.__setattr__(self, "cruise_steps", steps)
+        object.__setattr__(self, "optical_flow", flow_output(self.optical_flow))
+        r = self.optical_flow_rate_hz
+        ok = r is None or (isinstance(r, int | float) and not isinstance(r, bool) and math.isfinite(r) and 0 < r <= 1000)
+        require(ok, "optical_flow_rate_hz", f"must be in (0, 1000] Hz or null (one message per frame), got {r!r}")
 
     @property
     def cruise(self) -> CruiseConfig:
@@ -138,8 +146,11 @@ class Companion:
     """Frames in, commands out: the crop, the detector, rotation compensation and the controller."""
 
     def __init__(self, detector: Detector, follower: TerrainFollower, crop: CentreCrop | None = None,
-                 derotator: Derotator | None = None, confidence: TextureConfidence | None = None) -> None:  # fmt: skip
+                 derotator: Derotator | None = None, confidence: TextureConfidence | None = None,
+                 flow: FlowSensor | None = None) -> None:  # fmt: skip
         self.detector = detector
+        self.flow = flow  # the autopilot's optical-flow sensor (optical_flow: px4 | ardupilot), or None
+        self.flow_out: list[FlowMessage] = []  # the flow messages the last frame made, for the link
         self.follower = follower
         self.crop = crop
         self.derotator = derotator
@@ -194,7 +205,12 @@ class Companion:
         crop = CentreCrop(camera.shape, roi, NadirRows(camera).offset_rows(0.0))
         conf = confidence if confidence is not None else ConfidenceConfig()
         texture = TextureConfidence(conf, camera.pixel_pitch_deg) if conf.enabled else None
-        return cls(detector, TerrainFollower(controller), crop, derotator, texture)
+        flow = None
+        if telemetry is not None and companion.optical_flow is not FlowOutput.OFF:
+            frame_s = 1.0 / camera.frame_rate_hz
+            flow = FlowSensor(companion.optical_flow, telemetry, camera.mount, model.window_s + frame_s, frame_s,
+                              camera.pixel_pitch_deg, companion.optical_flow_rate_hz, companion.camera_latency_s)  # fmt: skip
+        return cls(detector, TerrainFollower(controller), crop, derotator, texture, flow)
 
     def on_frame(self, frame: np.ndarray, t_s: float, steady: bool = True) -> tuple[Estimate, Command]:
         """A frame taken at ``t_s`` (the vehicle's clock); ``steady``: the flight is steady
@@ -217,6 +233,8 @@ class Companion:
                 est = dataclasses.replace(est, confidence=own * tex.level)
         if self.crop is not None and self.crop.row_offset:
             est = dataclasses.replace(est, roi_row_offset=self.crop.row_offset)
+        if self.flow is not None:
+            self.flow_out = self.flow.on_frame(est, t_vehicle_s)
         return est, self.follower.update(est, t_s, steady)
 
 
@@ -407,6 +425,9 @@ class OffboardPilot:
         if steady:
             self._follow_nadir(t_s)
         est, cmd = self.companion.on_frame(frame, t_s, steady)
+        for m in self.companion.flow_out:  # the optical flow, whether the vehicle is ours or not
+            link.send_sensor(to_msg(m), now_s)
+        self.companion.flow_out = []
         sup = self.supervisor
         if active and self.takeoff is not None:
             to = self.takeoff

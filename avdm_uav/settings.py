@@ -70,6 +70,12 @@ class CompanionSettings:
             f"must be at most {MAX_FRAME_RATE_HZ:g} Hz, got {cam.frame_rate_hz:g}",
         )
         self.companion.roi_shape(self.camera.rows, self.camera.cols)
+        require(
+            self.companion.optical_flow == "off" or cam.tilt_deg == 0.0,
+            "companion.optical_flow",
+            f"needs a camera looking straight down (camera.tilt_deg 0, got {cam.tilt_deg:g}): PX4 and ArduPilot "
+            "take the flow sensor's axes as the body's",
+        )
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,8 @@ companion:
   cruise_steps: []          # a speed programme: [[seconds after take-over, speed m/s], ...]
   takeoff_height_m: 0.75    # taken over on the ground (fly --arm): climb this high, hover until steady, then cruise
   takeoff_climb_m_s: 0.5    # ... at this rate
+  optical_flow: off         # px4 | ardupilot | off: also act as the autopilot's optical-flow sensor (docs/FLOW-SENSOR.md)
+  optical_flow_rate_hz: null  # flow messages per second (null: one per frame)
 
 confidence:                 # is there texture to fly by? (docs/SAFETY.md): else the estimate is invalid
   enabled: true

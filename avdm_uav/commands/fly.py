@@ -64,6 +64,8 @@ class FlyOptions:
     cruise_m_s: float | None = None  # default: the config's companion.cruise_m_s
     course_deg: float | str | None = None  # degrees, "auto" (the heading at take-over), or None: the config's
     derotation: bool | None = None  # default: the config's companion.derotation
+    optical_flow: str | None = None  # px4 | ardupilot | off (default: the config's companion.optical_flow)
+    optical_flow_rate_hz: float | None = None  # default: the config's companion.optical_flow_rate_hz
 
 
 @dataclass
@@ -101,12 +103,19 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         changes["course_deg"] = None if opts.course_deg == "auto" else float(opts.course_deg)
     if opts.derotation is not None:
         changes["derotation"] = opts.derotation
+    if opts.optical_flow is not None:
+        changes["optical_flow"] = opts.optical_flow
+    if opts.optical_flow_rate_hz is not None:
+        changes["optical_flow_rate_hz"] = opts.optical_flow_rate_hz
     if changes:
         try:
             companion_cfg = dataclasses.replace(companion_cfg, **changes)
         except ConfigError as exc:
             raise ConfigError(f"fly: {exc}") from None
-        settings = dataclasses.replace(settings, companion=companion_cfg)
+        try:
+            settings = dataclasses.replace(settings, companion=companion_cfg)
+        except ConfigError as exc:  # optical flow with a tilted camera
+            raise ConfigError(f"fly: {exc}") from None
         loaded = dataclasses.replace(loaded, settings=settings)
     law = controller.law
     rate = min(opts.rate_hz or loaded.setpoint_rate_hz, settings.camera.frame_rate_hz)
@@ -183,6 +192,7 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "latency_p99_ms": 1000 * float(np.percentile(lat, 99)) if lat else math.nan,
         "telemetry_received": inbox.counts,
         "derotation_missing_rates": companion.derotator.missing if companion.derotator is not None else None,
+        "optical_flow": flow_summary(companion),
         "events": [f"{t:.2f}s {e}" for t, e in link.events],
         "wall_s": round(clock.now_s(), 3),
         "discovered_after_s": link.discovered_after_s,
@@ -201,6 +211,14 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         except OSError as exc:  # the flight is over and handed back; say what could not be kept
             print(f"fly: could not write {out / name}: {exc.strerror or exc}", file=sys.stderr)
     return FlyResult(summary, trace)
+
+
+def flow_summary(companion: Companion) -> dict[str, Any] | None:
+    """What the companion sent as the autopilot's optical-flow sensor (None: it was not one)."""
+    f = companion.flow
+    if f is None:
+        return None
+    return {"output": str(f.output), "messages": f.sent, "with_quality": f.sent_valid}
 
 
 def warm_up(companion: Companion, camera: CameraGeometry) -> None:

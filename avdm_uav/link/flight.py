@@ -80,6 +80,10 @@ class FlightLink(Protocol):
 
     def service(self, now_s: float) -> None: ...
     def set_setpoint(self, setpoint: Setpoint) -> None: ...
+    def send_sensor(self, msg: Any, now_s: float) -> None:
+        """A sensor message for the autopilot (the companion's optical flow), sent at once or
+        with the next ``service``; dropped and counted where the link cannot carry it."""
+
     def leave(self, now_s: float, land: bool = False) -> None:
         """Hand the vehicle back: Hold / Loiter, or with ``land`` LAND."""
 
@@ -150,6 +154,9 @@ class MavlinkFlightLink:
 
     def set_setpoint(self, setpoint: Setpoint) -> None:
         self.session.set_setpoint(setpoint)
+
+    def send_sensor(self, msg: Any, now_s: float) -> None:
+        self.session.send_sensor(msg)  # out with the next service (the session's tick)
 
     def leave(self, now_s: float, land: bool = False) -> None:
         self.session.leave(now_s, land=land)

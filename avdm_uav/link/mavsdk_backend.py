@@ -131,6 +131,7 @@ class _RawUdp:
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.vehicle_system_id = vehicle_system_id
         self._wire = Wire(255, 190)  # parse only (the vehicle's heartbeats; what it said, for the flight log)
+        self._out = Wire(255, 191)  # our own messages (the optical flow): MAV_COMP_ID_ONBOARD_COMPUTER, its own sequence
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.peer: tuple[str, int] | None = None  # where we send (udpout: the URL's address)
         self.vehicle: tuple[str, int] | None = None  # whom we hear
@@ -200,6 +201,20 @@ class _RawUdp:
         self.datagrams_out += 1
         if self.tlog is not None:
             self.tlog.write_stream(data)
+
+    def send_message(self, msg: MavMessage) -> bool:
+        """One message of our own (the optical flow) to the vehicle, beside MAVSDK's packets, in
+        the tlog too; False when there is nobody to send to yet."""
+        if self.peer is None:
+            return False
+        data = self._out.pack(msg)
+        try:
+            self.sock.sendto(data, self.peer)
+        except OSError:
+            return False
+        if self.tlog is not None:
+            self.tlog.write_stream(data)
+        return True
 
     def _accept(self, data: bytes, addr: tuple[str, int]) -> list[MavMessage] | None:
         """The datagram's messages if it is the vehicle's (adopting it by its first heartbeat), else None."""
@@ -326,12 +341,14 @@ class MavsdkLink:
         self._connected = True  # MAVSDK's is_connected (TCP, serial)
         self._link_losses = 0
         self._raw_counts: dict[str, int] = {}  # the raw transport's, kept when it closes
+        self.sensor_messages_sent = 0
+        self._sensor_dropped = 0
 
     @property
     def counters(self) -> dict[str, int]:
         """The raw UDP transport's (foreign datagrams and heartbeats, garbage, setpoints held
         back) and ``other_systems``: systems MAVSDK discovered besides the vehicle."""
-        out = {"link_losses": self._link_losses, **self._raw_counts}
+        out = {"link_losses": self._link_losses, "sensor_messages_dropped": self._sensor_dropped, **self._raw_counts}
         if self._raw is not None:
             out.update(self._raw.counters)
         m = self._mavsdk
@@ -533,6 +550,16 @@ class MavsdkLink:
         elif self._seen_offboard or now_s - self.activated_at_s > 2.0:  # telemetry may lag the start
             self.reason = f"the vehicle left OFFBOARD (now {mode})"
             self.state = State.FAILED
+
+    def send_sensor(self, msg: MavMessage, now_s: float) -> None:
+        """A sensor message (the optical flow) through the raw UDP transport, beside MAVSDK's own
+        packets. MAVSDK's own transports (TCP, serial) hand us no way to put a packet on the
+        wire, so there the message is dropped and counted (``sensor_messages_dropped``)."""
+        raw = self._raw
+        if raw is None or raw.system_id is None or not raw.send_message(msg):
+            self._sensor_dropped += 1
+            return
+        self.sensor_messages_sent += 1
 
     def leave(self, now_s: float, land: bool = False) -> None:
         """Hold (``Offboard.stop``: MAVSDK asks PX4 for Hold, ArduPilot for BRAKE) or with

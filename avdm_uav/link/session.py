@@ -31,7 +31,10 @@ UDP in real time (``avdm-uav fly``) and over an in-memory link in the lockstep S
   out of OFFBOARD / GUIDED; with ``leave(land=True)`` LAND (PX4 AUTO.LAND / ArduPilot LAND)
   until the heartbeat shows LAND.
 
-``tick`` sends the heartbeat and, from STREAMING to ACTIVE, the setpoint when due, then runs
+``send_sensor`` queues a sensor message (the companion as an optical-flow sensor) for the
+next tick, in any state once the vehicle is adopted.
+
+``tick`` sends the heartbeat, the queued sensor messages and, from STREAMING to ACTIVE, the setpoint when due, then runs
 the state's own step (``_tick_wait_heartbeat`` ... ``_tick_leaving``, each saying what it
 sends and when it moves on). A command becomes a setpoint through ``setpoint_for``, which the
 MAVSDK backend uses too, and goes on the wire through ``avdm_common.setpoints.to_msg``.
@@ -117,6 +120,7 @@ MAX_ACKS = 256  # the latest COMMAND_ACKs kept (the session reads the last few)
 MAX_TEXTS = 256  # the latest STATUSTEXTs kept
 MAX_EVENTS = 1000  # the latest events kept (a flapping link must not grow them without bound)
 MAX_PARAMS = 256  # distinct parameter names kept (the session reads one: GUID_OPTIONS)
+MAX_SENSOR_QUEUE = 64  # sensor messages waiting for the next tick (a flow message per frame: a few at most)
 
 
 @dataclass
@@ -182,7 +186,10 @@ class OffboardSession:
         self.activated_at_s = math.nan
         self.events: collections.deque[tuple[float, str]] = collections.deque(maxlen=MAX_EVENTS)
         self._land = False
+        self._sensor_out: collections.deque[MavMessage] = collections.deque()
+        self.sensor_messages_sent = 0
         self.counters: dict[str, int] = {
+            "sensor_messages_dropped": 0,  # sensor messages (optical flow) with no vehicle to send to, or over the queue
             "foreign_heartbeats": 0,  # HEARTBEATs from other system ids than the vehicle's
             "foreign_messages": 0,  # other messages from other system ids
             "acks_for_others": 0,  # the vehicle's COMMAND_ACKs addressed to another system
@@ -206,6 +213,21 @@ class OffboardSession:
     def set_command(self, command: Command) -> None:
         """A controller command with no cruise around it (``setpoint_for``): for tests and tools."""
         self.setpoint = setpoint_for(command)
+
+    def send_sensor(self, msg: MavMessage) -> None:
+        """A sensor message for the autopilot (the companion's OPTICAL_FLOW_RAD / OPTICAL_FLOW):
+        it goes out with the next ``tick`` once a vehicle is adopted, in every state but DONE and
+        FAILED (a measurement commands nothing, so it also goes out while streaming has not begun
+        or the link is lost); before that, or beyond ``MAX_SENSOR_QUEUE`` waiting, it is dropped
+        and counted."""
+        if (
+            self.vehicle.autopilot is None
+            or self.state in (State.DONE, State.FAILED)
+            or len(self._sensor_out) >= MAX_SENSOR_QUEUE
+        ):
+            self.counters["sensor_messages_dropped"] += 1
+            return
+        self._sensor_out.append(msg)
 
     def leave(self, now_s: float, land: bool = False) -> None:
         """Hand control back: Hold (PX4) / Loiter (ArduPilot), or with ``land`` LAND (PX4
@@ -272,6 +294,10 @@ class OffboardSession:
         the state's step sends. A step that moves on hands over to the next state's step in the
         same tick for the states in ``_STEP_ON_ENTRY``."""
         out = self._heartbeat_due(now_s)
+        if self._sensor_out:
+            self.sensor_messages_sent += len(self._sensor_out)
+            out.extend(self._sensor_out)
+            self._sensor_out.clear()
         self._check_link(now_s)
         state = self.state
         if state in _STREAMING:
