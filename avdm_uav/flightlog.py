@@ -19,9 +19,17 @@ back as ``FlightLog.recording``). Topics:
                        omega_deg_s, omega_set_deg_s, error_deg_s, reason, sent
     /avdm/event        avdm_uav.Event     t_s, text
     /mavlink/<NAME>    mavlink.<NAME>     the message's fields, one topic per message type
+    /vehicle/fix       foxglove.LocationFix   from each GLOBAL_POSITION_INT (``flighttrack``)
+    /vehicle/pose      foxglove.PoseInFrame   from each LOCAL_POSITION_NED with the latest ATTITUDE,
+                                          ENU / FLU in the frame "local_enu"
+
+The track's two channels are made here, in the recorder, from the MAVLink messages it is given
+(so nothing in the flight changes) and registered with their first message: a flight without
+those messages has none. Foxglove's own schemas (RawImage, LocationFix, PoseInFrame) are derived
+from Foxglove's protobuf definitions (``foxglove_schemas.foxglove_schema``).
 
 Every schema is one Foxglove's JSON Schema parser accepts (see ``foxglove_schemas``): objects
-with properties of one type each, never null. So a field whose value is NaN, inf or None is
+with properties of one type each, never null; ``required`` lists what every message has. So a field whose value is NaN, inf or None is
 left out of its message (format 2; format 1 wrote null), and ``read_flight`` gives every
 property of the channel's schema that a message lacks as None, for logs of either format.
 Other floats round-trip exactly (``json`` writes ``repr``). The estimate and command fields
@@ -78,7 +86,10 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 from avdm_common.errors import AVDMError, ConfigError, check_mono8
 from avdm_common.logguard import write_error
 from avdm_uav import __version__
+from avdm_uav.flighttrack import location_fix, pose_in_frame, stamp
 from avdm_uav.foxglove_schemas import (
+    LOCATION_FIX,
+    POSE_IN_FRAME,
     RAW_IMAGE,
     Field,
     JsonSchema,
@@ -88,6 +99,7 @@ from avdm_uav.foxglove_schemas import (
     json_object,
     object_schema,
     values_reader,
+    with_properties,
     without_nulls,
 )
 from avdm_uav.jsonsafe import finite_or_none, json_safe
@@ -100,8 +112,11 @@ __all__ = [
     "COMMAND_TOPIC",
     "ESTIMATE_TOPIC",
     "EVENT_TOPIC",
+    "FIX_TOPIC",
     "FRAME_TOPIC",
     "MAVLINK_TOPIC_PREFIX",
+    "POSE_TOPIC",
+    "TRACK_TOPICS",
     "FlightLog",
     "FlightLogError",
     "FlightRecorder",
@@ -114,11 +129,14 @@ ESTIMATE_TOPIC = "/avdm/estimate"
 COMMAND_TOPIC = "/avdm/command"
 EVENT_TOPIC = "/avdm/event"
 MAVLINK_TOPIC_PREFIX = "/mavlink/"
+FIX_TOPIC = "/vehicle/fix"  # foxglove.LocationFix from GLOBAL_POSITION_INT (Foxglove's Map panel)
+POSE_TOPIC = "/vehicle/pose"  # foxglove.PoseInFrame from LOCAL_POSITION_NED and ATTITUDE (the 3D panel)
+TRACK_TOPICS = (FIX_TOPIC, POSE_TOPIC)  # made by the recorder from the telemetry, not offered by the flight
 
 METADATA_NAME = "avdm-uav"
 RECORDING_METADATA_NAME = "avdm-uav.recording"  # written at close: what the recording capped or lost
 RECORDER = "avdm-uav"
-FORMAT_VERSION = 2  # 1 wrote null where 2 leaves the field out; read_flight reads both
+FORMAT_VERSION = 3  # 1 wrote null where 2 leaves the field out; 3 adds the track (TRACK_TOPICS); read_flight reads all
 CHUNK_SIZE = 256 * 1024  # bytes of uncompressed records per chunk
 FRAME_ID = "camera"
 _RESERVED_KEYS = ("format_version", "recorder")
@@ -135,46 +153,51 @@ class FlightLogError(AVDMError, OSError):
 # One table per channel: its schema and the values written both come from it. Estimate and
 # command fields are read from the model's Estimate and the controller's Command by name, so
 # logging a new attribute is one line here.
-_SEQ = Field("seq", Kind.INTEGER, "the frame's sequence number")
+_SEQ = Field("seq", Kind.INTEGER, "the frame's sequence number", required=True)
 _T_S = Field("t_s", Kind.NUMBER, "the frame's own time, s")
 ESTIMATE_FIELDS = (  # attributes of avdm_uav.model.Estimate
     Field("omega_deg_s", Kind.NUMBER, "angular velocity of the image motion, deg/s (absent when not valid)"),
-    Field("valid", Kind.BOOLEAN, "the estimate is valid"),
+    Field("valid", Kind.BOOLEAN, "the estimate is valid", required=True),
     Field("reason", Kind.STRING, "why it is not valid (absent when valid)"),
     Field("contrast", Kind.NUMBER, "texture contrast over the model's window (absent where undefined)"),
     Field("period_deg", Kind.NUMBER, "texture period over the model's window, deg (absent where undefined)"),
     Field("response", Kind.NUMBER, "motion response over the model's window (absent where undefined)"),
-    Field("frame_index", Kind.INTEGER, "the model's frame count"),
+    Field("frame_index", Kind.INTEGER, "the model's frame count", required=True),
     Field("rotation_deg_s", Kind.NUMBER, "the vehicle's rotation removed from omega, deg/s (absent: none was)"),
     Field("roi_row_offset", Kind.INTEGER, "rows the region of interest was moved from the image centre to the nadir"),
     Field("confidence", Kind.NUMBER, "how sure the estimate is, [0, 1]: 0 when invalid (absent: not measured)"),
 )
 COMMAND_FIELDS = (  # attributes of avdm_uav.control.Command
-    Field("law", Kind.STRING, "control law: climb-rate or thrust"),
+    Field("law", Kind.STRING, "control law: climb-rate or thrust", required=True),
     Field("climb_rate_m_s", Kind.NUMBER, "climb-rate setpoint, up positive, m/s (absent under the thrust law)"),
     Field("thrust_norm", Kind.NUMBER, "normalised collective thrust (absent under the climb-rate law)"),
-    Field("phase", Kind.STRING, "the controller's phase"),
+    Field("phase", Kind.STRING, "the controller's phase", required=True),
     Field("omega_deg_s", Kind.NUMBER, "the (smoothed) estimate the command came from, deg/s (absent if none)"),
     Field("omega_set_deg_s", Kind.NUMBER, "the angular velocity held, deg/s (absent until calibrated)"),
     Field("error_deg_s", Kind.NUMBER, "omega - omega_set, deg/s (absent when not following)"),
     Field("reason", Kind.STRING, "why the estimate was invalid, when holding or level"),
 )
-_SENT = Field("sent", Kind.BOOLEAN, "it went out to the autopilot as a setpoint")
+_SENT = Field("sent", Kind.BOOLEAN, "it went out to the autopilot as a setpoint", required=True)
 _ACTIVE = Field("active", Kind.BOOLEAN, "the vehicle was the companion's (OFFBOARD / GUIDED): the controller's command; "
-                "false: the neutral setpoint streamed before")  # fmt: skip
-_STEADY = Field("steady", Kind.BOOLEAN, "the flight was steady enough to calibrate on (at the cruise, not rotating)")
+                "false: the neutral setpoint streamed before", required=True)  # fmt: skip
+_STEADY = Field("steady", Kind.BOOLEAN, "the flight was steady enough to calibrate on (at the cruise, not rotating)",
+                required=True)  # fmt: skip
 _ESTIMATE_MESSAGE = (_SEQ, _T_S, *ESTIMATE_FIELDS)
 _COMMAND_MESSAGE = (_SEQ, _T_S, *COMMAND_FIELDS, _SENT, _ACTIVE, _STEADY)
-_EVENT_MESSAGE = (Field("t_s", Kind.NUMBER, "the flight's time, s"), Field("text", Kind.STRING, "what happened"))
+_EVENT_MESSAGE = (Field("t_s", Kind.NUMBER, "the flight's time, s"), Field("text", Kind.STRING, "what happened", required=True))
 _FRAME_EXTRA = {  # ours, beside Foxglove's RawImage ("timestamp" is the message's log time)
     "seq": _SEQ.property() | {"description": "avdm-uav: the frame's sequence number"},
     "t_s": _T_S.property() | {"description": "avdm-uav: the frame's own time, s (absent if not finite)"},
 }
 _SCHEMAS: dict[str, tuple[str, JsonSchema]] = {  # topic -> (schema name, JSON schema)
-    FRAME_TOPIC: ("foxglove.RawImage", object_schema("foxglove.RawImage", "A raw image", {**RAW_IMAGE, **_FRAME_EXTRA})),
+    FRAME_TOPIC: ("foxglove.RawImage", with_properties(RAW_IMAGE, _FRAME_EXTRA, "A raw image: the frame as the model saw it")),
     ESTIMATE_TOPIC: ("avdm_uav.Estimate", fields_schema("avdm_uav.Estimate", "One frame's AVDM estimate", _ESTIMATE_MESSAGE)),
     COMMAND_TOPIC: ("avdm_uav.Command", fields_schema("avdm_uav.Command", "A vertical command", _COMMAND_MESSAGE)),
     EVENT_TOPIC: ("avdm_uav.Event", fields_schema("avdm_uav.Event", "Something that happened", _EVENT_MESSAGE)),
+}
+_TRACK_SCHEMAS: dict[str, tuple[str, JsonSchema]] = {  # registered with their first message (a flight without GPS has none)
+    FIX_TOPIC: ("foxglove.LocationFix", LOCATION_FIX | {"description": "The vehicle's position from GLOBAL_POSITION_INT"}),
+    POSE_TOPIC: ("foxglove.PoseInFrame", POSE_IN_FRAME | {"description": "The vehicle's pose (body FLU) in local_enu"}),
 }
 
 
@@ -325,6 +348,7 @@ class FlightRecorder:
         self._lock = threading.Lock()
         self._channels: dict[str, int] = {}
         self._mavlink_properties: dict[str, dict[str, JsonSchema]] = {}  # by message name, until registered
+        self._attitude: dict[str, Any] | None = None  # the latest ATTITUDE's fields, for the pose
         self._dirty = False
         self._closed = False
         self._durable_pos = 0  # the file's size when ``durable`` was taken
@@ -358,7 +382,7 @@ class FlightRecorder:
         if self._writer is None:
             return  # not recording: skip the encoding
         rows, cols = frame.shape
-        head = {"timestamp": {"sec": log_time // 1_000_000_000, "nsec": log_time % 1_000_000_000}, "frame_id": FRAME_ID,
+        head = {"timestamp": stamp(log_time), "frame_id": FRAME_ID,
                 "width": cols, "height": rows, "encoding": "mono8", "step": cols, "seq": int(seq)}  # fmt: skip
         if (t := finite_or_none(t_s)) is not None:
             head["t_s"] = t
@@ -396,7 +420,19 @@ class FlightRecorder:
         if self._writer is not None and topic not in self._channels:
             with self._lock:
                 self._mavlink_properties.setdefault(name, dict(properties or infer_properties(fields)))
-        self._write(topic, self._log_time(log_time_ns), without_nulls(json_safe(fields)))
+        log_time = self._log_time(log_time_ns)
+        self._write(topic, log_time, without_nulls(json_safe(fields)))
+        self._track(name, fields, log_time)
+
+    def _track(self, name: str, fields: Mapping[str, Any], log_time: int) -> None:
+        """The vehicle's track (``flighttrack``) from the telemetry: a fix for each
+        GLOBAL_POSITION_INT, a pose for each LOCAL_POSITION_NED once an ATTITUDE is known."""
+        if name == "ATTITUDE":
+            self._attitude = dict(fields)
+        elif name == "GLOBAL_POSITION_INT" and (fix := location_fix(fields, log_time)) is not None:
+            self._write(FIX_TOPIC, log_time, fix)
+        elif name == "LOCAL_POSITION_NED" and (pose := pose_in_frame(fields, self._attitude, log_time)) is not None:
+            self._write(POSE_TOPIC, log_time, pose)
 
     # -- writing -----------------------------------------------------------------------
     def _log_time(self, log_time_ns: int | None) -> int:
@@ -435,11 +471,16 @@ class FlightRecorder:
             self.durable = dict(self.counts)
 
     def _register(self, topic: str) -> int:
-        assert self._writer is not None and topic.startswith(MAVLINK_TOPIC_PREFIX)
-        name = topic.removeprefix(MAVLINK_TOPIC_PREFIX)
-        schema = mavlink_schema(name, self._mavlink_properties.pop(name, {}))
+        assert self._writer is not None
+        if topic in _TRACK_SCHEMAS:
+            title, schema = _TRACK_SCHEMAS[topic]
+        else:
+            assert topic.startswith(MAVLINK_TOPIC_PREFIX)
+            name = topic.removeprefix(MAVLINK_TOPIC_PREFIX)
+            schema = mavlink_schema(name, self._mavlink_properties.pop(name, {}))
+            title = schema["title"]
         self._channels[topic] = self._writer.register_channel(
-            topic, "json", self._writer.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
+            topic, "json", self._writer.register_schema(title, "jsonschema", json.dumps(schema).encode())
         )
         return self._channels[topic]
 
@@ -541,6 +582,8 @@ class FlightLog:
     recovered: bool  # the file had no valid summary/footer and was read record by record
     problem: str | None  # what was wrong, when recovered
     recording: dict = field(default_factory=dict)  # the recorder's notes at close (what it capped), parsed
+    fixes: list[dict] = field(default_factory=list)  # FIX_TOPIC: foxglove.LocationFix (format 3; [] before, or without GPS)
+    poses: list[dict] = field(default_factory=list)  # POSE_TOPIC: foxglove.PoseInFrame (format 3)
 
 
 @dataclass
@@ -571,7 +614,7 @@ class _Collector:
     def add_message(self, channel: Channel, message: Message) -> None:
         topic = channel.topic
         self.counts[topic] = self.counts.get(topic, 0) + 1
-        ours = topic in _SCHEMAS or topic.startswith(MAVLINK_TOPIC_PREFIX)
+        ours = topic in _SCHEMAS or topic in _TRACK_SCHEMAS or topic.startswith(MAVLINK_TOPIC_PREFIX)
         if not ours or channel.message_encoding != "json":
             return
         try:
@@ -598,7 +641,8 @@ class _Collector:
         mavlink = {t.removeprefix(MAVLINK_TOPIC_PREFIX): v for t, v in by_topic.items() if t.startswith(MAVLINK_TOPIC_PREFIX)}
         return FlightLog(self.path, config, self.attachments, by_topic.get(FRAME_TOPIC, []), by_topic.get(ESTIMATE_TOPIC, []),
                          by_topic.get(COMMAND_TOPIC, []), by_topic.get(EVENT_TOPIC, []), mavlink, self.counts,
-                         self.schemas, recovered, problem, _parsed(self.notes))  # fmt: skip
+                         self.schemas, recovered, problem, _parsed(self.notes), by_topic.get(FIX_TOPIC, []),
+                         by_topic.get(POSE_TOPIC, []))  # fmt: skip
 
 
 def _parsed(texts: Mapping[str, str]) -> dict[str, Any]:

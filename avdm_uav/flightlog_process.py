@@ -58,6 +58,7 @@ from avdm_common.errors import check_mono8
 from avdm_common.logguard import RateCap
 from avdm_uav.flightlog import (
     FRAME_TOPIC,
+    TRACK_TOPICS,
     FlightLogError,
     FlightRecorder,
     check_flush_interval_s,
@@ -333,7 +334,7 @@ class RecorderProcess:
             failed = self.error is not None or self.dropped > 0
             durable = self._durable
             if durable is not None:
-                msgs = sum(n for t, n in durable.items() if t != FRAME_TOPIC)
+                msgs = sum(n for t, n in durable.items() if t != FRAME_TOPIC and t not in TRACK_TOPICS)  # the track: made there
                 offered = 2 * self._offered["f"] + self._offered["m"] + self._offered["e"]
                 frames_lost: int | None = max(0, self._offered["f"] - durable.get(FRAME_TOPIC, 0))
                 msgs_lost: int | None = max(0, offered - msgs)

@@ -1,53 +1,71 @@
-"""JSON Schemas that Foxglove accepts, and JSON values without nulls that match them.
+"""JSON Schemas that Foxglove accepts, Foxglove's own ones derived from its definitions, and
+JSON values without nulls that match them.
 
-Foxglove Studio (and Lichtblick before its union-type release) turns a channel's
-``jsonschema`` into datatypes with ``parseJsonSchema`` (foxglove/studio,
-``packages/mcap-support/src/parseJsonSchema.ts``) and drops the channel if that throws. It
-accepts only:
+Foxglove Studio and Lichtblick turn a channel's ``jsonschema`` into datatypes with
+``parseJsonSchema`` (``packages/mcap-support/src/parseJsonSchema.ts`` of foxglove/studio and of
+lichtblick-suite/lichtblick) and drop the channel if that throws. It accepts only:
 
 - an object (``"type": "object"``) with ``properties``, at the top and for every nested object;
 - property types ``boolean``, ``string`` (plain, or ``contentEncoding: base64`` for bytes),
   ``number``, ``integer``, ``object`` and ``array`` whose ``items`` is one of boolean, plain
   string, number, integer or object;
-- no type lists (``["number", "null"]``), no ``null``, no ``oneOf`` except an enum of number
-  constants (not used here), no ``anyOf``.
+- ``oneOf`` only as an enum: every alternative a number ``const`` (Foxglove's own JSON schemas
+  write enums so; we write them as ``integer``);
+- no type lists (``["number", "null"]``), no ``null``, nothing else (``anyOf`` alone has no
+  ``type``). It reads no ``required``, ``minimum`` or ``minItems``: those are for validators.
 
 So nothing here may be null. JSON has no NaN or inf either: a field whose value is NaN, inf or
 None is left out of the message (``without_nulls``), and readers take a property of the schema
 that a message lacks for None (``flightlog.read_flight`` does).
 
-Message definitions are tables of ``Field`` (name, kind, description): the schema and the values
-written come from the same table, so a new field is one line. ``RAW_IMAGE`` is Foxglove's own
-``foxglove.RawImage``. MAVLink messages get their properties from the message itself
-(``mavlink_properties``: pymavlink's field names, C types, array lengths and units, read by duck
-typing) or, for a plain dict of fields, from the values (``infer_properties``).
+Foxglove's message schemas (``RAW_IMAGE``, ``COMPRESSED_IMAGE``, ``LOCATION_FIX``,
+``POSE_IN_FRAME``) are derived by ``foxglove_schema`` from the protobuf descriptors of
+``foxglove_schemas_protobuf``, the definitions Foxglove publishes on PyPI (the only module
+importing it); they match Foxglove's published JSON schemas (npm ``@foxglove/schemas``) but for
+the descriptions and enums (tests/unit/test_foxglove_schemas.py compares them). Our own message
+definitions are tables of ``Field`` (name, kind, description, required): the schema and the
+values written come from the same table, so a new field is one line. MAVLink messages get their
+properties from the message itself (``mavlink_properties``: pymavlink's field names, C types,
+array lengths and units, read by duck typing) or, for a plain dict of fields, from the values
+(``infer_properties``).
 
 Pure functions: no I/O, no pymavlink import.
 """
 
 from __future__ import annotations
 
+import copy
 import enum
 import operator
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from google.protobuf.descriptor import FieldDescriptor as _FD
 
 from avdm_uav.jsonsafe import finite_or_none, json_safe
 
 __all__ = [
+    "COMPRESSED_IMAGE",
+    "LOCATION_FIX",
+    "POSE_IN_FRAME",
     "RAW_IMAGE",
     "Field",
     "JsonSchema",
     "Kind",
     "fields_schema",
+    "foxglove_schema",
     "infer_properties",
     "json_object",
     "mavlink_properties",
     "object_schema",
     "values_reader",
+    "with_properties",
     "without_nulls",
 ]
 
@@ -70,6 +88,7 @@ class Field:
     name: str
     kind: Kind
     description: str
+    required: bool = False  # every message has it (never None, NaN or infinite)
 
     def property(self) -> JsonSchema:
         return {"type": self.kind.value, "description": self.description}
@@ -121,27 +140,81 @@ def object_schema(title: str, description: str, properties: Mapping[str, JsonSch
 
 
 def fields_schema(title: str, description: str, fields: Sequence[Field]) -> JsonSchema:
-    return object_schema(title, description, {f.name: f.property() for f in fields})
+    schema = object_schema(title, description, {f.name: f.property() for f in fields})
+    return schema | {"required": [f.name for f in fields if f.required]}
 
 
-# Foxglove's foxglove.RawImage, property for property (types, minimum, maximum, contentEncoding):
-# schemas/jsonschema/RawImage.json of foxglove/foxglove-sdk (formerly foxglove/schemas), also in
-# npm's @foxglove/schemas 2.1.0; Foxglove's docs say to copy the .json files into a project. On
-# PyPI, foxglove-schemas-protobuf and -flatbuffer ship the other encodings only. Descriptions shortened.
-RAW_IMAGE: dict[str, JsonSchema] = {
-    "timestamp": {
-        "type": "object",
-        "title": "time",
-        "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
-        "description": "Timestamp of image",
-    },
-    "frame_id": {"type": "string", "description": "Frame of reference for the image"},
-    "width": {"type": "integer", "minimum": 0, "description": "Image width in pixels"},
-    "height": {"type": "integer", "minimum": 0, "description": "Image height in pixels"},
-    "encoding": {"type": "string", "description": "Encoding of the raw image data"},
-    "step": {"type": "integer", "minimum": 0, "description": "Byte length of a single row"},
-    "data": {"type": "string", "contentEncoding": "base64", "description": "Raw image data"},
-}
+# -- Foxglove's own schemas ---------------------------------------------------------------------
+_PROTO_KINDS: tuple[tuple[tuple[int, ...], JsonSchema], ...] = (  # protobuf field types -> Foxglove's JSON for them
+    ((_FD.TYPE_DOUBLE, _FD.TYPE_FLOAT), {"type": "number"}),
+    (
+        (_FD.TYPE_INT32, _FD.TYPE_INT64, _FD.TYPE_SINT32, _FD.TYPE_SINT64, _FD.TYPE_SFIXED32, _FD.TYPE_SFIXED64),
+        {"type": "integer"},
+    ),
+    ((_FD.TYPE_UINT32, _FD.TYPE_UINT64, _FD.TYPE_FIXED32, _FD.TYPE_FIXED64), {"type": "integer", "minimum": 0}),
+    ((_FD.TYPE_BOOL,), {"type": "boolean"}),
+    ((_FD.TYPE_STRING,), {"type": "string"}),
+    ((_FD.TYPE_BYTES,), {"type": "string", "contentEncoding": "base64"}),
+)
+_PROTO_SCALARS = {t: schema for types, schema in _PROTO_KINDS for t in types}
+_NSEC = {"type": "integer", "minimum": 0, "maximum": 999_999_999}
+_PROTO_TIMES: dict[str, JsonSchema] = {  # Foxglove's time and duration: {sec, nsec} integers
+    "google.protobuf.Timestamp": {"type": "object", "title": "time", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": _NSEC}},
+    "google.protobuf.Duration": {"type": "object", "title": "duration", "properties": {"sec": {"type": "integer"}, "nsec": _NSEC}},
+}  # fmt: skip
+
+
+def foxglove_schema(message: Any, optional: Collection[str] = (), lengths: Mapping[str, int] | None = None) -> JsonSchema:
+    """The JSON schema of one of Foxglove's messages, derived from its protobuf descriptor
+    (``message``: a class of ``foxglove_schemas_protobuf``, Foxglove's own definitions, or its
+    ``DESCRIPTOR``) the way Foxglove's published JSON schemas are written: the fields in
+    declaration order, each scalar its JSON type (unsigned integers with ``minimum`` 0), bytes a
+    base64 ``string``, a Timestamp (Duration) Foxglove's ``time`` (``duration``) object of
+    ``sec`` and ``nsec`` integers, other messages nested objects titled with their full name,
+    repeated fields arrays; every field ``required`` but the proto3 ``optional`` ones.
+
+    Two things the descriptor cannot say are arguments: ``optional``, top-level fields the
+    published schema leaves out of ``required`` although protobuf cannot mark them (repeated
+    fields such as ``LocationFix.metadata``), and ``lengths``, arrays of a fixed length
+    (``minItems`` = ``maxItems``). One difference is on purpose: an enum is an ``integer``
+    within its values' range, its names in the description, where Foxglove's JSON writes a
+    ``oneOf`` of constants. Descriptions are not in the descriptors and are left out."""
+    descriptor = getattr(message, "DESCRIPTOR", message)
+    lengths = dict(lengths or {})
+    unknown = (set(optional) | set(lengths)) - set(descriptor.fields_by_name)
+    if unknown:
+        raise ValueError(f"{descriptor.full_name} has no field {', '.join(sorted(unknown))}")
+    properties: dict[str, JsonSchema] = {}
+    for f in descriptor.fields:
+        if f.message_type is not None:
+            time = _PROTO_TIMES.get(f.message_type.full_name)
+            item = copy.deepcopy(time) if time is not None else foxglove_schema(f.message_type)
+        elif f.enum_type is not None:
+            values = sorted((v.number, v.name) for v in f.enum_type.values)
+            names = ", ".join(f"{n} {name}" for n, name in values)
+            item = {"type": "integer", "minimum": values[0][0], "maximum": values[-1][0],
+                    "description": f"{f.enum_type.full_name}: {names}"}  # fmt: skip
+        else:
+            item = dict(_PROTO_SCALARS[f.type])
+        if f.is_repeated:
+            item = {"type": "array", "items": item}
+            if f.name in lengths:
+                item |= {"minItems": lengths[f.name], "maxItems": lengths[f.name]}
+        properties[f.name] = item
+    required = [f.name for f in descriptor.fields if f.containing_oneof is None and f.name not in optional]
+    return {"title": descriptor.full_name, "type": "object", "properties": properties, "required": required}
+
+
+def with_properties(schema: JsonSchema, extra: Mapping[str, JsonSchema], description: str | None = None) -> JsonSchema:
+    """``schema`` with more (optional) properties after its own."""
+    out = {**schema, "properties": {**schema["properties"], **extra}}
+    return out if description is None else {**out, "description": description}
+
+
+RAW_IMAGE = foxglove_schema(RawImage)  # what /camera/image follows (plus its own seq and t_s)
+COMPRESSED_IMAGE = foxglove_schema(CompressedImage)  # for compressed frames (not written yet)
+LOCATION_FIX = foxglove_schema(LocationFix, optional=("metadata",), lengths={"position_covariance": 9})
+POSE_IN_FRAME = foxglove_schema(PoseInFrame)
 
 
 # -- values ----------------------------------------------------------------------------------

@@ -254,7 +254,7 @@ def test_that_the_mcap_reader_alone_sees_our_schemas_counts_and_a_foxglove_raw_i
 
         (metadata,) = list(reader.iter_metadata())
         assert metadata.name == "avdm-uav" and all(isinstance(v, str) for v in metadata.metadata.values())
-        assert metadata.metadata["recorder"] == "avdm-uav" and metadata.metadata["format_version"] == "2"
+        assert metadata.metadata["recorder"] == "avdm-uav" and metadata.metadata["format_version"] == "3"
         assert json.loads(metadata.metadata["model"]) == CONFIG["model"]
         assert {a.name: (a.media_type, a.data) for a in reader.iter_attachments()} == {
             name: ("application/yaml", data) for name, data in ATTACHMENTS.items()
