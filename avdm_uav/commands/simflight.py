@@ -45,7 +45,8 @@ from typing import Any
 import numpy as np
 
 from avdm_common.frames import EndOfSource
-from avdm_common.mavwire import MemoryEndpoint, Wire
+from avdm_common.mavwire import MavMessage, MemoryEndpoint, Wire
+from avdm_uav.commands.fly import flow_summary
 from avdm_uav.companion import Companion, OffboardPilot
 from avdm_uav.control import ControlLaw, Phase, TerrainFollower
 from avdm_uav.flightloop import (
@@ -161,20 +162,37 @@ class _Progress:
         self.camera.close()
 
 
+class _Tap(collections.deque[bytes]):
+    """The companion-to-vehicle queue, every packet also parsed (its own parser) for a listener:
+    what the vehicle's side of the link receives, e.g. the companion's optical flow."""
+
+    def __init__(self, listener: Callable[[MavMessage], None]) -> None:
+        super().__init__()
+        self.listener = listener
+        self.wire = Wire(1, 1)
+
+    def append(self, data: bytes) -> None:
+        super().append(data)
+        for msg in self.wire.parse(data, datagram=True):
+            self.listener(msg)
+
+
 def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None = None,
                  recording: Callable[[Callable[[], float]], FlightRecording] | None = None,
-                 personality: Personality = Personality.PX4) -> FlightResult:  # fmt: skip
+                 personality: Personality = Personality.PX4,
+                 on_vehicle_message: Callable[[MavMessage], None] | None = None) -> FlightResult:  # fmt: skip
     """Fly a scenario in lockstep and return the joined trace.
 
     The companion flies exactly as ``avdm-uav fly`` does (the same ``FlightLoop``): its
     setpoints are MAVLink messages, encoded, carried in memory and decoded by the simulated
     autopilot's personality, which must first be put in OFFBOARD; only the camera, the clock
-    and the transport differ. ``recording`` opens the flight log given its clock.
+    and the transport differ. ``recording`` opens the flight log given its clock;
+    ``on_vehicle_message`` is given every message the vehicle receives from the companion.
     """
     t_wall = time.perf_counter()
     loaded = flight.settings
     settings = loaded.settings
-    to_vehicle: collections.deque[bytes] = collections.deque()
+    to_vehicle: collections.deque[bytes] = collections.deque() if on_vehicle_message is None else _Tap(on_vehicle_message)
     to_companion: collections.deque[bytes] = collections.deque()
     vehicle = SimulatedVehicle(flight.scenario, MemoryEndpoint(Wire(1, 1), to_companion, to_vehicle),
                                EndpointConfig(personality=personality))  # fmt: skip
@@ -225,6 +243,7 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
             "ceiling_above_start_m": sup.ceiling_m - sup.start_altitude_m,
             "faults": loop_faults(outcome, pilot),
             "setpoints_applied": float(vehicle.endpoint.setpoints_applied),
+            "optical_flow": flow_summary(companion),
             **({"recording": record} if record is not None else {}),
         },
     )
