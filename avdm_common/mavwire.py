@@ -12,7 +12,8 @@ encodes the setpoints with its dialect). Everything else speaks MAVLink through 
 - ``MavMessage``, the type of a received (or built) message: ``get_type()``, the sender's ids,
   the packet bytes and its fields as attributes;
 - ``Wire`` encodes and parses with its own parser state, ``MavConnection`` moves bytes over a
-  pymavlink connection URL (``udpin:``, ``udpout:``, ``tcp:``, ``tcpin:``, serial ports), and
+  pymavlink connection URL (``udpin:``, ``udpout:``, ``tcp:``, ``tcpin:``) or a serial device
+  (``/dev/ttyUSB0``, ``serial:///dev/ttyUSB0:57600``: ``avdm_common.serialport``), and
   ``MemoryLink`` moves them between two in-process endpoints (the lockstep SITL).
 
 ``mav`` (the pymavlink ``common`` dialect) is still importable from here, but is not part of
@@ -57,13 +58,14 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import Any, Final, Protocol
+from typing import Any, Final, Protocol, cast
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
 from avdm_common.errors import ConfigError
 from avdm_common.logguard import RateCap, write_error
+from avdm_common.serialport import SerialPort, SerialSpec, serial_for
 
 __all__ = [
     "MavConnection", "MavMessage", "MemoryEndpoint", "MemoryLink", "TlogWriter", "Wire",
@@ -644,7 +646,14 @@ def _udp_address(text: str) -> tuple[str, int]:
 
 
 class MavConnection(_Transport):
-    """MAVLink over a pymavlink connection URL (UDP, TCP or serial), non-blocking.
+    """MAVLink over a pymavlink connection URL (UDP, TCP) or a serial device, non-blocking.
+
+    A serial device (any form ``serialport.parse_serial`` knows: ``/dev/ttyUSB0``,
+    ``/dev/ttyUSB0,57600``, ``serial:///dev/ttyUSB0:921600``) runs at the URL's baud, else
+    ``baud``, else 57600 (``serialport.DEFAULT_BAUD``), opened by ``serialport.SerialPort``:
+    locked against a second user, its errors one line naming the device, a packet the
+    saturated line cannot take dropped whole and counted (``serial_dropped``). ``baud`` with a
+    URL that names no serial device is a ``ConfigError``.
 
     UDP talks to one peer, never to everyone pymavlink's ``udpin`` has heard: the ``peer``
     given (``host:port``), else the source address of the first datagram holding a heartbeat
@@ -662,15 +671,20 @@ class MavConnection(_Transport):
     FOREIGN_READS_PER_POLL = 4096
 
     def __init__(self, url: str, wire: Wire, tlog: TlogWriter | None = None, peer: str | None = None,
-                 adopt: Callable[[MavMessage], bool] | None = None, peer_timeout_s: float = 3.0) -> None:  # fmt: skip
+                 adopt: Callable[[MavMessage], bool] | None = None, peer_timeout_s: float = 3.0,
+                 baud: int | None = None) -> None:  # fmt: skip
         self.url = url
         self.wire = wire
         self.tlog = tlog
         fixed = _udp_address(peer) if peer is not None else None
+        self.serial: SerialSpec | None = serial_for(url, baud)
+        self._serial = SerialPort(self.serial) if self.serial is not None else None  # its errors: one line, the device named
         try:
-            self._port = mavutil.mavlink_connection(url, source_system=wire.mav.srcSystem, source_component=wire.mav.srcComponent)
+            port = None if self._serial is not None else mavutil.mavlink_connection(
+                url, source_system=wire.mav.srcSystem, source_component=wire.mav.srcComponent)  # fmt: skip
         except Exception as exc:  # pymavlink raises bare exceptions for bad URLs and busy ports
             raise ValueError(f"cannot open MAVLink connection {url!r}: {exc}") from None
+        self._port: Any = cast(Any, port)  # a pymavlink mavfile; None for a serial device (``self._serial``)
         self._datagram = url.startswith("udp")  # udpin:, udpout:, udpbcast:
         self.sent = 0
         self.received = 0
@@ -697,8 +711,10 @@ class MavConnection(_Transport):
     def counters(self) -> dict[str, int]:
         """The parser's (``Wire.counters``) and, over UDP, ``foreign_datagrams`` (from other
         addresses than the peer's, dropped), ``unsent_no_peer`` (udpin before a peer was
-        adopted) and ``peer_changes``."""
-        return {**self.wire.counters, **self._counts}
+        adopted) and ``peer_changes``; over serial ``serial_dropped`` (packets the saturated
+        line could not take)."""
+        serial = {"serial_dropped": self._serial.dropped} if self._serial is not None else {}
+        return {**self.wire.counters, **self._counts, **serial}
 
     def send(self, msg: MavMessage) -> None:
         data = self.wire.pack(msg)
@@ -714,9 +730,13 @@ class MavConnection(_Transport):
             self._sent_packet(data)
             return
         try:
-            self._port.write(data)
+            if self._serial is not None:
+                if not self._serial.write(data):
+                    return  # the line is saturated: dropped whole, counted
+            else:
+                self._port.write(data)
         except OSError:
-            return  # a closed peer: the next send may find it again
+            return  # a closed peer, a device gone: the next send may find it again
         self._sent_packet(data)
 
     def poll(self, max_reads: int = 64) -> list[MavMessage]:
@@ -726,8 +746,8 @@ class MavConnection(_Transport):
         out: list[MavMessage] = []
         for _ in range(max_reads):
             try:
-                data = self._port.recv(65535)
-            except OSError:  # nothing waiting (BlockingIOError), a refused or closed peer
+                data = self._serial.read() if self._serial is not None else self._port.recv(65535)
+            except OSError:  # nothing waiting (BlockingIOError), a refused or closed peer, a device gone
                 break
             if not data:
                 break
@@ -766,6 +786,8 @@ class MavConnection(_Transport):
         return not self._peer_fixed and time.monotonic() - self._peer_heard_s > self.peer_timeout_s
 
     def close(self) -> None:
+        if self._serial is not None:
+            self._serial.close()
         with contextlib.suppress(Exception):
             self._port.close()
 

@@ -37,7 +37,8 @@ from sim_bridge.simvehicle import TRUTH_COLUMNS, SimFrame, SimulatedVehicle
 
 @dataclass
 class ServeOptions:
-    mavlink: str = "udpout:127.0.0.1:14540"
+    mavlink: str = "udpout:127.0.0.1:14540"  # or a serial device: /dev/ttyUSB1, serial:///dev/ttyUSB1:921600
+    baud: int | None = None  # a serial device's bits/s when the URL gives none (default 57600); an error with a network URL
     autopilot: Personality = Personality.PX4
     frames: str = "tcp://127.0.0.1:5600"
     speed: float = 1.0
@@ -78,7 +79,7 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
         raise ConfigError(f"duration_s: must be in (0, {MAX_DURATION_S:g}] s, got {duration}")
     key = load_key(opts.signing_key) if opts.signing_key is not None else None
     tlog = TlogWriter(opts.tlog) if opts.tlog is not None else None  # flood-capped (TlogWriter.cap)
-    conn = MavConnection(opts.mavlink, Wire(1, 1, key=key), tlog=tlog)
+    conn = MavConnection(opts.mavlink, Wire(1, 1, key=key), tlog=tlog, baud=opts.baud)
     endpoint = EndpointConfig(personality=opts.autopilot, start_armed=opts.start_armed)
     vehicle = SimulatedVehicle(scenario, conn, endpoint, frames=round(duration * c.camera.frame_rate_hz))
     pub = FramePublisher(opts.frames)
@@ -91,7 +92,8 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
     s0 = vehicle.world.state
     vehicle.world.camera.render(s0.x_m, 0.0, s0.altitude_m, 0)  # warm up (compiled kernels, caches): no late first frames
     if not opts.quiet:  # after the warm-up: from this line on the vehicle is on the air
-        print(f"avdm-sim: {c.name} ({opts.autopilot}) on {opts.mavlink}, frames on {pub.address}, "
+        where = conn.serial.url if conn.serial is not None else opts.mavlink  # a serial device: with its baud
+        print(f"avdm-sim: {c.name} ({opts.autopilot}) on {where}, frames on {pub.address}, "
               f"{opts.speed:g}x real time, {duration:g} s", flush=True)  # fmt: skip
     try:
         if opts.wait_for_companion_s > 0:  # the personality's clock runs through the wait; the simulation's starts after it

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 from avdm_common.mavwire import MavConnection, Wire, is_autopilot_heartbeat
+from avdm_common.serialport import probe, serial_for
 from avdm_common.setpoints import Setpoint
 from avdm_uav.control import ControlLaw
 from avdm_uav.link.session import Autopilot, OffboardSession, SessionConfig, State, VehicleView
@@ -175,6 +176,7 @@ def open_link(
     key: bytes | None = None,
     on_message: Callable[[Any, float], None] | None = None,
     tlog: Any = None,
+    baud: int | None = None,
 ) -> FlightLink:
     """A flight link by backend name (``pymavlink`` or ``mavsdk``).
 
@@ -182,16 +184,26 @@ def open_link(
     no autopilot is heard within ``session.connect_timeout_s``. Over UDP the pymavlink link
     talks to the address of the first autopilot heartbeat (of ``session.vehicle_system_id`` if
     set), or to ``session.vehicle_address``, and to nobody else.
+
+    A serial device (``/dev/ttyUSB0``, ``/dev/ttyUSB0,57600``, ``serial:///dev/ttyUSB0:921600``:
+    ``serialport.parse_serial``) runs at the URL's baud, else ``baud``, else 57600; MAVSDK is
+    given it as ``serial://DEVICE:BAUD`` after the device is checked (missing, busy, no
+    permission: a one-line ``SerialError`` here, not a failed handshake later). ``baud`` with
+    a network URL is a ``ConfigError``.
     """
     if backend == "pymavlink":
         wire = Wire(session.system_id, session.component_id, key=key)
         sysid = session.vehicle_system_id
-        conn = MavConnection(url, wire, tlog=tlog, peer=session.vehicle_address,
+        conn = MavConnection(url, wire, tlog=tlog, peer=session.vehicle_address, baud=baud,
                              adopt=lambda m: is_autopilot_heartbeat(m, sysid), peer_timeout_s=session.heartbeat_timeout_s)  # fmt: skip
         return MavlinkFlightLink(OffboardSession(session, law, neutral, peer=url), conn, on_message)
     if backend == "mavsdk":
         if key is not None:
             raise ValueError("MAVSDK has no MAVLink signing API: use --backend pymavlink with a signing key")
+        serial = serial_for(url, baud)
+        if serial is not None:
+            probe(serial)
+            url = serial.url  # MAVSDK's serial://DEVICE:BAUD
         from avdm_uav.link.mavsdk_backend import MavsdkLink
 
         return MavsdkLink(url, neutral, session.setpoint_rate_hz, session.arm, session.stream_s,
