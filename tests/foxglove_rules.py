@@ -36,8 +36,16 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pytest
 from mcap.reader import make_reader
 
+from avdm_uav.flightlog import FIX_TOPIC, POSE_TOPIC
+from avdm_uav.foxglove_schemas import RAW_IMAGE
+
+OFFICIAL_DIR = Path(__file__).parent / "unit" / "data" / "foxglove_jsonschema"  # npm @foxglove/schemas 2.1.0 (MIT)
+OFFICIAL = {name: json.loads((OFFICIAL_DIR / f"{name}.json").read_text())
+            for name in ("RawImage", "CompressedImage", "LocationFix", "PoseInFrame")}  # fmt: skip
 SCALARS = ("boolean", "string", "number", "integer")
 BYTES_PER_PIXEL = {
     "mono8": 1,
@@ -209,3 +217,44 @@ def channel_problems(path: Path) -> tuple[dict[str, dict], list[str], dict[str, 
             checked[channel.topic] = checked.get(channel.topic, 0) + 1
             messages.setdefault(channel.topic, []).append(obj)
     return schemas, problems, checked, messages
+
+
+def check_flight_log(path: Path, duration_s: float) -> None:
+    """A flight's log as Foxglove reads it, its track as Foxglove's panels would show it."""
+    schemas, problems, checked, messages = channel_problems(path)
+    assert problems == []
+    mavlink = [t for t in schemas if t.startswith("/mavlink/")]
+    assert len(mavlink) >= 5 and {"/mavlink/HEARTBEAT", "/mavlink/ATTITUDE", "/mavlink/GLOBAL_POSITION_INT"} <= set(mavlink)
+    assert {"/camera/image", "/avdm/estimate", "/avdm/command", "/avdm/event", FIX_TOPIC, POSE_TOPIC} <= set(checked)
+    image = schemas["/camera/image"]
+    assert (
+        image["title"] == "foxglove.RawImage"
+        and {k: image["properties"][k] for k in RAW_IMAGE["properties"]} == RAW_IMAGE["properties"]
+    )
+    assert image["required"] == OFFICIAL["RawImage"]["required"]
+    assert all(message_problems(m, OFFICIAL["RawImage"], extra_ok=True) == [] for m in messages["/camera/image"][:50])
+
+    fixes, poses = messages[FIX_TOPIC], messages[POSE_TOPIC]
+    assert len(fixes) == len(messages["/mavlink/GLOBAL_POSITION_INT"]) >= 5 * duration_s  # 10 Hz in the simulator
+    assert len(poses) >= len(messages["/mavlink/LOCAL_POSITION_NED"]) - 1 >= 10 * duration_s
+    assert all(message_problems(m, OFFICIAL["LocationFix"]) == [] for m in fixes)
+    assert all(message_problems(m, OFFICIAL["PoseInFrame"]) == [] for m in poses)
+    # the two channels come from different messages (position, attitude) but tell the same flight:
+    # each fix against the poses interpolated to its log time (the messages' receipt times: within
+    # a frame or two of each other in real time, hence the tolerance of 20 ms of travel)
+    pose_t_s = np.array([p["timestamp"]["sec"] + p["timestamp"]["nsec"] / 1e9 for p in poses])
+    pose_north_m = np.array([p["pose"]["position"]["y"] for p in poses])  # ENU: north is +y
+    pose_up_m = np.array([p["pose"]["position"]["z"] for p in poses])
+    for f in fixes:
+        t_s = f["timestamp"]["sec"] + f["timestamp"]["nsec"] / 1e9
+        north_m = (f["latitude"] - fixes[0]["latitude"]) * math.pi / 180 * 6_371_000
+        up_m = f["altitude"] - fixes[0]["altitude"]
+        t0_s = fixes[0]["timestamp"]["sec"] + fixes[0]["timestamp"]["nsec"] / 1e9
+        tolerance_m = 0.02 + 0.02 * math.hypot(f["velocity"]["x"], f["velocity"]["y"], f["velocity"]["z"])
+        pose_north = np.interp(t_s, pose_t_s, pose_north_m) - np.interp(t0_s, pose_t_s, pose_north_m)
+        assert pose_north == pytest.approx(north_m, abs=tolerance_m)
+        assert np.interp(t_s, pose_t_s, pose_up_m) - np.interp(t0_s, pose_t_s, pose_up_m) == pytest.approx(up_m, abs=tolerance_m)
+        if "heading" in f:
+            q = poses[int(np.argmin(np.abs(pose_t_s - t_s)))]["pose"]["orientation"]
+            yaw_enu_rad = math.atan2(2 * (q["w"] * q["z"] + q["x"] * q["y"]), 1 - 2 * (q["y"] ** 2 + q["z"] ** 2))
+            assert math.cos(yaw_enu_rad - (math.pi / 2 - f["heading"])) > math.cos(math.radians(5))  # ENU yaw = 90 deg - heading

@@ -7,7 +7,6 @@ matches its schema, holds no null and, for the track, the official schema as wel
 from __future__ import annotations
 
 import base64
-import json
 import math
 import re
 from pathlib import Path
@@ -38,11 +37,16 @@ from avdm_uav.foxglove_schemas import (
 )
 from avdm_uav.model.estimate import Estimate, Invalid
 from tests.conftest import CONFIGS
-from tests.foxglove_rules import SCALARS, channel_problems, foxglove_problems, message_problems, union_problems
+from tests.foxglove_rules import (
+    OFFICIAL,
+    SCALARS,
+    channel_problems,
+    check_flight_log,
+    foxglove_problems,
+    message_problems,
+    union_problems,
+)
 
-OFFICIAL_DIR = Path(__file__).parent / "data" / "foxglove_jsonschema"  # npm @foxglove/schemas 2.1.0 (MIT)
-OFFICIAL = {name: json.loads((OFFICIAL_DIR / f"{name}.json").read_text())
-            for name in ("RawImage", "CompressedImage", "LocationFix", "PoseInFrame")}  # fmt: skip
 DERIVED = {"RawImage": RAW_IMAGE, "CompressedImage": COMPRESSED_IMAGE, "LocationFix": LOCATION_FIX, "PoseInFrame": POSE_IN_FRAME}
 
 
@@ -374,40 +378,3 @@ def test_that_every_channel_of_a_sitl_flight_is_foxglove_clean(tmp_path: Path) -
     for each LOCAL_POSITION_NED), which agrees with itself and with the telemetry."""
     sitl.run(CONFIGS / "scenarios" / "flat.yaml", tmp_path, duration_s=2.0, quiet=True)
     check_flight_log(tmp_path / "flight.mcap", duration_s=2.0)
-
-
-def check_flight_log(path: Path, duration_s: float) -> None:
-    """A flight's log as Foxglove reads it, its track as Foxglove's panels would show it."""
-    schemas, problems, checked, messages = channel_problems(path)
-    assert problems == []
-    mavlink = [t for t in schemas if t.startswith("/mavlink/")]
-    assert len(mavlink) >= 5 and {"/mavlink/HEARTBEAT", "/mavlink/ATTITUDE", "/mavlink/GLOBAL_POSITION_INT"} <= set(mavlink)
-    assert {"/camera/image", "/avdm/estimate", "/avdm/command", "/avdm/event", FIX_TOPIC, POSE_TOPIC} <= set(checked)
-    image = schemas["/camera/image"]
-    assert (
-        image["title"] == "foxglove.RawImage"
-        and {k: image["properties"][k] for k in RAW_IMAGE["properties"]} == RAW_IMAGE["properties"]
-    )
-    assert image["required"] == OFFICIAL["RawImage"]["required"]
-    assert all(message_problems(m, OFFICIAL["RawImage"], extra_ok=True) == [] for m in messages["/camera/image"][:50])
-
-    fixes, poses = messages[FIX_TOPIC], messages[POSE_TOPIC]
-    assert len(fixes) == len(messages["/mavlink/GLOBAL_POSITION_INT"]) >= 5 * duration_s  # 10 Hz in the simulator
-    assert len(poses) >= len(messages["/mavlink/LOCAL_POSITION_NED"]) - 1 >= 10 * duration_s
-    assert all(message_problems(m, OFFICIAL["LocationFix"]) == [] for m in fixes)
-    assert all(message_problems(m, OFFICIAL["PoseInFrame"]) == [] for m in poses)
-    # the two channels come from different messages (position, attitude) but tell the same flight
-    north_m = [(f["latitude"] - fixes[0]["latitude"]) * math.pi / 180 * 6_371_000 for f in fixes]
-    z_m = [f["altitude"] - fixes[0]["altitude"] for f in fixes]
-    time_s = [f["timestamp"]["sec"] + f["timestamp"]["nsec"] / 1e9 for f in fixes]
-    pose_time_s = [p["timestamp"]["sec"] + p["timestamp"]["nsec"] / 1e9 for p in poses]
-    for t, n, z in zip(time_s, north_m, z_m, strict=True):
-        p = poses[int(np.argmin(np.abs(np.array(pose_time_s) - t)))]["pose"]
-        assert p["position"]["y"] - poses[0]["pose"]["position"]["y"] == pytest.approx(n, abs=0.03)  # north: +y in ENU
-        assert p["position"]["z"] - poses[0]["pose"]["position"]["z"] == pytest.approx(z, abs=0.03)
-    for f in fixes:
-        if "heading" in f:
-            p = poses[int(np.argmin(np.abs(np.array(pose_time_s) - (f["timestamp"]["sec"] + f["timestamp"]["nsec"] / 1e9))))]
-            q = p["pose"]["orientation"]
-            yaw_enu_rad = math.atan2(2 * (q["w"] * q["z"] + q["x"] * q["y"]), 1 - 2 * (q["y"] ** 2 + q["z"] ** 2))
-            assert math.cos(yaw_enu_rad - (math.pi / 2 - f["heading"])) > math.cos(math.radians(5))  # ENU yaw = 90 deg - heading
