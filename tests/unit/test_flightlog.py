@@ -26,7 +26,9 @@ from avdm_uav.flightlog import (
     ESTIMATE_FIELDS,
     ESTIMATE_TOPIC,
     EVENT_TOPIC,
+    FIX_TOPIC,
     FRAME_TOPIC,
+    POSE_TOPIC,
     FlightLogError,
     FlightRecorder,
     read_flight,
@@ -166,6 +168,58 @@ def test_that_a_format_1_log_with_nulls_reads_as_before(tmp_path: Path) -> None:
     assert log.config == {"seed": 7} and math.isnan(log.frames[0].t_s) and log.frames[0].frame.tobytes() == frame.tobytes()
     assert log.estimates == [{"seq": 0, "t_s": None, "omega_deg_s": None, "reason": "warming-up", "log_time_ns": 10}]
     assert log.mavlink["HEARTBEAT"] == [{"type": 2, "vx": None, "log_time_ns": 10}]
+
+
+def test_that_a_format_2_log_without_the_track_reads_with_no_fixes_or_poses(tmp_path: Path) -> None:
+    """Format 2 had no /vehicle/fix, /vehicle/pose and no required lists; it reads as before."""
+    raw_image = {
+        "type": "object",
+        "properties": {"width": {"type": "integer"}, "seq": {"type": "integer"}, "t_s": {"type": "number"}},
+    }
+    path = tmp_path / "v2.mcap"
+    frame = frame_for(1, (2, 3))
+    image = {"timestamp": {"sec": 0, "nsec": 7}, "frame_id": "camera", "width": 3, "height": 2, "encoding": "mono8", "step": 3,
+             "data": base64.b64encode(frame.tobytes()).decode(), "seq": 0}  # fmt: skip
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        w.start(library="avdm-uav 0.1 flightlog v2")
+        w.add_metadata("avdm-uav", {"format_version": "2", "recorder": "avdm-uav", "seed": "7"})
+        frames = w.register_channel(
+            FRAME_TOPIC, "json", w.register_schema("foxglove.RawImage", "jsonschema", json.dumps(raw_image).encode())
+        )
+        gpi = w.register_channel("/mavlink/GLOBAL_POSITION_INT", "json",
+                                 w.register_schema("mavlink.GLOBAL_POSITION_INT", "jsonschema", b'{"type": "object", "properties": {}}'))  # fmt: skip
+        w.add_message(frames, 7, json.dumps(image).encode(), 7)
+        w.add_message(gpi, 8, json.dumps({"lat": 473977420, "lon": 85455940, "alt": 488000}).encode(), 8)
+        w.finish()
+    log = read_flight(path)
+    assert (
+        log.fixes == log.poses == [] and log.mavlink["GLOBAL_POSITION_INT"][0]["lat"] == 473977420
+    )  # nothing is made on reading
+    assert math.isnan(log.frames[0].t_s) and log.frames[0].frame.tobytes() == frame.tobytes() and log.config == {"seed": 7}
+
+
+def test_that_the_recorder_makes_the_track_from_the_telemetry_and_only_when_it_can(tmp_path: Path) -> None:
+    gpi = {"time_boot_ms": 1, "lat": 473977420, "lon": 85455940, "alt": 488500, "relative_alt": 500, "vx": 0, "vy": 0, "vz": 0,
+           "hdg": 65535}  # fmt: skip
+    with FlightRecorder(tmp_path / "f.mcap", {}) as rec:
+        rec.mavlink("LOCAL_POSITION_NED", {"x": 1.0, "y": 0.0, "z": -0.5}, log_time_ns=1)  # no attitude yet
+        rec.mavlink("GLOBAL_POSITION_INT", gpi | {"alt": math.nan}, log_time_ns=2)  # no altitude: no fix
+        rec.mavlink("GLOBAL_POSITION_INT", gpi | {"lat": "n/a"}, log_time_ns=3)  # nonsense: no fix, no error
+        rec.mavlink("ATTITUDE", {"roll": 0.0, "pitch": 0.0, "yaw": math.pi}, log_time_ns=4)  # heading south
+        rec.mavlink("LOCAL_POSITION_NED", {"x": 1.0, "y": 0.0, "z": -0.5}, log_time_ns=5)
+        rec.mavlink("GLOBAL_POSITION_INT", gpi, log_time_ns=6)
+    assert rec.error is None and rec.counts[FIX_TOPIC] == rec.counts[POSE_TOPIC] == 1
+    log = read_flight(tmp_path / "f.mcap")
+    (fix,), (pose,) = log.fixes, log.poses
+    assert (fix["latitude"], fix["altitude"], fix["heading"], fix["log_time_ns"]) == (47.397742, 488.5, None, 6)
+    assert pose["pose"]["position"] == {"x": 0.0, "y": 1.0, "z": 0.5} and pose["log_time_ns"] == 5
+    q = pose["pose"]["orientation"]
+    assert (q["w"], q["z"]) == pytest.approx((math.sqrt(0.5), -math.sqrt(0.5)))  # south: -90 deg about ENU's z
+    with FlightRecorder(tmp_path / "g.mcap", {}) as rec:  # no telemetry: no track channels at all
+        rec.mavlink("HEARTBEAT", {"type": 2}, log_time_ns=1)
+    assert set(read_flight(tmp_path / "g.mcap").schemas) == {FRAME_TOPIC, ESTIMATE_TOPIC, COMMAND_TOPIC, EVENT_TOPIC,
+                                                            "/mavlink/HEARTBEAT"}  # fmt: skip
 
 
 def test_that_fields_left_out_for_nan_read_back_as_none_in_schema_order(tmp_path: Path) -> None:
