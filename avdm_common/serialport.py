@@ -76,12 +76,11 @@ class SerialSpec:
 
 
 def check_baud(baud: object, where: str = "baud") -> int:
-    """``baud`` as a positive whole number of bits/s up to ``MAX_BAUD``, else ``ConfigError``."""
-    if isinstance(baud, bool) or not isinstance(baud, int | str):
-        raise ConfigError(f"{where}: a baud rate is a whole number of bits/s (57600, 115200, 921600), got {baud!r}")
-    text = str(baud).strip()
+    """``baud`` as a positive whole number of bits/s up to ``MAX_BAUD``, else ``ConfigError``
+    (its message starts with ``where``, if any)."""
+    text = str(baud).strip() if isinstance(baud, int | str) and not isinstance(baud, bool) else ""
     if not text.isdigit() or not 0 < int(text) <= MAX_BAUD:
-        raise ConfigError(f"{where}: a baud rate is a whole number of bits/s in [1, {MAX_BAUD}] "
+        raise ConfigError((f"{where}: " if where else "") + f"a baud rate is a whole number of bits/s in [1, {MAX_BAUD}] "
                           f"(57600, 115200, 921600), got {baud!r}")  # fmt: skip
     return int(text)
 

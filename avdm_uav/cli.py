@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from avdm_common.errors import AVDMError, ConfigError
+from avdm_common.versions import VersionAction
 
 
 def _detectors(text: str) -> list[str]:
@@ -211,12 +212,35 @@ def _course(text: str) -> float | str:
     return value
 
 
+def _baud(text: str) -> int:
+    """A --baud value: a positive whole number of bits/s (``serialport.check_baud``)."""
+    from avdm_common.serialport import check_baud
+
+    try:
+        return check_baud(text, where="")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _serial_connect(url: str, baud: int | None) -> str:
+    """A serial --connect with its baud as ``serial://DEVICE:BAUD`` (both backends' form),
+    the device checked now (missing, busy, no permission: one line before the camera and the
+    model start); any other URL as given (--baud with it: an error)."""
+    from avdm_common.serialport import probe, serial_for
+
+    serial = serial_for(url, baud)
+    if serial is None:
+        return url
+    probe(serial)
+    return serial.url
+
+
 def cmd_fly(args: argparse.Namespace) -> int:
     from avdm_uav.commands import fly
     from avdm_uav.paths import CONFIG_DIR
 
     opts = fly.FlyOptions(
-        connect=args.connect,
+        connect=_serial_connect(args.connect, args.baud),
         camera=args.camera,
         config=args.config if args.config is not None else CONFIG_DIR / "companion.yaml",
         backend=args.backend,
@@ -262,6 +286,7 @@ def _seeds(text: str) -> list[int]:
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="avdm-uav", description="Visually guided terrain following with the AVDM.")
+    p.add_argument("--version", action=VersionAction)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     g = sub.add_parser("gratings", help="the paper's grating sweep (Fig 4) for the detectors")
@@ -342,8 +367,12 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument(
         "--connect",
         required=True,
-        help="pymavlink: udpin:127.0.0.1:14540, udpout:..., tcp:..., /dev/ttyUSB0; MAVSDK: udpin://127.0.0.1:14540",
+        help="pymavlink: udpin:127.0.0.1:14540, udpout:..., tcp:..., /dev/ttyUSB0; MAVSDK: udpin://127.0.0.1:14540; "
+        "either: a serial device (/dev/ttyUSB0, /dev/ttyACM0, /dev/serial/by-id/..., serial:///dev/ttyUSB0:921600)",
     )
+    fl.add_argument("--baud", type=_baud, default=None, metavar="N",
+                    help="a serial device's bits/s (default 57600: ArduPilot's telemetry ports, PX4 TELEM1; "
+                    "PX4 TELEM2 to a companion: 921600; USB: any)")  # fmt: skip
     fl.add_argument(
         "--camera",
         required=True,
@@ -426,11 +455,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+COMPILING = frozenset({"sitl", "gratings", "textures", "fit", "fly", "bench", "replay"})  # start with the model's kernels
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The command; those that start by compiling the kernels say so while numba compiles."""
+    if args.command not in COMPILING:
+        return int(args.func(args) or 0)
+    from avdm_common.jitnotice import compile_notice
+    from avdm_uav.progress import write_line
+
+    with compile_notice(write_line):  # above the progress bar, if one is drawn
+        return int(args.func(args) or 0)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        return _run(args)
     except (AVDMError, ValueError, OSError) as exc:  # OSError: an output that cannot be written (file and reason in the message)
         print(f"avdm-uav {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -6,8 +6,27 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
-from avdm_common.errors import AVDMError
+from avdm_common.errors import AVDMError, ConfigError
+from avdm_common.versions import VersionAction
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line (the option, what is wrong) with exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _baud(text: str) -> int:
+    """A --baud value: a positive whole number of bits/s (``serialport.check_baud``)."""
+    from avdm_common.serialport import check_baud
+
+    try:
+        return check_baud(text, where="")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
@@ -18,6 +37,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, seed=args.seed, duration_s=args.duration)  # --duration checked as duration_s
     opts = ServeOptions(
         mavlink=args.mavlink,
+        baud=args.baud,
         autopilot=Personality(args.autopilot),
         frames=args.frames,
         speed=args.speed,
@@ -33,13 +53,19 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="avdm-sim", description="The SITL vehicle: JSBSim, terrain, camera, MAVLink.")
+    p = _Parser(prog="avdm-sim", description="The SITL vehicle: JSBSim, terrain, camera, MAVLink.")
+    p.add_argument("--version", action=VersionAction)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     s = sub.add_parser("serve", help="run a scenario's vehicle in real time as a MAVLink vehicle with a frame stream")
     s.add_argument("scenario", type=Path)
     s.add_argument(
-        "--mavlink", default="udpout:127.0.0.1:14540", help="pymavlink URL (default udpout:127.0.0.1:14540, PX4 SITL style)"
+        "--mavlink",
+        default="udpout:127.0.0.1:14540",
+        help="pymavlink URL (default udpout:127.0.0.1:14540, PX4 SITL style), or a serial device: /dev/ttyUSB1, "
+        "serial:///dev/ttyUSB1:921600 (the vehicle at the far end of a serial line)",
     )
+    s.add_argument("--baud", type=_baud, default=None, metavar="N",
+                   help="a serial --mavlink device's bits/s (default 57600, as ArduPilot's telemetry ports)")  # fmt: skip
     s.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4", help="the MAVLink personality")
     s.add_argument(
         "--frames", default="tcp://127.0.0.1:5600", help="where to publish camera frames (ZeroMQ; loopback by default)"
@@ -67,7 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        from avdm_common.jitnotice import compile_notice
+
+        with compile_notice():  # the camera's kernels, compiled by the warm-up render on a first run
+            return int(args.func(args) or 0)
     except (AVDMError, ValueError, OSError) as exc:  # a bad input or a port in use: one line, never a traceback
         print(f"avdm-sim {args.command}: error: {exc}", file=sys.stderr)
         return 2
