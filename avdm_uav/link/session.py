@@ -112,8 +112,9 @@ class SessionConfig:
     arm: bool = False
     heartbeat_hz: float = 1.0
     # Telemetry the companion flies by, asked for with SET_MESSAGE_INTERVAL when streaming starts:
-    # the body rates for rotation compensation, the velocity for the cruise and steadiness.
-    streams_hz: tuple[tuple[str, float], ...] = (("ATTITUDE", 100.0), ("LOCAL_POSITION_NED", 50.0))
+    # the body rates for rotation compensation, the velocity for the cruise and steadiness, and
+    # the position fix for the log's track (an ArduPilot port with its stream rates at 0 sends none).
+    streams_hz: tuple[tuple[str, float], ...] = (("ATTITUDE", 100.0), ("LOCAL_POSITION_NED", 50.0), ("GLOBAL_POSITION_INT", 10.0))
 
 
 MAX_ACKS = 256  # the latest COMMAND_ACKs kept (the session reads the last few)

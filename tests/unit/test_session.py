@@ -174,9 +174,9 @@ def test_that_each_tick_sends_its_messages_in_order_and_a_state_entered_takes_it
     hold, offboard = px4_custom_mode(4, 3), px4_custom_mode(6)
     session.handle(px4_heartbeat(hold, armed=False), 0.0)
     assert tick(0.0) == [("HEARTBEAT", None)] and session.state is State.STREAMING  # streaming starts next tick
-    interval = ("COMMAND_LONG", mav.MAV_CMD_SET_MESSAGE_INTERVAL)  # ATTITUDE and LOCAL_POSITION_NED at the companion's rates
-    assert tick(0.05) == [("SET_POSITION_TARGET_LOCAL_NED", 0.0), interval, interval]
-    assert tick(1.25) == [("HEARTBEAT", None), ("SET_POSITION_TARGET_LOCAL_NED", 0.0), interval, interval, ("COMMAND_LONG", 176)]
+    interval = ("COMMAND_LONG", mav.MAV_CMD_SET_MESSAGE_INTERVAL)  # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT at the companion's rates
+    assert tick(0.05) == [("SET_POSITION_TARGET_LOCAL_NED", 0.0), interval, interval, interval]
+    assert tick(1.25) == [("HEARTBEAT", None), ("SET_POSITION_TARGET_LOCAL_NED", 0.0), interval, interval, interval, ("COMMAND_LONG", 176)]
     assert session.state is State.REQUESTING_MODE  # the stream ended and the mode request went out in one tick
     session.handle(px4_heartbeat(offboard, armed=False), 1.28)
     assert tick(1.3) == [("SET_POSITION_TARGET_LOCAL_NED", 0.0), ("COMMAND_LONG", 400)] and session.state is State.ARMING
@@ -242,6 +242,7 @@ def test_that_the_session_asks_for_the_telemetry_it_flies_by_and_stops_asking_on
     assert [(m.command, m.param1, m.param2) for m in asked] == [
         (mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ATTITUDE, 10_000.0),  # 100 Hz: the body rates for derotation
         (mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20_000.0),  # 50 Hz: the velocity
+        (mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000.0),  # 10 Hz: the log's track
     ]
     ack = mav.MAVLink_command_ack_message(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAV_RESULT_ACCEPTED, 0, 0, 255, 191)
     (parsed,) = Wire(255, 191).parse(Wire(1, 1).pack(ack))
@@ -251,7 +252,7 @@ def test_that_the_session_asks_for_the_telemetry_it_flies_by_and_stops_asking_on
     refused = OffboardSession(SessionConfig(stream_s=5.0), law, setpoint_for(level_command(law, 0.5)))
     refused.handle(px4_heartbeat(px4_custom_mode(4, 3), armed=True), 0.0)
     n = sum(m.get_type() == "COMMAND_LONG" for t in (0.0, 0.05, 1.1, 2.2, 3.3) for m in refused.tick(t))
-    assert n == 4  # no answer: asked twice, then left alone (a vehicle that cannot is not pestered)
+    assert n == 6  # no answer: asked twice, then left alone (a vehicle that cannot is not pestered)
 
 
 # -- link lost, adoption, landing, bounded memory ------------------------------------------
