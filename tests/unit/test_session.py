@@ -174,9 +174,11 @@ def test_that_each_tick_sends_its_messages_in_order_and_a_state_entered_takes_it
     hold, offboard = px4_custom_mode(4, 3), px4_custom_mode(6)
     session.handle(px4_heartbeat(hold, armed=False), 0.0)
     assert tick(0.0) == [("HEARTBEAT", None)] and session.state is State.STREAMING  # streaming starts next tick
-    interval = ("COMMAND_LONG", mav.MAV_CMD_SET_MESSAGE_INTERVAL)  # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT at the companion's rates
-    assert tick(0.05) == [("SET_POSITION_TARGET_LOCAL_NED", 0.0), interval, interval, interval]
-    assert tick(1.25) == [("HEARTBEAT", None), ("SET_POSITION_TARGET_LOCAL_NED", 0.0), interval, interval, interval, ("COMMAND_LONG", 176)]
+    # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT at the companion's rates:
+    interval = ("COMMAND_LONG", mav.MAV_CMD_SET_MESSAGE_INTERVAL)
+    streamed = [("SET_POSITION_TARGET_LOCAL_NED", 0.0), interval, interval, interval]
+    assert tick(0.05) == streamed
+    assert tick(1.25) == [("HEARTBEAT", None), *streamed, ("COMMAND_LONG", 176)]
     assert session.state is State.REQUESTING_MODE  # the stream ended and the mode request went out in one tick
     session.handle(px4_heartbeat(offboard, armed=False), 1.28)
     assert tick(1.3) == [("SET_POSITION_TARGET_LOCAL_NED", 0.0), ("COMMAND_LONG", 400)] and session.state is State.ARMING
