@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from avdm_common.jitnotice import NOTICE
 from avdm_common.mavwire import read_tlog
 from tests.integration.simproc import FLAT, HILLS, serve
 
@@ -33,7 +34,7 @@ def run_cli(*args: str, module: str = "sim_bridge.cli", timeout_s: float = 60.0)
 def assert_one_line_error(p: subprocess.CompletedProcess[str], *names: str) -> str:
     assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
     assert "Traceback" not in p.stderr + p.stdout
-    lines = p.stderr.strip().splitlines()
+    lines = [line for line in p.stderr.strip().splitlines() if line != NOTICE]  # said on a cold numba cache only
     assert len(lines) == 1, p.stderr
     for name in names:
         assert name in lines[0], lines[0]
