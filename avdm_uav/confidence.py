@@ -47,6 +47,7 @@ This is pure numpy on the region of interest (30 x 60 pixels: a few microseconds
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -124,20 +125,26 @@ class TextureConfidence:
         """The verdict on one region of interest at ``t_s``; ``rotation_deg_s``: the image motion
         along the motion axis that the vehicle's own rotation makes (NaN: unknown, taken as 0)."""
         c = self.config
-        x = np.asarray(roi, dtype=np.float32)
+        # (the same float32 operations as np.asarray, np.mean..., with fewer numpy calls: this
+        # runs on every frame of a flight; tests/unit/test_sim_speed_identity.py checks the bits)
+        whole = roi.dtype == np.uint8 or roi.dtype == np.uint16  # integer pixels: always finite
         if roi.dtype == np.uint8:
-            x = x * np.float32(1.0 / 255.0)
+            x = np.multiply(roi, np.float32(1.0 / 255.0), dtype=np.float32)
         elif roi.dtype == np.uint16:
-            x = x * np.float32(1.0 / 65535.0)
-        if x.ndim != 2 or x.shape[0] < 2 or not np.isfinite(x).all():
+            x = np.multiply(roi, np.float32(1.0 / 65535.0), dtype=np.float32)
+        else:
+            x = np.asarray(roi, dtype=np.float32)
+        if x.ndim != 2 or x.shape[0] < 2 or not (whole or np.isfinite(x).all()):
             self.reset()
             return Texture(math.nan, math.nan, math.nan, False)
-        d = x - x.mean(axis=0, dtype=np.float32)  # what moves past the pixels along the motion axis
-        var = float(np.mean(d * d))
-        spatial = float(np.mean(d[1:] * d[:-1]))
+        col = np.add.reduce(x, axis=0, dtype=np.float32)  # x.mean(axis=0, dtype=np.float32), as np.mean divides
+        np.true_divide(col, np.intp(x.shape[0]), out=col, casting="unsafe")
+        d = x - col  # what moves past the pixels along the motion axis
+        var = _mean32(d * d)
+        spatial = _mean32(d[1:] * d[:-1])
         temporal = -math.inf
         if self._prev is not None and self._prev.shape == d.shape:
-            temporal = float(np.mean(d * self._prev))
+            temporal = _mean32(d * self._prev)
         self._prev = d
         tex = max(0.0, spatial, temporal)
         motion = self._motion_energy(x, t_s, rotation_deg_s)
@@ -189,7 +196,7 @@ class TextureConfidence:
             hist.popleft()  # the newest frame old enough stays the oldest kept
         if old is None or old[1].shape != x.shape:
             return math.nan
-        if len(hist) >= 2 and np.array_equal(hist[-2][1], x):
+        if len(hist) >= 2 and hist[-2][1].shape == x.shape and bool((hist[-2][1] == x).all()):
             return 0.0  # the very same pixels again, noise and all: a frozen sensor, nothing moved
         t_old, prev = old
         rows = x.shape[0]
@@ -199,7 +206,7 @@ class TextureConfidence:
         if abs(rot_px) > s_max:
             return math.nan  # rotating faster than the search reaches: no verdict (the last one holds)
         static = _shifted_residual(x, prev, rot_px, s_max)
-        best = min(static, *(_shifted_residual(x, prev, float(k), s_max) for k in range(-s_max, s_max + 1)))
+        best = min(static, _best_whole_shift_residual(x, prev, s_max))
         return max(0.0, static - best)
 
 
@@ -213,4 +220,33 @@ def _shifted_residual(new: np.ndarray, old: np.ndarray, shift_px: float, margin:
     src = r - i
     moved = old[src] if f == 0.0 else (1.0 - f) * old[src] + f * old[src - 1]
     diff = new[margin : rows - margin] - moved
-    return float(np.mean(diff * diff))
+    return _mean32(diff * diff)
+
+
+def _mean32(a: np.ndarray) -> float:
+    """``float(np.mean(a))`` of a float32 array, without np.mean's Python layer: the same
+    float32 sum, divided as np.mean divides (by an intp count, in float64, rounded to float32)."""
+    return float(np.float32(np.add.reduce(a, axis=None) / np.intp(a.size)))
+
+
+@functools.lru_cache(maxsize=8)
+def _shift_rows(rows: int, margin: int) -> np.ndarray:
+    """(2 margin + 1, rows - 2 margin): the rows of the old frame each whole shift from
+    ``-margin`` to ``margin`` moves onto rows ``margin .. rows - margin - 1`` (read-only)."""
+    shifts = np.arange(-margin, margin + 1)
+    src = (margin - shifts)[:, None] + np.arange(rows - 2 * margin)[None, :]
+    src.setflags(write=False)
+    return src
+
+
+def _best_whole_shift_residual(new: np.ndarray, old: np.ndarray, margin: int) -> float:
+    """``min(_shifted_residual(new, old, k, margin) for k in -margin..margin)``, the same bits,
+    in one pass: each shift's squares are summed in the same order (one reduction along a
+    contiguous axis per shift), and the smallest sum divided as ``_mean32`` divides (rounding
+    is monotonic: the smallest mean is the smallest sum's)."""
+    rows = new.shape[0]
+    src = _shift_rows(rows, margin)
+    diff = new[None, margin : rows - margin] - old[src]
+    np.multiply(diff, diff, out=diff)
+    sums = np.add.reduce(diff.reshape(src.shape[0], -1), axis=1)
+    return float(np.float32(sums.min() / np.intp(diff[0].size)))
