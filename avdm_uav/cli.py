@@ -195,8 +195,12 @@ def cmd_sitl(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from avdm_uav.commands import compare
 
-    compare.run(args.scenarios, args.seeds, args.out, args.detectors, args.duration, args.jobs)
-    return 0
+    if args.scheduler is not None and args.jobs is not None:
+        raise ValueError("--jobs sets the local cluster's workers; with --scheduler the cluster's own workers fly")
+    result = compare.run(args.scenarios, args.seeds, args.out, args.detectors, args.duration,
+                         2 if args.jobs is None else args.jobs, scheduler=args.scheduler, retry_failed=args.retry_failed,
+                         figures=not args.no_figures)  # fmt: skip
+    return compare.INTERRUPTED_EXIT if result.interrupted else 0
 
 
 def _course(text: str) -> float | str:
@@ -271,17 +275,36 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+MAX_SEEDS = 100_000  # seeds in one campaign: more would be a typo (0-1000000000)
+
+
 def _seeds(text: str) -> list[int]:
     out: list[int] = []
-    for part in text.split(","):
-        if "-" in part:
-            a, b = part.split("-", 1)
-            out.extend(range(int(a), int(b) + 1))
-        elif part.strip():
-            out.append(int(part))
-    if not out:
-        raise argparse.ArgumentTypeError("no seeds given")
+    try:
+        for part in text.split(","):
+            if "-" in part:
+                a, b = part.split("-", 1)
+                if int(b) - int(a) >= MAX_SEEDS:
+                    raise argparse.ArgumentTypeError(f"at most {MAX_SEEDS} seeds, got {text!r}")
+                out.extend(range(int(a), int(b) + 1))
+            elif part.strip():
+                out.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds look like 0-19 or 0,3,7 (whole numbers >= 0), got {text!r}") from None
+    if not out or len(out) > MAX_SEEDS:
+        raise argparse.ArgumentTypeError(f"between 1 and {MAX_SEEDS} seeds, got {text!r}")
     return out
+
+
+def _scheduler(text: str) -> str:
+    """A --scheduler address: [tcp://|tls://]host:port."""
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    host, colon, port = rest.rpartition(":")
+    if scheme not in ("tcp", "tls") or not colon or not host or not port.isdigit() or not 0 < int(port) < 65_536:
+        raise argparse.ArgumentTypeError(f"a Dask scheduler address looks like tcp://host:8786, got {text!r}")
+    return f"{scheme}://{rest}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -445,11 +468,17 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compare", help="AVDM against the oracle over scenarios and seeds, in one table")
     c.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     c.add_argument("--seeds", type=_seeds, default=list(range(20)), help="e.g. 0-19 (default) or 0,3,7")
-    c.add_argument("--out", type=Path, required=True, help="output directory (compare.json, compare.png)")
+    c.add_argument("--out", type=Path, required=True,
+                   help="output directory: flights/ (one file per finished flight: a re-run resumes), compare.json, dist_*.png")  # fmt: skip
     c.add_argument("--detectors", type=_detectors, default=["avdm-cal", "oracle"],
                    help="default: avdm-cal,oracle; NAME:no-derotation flies NAME without rotation compensation")  # fmt: skip
     c.add_argument("--duration", type=_number(0, 86_400, "s"), default=None)
-    c.add_argument("--jobs", type=_whole(1, 256), default=2, help="parallel flights (Dask processes); 1 runs in this process")
+    c.add_argument("--jobs", type=_whole(1, 256), default=None,
+                   help="worker processes of the local Dask cluster (default 2); 1 flies in this process")  # fmt: skip
+    c.add_argument("--scheduler", type=_scheduler, default=None, metavar="ADDRESS",
+                   help="fly on a running Dask cluster instead: its scheduler's tcp://host:port (docs/CAMPAIGNS.md)")  # fmt: skip
+    c.add_argument("--retry-failed", action="store_true", help="fly the flights that failed in an earlier run again")
+    c.add_argument("--no-figures", action="store_true", help="no distribution figures (dist_*.png)")
     c.set_defaults(func=cmd_compare)
 
     return p

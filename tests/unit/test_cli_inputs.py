@@ -46,6 +46,11 @@ def _usage_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         (["sitl", "s.yaml", "--out", "o", "--speed", "nan"], "--speed", "(0, 100]"),
         (["fit", "--frame-rate-hz", "nan"], "--frame-rate-hz", "Hz"),
         (["compare", "s.yaml", "--out", "o", "--jobs", "0"], "--jobs", "[1, 256]"),
+        (["compare", "s.yaml", "--out", "o", "--scheduler", "nohost"], "--scheduler", "tcp://host:8786"),
+        (["compare", "s.yaml", "--out", "o", "--scheduler", "tcp://h:99999"], "--scheduler", "tcp://host:8786"),
+        (["compare", "s.yaml", "--out", "o", "--scheduler", "udp://h:1"], "--scheduler", "tcp://host:8786"),
+        (["compare", "s.yaml", "--out", "o", "--seeds", "0-999999999"], "--seeds", "at most 100000 seeds"),
+        (["compare", "s.yaml", "--out", "o", "--seeds", "-3"], "--seeds", "0-19 or 0,3,7"),
     ],
 )
 def test_that_a_bad_number_is_a_one_line_usage_error_naming_the_option_and_range(
@@ -97,3 +102,10 @@ def test_that_a_rate_config_for_another_rate_is_refused_before_any_work(
     err = capsys.readouterr().err
     assert "runs at 200 Hz" in err and "--frame-rate-hz 30" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_that_compare_refuses_jobs_with_a_scheduler_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["compare", str(CONFIGS / "scenarios" / "flat.yaml"), "--out", "o", "--jobs", "4", "--scheduler", "tcp://h:8786"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("avdm-uav compare: error: --jobs") and len(err.strip().splitlines()) == 1

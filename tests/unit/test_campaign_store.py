@@ -1,0 +1,102 @@
+"""A campaign's per-flight files (``avdm_uav.campaign``) and its table's failed flights, without
+flying: keys follow the files' contents, writes are atomic, bad files are not results."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from avdm_common.errors import ConfigError
+from avdm_uav.campaign import FlightKey, FlightStore, record
+from avdm_uav.commands.compare import campaign_keys, table
+from tests.conftest import CONFIGS
+
+FLAT = CONFIGS / "scenarios" / "flat.yaml"
+
+
+def _summary(seed: int, detector: str = "oracle", **over: Any) -> dict[str, Any]:
+    base = {"scenario": "flat", "detector": detector, "seed": seed, "crashed": False, "aborted": None, "flew_away": False,
+            "agl_min_m": 0.7, "agl_dev_p95": 0.01, "following_ratio": math.nan}  # fmt: skip
+    return base | over
+
+
+def _copy_scenario(tmp_path: Path) -> Path:
+    """flat.yaml and the model it names, in tmp_path (scenarios/ and its ../avdm.yaml)."""
+    (tmp_path / "scenarios").mkdir()
+    shutil.copy(CONFIGS / "avdm.yaml", tmp_path / "avdm.yaml")
+    return Path(shutil.copy(FLAT, tmp_path / "scenarios" / "flat.yaml"))
+
+
+def test_that_an_edited_scenario_or_model_file_gives_other_keys_and_a_moved_one_the_same(tmp_path: Path) -> None:
+    scen = _copy_scenario(tmp_path)
+    names = lambda: [k.file_name for _, k in campaign_keys([scen], [0, 1], ["avdm-cal", "oracle"], 5.0)]  # noqa: E731
+    before = names()
+    assert len(set(before)) == 4 and before == [
+        k.file_name for _, k in campaign_keys([FLAT], [0, 1], ["avdm-cal", "oracle"], 5.0)
+    ]
+    scen.write_text(scen.read_text().replace("contrast: 0.8", "contrast: 0.7"))
+    edited = names()
+    assert not set(edited) & set(before)
+    (tmp_path / "avdm.yaml").write_text((tmp_path / "avdm.yaml").read_text() + "\n# refitted\n")
+    assert not set(names()) & set(edited)
+    assert [k.file_name for _, k in campaign_keys([scen], [0, 1], ["avdm-cal", "oracle"], 6.0)] != names()  # the duration
+
+
+def test_that_a_bad_scenario_detector_or_seed_list_stops_the_campaign_before_it_flies(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="unknown detector 'nope'"):
+        campaign_keys([FLAT], [0], ["nope"], None)
+    with pytest.raises(ConfigError, match="seed is given twice"):
+        campaign_keys([FLAT], [0, 0], ["oracle"], None)
+    with pytest.raises(ConfigError, match="duration_s"):
+        campaign_keys([FLAT], [0], ["oracle"], 1e9)
+    with pytest.raises(ConfigError, match="also"):
+        campaign_keys([FLAT, _copy_scenario(tmp_path)], [0], ["oracle"], None)  # two scenarios named flat
+
+
+def test_that_a_saved_flight_loads_back_and_a_bad_file_says_why(tmp_path: Path) -> None:
+    store = FlightStore(tmp_path)
+    key = FlightKey("flat", "a" * 64, "b" * 64, 3, "avdm-cal:no-derotation", 5.0)
+    assert store.load(key) == (None, None)
+    rec = record(key, summary=_summary(3, "avdm-cal:no-derotation"))
+    path = store.save(key, rec)
+    assert path.name.startswith("flat-seed3-avdm-cal_no-derotation-") and os.listdir(store.dir) == [
+        path.name
+    ]  # no temp file left
+    assert store.load(key) == (rec, None) and rec["summary"]["following_ratio"] is None  # NaN as null
+    other = FlightKey("flat", "c" * 64, "b" * 64, 3, "avdm-cal:no-derotation", 5.0)
+    assert other.file_name != key.file_name
+    bad: list[tuple[str | bytes, str]] = [
+        (path.read_text()[:40], "not JSON"),
+        (b"\xff\xfe", "unreadable"),
+        ("[]", "not a format-1 flight record"),
+        (json.dumps(record(other, summary=_summary(3, "avdm-cal:no-derotation"))), "another flight's record"),
+        (json.dumps(rec | {"status": "done"}), "neither"),
+        (json.dumps(rec | {"summary": {"scenario": "flat"}}), "lacks"),
+        (json.dumps(rec | {"summary": _summary(4, "avdm-cal:no-derotation")}), "not this flight's"),
+        (json.dumps(rec | {"status": "failed", "summary": None, "error": ""}), "without its error"),
+    ]
+    for content, why in bad:
+        path.write_bytes(content if isinstance(content, bytes) else content.encode())
+        got, problem = store.load(key)
+        assert got is None and problem is not None and why in problem, (content, problem)
+    with pytest.raises(ValueError, match="not both"):
+        record(key, summary=_summary(3), error="x")
+
+
+def test_that_a_failed_flight_counts_as_failed_and_in_no_statistic() -> None:
+    good = [_summary(0, agl_dev_p95=0.02), _summary(1, crashed=True, agl_dev_p95=0.5)]
+    failed = [FlightKey("flat", "a" * 64, "b" * 64, 2, "oracle", None).as_dict()]
+    text, rows = table(good, ["oracle"], failed)
+    cell = rows[0]["oracle"]
+    assert (cell["flights"], cell["failed"], cell["crashes"]) == (3, 1, 1)
+    assert cell["agl_dev_p95_max"] == 0.5 and cell["agl_dev_p95_median"] == pytest.approx(0.26)
+    row = text.splitlines()[3]
+    assert row.split()[:4] == ["flat", "|", "1/2", "1!"]
+    only_failed = table([], ["oracle"], failed)[1][0]["oracle"]
+    assert (only_failed["flights"], only_failed["failed"]) == (1, 1) and math.isnan(only_failed["agl_dev_p95_median"])
