@@ -18,8 +18,10 @@ PX4's TELEM1; PX4's companion port TELEM2 is usually 921600 (``SER_TEL2_BAUD``);
 an exclusive lock on it (``flock``, as pyserial's ``exclusive=True``), so a second program
 using the same lock is refused with "busy" instead of both reading half the bytes. Writes
 never hold the caller's loop for long: a packet that would queue behind more than
-``MAX_QUEUED_S`` of line time (a saturated UART) is dropped whole, never half-sent, and
-counted (``serial_dropped``), as a full UART buffer drops bytes.
+``MAX_QUEUED_S`` of line time (a saturated UART: MAVLink asked for more than the baud
+carries) is dropped whole and counted (``serial_dropped``), as a full UART buffer drops
+bytes; a device that takes no byte for ``WRITE_TIMEOUT_S`` (nobody reads the far end of a
+pseudo-terminal, a hung USB device) drops the rest of that packet, counted the same way.
 
 Every failure to open is a ``SerialError`` of one line naming the device: missing, not a
 serial device, no permission, busy, or a baud rate the device refuses.
@@ -54,7 +56,7 @@ __all__ = [
 DEFAULT_BAUD = 57600  # ArduPilot's telemetry ports and PX4's TELEM1 (PX4 TELEM2: 921600; USB: any)
 MAX_BAUD = 20_000_000  # above any UART a flight controller has (12 Mbaud FTDI, 3 Mbaud STM32 at most)
 MAX_QUEUED_S = 0.1  # a packet that would wait behind more than this much line time is dropped
-WRITE_TIMEOUT_S = 0.5  # a device that takes no byte at all for this long: the packet is dropped
+WRITE_TIMEOUT_S = 0.1  # a device that takes no byte for this long: the rest of the packet is dropped
 _WINDOWS_PORT = re.compile(r"(?i)^COM\d+$")
 
 

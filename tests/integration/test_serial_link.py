@@ -24,7 +24,7 @@ import pytest
 from avdm_common import mavwire as mw
 from avdm_common.errors import ConfigError
 from avdm_common.mavwire import MavConnection, Wire
-from avdm_common.serialport import SerialError, SerialPort, SerialSpec, probe
+from avdm_common.serialport import WRITE_TIMEOUT_S, SerialError, SerialPort, SerialSpec, probe
 from avdm_common.setpoints import VelocityNedSetpoint
 from avdm_uav.cli import main as uav_main
 from avdm_uav.control import ControlLaw
@@ -128,6 +128,27 @@ def test_that_a_serial_connection_runs_at_57600_baud_unless_told_otherwise_and_c
     finally:
         vehicle.close()
         companion.close()
+
+
+def test_that_a_line_nobody_reads_drops_packets_instead_of_stalling_the_sender() -> None:
+    master, slave = os.openpty()  # nobody reads the master: the pseudo-terminal's buffer fills up
+    tty.setraw(slave)
+    conn = MavConnection(os.ttyname(slave), Wire(1, 1))
+    hb = mw.heartbeat(mw.MAV_TYPE_QUADROTOR, mw.MAV_AUTOPILOT_PX4, 0, 0, mw.MAV_STATE_STANDBY)
+    try:
+        slowest_s = 0.0
+        for _ in range(5000):
+            t0 = time.monotonic()
+            conn.send(hb)
+            slowest_s = max(slowest_s, time.monotonic() - t0)
+            if conn.counters["serial_dropped"] >= 3:
+                break
+        assert conn.counters["serial_dropped"] >= 3 and conn.sent > 100  # it took what fitted, then dropped
+        assert slowest_s < WRITE_TIMEOUT_S + 0.2  # each send gave up after the write timeout, never hung
+    finally:
+        conn.close()
+        os.close(master)
+        os.close(slave)
 
 
 def test_that_a_missing_a_busy_or_a_wrong_device_and_a_bad_baud_are_one_line_errors(cable: SerialCable, tmp_path: Path) -> None:
@@ -265,6 +286,6 @@ def test_that_the_companion_takes_the_served_vehicle_into_offboard_over_a_serial
     assert active_at is not None, (link.state, link.reason, list(link.events))
     assert str(link.vehicle.autopilot) == "px4" and link.discovered_after_s < 5.0
     assert any("OFFBOARD" in e for e in served["events"]), served["events"]
-    assert served["setpoints_applied"] > 10 and served["mavlink_bad_input"] == 0
+    assert served["setpoints_applied"] > 10 and served["mavlink_bad_input"] == 0 and served["serial_dropped"] == 0
     assert link.counters.get("bad_data", 0) == 0 and link.counters.get("serial_dropped", 0) == 0
     assert cable.crossed["a->b"] > 5000 and cable.crossed["b->a"] > 1000  # telemetry one way, setpoints the other
