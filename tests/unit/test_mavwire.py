@@ -224,8 +224,10 @@ def test_that_a_key_file_is_32_bytes_or_64_hex_digits(tmp_path: Path) -> None:
         load_key(tmp_path / "missing.key")
 
 
-def test_that_only_the_wire_module_imports_pymavlink_and_only_the_setpoint_codecs_use_its_dialect() -> None:
+def test_that_only_the_wire_module_imports_pymavlink_and_only_the_typed_codecs_use_its_dialect() -> None:
     import ast
+
+    codecs = {"avdm_common/setpoints.py", "avdm_common/flowmsgs.py"}  # typed values with their MAVLink codecs beside them
 
     root = Path(mavwire.__file__).resolve().parents[1]
     offenders = []
@@ -243,7 +245,7 @@ def test_that_only_the_wire_module_imports_pymavlink_and_only_the_setpoint_codec
             for m in modules:
                 if m.split(".")[0] == "pymavlink" and rel != "avdm_common/mavwire.py":
                     offenders.append(f"{rel}: {m}")
-                if m == "mavwire.mav" and rel != "avdm_common/setpoints.py":
+                if m == "mavwire.mav" and rel not in codecs:
                     offenders.append(f"{rel}: mav from avdm_common.mavwire")
     assert offenders == []
 
