@@ -224,6 +224,12 @@ MAVLINK_MSG_ID_SET_MODE: Final[int] = mav.MAVLINK_MSG_ID_SET_MODE
 MAVLINK_MSG_ID_AUTOPILOT_VERSION: Final[int] = mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 
 
+def frame_bytes(name: str) -> int:
+    """The bytes a message takes on the wire as unsigned MAVLink 2 with its whole payload (10 of
+    header, the payload, 2 of checksum): an upper bound, as MAVLink 2 trims trailing zeros."""
+    return 12 + int(mav.mavlink_map[message_id(name)].unpacker.size)
+
+
 def message_id(name: str) -> int:
     """The MAVLink message id of a message name (``"EXTENDED_SYS_STATE"`` -> 245)."""
     msg_id = getattr(mav, f"MAVLINK_MSG_ID_{name}", None)

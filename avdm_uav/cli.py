@@ -231,11 +231,17 @@ def _serial_connect(url: str, baud: int | None) -> str:
     the device checked now (missing, busy, no permission: one line before the camera and the
     model start); any other URL as given (--baud with it: an error)."""
     from avdm_common.serialport import probe, serial_for
+    from avdm_uav.link.session import SessionConfig, telemetry_bytes_per_s
 
     serial = serial_for(url, baud)
     if serial is None:
         return url
     probe(serial)
+    line_bytes_s, need_bytes_s = serial.baud / 10.0, telemetry_bytes_per_s(SessionConfig())  # 8N1: 10 bits a byte
+    if need_bytes_s > 0.8 * line_bytes_s:
+        print(f"warning: {serial.baud} baud carries {line_bytes_s / 1e3:.1f} kB/s; the telemetry the companion asks for "
+              f"(body rates at 100 Hz for rotation compensation) takes up to {need_bytes_s / 1e3:.1f} kB/s before "
+              "anything else the autopilot sends: use a faster port (--baud 921600, PX4 TELEM2) or USB", file=sys.stderr)  # fmt: skip
     return serial.url
 
 

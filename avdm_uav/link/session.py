@@ -117,6 +117,12 @@ class SessionConfig:
     streams_hz: tuple[tuple[str, float], ...] = (("ATTITUDE", 100.0), ("LOCAL_POSITION_NED", 50.0), ("GLOBAL_POSITION_INT", 10.0))
 
 
+def telemetry_bytes_per_s(config: SessionConfig) -> float:
+    """The bytes per second the telemetry the companion asks for (``streams_hz``) takes on the
+    wire, at most: what a serial line must carry besides everything else the autopilot sends."""
+    return sum(mw.frame_bytes(name) * hz for name, hz in config.streams_hz)
+
+
 MAX_ACKS = 256  # the latest COMMAND_ACKs kept (the session reads the last few)
 MAX_TEXTS = 256  # the latest STATUSTEXTs kept
 MAX_EVENTS = 1000  # the latest events kept (a flapping link must not grow them without bound)

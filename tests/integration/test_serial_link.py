@@ -289,3 +289,17 @@ def test_that_the_companion_takes_the_served_vehicle_into_offboard_over_a_serial
     assert served["setpoints_applied"] > 10 and served["mavlink_bad_input"] == 0 and served["serial_dropped"] == 0
     assert link.counters.get("bad_data", 0) == 0 and link.counters.get("serial_dropped", 0) == 0
     assert cable.crossed["a->b"] > 5000 and cable.crossed["b->a"] > 1000  # telemetry one way, setpoints the other
+
+
+def test_that_fly_warns_when_the_serial_line_is_too_slow_for_the_telemetry_it_asks_for(
+    cable: SerialCable, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from avdm_uav.cli import _serial_connect
+    from avdm_uav.link.session import telemetry_bytes_per_s
+
+    need_bytes_s = telemetry_bytes_per_s(SessionConfig())
+    assert 6000 < need_bytes_s < 8000  # ATTITUDE 100 Hz, LOCAL_POSITION_NED 50 Hz, GLOBAL_POSITION_INT 10 Hz: 40 B each
+    assert _serial_connect(cable.a, None) == f"serial://{cable.a}:57600"
+    assert "warning: 57600 baud carries 5.8 kB/s" in capsys.readouterr().err  # ArduPilot's default telemetry port
+    assert _serial_connect(cable.a, 921600) == f"serial://{cable.a}:921600"
+    assert capsys.readouterr().err == ""  # PX4 TELEM2: room enough
