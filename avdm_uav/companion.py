@@ -35,7 +35,8 @@ from avdm_uav.flowsensor import FlowOutput, FlowSensor, flow_output
 from avdm_uav.frameclock import FrameClock, Stamp
 from avdm_uav.guidance import CruiseConfig, Guidance, SteadyConfig, SteadyFlight
 from avdm_uav.link.flight import FlightLink
-from avdm_uav.model import AVDMConfig, Estimate, Invalid
+from avdm_uav.model import AVDM, AVDMConfig, Estimate, Invalid
+from avdm_uav.model.crosstrack import CrossTrackAVDM
 from avdm_uav.supervisor import Guard, Supervisor, SupervisorConfig
 from avdm_uav.telemetry import VehicleTelemetry
 
@@ -166,6 +167,8 @@ class Companion:
         if math.isfinite(clock_shift_s):
             self.clock_shift_s += clock_shift_s
         self.detector.reset()
+        if self.flow is not None and self.flow.crosstrack is not None:
+            self.flow.crosstrack.reset()  # the cross-track decode's transposed instance too
         if self.confidence is not None:
             self.confidence.reset()
         self.follower.rebase()
@@ -186,6 +189,8 @@ class Companion:
             return False
         self.crop = moved
         self.detector.reset()
+        if self.flow is not None and self.flow.crosstrack is not None:
+            self.flow.crosstrack.reset()  # the cross-track decode's transposed instance too
         if self.confidence is not None:
             self.confidence.reset()
         return True
@@ -210,6 +215,8 @@ class Companion:
             frame_s = 1.0 / camera.frame_rate_hz
             flow = FlowSensor(companion.optical_flow, telemetry, camera.mount, model.window_s + frame_s, frame_s,
                               camera.pixel_pitch_deg, companion.optical_flow_rate_hz, companion.camera_latency_s)  # fmt: skip
+            # the cross-track decode: the detector's own window when it is an AVDM, else its own along-track instance
+            flow.crosstrack = CrossTrackAVDM(model, roi, along=detector if isinstance(detector, AVDM) else None)
         return cls(detector, TerrainFollower(controller), crop, derotator, texture, flow)
 
     def on_frame(self, frame: np.ndarray, t_s: float, steady: bool = True) -> tuple[Estimate, Command]:
@@ -218,6 +225,7 @@ class Companion:
         if self.crop is not None:
             frame = self.crop(frame)
         est = self.detector.step(frame, t_s)
+        flow2d = self.flow.crosstrack.step(frame, t_s, est) if self.flow is not None and self.flow.crosstrack else None
         t_vehicle_s = t_s + self.clock_shift_s  # the frame's time on the clock the body rates carry
         if self.derotator is not None:
             est = self.derotator.apply(est, t_vehicle_s)
@@ -234,7 +242,10 @@ class Companion:
         if self.crop is not None and self.crop.row_offset:
             est = dataclasses.replace(est, roi_row_offset=self.crop.row_offset)
         if self.flow is not None:
-            self.flow_out = self.flow.on_frame(est, t_vehicle_s)
+            if flow2d is not None and flow2d.valid:
+                self.flow_out = self.flow.on_frame(est, t_vehicle_s, flow2d.cross_deg_s, flow2d.confidence, flow2d.along_deg_s)
+            else:
+                self.flow_out = self.flow.on_frame(est, t_vehicle_s)
         return est, self.follower.update(est, t_s, steady)
 
 

@@ -22,10 +22,12 @@ translation. The gyro integrals are the body rates the companion heard (ATTITUDE
 HIGHRES_IMU), averaged over the interval the estimate is made of (the model's window plus
 one frame, ending at the frame's exposure), so flow and gyro describe the same interval.
 
-Quality: 255 times the estimate's confidence (the lower of the two axes'), 0 when either axis
-is not measured: the along-track model decodes along the track only, so without the
-cross-track decoder (``cross`` None) the lateral flow is unknown and every message has
-quality 0 -- a lateral flow of 0 is never reported as a measurement when it was not made.
+Both axes come from the cross-track decode (``avdm_uav.model.crosstrack``: a second AVDM on
+the transposed region of interest; the companion runs it with optical flow on): its
+along-track and cross-track components, raw image motion, while the companion's estimate is
+valid. Quality: 255 times the lower of the estimate's confidence and the decode's, 0 when
+either axis is not measured (the decode unknown: no texture across the track, a hover) -- a
+lateral flow of 0 is never reported as a measurement when it was not made.
 
 Integration: each frame's flow and rates stand for the frame interval; a message sums the
 frames since the previous message (every frame, or at ``rate_hz``): flow and gyro over the
@@ -46,6 +48,7 @@ from avdm_common.camera import GIMBAL
 from avdm_common.errors import ConfigError
 from avdm_common.flowmsgs import FlowMessage, OpticalFlow, OpticalFlowRad
 from avdm_uav.model import Estimate
+from avdm_uav.model.crosstrack import CrossTrackAVDM
 from avdm_uav.telemetry import VehicleTelemetry
 
 DEG = math.pi / 180.0
@@ -99,10 +102,14 @@ def raw_along_deg_s(est: Estimate) -> float:
 
 
 def flow_frame(along: Estimate, cross_deg_s: float, cross_confidence: float, rates_rad_s: tuple[float, float, float] | None,
-               mount: str, t_s: float, dt_s: float, need_gyro: bool = True) -> FlowFrame:  # fmt: skip
+               mount: str, t_s: float, dt_s: float, need_gyro: bool = True,
+               along_raw_deg_s: float = math.nan) -> FlowFrame:  # fmt: skip
     """One frame's flow: ``along`` the companion's estimate (derotated or not), ``cross_deg_s``
     the cross-track image motion toward increasing column, raw (NaN: not measured), with its
-    confidence; ``rates_rad_s`` the body rates over the estimate's interval (None: unknown).
+    confidence; ``rates_rad_s`` the body rates over the estimate's interval (None: unknown);
+    ``along_raw_deg_s`` the cross-track decode's along-track component, raw (used with its
+    ``cross_deg_s`` while ``along`` is valid: one AVDM reads the magnitude of 2-D motion, the
+    decode its component; NaN: the estimate's, its rotation put back).
 
     A body-fixed camera sends what it saw; a gimbal camera adds the body rates (its image has
     no rotation, the autopilot subtracts them). Without the rates a gimbal camera's flow is
@@ -112,6 +119,8 @@ def flow_frame(along: Estimate, cross_deg_s: float, cross_confidence: float, rat
     gyro = rates_rad_s if rates_rad_s is not None and all(math.isfinite(r) for r in rates_rad_s) else None
     y = raw_along_deg_s(along) * DEG
     x = cross_deg_s * DEG if math.isfinite(cross_deg_s) else math.nan
+    if math.isfinite(y) and math.isfinite(x) and math.isfinite(along_raw_deg_s):
+        y = along_raw_deg_s * DEG
     if mount == GIMBAL:
         x, y = (x + gyro[0], y + gyro[1]) if gyro is not None else (math.nan, math.nan)
     measured = math.isfinite(y) and (gyro is not None or not need_gyro)
@@ -231,9 +240,10 @@ class FlowSensor:
         self.sent = 0
         self.sent_valid = 0
         self.last: FlowFrame | None = None
+        self.crosstrack: CrossTrackAVDM | None = None  # the companion's cross-track decode (set by Companion.build)
 
     def on_frame(self, along: Estimate, t_vehicle_s: float, cross_deg_s: float = math.nan,
-                 cross_confidence: float = math.nan) -> list[FlowMessage]:  # fmt: skip
+                 cross_confidence: float = math.nan, along_raw_deg_s: float = math.nan) -> list[FlowMessage]:  # fmt: skip
         t_exp = t_vehicle_s - self.latency_s
         dt = t_exp - self._last_t_s
         if not (math.isfinite(dt) and 0 < dt <= 4 * self.frame_interval_s):
@@ -241,7 +251,7 @@ class FlowSensor:
         self._last_t_s = t_exp
         rates = self.telemetry.mean_rates_rad_s(t_exp - self.span_s, t_exp)
         need_gyro = self.output is FlowOutput.PX4 or self.mount == GIMBAL
-        f = flow_frame(along, cross_deg_s, cross_confidence, rates, self.mount, t_exp, dt, need_gyro)
+        f = flow_frame(along, cross_deg_s, cross_confidence, rates, self.mount, t_exp, dt, need_gyro, along_raw_deg_s)
         self.last = f
         iv = self.integrator.add(f)
         if iv is None:

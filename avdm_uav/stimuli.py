@@ -23,6 +23,12 @@ Natural textures (:class:`Texture`: 1/f noise, dots, and the procedural grass an
 ``1 / oversample`` pixel pitch wide, filtered by the imaging model in the Fourier domain of
 the tile (exact on its torus), then sampled at the pixels' axes, linearly interpolated along
 the motion axis between texels.
+
+Drift at an angle (the 2-D motion a cross-track decoder needs): ``angle_deg`` turns the drift
+from the motion axis (0: toward increasing row index) toward increasing column index (90),
+for natural textures and checkerboards (2-D patterns; a drifting texture is then bilinearly
+interpolated between texels in both axes); a 1-D grating's motion along its stripes is
+invisible, so a sine or square grating refuses an angle.
 """
 
 from __future__ import annotations
@@ -63,8 +69,15 @@ class Grating:
     waveform: Waveform = Waveform.SINE
     direction: int = 1  # +1: toward increasing row index; -1: the other way
     phase_deg: float = 0.0  # spatial phase at t = 0, row 0
+    angle_deg: float = 0.0  # checkerboards: drift turned from the motion axis toward increasing column
 
     def __post_init__(self) -> None:
+        if not math.isfinite(self.angle_deg):
+            raise ConfigError(f"angle_deg: must be finite, got {self.angle_deg}")
+        if self.angle_deg != 0.0 and self.waveform != Waveform.CHECKERBOARD:
+            raise ConfigError(
+                "angle_deg: a 1-D grating's motion along its stripes is invisible; drift a checkerboard at an angle"
+            )
         if not self.period_deg > 0:
             raise ConfigError(f"period_deg: must be > 0, got {self.period_deg}")
         if not self.omega_deg_s >= 0:
@@ -185,7 +198,7 @@ def grating_frames(
     if grating.waveform is Waveform.CHECKERBOARD:
         return checkerboard_frames(
             grating.period_deg / 2.0, grating.omega_deg_s, eye, n_frames, grating.contrast,
-            grating.direction, start_frame, dtype, grating.phase_deg,
+            grating.direction, start_frame, dtype, grating.phase_deg, grating.angle_deg,
         )  # fmt: skip
     prof: np.ndarray = grating_profiles(grating, eye, n_frames, start_frame).astype(dtype)
     return np.ascontiguousarray(np.broadcast_to(prof[:, :, None], (n_frames, eye.rows, eye.cols)))
@@ -201,8 +214,10 @@ def checkerboard_frames(
     start_frame: int = 0,
     dtype: type = np.float32,
     phase_deg: float = 0.0,
+    angle_deg: float = 0.0,
 ) -> NDArray[np.floating]:
-    """A drifting checkerboard of squares ``square_deg`` wide (period = 2 squares)."""
+    """A drifting checkerboard of squares ``square_deg`` wide (period = 2 squares), drifting
+    ``angle_deg`` from the motion axis toward increasing column index."""
     if not square_deg > 0:
         raise ConfigError(f"square_deg: must be > 0, got {square_deg}")
     if not 0 < contrast <= 1:
@@ -213,11 +228,18 @@ def checkerboard_frames(
     t_s = (start_frame + np.arange(n_frames, dtype=np.float64)) / eye.frame_rate_hz
     y_deg = np.arange(eye.rows, dtype=np.float64) * eye.pixel_pitch_deg
     x_deg = np.arange(eye.cols, dtype=np.float64) * eye.pixel_pitch_deg
-    theta_r = 2.0 * math.pi * (y_deg[None, :] - direction * omega_deg_s * t_s[:, None]) / period
+    if not math.isfinite(angle_deg):
+        raise ConfigError(f"angle_deg: must be finite, got {angle_deg}")
+    u, v = (1.0, 0.0) if angle_deg == 0.0 else (math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg)))
+    theta_r = 2.0 * math.pi * (y_deg[None, :] - direction * u * omega_deg_s * t_s[:, None]) / period
     theta_r += math.radians(phase_deg)
     along = _blurred_wave(theta_r, Waveform.SQUARE, sigma, box)  # (n, rows); both filters are separable
-    across = _blurred_wave(2.0 * math.pi * x_deg / period, Waveform.SQUARE, sigma, box)  # (cols,)
-    s = along[:, :, None] * across[None, None, :]
+    if v == 0.0:
+        across = _blurred_wave(2.0 * math.pi * x_deg / period, Waveform.SQUARE, sigma, box)  # (cols,)
+        s = along[:, :, None] * across[None, None, :]
+    else:
+        theta_c = 2.0 * math.pi * (x_deg[None, :] - direction * v * omega_deg_s * t_s[:, None]) / period
+        s = along[:, :, None] * _blurred_wave(theta_c, Waveform.SQUARE, sigma, box)[:, None, :]
     return np.clip((1.0 + contrast * s) / (1.0 + contrast), 0.0, 1.0).astype(dtype)
 
 
@@ -273,9 +295,15 @@ class Texture:
     direction: int = 1
     oversample: int = 4  # texels per pixel pitch
     tile_rows: int = 2048
+    angle_deg: float = 0.0  # the drift turned from the motion axis toward increasing column (90: across)
+    tile_cols: int | None = None  # texels across the motion axis (None: the eye's width, at least 64)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kind", TextureKind(self.kind))
+        if not math.isfinite(self.angle_deg):
+            raise ConfigError(f"angle_deg: must be finite, got {self.angle_deg}")
+        if self.tile_cols is not None and not 64 <= self.tile_cols <= 8192:
+            raise ConfigError(f"tile_cols: must be 64..8192 texels or None, got {self.tile_cols}")
         if not self.omega_deg_s >= 0:
             raise ConfigError(f"omega_deg_s: must be >= 0 (use direction), got {self.omega_deg_s}")
         if not self.scale_deg > 0:
@@ -312,7 +340,7 @@ def texture_tile(texture: Texture, eye: Eye) -> NDArray[np.float32]:
 
     s = texture.oversample
     texel_deg = eye.pixel_pitch_deg / s
-    shape = (texture.tile_rows, max(64, eye.cols * s))
+    shape = (texture.tile_rows, texture.tile_cols if texture.tile_cols is not None else max(64, eye.cols * s))
     scale_tx = texture.scale_deg / texel_deg
     rng = np.random.default_rng(texture.seed)
     kind = texture.kind
@@ -343,18 +371,31 @@ def texture_tile(texture: Texture, eye: Eye) -> NDArray[np.float32]:
     raise ConfigError(f"texture kind {kind!r} needs avdm_common.natural_textures.{kind}, which this installation lacks")
 
 
-def texture_frames(texture: Texture, eye: Eye, n_frames: int, start_frame: int = 0) -> NDArray[np.float32]:
-    """Frames of a drifting natural texture seen through ``eye``: (n_frames, rows, cols), [0, 1]."""
+def texture_seen(texture: Texture, eye: Eye) -> NDArray[np.float64]:
+    """The texture's tile through the eye's imaging model, texels (the same for any speed and
+    direction of ``texture``: a sweep may compute it once and pass it to ``texture_frames``)."""
     tile = texture_tile(texture, eye).astype(np.float64)
-    s = texture.oversample
-    texel_deg = eye.pixel_pitch_deg / s
+    texel_deg = eye.pixel_pitch_deg / texture.oversample
     ny, nx = tile.shape
     fy = np.fft.fftfreq(ny, d=texel_deg)[:, None]  # cycles per degree
     fx = np.fft.rfftfreq(nx, d=texel_deg)[None, :]
-    seen = np.fft.irfft2(np.fft.rfft2(tile) * eye.transfer(fy) * eye.transfer(fx), s=(ny, nx))
+    return np.fft.irfft2(np.fft.rfft2(tile) * eye.transfer(fy) * eye.transfer(fx), s=(ny, nx))
+
+
+def texture_frames(
+    texture: Texture, eye: Eye, n_frames: int, start_frame: int = 0, seen: NDArray[np.float64] | None = None
+) -> NDArray[np.float32]:
+    """Frames of a drifting natural texture seen through ``eye``: (n_frames, rows, cols), [0, 1]
+    (``seen``: ``texture_seen(texture, eye)``, if already computed)."""
+    seen = texture_seen(texture, eye) if seen is None else seen
+    s = texture.oversample
+    texel_deg = eye.pixel_pitch_deg / s
+    ny, nx = seen.shape
+    t_s = (start_frame + np.arange(n_frames, dtype=np.float64)) / eye.frame_rate_hz
+    if texture.angle_deg != 0.0:
+        return _drift_2d(seen, texture, eye, t_s)
     cols = (np.arange(eye.cols) * s) % nx
     seen = seen[:, cols]  # (ny, cols): the columns' optical axes
-    t_s = (start_frame + np.arange(n_frames, dtype=np.float64)) / eye.frame_rate_hz
     shift_tx = texture.direction * texture.omega_deg_s * t_s / texel_deg
     y_tx = np.arange(eye.rows, dtype=np.float64)[None, :] * s - shift_tx[:, None]  # (n, rows)
     y0 = np.floor(y_tx)
@@ -364,3 +405,22 @@ def texture_frames(texture: Texture, eye: Eye, n_frames: int, start_frame: int =
     col = np.arange(eye.cols)[None, None, :]
     out = (1.0 - frac) * seen[i0, col] + frac * seen[i1, col]
     return np.clip(out, 0.0, 1.0).astype(np.float32)
+
+
+def _drift_2d(seen: NDArray[np.float64], texture: Texture, eye: Eye, t_s: NDArray[np.float64]) -> NDArray[np.float32]:
+    """The imaged tile ``seen`` (texels) drifting at ``texture.angle_deg``, sampled at the
+    pixels' axes, bilinear between texels: (n_frames, rows, cols), [0, 1]."""
+    s = texture.oversample
+    ny, nx = seen.shape
+    a = math.radians(texture.angle_deg)
+    speed_tx = texture.direction * texture.omega_deg_s * t_s / (eye.pixel_pitch_deg / s)
+    y = np.arange(eye.rows, dtype=np.float64)[None, :] * s - (speed_tx * math.cos(a))[:, None]  # (n, rows)
+    x = np.arange(eye.cols, dtype=np.float64)[None, :] * s - (speed_tx * math.sin(a))[:, None]  # (n, cols)
+    y0, x0 = np.floor(y), np.floor(x)
+    fy, fx = (y - y0)[:, :, None], (x - x0)[:, None, :]
+    iy0 = (y0.astype(np.int64) % ny)[:, :, None]
+    ix0 = (x0.astype(np.int64) % nx)[:, None, :]
+    iy1, ix1 = (iy0 + 1) % ny, (ix0 + 1) % nx
+    top = (1.0 - fx) * seen[iy0, ix0] + fx * seen[iy0, ix1]
+    bottom = (1.0 - fx) * seen[iy1, ix0] + fx * seen[iy1, ix1]
+    return np.clip((1.0 - fy) * top + fy * bottom, 0.0, 1.0).astype(np.float32)
