@@ -170,7 +170,7 @@ class CrossTrackAVDM:
         self.along = along if along is not None else AVDM(cal, (rows, cols))
         self.cross = AVDM(cal, (cols, rows))
         self._dec_along = CalibratedDecoder(cal, rows)
-        self._dec_cross = CalibratedDecoder(cal, cols)
+        self._along_calibrated = self.along.config.decoder.kind is not DecoderKind.PAPER  # its omega is the table's
         self._floor_along = certainty.evidence_floor(rows, cols, config.window_frames)
         self._floor_cross = certainty.evidence_floor(cols, rows, config.window_frames)
         self._sigma_di = 1.4 / math.sqrt(max(1, (min(rows, cols) - 1) * max(rows, cols) * config.window_frames))
@@ -226,7 +226,11 @@ class CrossTrackAVDM:
             phi = math.atan2(di_c, di_a)
         wa, wc = math.cos(phi) ** 2, math.sin(phi) ** 2
         num = den = 0.0
-        for m, w in ((_magnitude(self._dec_along, oa), wa), (_magnitude(self._dec_cross, oc), wc)):
+        # each instance's calibrated magnitude: its own estimate's when it decoded with the calibrated decoder
+        # (a window with no motion above noise on one axis has no magnitude there; its weight is then ~0)
+        m_a = abs(ea.omega_deg_s) if self._along_calibrated else _magnitude(self._dec_along, oa) if ea.valid else math.nan
+        m_c = abs(ec.omega_deg_s)
+        for m, w in ((m_a, wa), (m_c, wc)):
             if math.isfinite(m):
                 num += w * m
                 den += w

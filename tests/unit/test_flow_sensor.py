@@ -179,3 +179,60 @@ def test_that_the_session_sends_flow_once_a_vehicle_is_adopted_and_drops_it_befo
     s.send_sensor(flow)
     assert [m.get_type() for m in s.tick(0.2)].count("OPTICAL_FLOW_RAD") == 1 and s.sensor_messages_sent == 1
     assert not [m for m in s.tick(0.3) if m.get_type() == "OPTICAL_FLOW_RAD"]  # sent once
+
+
+def test_that_a_measured_lateral_axis_sends_the_decoded_components_and_the_lower_quality() -> None:
+    # the cross-track decode's along-track component replaces the estimate's (which reads the 2-D magnitude)
+    f = flow_frame(est(240.0, confidence=0.9), -60.0, 0.6, (0.0, 0.0, 0.0), BODY, 0.5, DT, along_raw_deg_s=232.0)
+    assert f.flow_y_rad_s == pytest.approx(232.0 * DEG) and f.flow_x_rad_s == pytest.approx(-60.0 * DEG)
+    assert f.quality == pytest.approx(0.6) and f.valid
+    unknown = flow_frame(est(240.0, confidence=0.9), math.nan, 0.0, (0.0, 0.0, 0.0), BODY, 0.5, DT, along_raw_deg_s=232.0)
+    assert unknown.flow_y_rad_s == pytest.approx(240.0 * DEG) and unknown.quality == 0.0  # the estimate's, for the logs
+
+
+def _companion_messages(angle_deg: float, rates_rad_s: tuple[float, float, float]) -> list[OpticalFlowRad]:
+    """The companion (Companion.build with optical_flow px4) over a 1/f texture drifting at ``angle_deg``
+    (from the track toward increasing column) at 230 deg/s, the vehicle reporting ``rates_rad_s``."""
+    import numpy as np
+
+    from avdm_uav.companion import Companion
+    from avdm_uav.control import ControllerConfig
+    from avdm_uav.model import AVDMConfig
+    from avdm_uav.stimuli import Eye, Texture, TextureKind, texture_frames
+    from tests.conftest import CONFIGS
+
+    camera = CameraGeometry()
+    tel = telemetry(*rates_rad_s, until_s=2.0)
+    c = Companion.build(AVDMConfig.from_yaml(CONFIGS / "avdm.yaml"), CompanionConfig(optical_flow="px4"), ControllerConfig(),
+                        camera, telemetry=tel)  # fmt: skip
+    assert c.flow is not None and c.flow.crosstrack is not None and c.flow.crosstrack.along is c.detector  # shared
+    eye = Eye(rows=camera.rows, cols=camera.cols)
+    tex = Texture(TextureKind.PINK, 230.0, seed=7, angle_deg=angle_deg, tile_rows=512, tile_cols=512)
+    frames = np.clip(texture_frames(tex, eye, 80) + np.random.default_rng(0).normal(0, 0.01, (80, *camera.shape)), 0, 1)
+    out = []
+    for k, frame in enumerate((frames * 255).astype(np.uint8)):
+        c.on_frame(frame, 1.0 + k * DT)
+        out += [m for m in c.flow_out if isinstance(m, OpticalFlowRad)]
+    return out[40:]
+
+
+def test_that_the_companion_flying_right_sends_a_measured_negative_integrated_x() -> None:
+    # flying forward and to the right: the ground moves toward increasing row and decreasing column
+    msgs = _companion_messages(-20.0, (0.0, 0.0, 0.0))
+    assert all(m.quality > 0 for m in msgs)
+    x = [m.integrated_x / (m.integration_time_us * 1e-6) / DEG for m in msgs]
+    y = [m.integrated_y / (m.integration_time_us * 1e-6) / DEG for m in msgs]
+    assert all(v < 0 for v in x) and all(v > 0 for v in y)
+    assert sorted(x)[len(x) // 2] == pytest.approx(-230.0 * math.sin(math.radians(20.0)), abs=0.06 * 230.0)
+    assert sorted(y)[len(y) // 2] == pytest.approx(230.0 * math.cos(math.radians(20.0)), abs=0.1 * 230.0)
+
+
+def test_that_a_roll_right_side_down_gives_integrated_x_equal_to_its_gyro_integral() -> None:
+    # a roll rate p > 0 moves the image toward increasing column at p (as flying left would); the
+    # vehicle's rates say so, and what PX4 fuses, (flow - gyro), is the forward translation only
+    p = 40.0 * DEG
+    msgs = _companion_messages(math.degrees(math.atan2(40.0, 226.5)), (p, 0.0, 0.0))  # 226.5 forward, 40 across
+    assert all(m.quality > 0 for m in msgs)
+    fused_x = [(m.integrated_x - m.integrated_xgyro) / (m.integration_time_us * 1e-6) for m in msgs]
+    assert all(m.integrated_x > 0 and m.integrated_xgyro == pytest.approx(p * m.integration_time_us * 1e-6) for m in msgs)
+    assert abs(sorted(fused_x)[len(fused_x) // 2]) < 0.06 * 230.0 * DEG
