@@ -8,16 +8,19 @@ direction (for slow motion over an isotropic texture the temporal change is
 second instance runs on the transposed region of interest (its rows are the image's columns:
 its preferred direction is the scene moving toward increasing column index), and:
 
-- **direction** ``phi = atan2(DI_cross, DI_along)``: both instances share the same layers and
-  see the same texture, so for an isotropic texture their direction indices are the same
-  function of the component along their axes (measured: within a few degrees over 1/f
-  noise, gravel and dots, 50-400 deg/s; docs/MODEL.md, "The cross-track decode");
+- **direction** ``phi = atan2(atanh DI_cross, atanh DI_along)``: both instances share the same
+  layers and see the same texture, so for an isotropic texture their direction indices are
+  the same function of the component along their axes; ``atanh DI = ln(pref / null) / 2``,
+  the arms' log ratio, is that function unsaturated (DI itself tends to 1 at speed over sharp
+  edges, which bends ``atan2(DI_cross, DI_along)`` toward 45 deg). Measured on held-out
+  textures: 2.0 deg median, 11.9 deg p90 (docs/MODEL.md, "The cross-track decode");
 - **speed**: each instance's calibrated magnitude ``m`` (the calibrated decoder's table, the
   same for the transposed instance: measured, the table is the eye's, not the region's) is
   right for motion along its own axis and reads low across it at speed, so
   ``speed = (m_along cos^2 phi + m_cross sin^2 phi) / (cos^2 phi + sin^2 phi)`` over the
   instances that decoded (each weighted by how much the motion lies along its axis), times
-  the fitted gain of ``CrossTrackConfig.speed_gain`` (1 on either axis by construction);
+  the gain of ``CrossTrackConfig.speed_gain`` (1 on either axis by construction; none by
+  default: fitted on 1/f noise and dots it did not carry over to held-out textures);
 - ``along = speed cos phi`` (toward increasing row), ``cross = speed sin phi`` (toward
   increasing column): raw image motion, the vehicle's rotation included.
 
