@@ -489,6 +489,12 @@ class JSBSimMultirotor:
         (explicit Euler: the forces at the start of the step) and the new state carries
         r[n+1] (``thrust_n``, and the specific force it makes).
         """
+        self._step_physics(actuators)
+        self._state = self._read_state()
+        return self._state
+
+    def _step_physics(self, actuators: Actuators) -> None:
+        """The rotors' lag, the gusts and one JSBSim step (the state is not read)."""
         thrust_n = actuators.thrust_n
         roll_n_m, pitch_n_m, yaw_n_m = actuators.moments_n_m
         if not (isfinite(thrust_n) and isfinite(roll_n_m) and isfinite(pitch_n_m) and isfinite(yaw_n_m)):
@@ -513,8 +519,16 @@ class JSBSimMultirotor:
             self._gust_north_fps.set_double_value(north_m_s / M_PER_FT)
             self._gust_east_fps.set_double_value(east_m_s / M_PER_FT)
         self._run()
-        self._state = self._read_state()
-        return self._state
+
+    def step_unread(self, actuators: Actuators) -> None:
+        """``step`` without building the new state (the physics is the same: JSBSim is told the
+        ground under the vehicle after every step as ``step`` tells it); ``state`` reads it when
+        asked. For a caller that needs the state only every few steps (the world loop: at the
+        autopilot's loop and at the camera's frames)."""
+        self._step_physics(actuators)
+        get_lat = self._getters[0]
+        self._write_terrain_ft(self._terrain_at(get_lat() * self._radius_m) / M_PER_FT)
+        self._stale = True
 
     def advance(self, actuators: Actuators, steps: int) -> VehicleState:
         """Hold ``actuators`` for ``steps`` steps (>= 1) and return the last state."""
@@ -526,6 +540,8 @@ class JSBSimMultirotor:
 
     @property
     def state(self) -> VehicleState:
+        if self._stale:  # after step_unread
+            self._state = self._read_state()
         return self._state
 
     @property
@@ -639,6 +655,7 @@ class JSBSimMultirotor:
         return terrain_m
 
     def _read_state(self) -> VehicleState:
+        self._stale = False
         (
             get_lat,
             get_lon,

@@ -227,7 +227,8 @@ def _sample_rows(p, t_rows, dir_x, tp_rel, texels, line, sub, rolled, tp, ra, rb
     samples reach, unwrapped; each sample is then a linear lookup in ``line``. Rows whose
     span exceeds ``line`` (far, grazing rows) take the direct bilinear, wrapped lookup.
     If ``rolled``, rows with a roll shift (``ra, rb, rc`` of :func:`_roll_rows`) go to
-    :func:`_sample_rolled_row` with ``tp``, the sub-columns' tan_psi (``cols``: its scratch).
+    :func:`_sample_rolled_row` with ``tp``, the sub-columns' tan_psi. ``cols``: (2, NC) float32
+    scratch (a row's texel weights and indices).
     """
     tx = texels.shape[0] - 1
     ty = int(p[P_TY])
@@ -239,6 +240,8 @@ def _sample_rows(p, t_rows, dir_x, tp_rel, texels, line, sub, rolled, tp, ra, rb
     zero = np.float32(0.0)
     tp_lo = p[P_TP_MIN]
     tp_hi = p[P_TP_MAX]
+    w_at = cols[0]  # a row's texel weights and indices (scratch)
+    j_at = cols[1].view(np.uint32)
     for q in range(sub.shape[0]):
         row = sub[q]
         t = t_rows[q]
@@ -272,11 +275,17 @@ def _sample_rows(p, t_rows, dir_x, tp_rel, texels, line, sub, rolled, tp, ra, rb
                 js = 0
             # v >= 0 by construction (both terms are), and v < span - 1 up to rounding: an
             # unsigned index needs no wrap-around check. ``line`` has 8 spare, finite slots.
+            # Two passes, as in _sample_rolled_row: the indices and weights (vectorised), then
+            # the lookups; the same operations per sample as in one.
             off = np.float32(v_first - j_first)
             for c in range(nc):
                 v = off + st32 * tp_rel[c]
                 j = np.uint32(v)
-                fy = v - np.float32(j)
+                j_at[c] = j
+                w_at[c] = v - np.float32(j)
+            for c in range(nc):
+                j = j_at[c]
+                fy = w_at[c]
                 a = line[j]
                 row[c] = a + fy * (line[j + np.uint32(1)] - a)
             continue

@@ -83,11 +83,15 @@ class SimWorld:
         loop_dt = self.steps_per_loop * self.dt_s
         s = self.state
         act = self.actuators
-        for _ in range(self.steps_per_frame):
-            if self._step % self.steps_per_loop == 0:
+        loop, last = self.steps_per_loop, self.steps_per_frame - 1
+        for k in range(self.steps_per_frame):
+            if self._step % loop == 0:
                 act = motors.actuate(s, loop_dt)
-            s = veh.step(act)
             self._step += 1
+            if k == last or self._step % loop == 0:  # the state is read where it is used: the
+                s = veh.step(act)  # autopilot's next loop and the frame
+            else:
+                veh.step_unread(act)
         self.actuators = act
         self.state = s
         frame = self.camera.render(s.x_m, s.y_m, s.altitude_m, self.frames, s.pitch_rad, s.roll_rad)
