@@ -48,6 +48,7 @@ class CompanionConfig:
     roi_cols: int | None = None  # central columns; null: all
     cruise_m_s: float = 3.0  # ground speed commanded along the course (a real autopilot stops without it)
     course_deg: float | None = None  # course over the ground, degrees from north; null: the heading at take-over
+    crab_deg: float = 0.0  # heading minus course (climb-rate law): 0 looks along the track; else it flies crabwise
     derotation: bool = True  # remove the vehicle's own rotation (body rates over MAVLink) from the estimate
     camera_latency_s: float = 0.0  # a frame's timestamp minus its exposure time (0: it carries its exposure time)
     cruise_steps: tuple[tuple[float, float], ...] = ()  # [[seconds after take-over, speed m/s], ...]: a speed programme
@@ -65,6 +66,8 @@ class CompanionConfig:
             f"must be in [0, 20] m/s, got {self.cruise_m_s}",
         )
         require(self.course_deg is None or math.isfinite(self.course_deg), "course_deg", "must be a finite angle or null (auto)")
+        require(math.isfinite(self.crab_deg) and -90.0 <= self.crab_deg <= 90.0, "crab_deg",
+                f"must be in [-90, 90] deg, got {self.crab_deg}")  # fmt: skip
         require(isinstance(self.derotation, bool), "derotation", f"must be true or false, got {self.derotation!r}")
         require(math.isfinite(self.camera_latency_s) and 0.0 <= self.camera_latency_s <= 1.0, "camera_latency_s",
                 f"must be in [0, 1] s, got {self.camera_latency_s}")  # fmt: skip
@@ -90,7 +93,7 @@ class CompanionConfig:
 
     @property
     def cruise(self) -> CruiseConfig:
-        return CruiseConfig(self.cruise_m_s, self.course_deg, self.cruise_steps)
+        return CruiseConfig(self.cruise_m_s, self.course_deg, self.cruise_steps, crab_deg=self.crab_deg)
 
     def roi_shape(self, rows: int, cols: int) -> tuple[int, int]:
         r = rows if self.roi_rows is None else self.roi_rows

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from avdm_common.errors import ConfigError
 from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityNedSetpoint
 from avdm_uav.control import Command, ControlLaw
 from avdm_uav.telemetry import RAD_TO_DEG, VehicleTelemetry
@@ -42,6 +43,7 @@ class CruiseConfig:
     pitch_integral_deg_per_m: float = 2.0  # ... and per m of its integral
     roll_per_m_s_deg: float = 4.0  # thrust law: roll per m/s of velocity across the course
     max_tilt_deg: float = 20.0  # thrust law: the largest pitch and roll it asks for
+    crab_deg: float = 0.0  # the heading flown minus the course (climb-rate law only): 0 keeps the image top along the track
 
 
 def quaternion_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[float, float, float, float]:
@@ -56,6 +58,8 @@ class Guidance:
     """The controller's vertical command and the cruise, as the setpoint for the autopilot."""
 
     def __init__(self, cruise: CruiseConfig, law: ControlLaw, hover_thrust: float) -> None:
+        if cruise.crab_deg != 0.0 and law is not ControlLaw.CLIMB_RATE:
+            raise ConfigError("crab_deg: flying crabwise needs the climb-rate law (the thrust law's attitude holds the course)")
         self.cruise = cruise
         self.law = law
         self.hover_thrust = hover_thrust
@@ -82,6 +86,11 @@ class Guidance:
         self._last_t_s = math.nan
 
     @property
+    def heading_deg(self) -> float:
+        """The yaw asked for: the course, turned by ``crab_deg`` (NaN before the take-over)."""
+        return (self.course_deg + self.cruise.crab_deg) % 360.0
+
+    @property
     def cruise_ne_m_s(self) -> tuple[float, float]:
         c = self.course_deg * DEG_TO_RAD if math.isfinite(self.course_deg) else 0.0
         return self.speed_m_s * math.cos(c), self.speed_m_s * math.sin(c)
@@ -98,7 +107,7 @@ class Guidance:
         self._programme(t_s)
         north_m_s, east_m_s = self.cruise_ne_m_s
         if command.law is ControlLaw.CLIMB_RATE:
-            return VelocityNedSetpoint(north_m_s, east_m_s, -command.climb_rate_m_s, yaw_deg=self.course_deg)
+            return VelocityNedSetpoint(north_m_s, east_m_s, -command.climb_rate_m_s, yaw_deg=self.heading_deg)
         return self._attitude(command, telemetry, t_s)
 
     def hold(self, t_s: float) -> VelocityNedSetpoint:
@@ -106,7 +115,7 @@ class Guidance:
         the vision has nothing to say (the thrust law's lift = weight holds no altitude)."""
         self._programme(t_s)
         north_m_s, east_m_s = self.cruise_ne_m_s
-        yaw = self.course_deg if math.isfinite(self.course_deg) else None
+        yaw = self.heading_deg if math.isfinite(self.course_deg) else None
         return VelocityNedSetpoint(north_m_s, east_m_s, 0.0, yaw_deg=yaw)
 
     def shift_clock(self, delta_s: float) -> None:

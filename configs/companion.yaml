@@ -17,6 +17,7 @@ companion:
   roi_cols: null            # central columns; null: all
   cruise_m_s: 3.0           # ground speed flown along the course (a real autopilot stops without one)
   course_deg: null          # degrees from north; null: the heading when the companion takes over
+  crab_deg: 0.0             # heading minus course (climb-rate law): 0 flies nose first, the image top along the track
   derotation: true          # remove the vehicle's rotation (ATTITUDE body rates) from the estimate
   camera_latency_s: 0.0     # frame timestamp minus exposure time (0: the frames carry their exposure time)
   cruise_steps: []          # a speed programme: [[seconds after take-over, speed m/s], ...]

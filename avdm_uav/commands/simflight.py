@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from avdm_common.errors import ConfigError
 from avdm_common.frames import EndOfSource
 from avdm_common.mavwire import MavMessage, MemoryEndpoint, Wire
 from avdm_uav.commands.fly import flow_summary
@@ -94,6 +95,12 @@ def load_flight(path: str | Path, seed: int | None = None, duration_s: float | N
     """Load a scenario's both sides; ``detector``, ``law`` and ``derotation`` override the file's."""
     scenario = load_scenario(path, seed=seed, duration_s=duration_s)
     settings = load_settings(path, detector=None if detector == ORACLE else detector)
+    c = settings.settings.companion
+    heading_deg = ((c.course_deg or 0.0) + c.crab_deg) % 360.0  # the vehicle starts heading north
+    if min(heading_deg, 360.0 - heading_deg) > 1e-6:
+        raise ConfigError(f"{path}: companion course_deg + crab_deg = {heading_deg:g} deg, but the simulator's camera renders "
+                          "a heading of 0 only (north, the terrain's x axis): fly a course off it crabwise "
+                          "(crab_deg = -course_deg)")  # fmt: skip
     if law is not None:
         settings = replace_controller(settings, law=ControlLaw(law))
     if derotation is not None:

@@ -1,7 +1,7 @@
 """A lockstep flight with ``optical_flow: px4``: the OPTICAL_FLOW_RAD the vehicle receives against
 the simulator's truth on both axes (real JSBSim, camera, model and cross-track decode, and
-pymavlink's encoding on the in-memory link), flying 15 deg off the track so that the camera sees
-lateral motion."""
+pymavlink's encoding on the in-memory link), flying 15 deg off the track crabwise (heading north,
+as the simulator's camera renders it) so that the camera sees lateral motion."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from tests.conftest import CONFIGS
 SPAN_S = 0.055  # the interval one estimate (and its gyro integral) spans: the model's window plus a frame
 
 
-COURSE_DEG = 15.0  # the cruise's course off the track: the camera (yaw 0 in the simulator) sees lateral motion
+COURSE_DEG = 15.0  # the cruise's course off the track, flown crabwise: the body-fixed camera sees lateral motion
 
 
 def _scenario(tmp_path: Path) -> Path:
@@ -28,6 +28,7 @@ def _scenario(tmp_path: Path) -> Path:
     data["model"] = str(CONFIGS / "avdm.yaml")
     data["companion"]["optical_flow"] = "px4"
     data["companion"]["course_deg"] = COURSE_DEG  # 3 m/s at 15 deg: vy = 0.78 m/s, -vy/h = -1.0 rad/s at 0.75 m
+    data["companion"]["crab_deg"] = -COURSE_DEG  # heading north: body and world axes agree
     path = tmp_path / "natural_flat_flow.yaml"
     path.write_text(yaml.safe_dump(data))
     return path

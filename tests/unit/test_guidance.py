@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import pytest
 
+from avdm_common.errors import ConfigError
 from avdm_common.setpoints import AttitudeSetpoint, VelocityNedSetpoint
 from avdm_uav.control import ControlLaw, ControllerConfig, Phase, TerrainFollower, level_command
 from avdm_uav.derotation import Derotator
@@ -52,6 +54,38 @@ def test_that_the_climb_rate_law_flies_the_cruise_along_the_course_with_the_laws
     assert isinstance(sp, VelocityNedSetpoint)
     assert sp.north_m_s == pytest.approx(0.0, abs=1e-12) and sp.east_m_s == pytest.approx(3.0)
     assert sp.down_m_s == -0.4 and sp.yaw_deg == 90.0
+
+
+def test_that_a_crab_turns_the_heading_off_the_course_but_not_the_velocity() -> None:
+    g = Guidance(CruiseConfig(3.0, 15.0, crab_deg=-15.0), ControlLaw.CLIMB_RATE, 0.5)
+    g.take_over(heading_deg=0.0)
+    sp = g.setpoint(climb(0.2), VehicleTelemetry(), 1.0)
+    assert isinstance(sp, VelocityNedSetpoint)
+    assert math.atan2(sp.east_m_s, sp.north_m_s) == pytest.approx(math.radians(15.0))  # the track: 15 deg
+    assert math.hypot(sp.north_m_s, sp.east_m_s) == pytest.approx(3.0)
+    assert sp.yaw_deg == pytest.approx(0.0)  # the nose (and the camera's image top) north
+    held = g.hold(2.0)
+    assert held.yaw_deg == pytest.approx(0.0) and held.down_m_s == 0.0
+    with pytest.raises(ConfigError, match="crab_deg"):
+        Guidance(CruiseConfig(3.0, 15.0, crab_deg=-15.0), ControlLaw.THRUST, 0.5)
+
+
+def test_that_the_simulator_refuses_a_heading_its_camera_cannot_render(tmp_path: Path) -> None:
+    import yaml
+
+    from avdm_uav.commands.simflight import load_flight
+    from tests.conftest import CONFIGS
+
+    data = yaml.safe_load((CONFIGS / "scenarios" / "flat.yaml").read_text())
+    data["model"] = str(CONFIGS / "avdm.yaml")
+    data["companion"]["course_deg"] = 15.0  # yawed to the course: the rendered image would not turn with it
+    path = tmp_path / "yawed.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match="renders a heading of 0 only"):
+        load_flight(path)
+    data["companion"]["crab_deg"] = -15.0  # the same track, crabwise, heading north: renderable
+    path.write_text(yaml.safe_dump(data))
+    assert load_flight(path).settings.settings.companion.crab_deg == -15.0
 
 
 def test_that_an_auto_course_is_the_heading_at_take_over_and_north_when_unknown() -> None:
