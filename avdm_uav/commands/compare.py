@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import socket
 import sys
 import time
 import traceback
@@ -30,7 +31,7 @@ import numpy as np
 
 from avdm_common.errors import ConfigError
 from avdm_uav.campaign import FAILED, FlightKey, FlightStore, file_sha256, files_sha256, record
-from avdm_uav.commands.simflight import ORACLE, fly_lockstep, load_flight
+from avdm_uav.commands.simflight import ORACLE, SitlFlight, fly_lockstep, load_flight
 from avdm_uav.jsonsafe import json_safe
 from avdm_uav.progress import Progress
 from avdm_uav.sweep import cluster_client, stream_jobs
@@ -42,17 +43,32 @@ INTERRUPTED_EXIT = 130  # the shell's code for a command stopped by SIGINT
 
 @dataclass(frozen=True)
 class Job:
-    scenario: str
+    scenario: str  # the scenario file's absolute path (the same on every worker's machine)
     seed: int
     detector: str  # a registry name or "oracle", optionally with ":no-derotation"
     duration_s: float | None
+    files_sha256: tuple[str, str] | None = None  # the key's (scenario, inputs) digests: the worker checks its files
+
+
+def _input_files(flight: SitlFlight) -> list[Path]:
+    """The files a flight reads besides its scenario file: the model config, a terrain profile, a texture."""
+    c, base = flight.scenario.config, flight.scenario.path.parent
+    return [flight.settings.model_path] + [
+        f if f.is_absolute() else base / f for f in (c.terrain.file, c.texture.file) if f is not None
+    ]
 
 
 def fly_one(job: Job) -> dict[str, Any]:
-    """One flight's summary (runs on a worker)."""
+    """One flight's summary (runs on a worker). A worker whose copy of the scenario or of the
+    files it reads differs from the campaign's (another checkout, an edit since) refuses it."""
     name = job.detector.removesuffix(NO_DEROTATION)
     flight = load_flight(job.scenario, seed=job.seed, duration_s=job.duration_s, detector=name,
                          derotation=False if job.detector.endswith(NO_DEROTATION) else None)  # fmt: skip
+    if job.files_sha256 is not None:
+        here = (file_sha256(flight.scenario.path), files_sha256(_input_files(flight)))
+        if here != job.files_sha256:
+            which = "the scenario file" if here[0] != job.files_sha256[0] else "the model, terrain or texture file"
+            raise ConfigError(f"{job.scenario}: {which} differs from the campaign's on this worker ({socket.gethostname()})")
     summary = summarise(fly_lockstep(flight))
     summary["detector"] = job.detector
     return summary
@@ -165,13 +181,11 @@ def campaign_keys(scenarios: Sequence[Path], seeds: Sequence[int], detectors: Se
         if c.name in names:
             raise ConfigError(f"{p}: scenario name {c.name!r} is also {names[c.name]}'s: the table needs one name per scenario")
         names[c.name] = Path(p)
-        base = flight.scenario.path.parent
-        inputs = [flight.settings.model_path] + [f if f.is_absolute() else base / f
-                                                  for f in (c.terrain.file, c.texture.file) if f is not None]  # fmt: skip
-        scenario_sha, inputs_sha = file_sha256(flight.scenario.path), files_sha256(inputs)
+        shas = (file_sha256(flight.scenario.path), files_sha256(_input_files(flight)))
         for s in seeds:
             for d in detectors:
-                out.append((Job(str(p), s, d, duration_s), FlightKey(c.name, scenario_sha, inputs_sha, s, d, duration_s)))
+                job = Job(str(flight.scenario.path), s, d, duration_s, shas)
+                out.append((job, FlightKey(c.name, *shas, s, d, duration_s)))
     return out
 
 

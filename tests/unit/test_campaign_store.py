@@ -14,7 +14,7 @@ import pytest
 
 from avdm_common.errors import ConfigError
 from avdm_uav.campaign import FlightKey, FlightStore, record
-from avdm_uav.commands.compare import campaign_keys, table
+from avdm_uav.commands.compare import campaign_keys, fly_one, table
 from tests.conftest import CONFIGS
 
 FLAT = CONFIGS / "scenarios" / "flat.yaml"
@@ -100,3 +100,17 @@ def test_that_a_failed_flight_counts_as_failed_and_in_no_statistic() -> None:
     assert row.split()[:4] == ["flat", "|", "1/2", "1!"]
     only_failed = table([], ["oracle"], failed)[1][0]["oracle"]
     assert (only_failed["flights"], only_failed["failed"]) == (1, 1) and math.isnan(only_failed["agl_dev_p95_median"])
+
+
+def test_that_a_worker_whose_scenario_file_differs_refuses_the_flight(tmp_path: Path) -> None:
+    scen = _copy_scenario(tmp_path)
+    [(job, key)] = campaign_keys([scen], [0], ["oracle"], 5.0)
+    assert Path(job.scenario).is_absolute() and job.files_sha256 == (key.scenario_sha256, key.inputs_sha256)
+    scen.write_text(scen.read_text() + "\n# edited after the campaign started\n")
+    with pytest.raises(ConfigError, match="the scenario file differs from the campaign's on this worker"):
+        fly_one(job)
+    (tmp_path / "avdm.yaml").write_text((tmp_path / "avdm.yaml").read_text() + "\n# refitted\n")
+    [(job2, _)] = campaign_keys([scen], [0], ["oracle"], 5.0)
+    (tmp_path / "avdm.yaml").write_text((tmp_path / "avdm.yaml").read_text() + "\n# and again\n")
+    with pytest.raises(ConfigError, match="the model, terrain or texture file differs"):
+        fly_one(job2)
