@@ -193,3 +193,31 @@ def test_that_a_flight_that_raises_is_a_failed_flight_not_a_crashed_campaign(clu
         assert (retried.flown, len(retried.failed)) == (1, 1)
     finally:
         cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+
+
+def test_that_a_flight_whose_worker_dies_is_flown_again_on_another(cluster: Any, reference: Path, tmp_path: Path) -> None:
+    import threading
+
+    from distributed import Client
+
+    results: list[compare.CampaignResult] = []
+    run = threading.Thread(target=lambda: results.append(compare.run(
+        [SCENARIOS[0]], [0], tmp_path, ["avdm-cal"], DURATION_S, scheduler=cluster.scheduler_address, quiet=True, figures=False)))  # fmt: skip
+    with Client(cluster.scheduler_address) as client:
+        pids = client.run(os.getpid)
+        run.start()
+        deadline = time.monotonic() + 60.0
+        while not (busy := [w for w, tasks in client.processing().items() if tasks]):
+            assert time.monotonic() < deadline and run.is_alive(), "the flight never started"
+            time.sleep(0.05)
+        time.sleep(1.0)  # mid-flight
+        os.kill(pids[busy[0]], signal.SIGKILL)
+        run.join(timeout=120)
+        removed = [e for _, e in client.get_events(busy[0]) if e.get("action") == "remove-worker"]
+    assert removed and removed[0]["processing-tasks"], "the worker died with no flight on it"
+    assert not run.is_alive()
+    [res] = results
+    assert (res.flown, len(res.summaries), res.failed) == (1, 1, [])
+    strip = lambda f: {k: v for k, v in f.items() if k not in WALL_KEYS}  # noqa: E731
+    mine = next(f for f in _doc(reference)["flights"] if (f["scenario"], f["seed"], f["detector"]) == ("flat", 0, "avdm-cal"))
+    assert strip(res.summaries[0]) == strip(mine)  # flown again from the start, the same flight
