@@ -142,7 +142,7 @@ def plot(states: list[VehicleState], rate_hz: float, out: Path) -> None:
         active = [s for s in SCHEDULE if s[0] <= t]
         sp_n.append(active[-1][1] if active else 0.0)
         sp_up.append(-active[-1][2] if active else 0.0)
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, layout="constrained")
     axes[0].plot(ts, sp_n, "k--", lw=1, label="setpoint")
     axes[0].plot(ts, [s.vx_m_s for s in states], label="north velocity")
     axes[0].axhspan(2.7, 3.3, color="g", alpha=0.1, label="3 m/s +-10 %")
@@ -155,11 +155,10 @@ def plot(states: list[VehicleState], rate_hz: float, out: Path) -> None:
     axes[2].set_xlabel("time (s)")
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8, framealpha=0.9)
     fig.suptitle("PX4-like cascade: velocity steps (sim_bridge.flight_control)")
-    fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 

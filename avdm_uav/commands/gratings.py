@@ -2,8 +2,8 @@
 held-out sets (gratings through every imaging model, natural textures) for the same ones.
 
 ``run_rates`` measures the frame-rate set for configs fitted at several rates (``avdm-uav fit
---frame-rate-hz R --tau-s 1/R``). Figures here are drawn with matplotlib (Agg), imported
-when needed, as ``avdm_uav.plots`` does for the sweep's."""
+--frame-rate-hz R --tau-s 1/R``). Figures here are drawn with ``avdm_uav.plots``' helpers
+(constrained layout, legends outside, missing values marked), as the sweep's are."""
 
 from __future__ import annotations
 
@@ -14,6 +14,8 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+
+import numpy as np
 
 from avdm_common.configio import to_mapping
 from avdm_uav import plots
@@ -112,16 +114,13 @@ def format_sets(ms: Sequence[SetMetrics], title: str) -> str:
 
 def heldout_figure(ms: Sequence[SetMetrics], path: Path, title: str) -> Path:
     """Median (bar) and p90 (tick) error per set and detector."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    from matplotlib.lines import Line2D
 
     detectors = list(dict.fromkeys(m.detector for m in ms))
     sets = list(dict.fromkeys(m.set for m in ms))
     by = {(m.set, m.detector): m for m in ms}
-    fig, ax = plt.subplots(figsize=(max(7.0, 0.9 * len(sets) * len(detectors) / 2.5), 4.5))
+    fig, axes = plots.figure(1, 1, figsize=(max(7.0, 0.9 * len(sets) * len(detectors) / 2.5) + 2.0, 4.6))
+    ax = axes[0][0]
     width = 0.8 / len(detectors)
     x = np.arange(len(sets))
     for j, d in enumerate(detectors):
@@ -130,44 +129,67 @@ def heldout_figure(ms: Sequence[SetMetrics], path: Path, title: str) -> Path:
         pos = x + (j - (len(detectors) - 1) / 2) * width
         ax.bar(pos, med, width, label=f"{d} median")
         ax.scatter(pos, p90, marker="_", s=120, color="k")
+        missing = [p for p, m in zip(pos, med, strict=True) if not math.isfinite(m)]
+        if missing:  # a set the detector has no result for: said, not left as a gap
+            ax.plot(missing, [0.0] * len(missing), **plots.FLOOR_MARKER)
     ax.set_xticks(x, sets, rotation=40, ha="right")
     ax.set_yscale("symlog", linthresh=5)
-    ax.set_ylabel("|decoded - true| / true, %  (bar: median, tick: p90)")
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("|decoded - true| / true, %")
     ax.set_title(title)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    handles, labels = ax.get_legend_handles_labels()
+    handles.append(Line2D([], [], marker="_", color="k", ls="none", ms=12))
+    labels.append("p90 (tick)")
+    plots.legend_outside(ax, handles, labels)
+    return plots.save(fig, path)
 
 
 def decoded_figure(results: Sequence[HeldOutPoint], path: Path, title: str) -> Path:
-    """Decoded against true omega, one panel per detector (gratings grey, textures coloured)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Decoded against true omega, one panel per detector (gratings grey, textures coloured);
+    points with no valid estimate (or zero, or negative) drawn on the floor, marked."""
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import LogLocator, NullFormatter
 
     detectors = list(dict.fromkeys(r.detector for r in results))
-    fig, axes = plt.subplots(1, len(detectors), figsize=(4.0 * len(detectors), 4.0), squeeze=False)
-    for ax, d in zip(axes[0], detectors, strict=True):
-        mine = [r for r in results if r.detector == d and math.isfinite(r.omega_decoded_deg_s)]
-        for kind in dict.fromkeys(r.stimulus for r in mine):
+    kinds = list(dict.fromkeys(r.stimulus for r in results))
+    cols = min(4, len(detectors))
+    rows = math.ceil(len(detectors) / cols)
+    fig, axes = plots.figure(rows, cols, figsize=(3.6 * cols + 2.2, 3.5 * rows), sharey=True)
+    lo = min(r.omega_true_deg_s for r in results)
+    top = max(r.omega_true_deg_s for r in results)
+    floor, ceiling = lo / 4, top * 4
+    colors = {k: f"C{i}" for i, k in enumerate(kinds)}
+    for idx, d in enumerate(detectors):
+        ax = axes[idx // cols][idx % cols]
+        mine = [r for r in results if r.detector == d]
+        for kind in kinds:
             pts = [r for r in mine if r.stimulus == kind]
-            ax.scatter([r.omega_true_deg_s for r in pts], [r.omega_decoded_deg_s for r in pts], s=8, label=kind, alpha=0.6)
-        top = max(r.omega_true_deg_s for r in results)
-        ax.plot([0, top], [0, top], "k--", lw=0.8)
+            xs = [r.omega_true_deg_s for r in pts]
+            ys = np.array([r.omega_decoded_deg_s for r in pts], dtype=np.float64)
+            ax.scatter(xs, np.where(ys > 0, ys, np.nan), s=8, color=colors[kind], alpha=0.6)
+            plots.log_floor_points(ax, xs, ys, floor, ceiling)
+        ax.plot([lo, top], [lo, top], "k--", lw=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.set_ylim(floor, ceiling)
+        for axis in (ax.xaxis, ax.yaxis):  # decades only: the minor labels (2 x 10^2, 3 x 10^2...) collide
+            axis.set_major_locator(LogLocator(base=10))
+            axis.set_minor_formatter(NullFormatter())
         ax.set_title(d)
         ax.set_xlabel("true omega, deg/s")
-        ax.set_ylabel("decoded omega, deg/s")
-        ax.legend(fontsize=7)
+        if idx % cols == 0:
+            ax.set_ylabel("decoded omega, deg/s")
+    for idx in range(len(detectors), rows * cols):
+        axes[idx // cols][idx % cols].axis("off")
+    handles = [Line2D([], [], marker="o", color=colors[k], ls="none", ms=4) for k in kinds]
+    handles += [
+        Line2D([], [], color="k", ls="--", lw=0.8),
+        Line2D([], [], **plots.FLOOR_MARKER),
+        Line2D([], [], **plots.BEYOND_MARKER),
+    ]
+    fig.legend(handles, [*kinds, "truth", plots.FLOOR_LABEL, plots.BEYOND_LABEL], loc="outside right upper", fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return plots.save(fig, path)
 
 
 def run_heldout_sets(
@@ -249,32 +271,23 @@ def run_rates(
 
 def _rates_figure(results: Sequence[HeldOutPoint], path: Path) -> Path:
     """Median error against speed, one panel per detector, one line per frame rate."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
     detectors = list(dict.fromkeys(r.detector for r in results))
     rates = sorted({r.frame_rate_hz for r in results})
-    fig, axes = plt.subplots(1, len(detectors), figsize=(4.2 * len(detectors), 4.0), squeeze=False, sharey=True)
+    fig, axes = plots.figure(1, len(detectors), figsize=(4.2 * len(detectors) + 1.6, 4.0), sharey=True)
     for ax, d in zip(axes[0], detectors, strict=True):
         for rate in rates:
             mine = [r for r in results if r.detector == d and r.frame_rate_hz == rate and not r.aliased]
             speeds = sorted({r.omega_true_deg_s for r in mine})
             med = [100 * float(np.median([r.relative_error for r in mine if r.omega_true_deg_s == w])) for w in speeds]
             ax.plot(speeds, med, "o-", ms=3, label=f"{rate:g} Hz")
-        ax.axhline(8, color="grey", lw=0.8, ls=":")
+        ax.axhline(8, color="grey", lw=0.8, ls=":", label="8 %")
         ax.set_xscale("log")
         ax.set_yscale("symlog", linthresh=5)
         ax.set_title(d)
         ax.set_xlabel("omega, deg/s")
-        ax.set_ylabel("median error, %")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    axes[0][0].set_ylabel("median error, % (no estimate: 100 %)")
+    plots.legend_outside(axes[0][-1], title="frame rate")
+    return plots.save(fig, path)
 
 
 def run(

@@ -9,6 +9,7 @@ joined trace: ``summary.json``, ``trace.csv``, ``flight.png``, ``flight.mcap`` a
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -49,8 +50,12 @@ def open_recording(flight: SitlFlight, out: Path) -> Callable[[Callable[[], floa
 def write_outputs(result: FlightResult, out: Path, summary: dict[str, Any], title: str) -> None:
     (out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     write_csv(out / "trace.csv", result.trace)
-    fate = "crashed" if summary["crashed"] else f"following ratio {summary['following_ratio']:.3f}"
-    plots.flight_figure(result.trace, out / "flight.png", f"{title}: {fate}", result.calibrated_at_s, result.omega_set_deg_s)
+    fate = "CRASHED" if summary["crashed"] else f"following ratio {summary['following_ratio']:.3f}"
+    if summary.get("flew_away"):
+        fate = "FLEW AWAY, " + fate
+    plots.flight_figure(result.trace, out / "flight.png", f"{title}: {fate}", result.calibrated_at_s, result.omega_set_deg_s,
+                        crashed=bool(summary["crashed"]), flew_away=bool(summary.get("flew_away", False)),
+                        handed_back=summary.get("handed_back"), handed_back_at_s=summary.get("handed_back_at_s", math.nan))  # fmt: skip
 
 
 def run(

@@ -200,72 +200,98 @@ def run(
 
 
 def _decoding_figure(results: Sequence[tx.PointResult], path: Path, detectors: Sequence[str], grounds: Sequence[str]) -> None:
-    """Decoded vs true (region) omega, one panel per ground, one line per detector (median over heights)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Decoded vs true (region) omega, one panel per ground, one line per detector (median over
+    heights); no valid estimate is drawn on the floor, above the axis on its top, both marked."""
     import numpy as np
+    from matplotlib.lines import Line2D
+
+    from avdm_uav import plots
 
     cols = min(4, len(grounds))
     rows_n = math.ceil(len(grounds) / cols)
-    fig, axes = plt.subplots(rows_n, cols, figsize=(4.0 * cols, 3.6 * rows_n), squeeze=False)
-    colors = plt.get_cmap("tab10")
+    fig, axes = plots.figure(rows_n, cols, figsize=(3.8 * cols + 2.0, 3.5 * rows_n), sharey=True)
+    colors = [f"C{i}" for i in range(10)]
     top = max(r.omega_roi_deg_s for r in results if r.case == "sweep")
+    ceiling = top * 1.3
     for k, ground in enumerate(grounds):
         ax = axes[k // cols][k % cols]
         ax.plot([0, top], [0, top], color="0.6", lw=0.8, ls="--")
         for i, det in enumerate(detectors):
+            color = colors[i % len(colors)]
             rs = [r for r in results if r.case == "sweep" and r.ground == ground and r.detector == det]
             truths = sorted({r.omega_roi_deg_s for r in rs})
             xs = [r.omega_roi_deg_s for r in rs]
             ys = [r.omega_decoded_deg_s for r in rs]
-            ax.scatter(xs, ys, s=6, color=colors(i), alpha=0.35)
-            med = [np.nanmedian([r.omega_decoded_deg_s for r in rs if r.omega_roi_deg_s == t] or [math.nan]) for t in truths]
-            ax.plot(truths, med, color=colors(i), lw=1.2, label=det)
+            ax.scatter(xs, ys, s=6, color=color, alpha=0.35)
+            vals = [[r.omega_decoded_deg_s for r in rs if r.omega_roi_deg_s == t] for t in truths]
+            med = [float(np.nanmedian(v)) if np.isfinite(v).any() else math.nan for v in vals]
+            ax.plot(truths, med, color=color, lw=1.2, label=det)
+            xa, ya = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+            high, low = ya > ceiling, ~np.isfinite(ya) | (ya < 0)
+            if high.any():  # (an empty unclipped line would stretch the layout to the origin)
+                ax.plot(xa[high], np.full(int(high.sum()), ceiling), clip_on=False, **{**plots.BEYOND_MARKER, "color": color})
+            if low.any():
+                ax.plot(xa[low], np.zeros(int(low.sum())), clip_on=False, **{**plots.FLOOR_MARKER, "color": color})
         ax.set_title(ground, fontsize=9)
         ax.set_xlim(0, top * 1.05)
-        ax.set_ylim(0, top * 1.3)
+        ax.set_ylim(0, ceiling)
         ax.set_xlabel("true omega (region) [deg/s]", fontsize=8)
-        ax.set_ylabel("decoded [deg/s]", fontsize=8)
+        if k % cols == 0:
+            ax.set_ylabel("decoded [deg/s]", fontsize=8)
     for k in range(len(grounds), rows_n * cols):
         axes[k // cols][k % cols].axis("off")
-    axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    handles += [Line2D([], [], color="0.6", lw=0.8, ls="--"), Line2D([], [], **{**plots.FLOOR_MARKER, "color": "0.3"}),
+                Line2D([], [], **{**plots.BEYOND_MARKER, "color": "0.3"})]  # fmt: skip
+    labels += ["truth", "no valid estimate (drawn at 0)", plots.BEYOND_LABEL]
+    fig.legend(handles, labels, loc="outside right upper", fontsize=8)
+    plots.save(fig, path, dpi=100)
 
 
 def _bias_figure(gms: Sequence[tx.GroundMetrics], path: Path, detectors: Sequence[str]) -> None:
-    """Median signed error vs height, one panel per detector, one line per ground (gratings dashed)."""
-    import matplotlib
+    """Median signed error vs height, one panel per detector, one line per ground (gratings
+    dashed); beyond +-100 % drawn on the edge, featureless heights (NaN) marked at 0."""
+    from matplotlib.lines import Line2D
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from avdm_uav import plots
 
     cols = min(4, len(detectors))
     rows_n = math.ceil(len(detectors) / cols)
-    fig, axes = plt.subplots(rows_n, cols, figsize=(4.0 * cols, 3.4 * rows_n), squeeze=False)
+    fig, axes = plots.figure(rows_n, cols, figsize=(3.8 * cols + 2.2, 3.3 * rows_n), sharey=True)
     grounds = list(dict.fromkeys(g.ground for g in gms))
-    colors = plt.get_cmap("tab20")
+    colors = [f"C{i}" for i in range(10)] + ["0.2", "tab:olive", "tab:cyan"]
+    styles = {}
     for k, det in enumerate(detectors):
         ax = axes[k // cols][k % cols]
         ax.axhspan(-5, 5, color="0.92")
         for g in (g for g in gms if g.detector == det):
             hs = [float(h) for h in g.bias_by_height]
-            ax.plot(hs, [100 * b for b in g.bias_by_height.values()], marker="o", ms=3, color=colors(grounds.index(g.ground)),
-                    ls="--" if g.family == "grating" else "-", label=g.ground)  # fmt: skip
+            bs = [100 * b for b in g.bias_by_height.values()]
+            color = colors[grounds.index(g.ground) % len(colors)]
+            ls = "--" if g.family == "grating" else "-"
+            styles[g.ground] = (color, ls)
+            ax.plot(hs, bs, marker="o", ms=3, color=color, ls=ls, label=g.ground)
+            for h, b in zip(hs, bs, strict=True):
+                if not math.isfinite(b):
+                    ax.plot([h], [0.0], **{**plots.FLOOR_MARKER, "color": color})
+                elif abs(b) > 100:
+                    ax.plot([h], [math.copysign(100, b)], clip_on=False, **{**plots.BEYOND_MARKER, "color": color,
+                            "marker": "^" if b > 0 else "v"})  # fmt: skip
         ax.set_xscale("log")
         hs = sorted({float(h) for g in gms for h in g.bias_by_height})
         ax.set_xticks(hs, [f"{h:g}" for h in hs], fontsize=7)
         ax.minorticks_off()
         ax.set_title(det, fontsize=9)
         ax.set_xlabel("height [m]", fontsize=8)
-        ax.set_ylabel("bias [%]", fontsize=8)
+        if k % cols == 0:
+            ax.set_ylabel("bias [%]", fontsize=8)
         ax.set_ylim(-100, 100)
     for k in range(len(detectors), rows_n * cols):
         axes[k // cols][k % cols].axis("off")
-    axes[0][0].legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    handles = [Line2D([], [], color=c, ls=ls, marker="o", ms=3) for c, ls in styles.values()]
+    labels = list(styles)
+    handles += [Line2D([], [], color="0.92", lw=6), Line2D([], [], **{**plots.BEYOND_MARKER, "color": "0.3"}),
+                Line2D([], [], **{**plots.FLOOR_MARKER, "color": "0.3"})]  # fmt: skip
+    labels += ["within 5 %", "beyond +-100 % (drawn at the edge)", "featureless there (no bias)"]
+    fig.legend(handles, labels, loc="outside right upper", fontsize=7)
+    plots.save(fig, path, dpi=100)
