@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import socket
 import sys
+import threading
 import time
 import traceback
-from collections.abc import Callable, Sequence
-from contextlib import closing, nullcontext
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import closing, contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -189,6 +191,25 @@ def campaign_keys(scenarios: Sequence[Path], seeds: Sequence[int], detectors: Se
     return out
 
 
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM (``kill``, a batch scheduler, a container stopping) stops a campaign as Ctrl-C
+    does, finished flights kept; the previous handler is back afterwards. Only in the main
+    thread (where Python runs signal handlers)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
@@ -238,7 +259,7 @@ def run(
     progress = Progress(f"compare: {len(pending)} flights", None if quiet else log)
     try:
         use_cluster = scheduler is not None or (jobs > 1 and len(pending) > 1)
-        with cluster_client(scheduler, jobs) if use_cluster else nullcontext() as client:
+        with terminate_as_interrupt(), cluster_client(scheduler, jobs) if use_cluster else nullcontext() as client:
             progress.update(0, len(pending))
             with closing(stream_jobs(fly, [j for j, _ in pending], client)) as results:
                 for job, result in results:

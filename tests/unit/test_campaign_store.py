@@ -114,3 +114,17 @@ def test_that_a_worker_whose_scenario_file_differs_refuses_the_flight(tmp_path: 
     (tmp_path / "avdm.yaml").write_text((tmp_path / "avdm.yaml").read_text() + "\n# and again\n")
     with pytest.raises(ConfigError, match="the model, terrain or texture file differs"):
         fly_one(job2)
+
+
+def test_that_sigterm_stops_a_campaign_as_ctrl_c_does_and_the_handler_is_put_back() -> None:
+    import os
+    import signal
+    import time
+
+    from avdm_uav.commands.compare import terminate_as_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt), terminate_as_interrupt():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5.0)  # the handler's KeyboardInterrupt ends it at once
+    assert signal.getsignal(signal.SIGTERM) is before
