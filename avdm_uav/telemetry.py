@@ -117,25 +117,34 @@ class VehicleTelemetry:
         if t1_s - last.t_s > 0.25:  # the telemetry stopped: no rates to trust
             return None
         i = max(0, bisect.bisect_left(times, t0_s) - 1)  # the sample at or before t0 (held before it)
-        pts = [self.rates[k] for k in range(i, j)]
-        if len(pts) == 1 or t1_s <= t0_s:
+        if j - i == 1 or t1_s <= t0_s:
             return last.p_rad_s, last.q_rad_s, last.r_rad_s
-        acc = [0.0, 0.0, 0.0]
+        # One pass over the pairs of samples in [i, j), each pair's weights computed once (the
+        # same operations in the same order as per axis: the bits do not depend on the form).
+        acc_p = acc_q = acc_r = 0.0
         span = 0.0
-        for a, b in itertools.pairwise(pts):
-            lo, hi = max(a.t_s, t0_s), min(b.t_s, t1_s)
-            if hi <= lo:
-                continue
-            w = hi - lo
-            for n, (va, vb) in enumerate(((a.p_rad_s, b.p_rad_s), (a.q_rad_s, b.q_rad_s), (a.r_rad_s, b.r_rad_s))):
-                ka = (lo - a.t_s) / (b.t_s - a.t_s)
-                kb = (hi - a.t_s) / (b.t_s - a.t_s)
-                acc[n] += w * (va + 0.5 * (ka + kb) * (vb - va))  # the mean of the line over [lo, hi]
-            span += w
-        tail = t1_s - max(last.t_s, t0_s)  # after the last sample: held
+        it = itertools.islice(self.rates, i, j)
+        a = next(it, last)  # (none: the loop does not run)
+        for b in it:
+            a_t, b_t = a.t_s, b.t_s
+            lo = t0_s if t0_s > a_t else a_t  # max(a_t, t0_s)
+            hi = t1_s if t1_s < b_t else b_t  # min(b_t, t1_s)
+            if hi > lo:
+                w = hi - lo
+                d_t = b_t - a_t
+                half = 0.5 * ((lo - a_t) / d_t + (hi - a_t) / d_t)  # the mean of the line over [lo, hi], as a fraction
+                va = a.p_rad_s
+                acc_p += w * (va + half * (b.p_rad_s - va))
+                va = a.q_rad_s
+                acc_q += w * (va + half * (b.q_rad_s - va))
+                va = a.r_rad_s
+                acc_r += w * (va + half * (b.r_rad_s - va))
+                span += w
+            a = b
+        tail = t1_s - (t0_s if t0_s > last.t_s else last.t_s)  # after the last sample: held
         if tail > 0:
-            acc = [acc[0] + tail * last.p_rad_s, acc[1] + tail * last.q_rad_s, acc[2] + tail * last.r_rad_s]
+            acc_p, acc_q, acc_r = acc_p + tail * last.p_rad_s, acc_q + tail * last.q_rad_s, acc_r + tail * last.r_rad_s
             span += tail
         if span <= 0:
             return last.p_rad_s, last.q_rad_s, last.r_rad_s
-        return acc[0] / span, acc[1] / span, acc[2] / span
+        return acc_p / span, acc_q / span, acc_r / span
