@@ -230,20 +230,23 @@ class Companion:
         est = self.detector.step(frame, t_s)
         flow2d = self.flow.crosstrack.step(frame, t_s, est) if self.flow is not None and self.flow.crosstrack else None
         t_vehicle_s = t_s + self.clock_shift_s  # the frame's time on the clock the body rates carry
-        if self.derotator is not None:
-            est = self.derotator.apply(est, t_vehicle_s)
+        # What this frame changes in the estimate, made in one replace (``valid`` and
+        # ``confidence``, read below, are the detector's: derotation changes neither).
+        changes: dict[str, Any] = {} if self.derotator is None else self.derotator.changes(est, t_vehicle_s)
         if self.confidence is not None:
             rot = math.nan
             if self.derotator is not None:  # the rotation over the confidence's own lag, not the model's window
                 rot = self.derotator.rotation_deg_s(t_vehicle_s, self.confidence.config.motion_lag_s)
             self.texture = tex = self.confidence.update(frame, t_s, rot)
             if est.valid and not tex.confident:  # noise alone, a uniform grey, stripes along the track
-                est = dataclasses.replace(est, omega_deg_s=math.nan, valid=False, reason=Invalid.NO_TEXTURE, confidence=0.0)
+                changes.update(omega_deg_s=math.nan, valid=False, reason=Invalid.NO_TEXTURE, confidence=0.0)
             elif est.valid:  # the model's own confidence (1 if it has none) times the texture's level
                 own = est.confidence if math.isfinite(est.confidence) else 1.0
-                est = dataclasses.replace(est, confidence=own * tex.level)
+                changes["confidence"] = own * tex.level
         if self.crop is not None and self.crop.row_offset:
-            est = dataclasses.replace(est, roi_row_offset=self.crop.row_offset)
+            changes["roi_row_offset"] = self.crop.row_offset
+        if changes:
+            est = dataclasses.replace(est, **changes)
         if self.flow is not None:
             if flow2d is not None and flow2d.valid:
                 self.flow_out = self.flow.on_frame(est, t_vehicle_s, flow2d.cross_deg_s, flow2d.confidence, flow2d.along_deg_s)

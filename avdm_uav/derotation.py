@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 from avdm_common.camera import BODY, GIMBAL
 from avdm_uav.model import Estimate
@@ -58,10 +59,15 @@ class Derotator:
 
     def apply(self, est: Estimate, t_s: float) -> Estimate:
         """The estimate with the rotation removed (``rotation_deg_s`` says how much)."""
+        return dataclasses.replace(est, **self.changes(est, t_s))
+
+    def changes(self, est: Estimate, t_s: float) -> dict[str, Any]:
+        """The fields ``apply`` gives the estimate, for a caller that changes others too (one
+        ``dataclasses.replace`` a frame)."""
         rot = self.rotation_deg_s(t_s)
         if not math.isfinite(rot):
             self.missing += self.enabled
-            return dataclasses.replace(est, rotation_deg_s=math.nan)
+            return {"rotation_deg_s": math.nan}
         if not est.valid:
-            return dataclasses.replace(est, rotation_deg_s=rot)
-        return dataclasses.replace(est, omega_deg_s=est.omega_deg_s - rot, rotation_deg_s=rot)
+            return {"rotation_deg_s": rot}
+        return {"omega_deg_s": est.omega_deg_s - rot, "rotation_deg_s": rot}

@@ -577,9 +577,12 @@ class FlightController:
     def control(self, state: RigidBodyState, dt_s: float) -> Actuators:
         """Advance every loop by ``dt_s`` seconds from ``state`` and return the actuator
         command to hold until the next call (zero when disarmed)."""
-        dt = _finite(dt_s, "dt_s")
-        if dt <= 0:
-            raise ValueError(f"dt_s: must be > 0, got {dt_s!r}")
+        if dt_s.__class__ is float and 0.0 < dt_s < math.inf:  # the world's steady step: nothing to check further
+            dt = dt_s
+        else:
+            dt = _finite(dt_s, "dt_s")
+            if dt <= 0:
+                raise ValueError(f"dt_s: must be > 0, got {dt_s!r}")
         pos: Vec3 = (state.x_m, state.y_m, -state.altitude_m)
         vel: Vec3 = (state.vx_m_s, state.vy_m_s, -state.vz_up_m_s)
         rates: Vec3 = (state.p_rad_s, state.q_rad_s, state.r_rad_s)
@@ -743,32 +746,38 @@ class FlightController:
         mix_w, mix_z = min(max(q_mix[0], -1.0), 1.0), min(max(q_mix[3], -1.0), 1.0)
         qd = _qmul(qd_red, (math.cos(yaw_w * math.acos(mix_w)), 0.0, 0.0, math.sin(yaw_w * math.asin(mix_z))))
         qe = _canonical(_qmul(_qconj(q), qd))
-        rate_sp = [2.0 * qe[i + 1] * self._att_p[i] for i in range(3)]
+        k_p, r_max = self._att_p, self._rate_max
         # Yaw-rate feed-forward about the world z axis, expressed in the body frame.
         w, x, y, z = q
-        world_z_body = (2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z)
-        for i in range(3):
-            rate_sp[i] = min(max(rate_sp[i] + world_z_body[i] * yawspeed, -self._rate_max[i]), self._rate_max[i])
-        return (rate_sp[0], rate_sp[1], rate_sp[2])
+        return (
+            min(max(2.0 * qe[1] * k_p[0] + 2 * (x * z - w * y) * yawspeed, -r_max[0]), r_max[0]),
+            min(max(2.0 * qe[2] * k_p[1] + 2 * (y * z + w * x) * yawspeed, -r_max[1]), r_max[1]),
+            min(max(2.0 * qe[3] * k_p[2] + (w * w - x * x - y * y + z * z) * yawspeed, -r_max[2]), r_max[2]),
+        )
 
     def _rate_control(self, rates: Vec3, rate_sp: Vec3, dt: float, landed: bool) -> Vec3:
         """PX4's RateControl::update: normalised torques, -1..1 (the mixer's range)."""
         torque = [0.0, 0.0, 0.0]
+        k_p, k_i, k_d, k_ff, lims = self._rate_p, self._rate_i, self._rate_d, self._rate_ff, self._rate_int_lim
+        integ, ang_acc, sat_pos, sat_neg = self._rate_int, self._ang_acc, self._sat_pos, self._sat_neg
         for i in range(3):
             err = rate_sp[i] - rates[i]
-            u = self._rate_p[i] * err + self._rate_int[i] - self._rate_d[i] * self._ang_acc[i] + self._rate_ff[i] * rate_sp[i]
+            u = k_p[i] * err + integ[i] - k_d[i] * ang_acc[i] + k_ff[i] * rate_sp[i]
             if not landed:  # updateIntegral
-                if self._sat_pos[i]:
+                if sat_pos[i]:
                     err = min(err, 0.0)
-                if self._sat_neg[i]:
+                if sat_neg[i]:
                     err = max(err, 0.0)
-                i_factor = err / math.radians(400.0)
+                i_factor = err / _RATE_400_RAD_S
                 i_factor = max(0.0, 1.0 - i_factor * i_factor)
-                lim = self._rate_int_lim[i]
-                self._rate_int[i] = min(max(self._rate_int[i] + i_factor * self._rate_i[i] * err * dt, -lim), lim)
-            self._sat_pos[i], self._sat_neg[i] = u > 1.0, u < -1.0  # the mixer's saturation, seen next step
+                lim = lims[i]
+                integ[i] = min(max(integ[i] + i_factor * k_i[i] * err * dt, -lim), lim)
+            sat_pos[i], sat_neg[i] = u > 1.0, u < -1.0  # the mixer's saturation, seen next step
             torque[i] = min(max(u, -1.0), 1.0)
         return (torque[0], torque[1], torque[2])
+
+
+_RATE_400_RAD_S = math.radians(400.0)  # the rate error at which PX4's integrator stops growing
 
 
 # -- maths (PX4's matrix / ControlMath, on tuples) ------------------------------------------

@@ -34,6 +34,7 @@ class OmegaFilter:
         self._kf: KalmanFilter | None = None
         self._t_s = math.nan
         self._dt_s = math.nan
+        self._r = np.empty((1, 1))  # each update's measurement noise, in place (filterpy's eye(1) * R, built once)
 
     def reset(self) -> None:
         self._kf = None
@@ -78,8 +79,15 @@ class OmegaFilter:
             self._advance(t_s)
             sure = min(1.0, max(confidence, self.config.confidence_floor)) if math.isfinite(confidence) else 1.0
             std = self.config.measurement_std_deg_s / sure
-            self._kf.update(np.array([omega_deg_s]), R=std * std)
-            if not np.isfinite(self._kf.x).all() or not np.isfinite(self._kf.P).all():
+            kf = self._kf
+            self._r[0, 0] = std * std
+            # H given: filterpy takes z as the (1,) vector it is (no reshape_z); R as the 1 x 1 matrix
+            # it would build from the scalar: the same arithmetic, without the per-call allocations.
+            kf.update(np.array([omega_deg_s]), R=self._r, H=kf.H)
+            x, p = kf.x, kf.P
+            isfinite = math.isfinite
+            if not (isfinite(x[0]) and isfinite(x[1]) and isfinite(p[0, 0]) and isfinite(p[0, 1])
+                    and isfinite(p[1, 0]) and isfinite(p[1, 1])):  # fmt: skip
                 self._start(omega_deg_s, t_s)  # never carry a broken state on
         return self.output()
 
