@@ -41,6 +41,7 @@ def distribution_figure(summaries: Sequence[dict[str, Any]], failed: Sequence[di
     """The figure of ``metric`` (a ``matplotlib.figure.Figure``). ``failed``: the failed
     flights' keys (``scenario_name``, ``detector``), counted in the legends."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
 
     names = [s["scenario"] for s in summaries] + [k["scenario_name"] for k in failed]
     scenarios = list(dict.fromkeys(names)) or ["(no flights)"]
@@ -79,8 +80,11 @@ def distribution_figure(summaries: Sequence[dict[str, Any]], failed: Sequence[di
                 ecdf_ax.scatter(x[away], y[away], **AWAY_STYLE)
                 hist_ax.scatter(x[away], np.zeros(int(away.sum())), clip_on=False, **AWAY_STYLE)
         for ax in row:
-            if log_x:
+            if log_x:  # ticks at 1, 2, 5 a decade, labelled plainly; minor ones unlabelled (they collided)
                 ax.set_xscale("log")
+                ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+                ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+                ax.xaxis.set_minor_formatter(NullFormatter())
             ax.grid(alpha=0.3)
             ax.set_xlabel(METRICS.get(metric, metric))
         hist_ax.set_ylabel("flights")

@@ -291,3 +291,28 @@ def test_that_robust_limits_hold_the_percentiles_and_what_must_be_seen() -> None
     assert plots.robust_limits([np.array([np.nan])]) == (0.0, 1.0)
     assert plots.runs(np.array([0, 1, 1, 0, 1], bool)) == [(1, 3), (4, 5)]
     assert isinstance(Line2D([], []), Line2D)
+
+
+def test_that_the_campaign_distributions_log_axes_have_no_colliding_tick_labels() -> None:
+    from avdm_uav.campaign_plots import distribution_figure
+
+    rng = np.random.default_rng(3)
+    summaries = [
+        {"scenario": "snow_mountain", "detector": det, "agl_dev_p95": float(v), "crashed": False, "flew_away": False}
+        for det, lo, hi in (("avdm-cal", 0.15, 0.8), ("oracle", 0.015, 0.07))
+        for v in rng.uniform(lo, hi, 50)
+    ]  # a spread over two decades: a log axis, as snow_mountain's 1,000-flight campaign drew it
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = distribution_figure(summaries, [], ["avdm-cal", "oracle"], "agl_dev_p95")
+    FigureCanvasAgg(fig).draw()
+    r = fig.canvas.get_renderer()
+    logged = [ax for ax in fig.axes if ax.get_xscale() == "log"]
+    assert len(logged) == 2
+    for ax in logged:
+        labels = [t for t in ax.xaxis.get_ticklabels(which="both") if t.get_visible() and t.get_text()]
+        assert len(labels) >= 3  # still labelled
+        ext = [t.get_window_extent(r) for t in labels]
+        for i in range(len(ext)):
+            for j in range(i + 1, len(ext)):
+                assert not _overlap(ext[i], ext[j], tol=1.0), f"{labels[i].get_text()!r} and {labels[j].get_text()!r} overlap"
