@@ -162,6 +162,14 @@ class Companion:
         self.texture: Texture | None = None  # the last frame's texture verdict
         self.clock_shift_s = 0.0  # the camera's clock restarts so far: add to a frame's time for the vehicle's clock
 
+    def _reset_vision(self) -> None:
+        """The model, the cross-track decode's transposed instance and the confidence start again."""
+        self.detector.reset()
+        if self.flow is not None and self.flow.crosstrack is not None:
+            self.flow.crosstrack.reset()
+        if self.confidence is not None:
+            self.confidence.reset()
+
     def restart_vision(self, clock_shift_s: float = 0.0) -> None:
         """The camera's clock restarted, ``clock_shift_s`` from where it was (add it to a new
         time for the old clock's): the model, the confidence and the filter start again (their
@@ -169,11 +177,7 @@ class Companion:
         frames with the vehicle's rates through the shift."""
         if math.isfinite(clock_shift_s):
             self.clock_shift_s += clock_shift_s
-        self.detector.reset()
-        if self.flow is not None and self.flow.crosstrack is not None:
-            self.flow.crosstrack.reset()  # the cross-track decode's transposed instance too
-        if self.confidence is not None:
-            self.confidence.reset()
+        self._reset_vision()
         self.follower.rebase()
 
     @property
@@ -191,11 +195,7 @@ class Companion:
         if moved.row_offset == crop.row_offset:
             return False
         self.crop = moved
-        self.detector.reset()
-        if self.flow is not None and self.flow.crosstrack is not None:
-            self.flow.crosstrack.reset()  # the cross-track decode's transposed instance too
-        if self.confidence is not None:
-            self.confidence.reset()
+        self._reset_vision()
         return True
 
     @classmethod
