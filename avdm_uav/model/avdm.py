@@ -61,6 +61,7 @@ class AVDM:
         self._out = np.zeros(K.N_STATS, np.float64)
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
         self._floor = certainty.evidence_floor(self.shape[0], self.shape[1], self._window)
+        self.noise_kappa = 0.0  # the coherence of noise alone in this model's input (certainty.relative_coherence)
         self._deadband = config.decoder.direction_deadband
         self._alpha = config.alpha
         self._omegas = [math.nan] * self._window  # the last window's estimates (NaN: invalid), for f_time
@@ -158,7 +159,7 @@ class AVDM:
             why = Invalid.RATE_MISMATCH
         elif why is None:
             omega = decoded.omega_deg_s
-            conf = certainty.assess(self._out, self._alpha, self._deadband, self._floor, omega, before)
+            conf = certainty.assess(self._out, self._alpha, self._deadband, self._floor, self.noise_kappa, omega, before)
             if conf == certainty.NOISE_ONLY:
                 why = Invalid.NO_MOTION  # nothing above the spread of noise alone: see certainty.py
             else:

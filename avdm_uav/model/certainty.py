@@ -19,7 +19,9 @@ than a few pixels, opposite for pixel-scale ones), or makes one arm stronger tha
   moving: close to -1.
 - direction index ``DI = (pref - null) / (pref + null)``. Noise: 0.
 
-``E = max(|kappa|, |DI|)``. For noise alone both are zero within their sampling spread,
+``E = max(|kappa|, |DI|)``. For noise alone both are zero within their sampling spread (kappa
+measured from the coherence of noise alone where the input's pixels share their noise, as the
+multiscale decoder's blurred scales do: ``relative_coherence``),
 measured at ``1.4 / sqrt(N)`` (``N`` = detector pairs x window frames) for eyes of 8 x 8 to
 66 x 60; the estimate is invalid (``no-motion-above-noise``) unless ``E`` clears
 ``floor = NOISE_GATE / sqrt(N)`` (0.041 for the 66 x 60 eye, 0.060 for 30 x 60: well above
@@ -89,23 +91,38 @@ def evidence_floor(rows: int, cols: int, window_frames: int) -> float:
 NOISE_ONLY = -1.0  # what ``assess`` returns when the motion evidence is below the gate
 
 
-def motion_evidence(o: np.ndarray) -> float:
-    """``E = max(|kappa|, |DI|)`` of a window aggregate (0 when the arms are empty)."""
+def relative_coherence(kappa: float, noise_kappa: float) -> float:
+    """The coherence ``kappa`` measured from that of noise alone, ``noise_kappa``:
+    ``(kappa - k0) / (1 - k0 kappa)``, which maps ``k0`` to 0 and keeps -1 and 1 (a smooth
+    texture moving, a pixel-scale one) where they are. ``k0`` is 0 for a camera's own
+    pixels (their noise is independent); pixels that share noise, such as the multiscale
+    decoder's blurred scales (``multiscale.noise_coherence``: -0.43 for its [1, 2, 1] blur),
+    make static noise look coherent, which the gate must not count as motion."""
+    if noise_kappa == 0.0:
+        return kappa
+    return (kappa - noise_kappa) / (1.0 - noise_kappa * kappa)
+
+
+def motion_evidence(o: np.ndarray, noise_kappa: float = 0.0) -> float:
+    """``E = max(|kappa|, |DI|)`` of a window aggregate (0 when the arms are empty), kappa
+    taken from that of noise alone (:func:`relative_coherence`)."""
     same = o[K.S_CORR_PREF] + o[K.S_CORR_NULL]
     cross = o[K.S_CROSS]
     if not same > 0.0:
         return 0.0
-    kappa = (same - cross) / (same + cross)
+    kappa = relative_coherence((same - cross) / (same + cross), noise_kappa)
     di = (o[K.S_CORR_PREF] - o[K.S_CORR_NULL]) / same
     return float(max(abs(kappa), abs(di)))
 
 
 @nb.njit(cache=True, nogil=True)
-def assess(o, alpha, deadband, floor, omega_deg_s, omega_before_deg_s):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+def assess(o, alpha, deadband, floor, noise_kappa, omega_deg_s, omega_before_deg_s):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """``Estimate.confidence`` of a decoded estimate (see the module docstring), in [0, 1], or
     ``NOISE_ONLY`` when its motion evidence is below ``floor`` (:func:`evidence_floor`).
 
-    ``o``: the window aggregate (float64, ``kernels.S_*`` columns); ``omega_before_deg_s``:
+    ``o``: the window aggregate (float64, ``kernels.S_*`` columns); ``noise_kappa``: the
+    coherence of noise alone for this model's input (:func:`relative_coherence`; 0 for a
+    camera's own pixels); ``omega_before_deg_s``:
     the estimate one window earlier (NaN: none). Compiled (strict IEEE, no fastmath: the same
     bits in every build) because it runs for every frame of every model; ``assess.py_func``
     is the same code in Python."""
@@ -116,6 +133,8 @@ def assess(o, alpha, deadband, floor, omega_deg_s, omega_before_deg_s):  # type:
         return NOISE_ONLY
     cross = o[K.S_CROSS]
     kappa = (same - cross) / (same + cross)
+    if noise_kappa != 0.0:
+        kappa = (kappa - noise_kappa) / (1.0 - noise_kappa * kappa)
     di = (pref - null) / same
     evidence = max(abs(kappa), abs(di))
     if evidence < floor:

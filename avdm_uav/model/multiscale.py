@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -76,6 +77,40 @@ def usable_factors(ms: MultiscaleConfig, shape: tuple[int, int]) -> tuple[int, .
     return tuple(k for i, k in enumerate(ms.factors) if i == 0 or (shape[0] // k >= ms.min_rows and shape[1] // k >= 1))
 
 
+NOISE_COHERENCE_SHAPE = (34, 64)  # the eye noise_coherence measures on (pooled to 32 x 64)
+NOISE_COHERENCE_WINDOWS = 16  # independent windows averaged
+
+
+@functools.lru_cache(maxsize=8)
+def noise_coherence(config: AVDMConfig) -> float:
+    """The coherence ``kappa`` of the model at one of this decoder's scales when its input is
+    noise alone (see ``certainty.relative_coherence``): the scales' pixels are blurred
+    [1, 2, 1] along the motion axis, so neighbours share their noise and a static scene's
+    noise reads about -0.43 instead of 0, which cleared the noise gate (a static scene with
+    1 % noise read up to 49 deg/s, valid). Measured, not fitted: the model advanced over
+    seeded white noise through the same pooling (temporally independent, as sensor noise is,
+    and of any level: kappa is a ratio, and a static texture adds nothing the lamina passes),
+    the mean over ``NOISE_COHERENCE_WINDOWS`` independent windows. The same at every scale
+    (pooled noise is white again), so measured once per config."""
+    eye = scale_config(config, 1, NOISE_COHERENCE_SHAPE, 0)
+    shape = pooled_shape(NOISE_COHERENCE_SHAPE, 1)
+    model = AVDM(eye, shape)
+    pyramid = Pyramids(NOISE_COHERENCE_SHAPE, (1,))
+    rng = np.random.default_rng(20261216)
+    window = eye.window_frames
+    start = eye.warm_up_frames + window
+    kappas = []
+    for n in range(start + NOISE_COHERENCE_WINDOWS * window):
+        frame = (0.5 + 0.05 * rng.standard_normal(NOISE_COHERENCE_SHAPE)).astype(np.float32)
+        (level,) = pyramid.pool(frame, 1.0)
+        model.advance(level, 1.0, True, False, Timing.NEXT, None, 0)
+        if n >= start and (n - start) % window == window - 1:
+            o = model.window_aggregate()
+            same = o[K.S_CORR_PREF] + o[K.S_CORR_NULL]
+            kappas.append((same - o[K.S_CROSS]) / (same + o[K.S_CROSS]))
+    return float(np.mean(kappas))
+
+
 class MultiscaleAVDM:
     """``step(frame, t_s) -> Estimate`` over AVDM instances at several pitches.
 
@@ -100,6 +135,9 @@ class MultiscaleAVDM:
         self.models = [
             AVDM(scale_config(config, k, self.shape, i), pooled_shape(self.shape, k)) for i, k in enumerate(self.factors)
         ]
+        kappa0 = noise_coherence(config)  # their inputs are blurred: see noise_coherence
+        for m in self.models:
+            m.noise_kappa = kappa0
         self._pyramids = Pyramids(self.shape, self.factors)
         self._levels = np.log2(np.asarray(self.factors, np.float64))
         self._level_list = self._levels.tolist()

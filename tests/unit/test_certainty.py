@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -9,7 +10,8 @@ import pytest
 
 from avdm_uav.model import AVDM, AVDMConfig, Estimate, Invalid
 from avdm_uav.model import kernels as K
-from avdm_uav.model.certainty import G_FLOOR, TEXTURE_NOISE_FLOOR, evidence_floor
+from avdm_uav.model.certainty import G_FLOOR, TEXTURE_NOISE_FLOOR, evidence_floor, relative_coherence
+from avdm_uav.model.multiscale import MultiscaleAVDM, noise_coherence
 from avdm_uav.stimuli import Eye, Grating, Waveform, grating_frames
 from tests.unit.moving_textures import noise_texture_frames
 
@@ -17,9 +19,11 @@ DT = 1.0 / 200.0
 SETTLE = 25
 
 
-def _run(config: AVDMConfig, frames: np.ndarray, noise_sigma: float = 0.0, seed: int = 0) -> list[Estimate]:
+def _run(
+    config: AVDMConfig, frames: np.ndarray, noise_sigma: float = 0.0, seed: int = 0, multiscale: bool = False
+) -> list[Estimate]:
     rng = np.random.default_rng(seed)
-    model = AVDM(config, frames.shape[1:])
+    model = (MultiscaleAVDM if multiscale else AVDM)(config, frames.shape[1:])
     out = []
     for i, f in enumerate(frames):
         if noise_sigma > 0.0:
@@ -41,6 +45,58 @@ def test_that_a_static_scene_with_pixel_noise_reads_no_motion(shipped_config: AV
     for e in _run(shipped_config, _static(kind), sigma):
         assert not e.valid or abs(e.omega_deg_s) < 5.0
         assert e.valid or e.confidence == 0.0
+
+
+@pytest.mark.parametrize("kind", ["noise", "sine"])
+@pytest.mark.parametrize("sigma", [0.003, 0.01, 0.03])
+@pytest.mark.parametrize("rows", [66, 30])
+def test_that_the_multiscale_decoder_reads_no_motion_in_a_static_noisy_scene(
+    shipped_config: AVDMConfig, kind: str, sigma: float, rows: int
+) -> None:
+    # Its scales are blurred [1, 2, 1], so neighbours share their noise: it read up to 49 deg/s, valid.
+    frames = _static(kind)[:, :rows]
+    ests = _run(shipped_config.with_camera(2.0, 200.0, rows, 60), frames, sigma, multiscale=True)
+    assert all(e.reason is Invalid.NO_MOTION and e.confidence == 0.0 for e in ests)
+
+
+@pytest.mark.parametrize(
+    "frames",
+    [
+        grating_frames(Grating(38.0, 25.0, 0.6, Waveform.SINE, 1, 10.0), Eye(), 60),
+        noise_texture_frames(25.0, 60, seed=1),
+        noise_texture_frames(600.0, 60, seed=4),
+    ],
+    ids=["sine-25", "noise-texture-25", "noise-texture-600"],
+)
+def test_that_the_multiscale_decoder_still_sees_slow_and_fast_motion(shipped_config: AVDMConfig, frames: np.ndarray) -> None:
+    ests = _run(shipped_config, frames, multiscale=True)
+    assert all(e.valid and e.confidence > 0.3 for e in ests)
+
+
+def test_that_blurred_noise_has_a_coherence_of_its_own_and_unblurred_noise_none(shipped_config: AVDMConfig) -> None:
+    k0 = noise_coherence(shipped_config)
+    assert -0.6 < k0 < -0.25  # measured -0.43 for the [1, 2, 1] blur
+    frames = np.repeat(noise_texture_frames(0.0, 1, seed=2), 70, axis=0)
+    model = AVDM(shipped_config, frames.shape[1:])
+    rng = np.random.default_rng(4)
+    kappas = []
+    for i, f in enumerate(frames):
+        model.step(np.clip(f + rng.normal(0.0, 0.01, f.shape), 0.0, 1.0).astype(np.float32), i * DT)
+        o = model.window_aggregate()
+        same = o[K.S_CORR_PREF] + o[K.S_CORR_NULL]
+        if i >= SETTLE:
+            kappas.append((same - o[K.S_CROSS]) / (same + o[K.S_CROSS]))
+    assert abs(float(np.mean(kappas))) < 0.03  # a camera's own pixels: independent noise, no offset
+
+
+def test_that_relative_coherence_maps_the_noise_to_zero_and_keeps_the_ends() -> None:
+    for k0 in (-0.43, 0.2):
+        assert relative_coherence(k0, k0) == 0.0
+        assert relative_coherence(1.0, k0) == pytest.approx(1.0)
+        assert relative_coherence(-1.0, k0) == pytest.approx(-1.0)
+        xs = [relative_coherence(k, k0) for k in np.linspace(-0.99, 0.99, 41)]
+        assert all(b > a for a, b in itertools.pairwise(xs))
+    assert relative_coherence(0.37, 0.0) == 0.37
 
 
 def test_that_a_static_noisy_scene_is_gated_as_noise_in_a_small_eye_too(shipped_config: AVDMConfig) -> None:

@@ -4,7 +4,9 @@ estimates recorded in ``data/estimates_identity.npz`` on seeded streams.
 The fixture was recorded from the model code before the multiscale decoder's speed-up
 (``avdm_uav/model`` as of commit 42249a5) by running this module as a script
 (``python -m tests.unit.test_multiscale_speed_identity``), which rewrites it; do that only for
-a change that is *meant* to change estimates, and say so.
+a change that is *meant* to change estimates, and say so. Re-recorded once since: the noise
+gate of the multiscale decoder's blurred scales (``multiscale.noise_coherence``) changed
+``avdm-ms``'s confidences, and nothing else (every omega, validity and reason the same).
 
 The streams: sine and square gratings (``avdm_uav.stimuli``, float and uint8), a 1/f-noise
 texture, the bench's drifting texture at 320 x 240 (no timestamps), the companion's 30-row
