@@ -108,7 +108,8 @@ def _stat(values: np.ndarray, how: str) -> float:
 def table(summaries: Sequence[dict[str, Any]], detectors: Sequence[str],
           failed: Sequence[dict[str, Any]] = ()) -> tuple[str, list[dict[str, Any]]]:  # fmt: skip
     """One row per scenario, one cell per detector: flights, failed flights (they raised: no
-    result, in no statistic), crashes, fly-aways, then what a summary leads with (agl_dev_p95:
+    result, in no statistic), flights never calibrated (``n/a``: no omega_set, so in no height
+    statistic), crashes, fly-aways, then what a summary leads with (agl_dev_p95:
     the 95th percentile of |AGL / h_ref - 1|), the following ratio, the pitch-rate spread and
     the share of the rotational error removed. ``failed``: failed flights' ``key`` dicts."""
     rows: list[dict[str, Any]] = []
@@ -124,8 +125,10 @@ def table(summaries: Sequence[dict[str, Any]], detectors: Sequence[str],
                 "crashes": sum(bool(s["crashed"]) for s in mine),
                 "flew_away": sum(bool(s.get("flew_away")) for s in mine),
                 "aborted": sum(bool(s["aborted"]) for s in mine),
+                "never_calibrated": sum(1 for s in mine if _never_calibrated(s)),
                 "agl_dev_p95_median": _stat(_values(mine, "agl_dev_p95"), "median"),
                 "agl_dev_p95_max": _stat(_values(mine, "agl_dev_p95"), "max"),
+                "agl_cal_dev_p95_median": _stat(_values(mine, "agl_cal_dev_p95"), "median"),
                 "following_ratio_median": _stat(_values(mine, "following_ratio"), "median"),
                 "following_ratio_max": _stat(_values(mine, "following_ratio"), "max"),
                 "agl_rel_rms_median": _stat(_values(mine, "agl_rel_rms"), "median"),
@@ -135,9 +138,9 @@ def table(summaries: Sequence[dict[str, Any]], detectors: Sequence[str],
             }
         rows.append(row)
     f = lambda x: "  n/a" if not math.isfinite(x) else f"{x:5.3f}"  # noqa: E731
-    head = f"{'scenario':<16}" + "".join(f" | {d:^63}" for d in detectors)
-    sub = f"{'':<16}" + "".join(f" | {'crash':>7} {'fail':>4} {'away':>4} {'p95 med':>7} {'p95 max':>7} {'ratio':>6} {'q std':>6} {'derot':>6}"
-                                 for _ in detectors)  # fmt: skip
+    head = f"{'scenario':<16}" + "".join(f" | {d:^77}" for d in detectors)
+    sub = f"{'':<16}" + "".join(f" | {'crash':>7} {'fail':>4} {'n/a':>4} {'away':>4} {'p95 med':>7} {'p95 max':>7} {'cal p95':>7} "
+                                 f"{'ratio':>6} {'q std':>6} {'derot':>6}" for _ in detectors)  # fmt: skip
     lines = [head, sub, "-" * len(sub)]
     for r in rows:
         cells = ""
@@ -145,14 +148,25 @@ def table(summaries: Sequence[dict[str, Any]], detectors: Sequence[str],
             c = r[d]
             crash = f"{c['crashes']}/{c['flights'] - c['failed']}"
             fail = f"{c['failed']}!" if c["failed"] else "0"
-            cells += (f" | {crash:>7} {fail:>4} {c['flew_away']:>4} {f(c['agl_dev_p95_median']):>7} "
-                      f"{f(c['agl_dev_p95_max']):>7} {f(c['following_ratio_median']):>6} "
+            cells += (f" | {crash:>7} {fail:>4} {c['never_calibrated']:>4} {c['flew_away']:>4} {f(c['agl_dev_p95_median']):>7} "
+                      f"{f(c['agl_dev_p95_max']):>7} {f(c['agl_cal_dev_p95_median']):>7} {f(c['following_ratio_median']):>6} "
                       f"{c['pitch_rate_std_median_deg_s']:>6.2f} {f(c['rotation_removed_median']):>6}")  # fmt: skip
         lines.append(f"{r['scenario']:<16}{cells}")
     lines.append("crash: crashed / flown to the end; fail: flights that raised (no result, in no statistic); "
-                 "p95: agl_dev_p95 = 95th percentile of |AGL / h_ref - 1|, h_ref = v / omega_set; ratio: following_ratio "
+                 "n/a: flown but never calibrated (no omega_set: in no height statistic); "
+                 "p95: agl_dev_p95 = 95th percentile of |AGL / h_ref - 1|, h_ref = v / omega_set; "
+                 "cal p95: agl_cal_dev_p95 (median), the same of |AGL / AGL at calibration - 1|; ratio: following_ratio "
                  "(median); q std: pitch-rate spread, deg/s; derot: share of the rotational error removed")  # fmt: skip
     return "\n".join(lines), rows
+
+
+def _never_calibrated(summary: dict[str, Any]) -> bool:
+    """A flight that ended without omega_set (its calibration never finished, or failed): it has
+    no height statistic, so the table counts it (a summary without the key says nothing)."""
+    if "calibrated_at_s" not in summary:
+        return False
+    cal = summary["calibrated_at_s"]
+    return not (isinstance(cal, (int, float)) and math.isfinite(cal))
 
 
 def _check_detectors(detectors: Sequence[str]) -> None:

@@ -128,3 +128,18 @@ def test_that_sigterm_stops_a_campaign_as_ctrl_c_does_and_the_handler_is_put_bac
         os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(5.0)  # the handler's KeyboardInterrupt ends it at once
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_that_flights_never_calibrated_are_counted_in_the_table_and_its_json() -> None:
+    """gusty_hills: 13 of 100 flights never calibrated and were in no statistic, with no sign of
+    them in the table; now the n/a column counts them (NaN or null: never; no key: not known)."""
+    good = [_summary(0, calibrated_at_s=4.2, agl_cal_dev_p95=0.3), _summary(1, calibrated_at_s=5.0, agl_cal_dev_p95=0.5),
+            _summary(2, calibrated_at_s=math.nan, agl_dev_p95=math.nan), _summary(3, calibrated_at_s=None, agl_dev_p95=None),
+            _summary(4)]  # fmt: skip
+    text, rows = table(good, ["oracle"])
+    cell = rows[0]["oracle"]
+    assert cell["never_calibrated"] == 2 and cell["flights"] == 5
+    assert cell["agl_cal_dev_p95_median"] == pytest.approx(0.4)
+    header, row = text.splitlines()[1].split(), text.splitlines()[3].split()
+    assert header[1:5] == ["crash", "fail", "n/a", "away"] and row[2:6] == ["0/5", "0", "2", "0"]
+    assert "n/a: flown but never calibrated" in text
