@@ -15,7 +15,14 @@ Rules (``SupervisorConfig``):
 - **No usable vision** while following (invalid or low-confidence estimates): the altitude is
   held (vz = 0, never the last command: that may be a descent) and the cruise goes on, so a
   short bare patch is crossed (braking would end the motion the vision needs to come back);
-  for ``vision_lost_s`` in a row: brake and hand back.
+  for ``vision_lost_s`` in a row: brake and hand back. **Blind over rising ground**: meanwhile
+  it climbs as fast as the ground may be rising (``blind_climb``): the ground's last rise rate
+  (up only) plus ``blind_rise_sigmas`` times its RMS over the last ``ground_roughness_tau_s``
+  (``avdm_uav.control.ground.GroundRise``: altitude minus the vision's height v / omega, fitted
+  over ``ground_rise_tau_s``), at most ``blind_climb_max_m_s`` and ``blind_climb_max_heights``
+  calibration heights per blind stretch. Over flat ground seen flat that is no climb; over hills
+  a climb that covers a rise as steep as the hills have been. Never a descent. It is the one
+  owner of the blind climb (the controller's holding is level flight).
 - **Vision not answering to height**: a climb at the controller's limit that has risen
   ``2 h`` (h = v / omega, the height the vision claimed when it began) should have cut omega to
   a third; if omega has not fallen by even ``unanswered_fall`` (15 %), the vision sees
@@ -40,6 +47,7 @@ from dataclasses import dataclass, field
 from avdm_common.configio import require
 from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityBodySetpoint, VelocityNedSetpoint
 from avdm_uav.control import Command, ControlLaw, ControllerConfig, Phase
+from avdm_uav.control.ground import GroundRise
 from avdm_uav.model import Estimate
 
 CEILING_TIME_S = 0.5  # climbs are cut to the distance left to the ceiling per this time (PX4 stops 1.5 m/s in ~0.3 m)
@@ -55,15 +63,27 @@ class SupervisorConfig:
     unanswered_climb_heights: float = 2.0  # a limit climb of this many vision heights ...
     unanswered_fall: float = 0.15  # ... must cut omega by at least this fraction (it should by 2/3)
     limit_fraction: float = 0.8  # a command at this fraction of the law's maximum climb is "at the limit"
+    # blind over rising ground (docs/SAFETY.md, "Blind on a slope"): climb as fast as the ground may be rising
+    blind_climb: bool = True  # false: while blind, the altitude is only held
+    ground_rise_tau_s: float = 0.25  # the ground's rise rate: a line fitted to the ground's altitude over this long
+    ground_roughness_tau_s: float = 3.0  # ... and its RMS over this long (how hilly the ground has been)
+    blind_rise_sigmas: float = 2.0  # blind: the ground may rise at its last rate plus this many times that RMS
+    blind_climb_max_m_s: float = 0.8  # ... climbed at most this fast
+    blind_climb_max_heights: float = 1.0  # ... and at most this many calibration heights (v / omega_set) per blind stretch
 
     def __post_init__(self) -> None:
-        for name in ("frame_timeout_s", "vision_lost_s", "unanswered_climb_heights", "unanswered_fall", "limit_fraction"):
+        for name in ("frame_timeout_s", "vision_lost_s", "unanswered_climb_heights", "unanswered_fall", "limit_fraction",
+                     "ground_rise_tau_s", "ground_roughness_tau_s"):  # fmt: skip
             v = getattr(self, name)
             require(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, f"must be a finite number > 0, got {v!r}")
         require(self.vision_lost_s >= self.frame_timeout_s, "vision_lost_s", "must be >= frame_timeout_s")
         require(
             self.unanswered_fall < 1.0 and self.limit_fraction <= 1.0, "unanswered_fall", "must be < 1 (and limit_fraction <= 1)"
         )
+        require(isinstance(self.blind_climb, bool), "blind_climb", f"must be true or false, got {self.blind_climb!r}")
+        for name in ("blind_rise_sigmas", "blind_climb_max_m_s", "blind_climb_max_heights"):
+            v = getattr(self, name)
+            require(isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 10, name, f"must be in [0, 10], got {v!r}")
         m = self.max_altitude_above_start_m
         require(m is None or (isinstance(m, (int, float)) and math.isfinite(m) and m > 0), "max_altitude_above_start_m",
                 f"must be a finite height > 0 in metres, or null (3 x the calibration height), got {m!r}")  # fmt: skip
@@ -91,6 +111,8 @@ class SupervisorStats:
     non_finite: int = 0  # setpoints with a NaN / inf that were replaced by a hold
     unanswered_climbs: int = 0
     low_confidence: int = 0  # valid estimates too unsure to fly on (below the controller's min_confidence)
+    blind_climbs: int = 0  # blind stretches that climbed (the ground may have been rising)
+    blind_climb_max_m: float = 0.0  # the most climbed in one blind stretch
     events: list[tuple[float, str]] = field(default_factory=list)
 
 
@@ -114,6 +136,10 @@ class Supervisor:
         self._brake_reason = ""
         self._why = ""
         self._resume = False  # braked for a missing camera: hold the altitude until the cruise is steady again
+        self.ground = GroundRise(config.ground_rise_tau_s, config.ground_roughness_tau_s)
+        self.h_cal_m = math.nan  # the calibration height v / omega_set
+        self._blind_from_m = math.nan  # the altitude where the current blind stretch began (NaN: not blind)
+        self._blind_climbed = False
 
     # -- inputs -------------------------------------------------------------------------
     def start(self, now_s: float, altitude_m: float) -> None:
@@ -122,12 +148,16 @@ class Supervisor:
         self._last_vision_s = now_s
         self.start_altitude_m = altitude_m
         self.ceiling_m = math.nan
+        self.ground.reset()
+        self.h_cal_m = math.nan
+        self._blind_from_m = math.nan
         m = self.config.max_altitude_above_start_m
         if m is not None and math.isfinite(altitude_m):
             self.ceiling_m = altitude_m + m
 
     def calibrated(self, omega_set_deg_s: float, speed_m_s: float, altitude_m: float) -> None:
         """omega_set is known: the default ceiling is 3 calibration heights above the ground."""
+        self.h_cal_m = vision_height_m(speed_m_s, omega_set_deg_s)
         if self.config.max_altitude_above_start_m is not None:
             if not math.isfinite(self.ceiling_m) and math.isfinite(altitude_m):
                 self.ceiling_m = altitude_m + self.config.max_altitude_above_start_m
@@ -163,6 +193,9 @@ class Supervisor:
         if usable or not following:
             self._last_vision_s = now_s
             self._vision_gap = False
+            self._blind_from_m = math.nan
+        if usable:
+            self.ground.update(now_s, altitude_m, vision_height_m(speed_m_s, command.omega_deg_s))
         if self.guard is Guard.BRAKING and self._brake_reason == "unanswered":
             return self._braking(now_s, setpoint)
         if following and math.isfinite(self._last_vision_s):
@@ -183,10 +216,7 @@ class Supervisor:
             self._resume = False
         if (not usable or self._resume) and following:
             self.guard = Guard.HOLDING
-            # the follower's blind climb (its Kalman prediction, up only) goes out; anything else is held
-            blind_climb = (not self._resume and command.phase is Phase.HOLDING and isinstance(setpoint, VelocityNedSetpoint)
-                           and setpoint_finite(setpoint) and setpoint.down_m_s < 0.0)  # fmt: skip
-            out = setpoint if blind_climb else hold
+            out = hold if self._resume else self._blind(hold, altitude_m)
         if not setpoint_finite(out):
             self.stats.non_finite += 1
             out = hold if setpoint_finite(hold) else brake_setpoint(setpoint)
@@ -234,6 +264,31 @@ class Supervisor:
         self.guard = Guard.HANDED_BACK
         self.hand_back_reason = reason
         self._event(now_s, f"hand back: {reason}")
+
+    def _blind(self, hold: Setpoint, altitude_m: float) -> Setpoint:
+        """Blind while following: the altitude held with the cruise on, climbing as fast as the
+        ground may be rising (its last rate, up only, plus ``blind_rise_sigmas`` times its recent
+        RMS), at most ``blind_climb_max_m_s`` and ``blind_climb_max_heights`` calibration
+        heights over where the blind stretch began. Never a descent: the ground falling away
+        under a blind vehicle costs height above it, not the vehicle."""
+        c = self.config
+        if not math.isfinite(self._blind_from_m):
+            self._blind_from_m, self._blind_climbed = altitude_m, False
+        g, rms = self.ground.rate_m_s, self.ground.roughness_m_s
+        if not (c.blind_climb and isinstance(hold, VelocityNedSetpoint) and math.isfinite(g) and math.isfinite(rms)):
+            return hold
+        climb = min(max(0.0, g) + c.blind_rise_sigmas * rms, c.blind_climb_max_m_s, self.controller.max_climb_m_s)
+        climbed_m = altitude_m - self._blind_from_m
+        if math.isfinite(self.h_cal_m) and math.isfinite(climbed_m):
+            climb = min(climb, max(0.0, (c.blind_climb_max_heights * self.h_cal_m - climbed_m) / CEILING_TIME_S))
+        if not climb > 0.0:
+            return hold
+        if not self._blind_climbed:
+            self._blind_climbed = True
+            self.stats.blind_climbs += 1
+        if math.isfinite(climbed_m):
+            self.stats.blind_climb_max_m = max(self.stats.blind_climb_max_m, climbed_m)
+        return _with_down(hold, -climb)
 
     def _unanswered(self, now_s: float, command: Command, estimate: Estimate, altitude_m: float, speed_m_s: float) -> bool:
         c, k = self.config, self.controller

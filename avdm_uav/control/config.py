@@ -82,8 +82,6 @@ class ControllerConfig:
     # invalid estimates
     hold_s: float = 0.5  # invalid estimates: the altitude held, phase 'holding' this long, then 'level'
     min_confidence: float = 0.1  # a valid estimate less sure than this is not a measurement (held as invalid)
-    blind_climb: bool = True  # holding: the climb the Kalman prediction asks for goes on (never a descent) ...
-    blind_climb_max_m_s: float = 0.8  # ... at most this fast: at most blind_climb_max_m_s x hold_s (0.4 m) blind
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
 
@@ -113,9 +111,6 @@ class ControllerConfig:
             "need 0 <= min_thrust < hover_thrust < max_thrust <= 1",
         )
         require(0 <= self.hold_s <= 10, "hold_s", f"must be in [0, 10] s, got {self.hold_s}")
-        require(_finite(self.blind_climb_max_m_s) and 0 <= self.blind_climb_max_m_s <= 10, "blind_climb_max_m_s",
-                f"must be in [0, 10] m/s, got {self.blind_climb_max_m_s}")  # fmt: skip
-        require(isinstance(self.blind_climb, bool), "blind_climb", f"must be true or false, got {self.blind_climb!r}")
         require(0 <= self.min_confidence < 1, "min_confidence", f"must be in [0, 1), got {self.min_confidence}")
 
     @property

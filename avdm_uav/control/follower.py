@@ -11,9 +11,8 @@ It knows nothing of JSBSim or sockets. Phases:
   when configured) drives the law; positive eps (the ground is closer) climbs.
 - ``holding``: the estimate is invalid (no texture, too little contrast, ...): the altitude
   is held (climb rate 0, or lift = weight), never the last command (it may be a descent: an
-  estimate that is not there must never drive one), never a NaN; with ``blind_climb`` the
-  climb the Kalman filter's prediction asks for goes on (up only: a slope under a bare patch
-  keeps rising). A valid estimate whose
+  estimate that is not there must never drive one), never a NaN (the supervisor may climb
+  meanwhile: the ground under a bare patch may be rising). A valid estimate whose
   ``confidence`` is below ``min_confidence`` counts as invalid (``low-confidence``); above it,
   the confidence scales the Kalman filter's measurement noise (``OmegaFilter.update``).
 - ``level``: invalid for longer than ``hold_s``: the same level flight, labelled so (the
@@ -145,28 +144,16 @@ class TerrainFollower:
         reason = str(estimate.reason)
         if t_s - self._last_valid_s <= self.config.hold_s:
             self.phase = Phase.HOLDING
-            return self._hold(t_s, omega, rate, reason)
+            return self._hold(t_s, omega, reason)
         self.phase = Phase.LEVEL
         return self._level(t_s, Phase.LEVEL, omega, reason)
 
-    def _hold(self, t_s: float, omega: float, rate: float, reason: str) -> Command:
-        """Holding: level flight, or, with ``blind_climb`` and a Kalman filter that has been
-        following, the climb its prediction asks for (never a descent, never more thrust
-        than the law's, at most ``blind_climb_max_m_s``): the ground that was coming closer goes on coming closer for a
-        moment (a slope under a bare snow field), while a descent on a prediction could fly
-        into it."""
-        held = self._level(t_s, Phase.HOLDING, omega, reason)
-        if not (self.config.blind_climb and self._filter is not None and math.isfinite(omega)):
-            return held
-        cmd = self._law(t_s, omega, rate if math.isfinite(rate) else 0.0)
-        if cmd.law is ControlLaw.CLIMB_RATE:
-            if not cmd.climb_rate_m_s > 0.0:
-                return held
-            climb = min(cmd.climb_rate_m_s, self.config.blind_climb_max_m_s)
-            return dataclasses.replace(cmd, climb_rate_m_s=climb, phase=Phase.HOLDING, reason=reason)
-        if not cmd.thrust_norm > held.thrust_norm:
-            return held
-        return dataclasses.replace(cmd, phase=Phase.HOLDING, reason=reason)
+    def _hold(self, t_s: float, omega: float, reason: str) -> Command:
+        """Holding: level flight (climb rate 0, or lift = weight), never the last command and
+        never a prediction's. Whether to climb while blind (the ground under a bare patch may
+        be rising) is the supervisor's: it knows the altitude and the speed, so the ground's
+        rise (``avdm_uav.control.ground``)."""
+        return self._level(t_s, Phase.HOLDING, omega, reason)
 
     def _calibrated(self, t_s: float, omega: float, omega_set: float) -> Command:
         self.omega_set_deg_s = omega_set

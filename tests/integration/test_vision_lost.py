@@ -6,6 +6,8 @@ summary saying the vision was lost. Seeds the confidence was never looked at wit
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from avdm_uav.commands.simflight import fly_lockstep, load_flight
@@ -28,10 +30,11 @@ def test_that_bare_ground_is_vision_lost_not_a_fly_away(name: str, seed: int) ->
     climb = float(max(r.trace["altitude_m"]) - r.trace["altitude_m"][0])
     assert climb < s["ceiling_above_start_m"]
     # no climb beyond following the hills (0.4 m peak to peak) and one blind climb on the way onto
-    # the bare ground (issue 12: holding goes on climbing as the Kalman prediction asks, at most
-    # blind_climb_max_m_s for hold_s, so a slope under a bare patch is not flown into)
-    c = flight.settings.settings.controller
-    assert float(max(r.trace["altitude_m"])) - s["calibration_altitude_m"] < 0.5 + c.blind_climb_max_m_s * c.hold_s
+    # the bare ground (issue 12: blind, the supervisor climbs as fast as the hills may rise, at
+    # most blind_climb_max_heights calibration heights, so a slope under a bare patch is not flown into)
+    sup = flight.settings.settings.supervisor
+    h_cal = flight.settings.settings.companion.cruise.speed_m_s / math.radians(s["omega_set_deg_s"])
+    assert float(max(r.trace["altitude_m"])) - s["calibration_altitude_m"] < 0.5 + sup.blind_climb_max_heights * h_cal
     assert s["duration_s"] > 23.0  # judged to the end: the autopilot held it after the hand-back
     text = one_paragraph(s)
     assert text.split(": ", 1)[1].startswith("VISION LOST") and "completed" not in text

@@ -108,9 +108,9 @@ def test_that_the_confidence_is_logged_and_read_back(tmp_path: Path) -> None:
     assert [e["confidence"] for e in got] == [0.625, 0.0, None]
 
 
-def _follower_then_blind(trend_deg_s2: float, blind_climb: bool = True) -> list[Command]:
+def _follower_then_blind(trend_deg_s2: float) -> list[Command]:
     """Following with the Kalman filter while omega changes at ``trend_deg_s2``, then blind."""
-    f = TerrainFollower(ControllerConfig(blind_climb=blind_climb))
+    f = TerrainFollower(ControllerConfig())
     i = 0
     while f.phase is Phase.CALIBRATING:
         f.update(est(250.0, i, 0.9), i * DT)
@@ -122,24 +122,12 @@ def _follower_then_blind(trend_deg_s2: float, blind_climb: bool = True) -> list[
     return [f.update(dataclasses.replace(blind, frame_index=i + k, t_s=(i + k) * DT), (i + k) * DT) for k in range(1, 150)]
 
 
-def test_that_holding_keeps_climbing_while_the_ground_was_coming_closer_but_never_descends() -> None:
-    rising = _follower_then_blind(200.0)  # omega rising: the ground coming closer (a slope)
-    holding = [c for c in rising if c.phase is Phase.HOLDING]
-    assert holding and all(c.climb_rate_m_s > 0.0 for c in holding[:20])  # the prediction's climb goes on
-    assert all(c.reason == str(Invalid.NO_MOTION) for c in holding)
-    assert [c.phase for c in rising][-1] is Phase.LEVEL and rising[-1].climb_rate_m_s == 0.0  # after hold_s: level
-    falling = _follower_then_blind(-200.0)  # the ground falling away: the law would descend; blind, it holds
-    assert all(c.climb_rate_m_s == 0.0 for c in falling)
-    off = _follower_then_blind(200.0, blind_climb=False)
-    assert all(c.climb_rate_m_s == 0.0 for c in off)
-
-
-def test_that_the_supervisor_lets_a_blind_climb_out_but_never_a_blind_descent() -> None:
-    s = Supervisor(SupervisorConfig(), ControllerConfig())
-    s.start(0.0, 0.75)
-    hold = VelocityNedSetpoint(3.0, 0.0, 0.0, yaw_deg=0.0)
-    up, down = VelocityNedSetpoint(3.0, 0.0, -0.4, yaw_deg=0.0), VelocityNedSetpoint(3.0, 0.0, 0.4, yaw_deg=0.0)
-    blind = Estimate.invalid(Invalid.NO_MOTION, 1, DT)
-    holding = Command(DT, ControlLaw.CLIMB_RATE, 0.4, math.nan, Phase.HOLDING, 260.0, 200.0, math.nan, "no-motion-above-noise")
-    assert s.on_frame(DT, blind, holding, up, 0.75, 3.0, hold) == up
-    assert s.on_frame(2 * DT, blind, dataclasses.replace(holding, climb_rate_m_s=-0.4), down, 0.75, 3.0, hold) == hold
+def test_that_holding_flies_level_whatever_the_prediction_and_the_blind_climb_is_the_supervisors() -> None:
+    """The blind climb has one owner, the supervisor (tests/unit/test_blind_climb.py): the
+    follower's holding is level flight, never a climb or a descent on its prediction."""
+    for trend in (200.0, -200.0):
+        cmds = _follower_then_blind(trend)
+        holding = [c for c in cmds if c.phase is Phase.HOLDING]
+        assert holding and all(c.reason == str(Invalid.NO_MOTION) for c in holding)
+        assert all(c.climb_rate_m_s == 0.0 for c in cmds)
+        assert cmds[-1].phase is Phase.LEVEL  # after hold_s
