@@ -465,9 +465,38 @@ def avdm_frame(
     ``fill + 1`` steps sees the same change, ``(img - prev) / (fill + 1)``. The synthetic
     frames add no row to the ring: the window holds real frames only.
     """
-    w = frame.shape[1]
+    _intensity_pass(frame, scale, images[slot])
+    return avdm_image(
+        frame, check_range, integer_texture, images, slot, hist, head, coef, delay, has_prev, scratch, binary, ring,
+        ring_pos, n_ring, out, fill,
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def avdm_image(
+    frame,
+    check_range,
+    integer_texture,
+    images,
+    slot,
+    hist,
+    head,
+    coef,
+    delay,
+    has_prev,
+    scratch,
+    binary,
+    ring,
+    ring_pos,
+    n_ring,
+    out,
+    fill,
+):  # pragma: no cover - compiled
+    """``avdm_frame`` after its intensity pass: ``images[slot]`` already holds this frame's
+    intensities (the multiscale decoder pools straight into it); ``frame`` is read only for
+    the exact 8-bit texture statistics (``integer_texture``)."""
+    w = images.shape[2]
     img = images[slot]
-    _intensity_pass(frame, scale, img)
     finite, lo, hi = _extremes(img)
     if not finite:
         return STATUS_NONFINITE

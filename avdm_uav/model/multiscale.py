@@ -48,6 +48,18 @@ from avdm_uav.model.decoder import Decoded, normalised_response
 from avdm_uav.model.estimate import Estimate, Invalid
 from avdm_uav.model.frames import FrameClock, Timing, check_frame
 from avdm_uav.model.pooling import Pyramids, pooled_shape
+from avdm_uav.model.steady import (
+    CODE_NONFINITE,
+    CODE_REASONS,
+    CODE_VALID,
+    R_CODE,
+    R_CONF,
+    R_CONTRAST,
+    R_OMEGA,
+    R_PERIOD,
+    R_RESPONSE,
+    SteadyScales,
+)
 
 
 def scale_config(config: AVDMConfig, factor: int, shape: tuple[int, int], table_index: int) -> AVDMConfig:
@@ -147,6 +159,7 @@ class MultiscaleAVDM:
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
         self._frame_index = -1
         self._q = [_QDecoder(m) for m in self.models]
+        self._steady = SteadyScales(self.models, self._pyramids.rows, self.factors, by_q=not self.fitted)
 
     def reset(self) -> None:
         self._clock.reset()
@@ -168,6 +181,8 @@ class MultiscaleAVDM:
         timing, reason, missed = self._clock.classify(t_s)
         if timing is Timing.IGNORE:  # every scale ignores it, state untouched
             return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
+        if self._steady.ready(timing):  # the common frame: every scale in one compiled call
+            return self._blend_rows(self._steady.run(checked, scale), t_s, index)
         pooled = self._pyramids.pool(checked, scale)
         results = [
             model.advance(level, 1.0, True, False, timing, reason, missed)
@@ -204,6 +219,24 @@ class MultiscaleAVDM:
         if d is None:  # the finest scale saw non-finite pixels outside the coarser scales' blocks
             return Estimate(omega, True, None, nan, nan, nan, t_s, index, confidence=confidence)
         return Estimate(omega, True, None, d.contrast, d.period_deg, d.response, t_s, index, confidence=confidence)
+
+    def _blend_rows(self, rows: list[list[float]], t_s: float | None, index: int) -> Estimate:
+        """``_blend`` over ``SteadyScales.run`` rows (``steady.R_*``): the same Estimate."""
+        valid = [i for i, r in enumerate(rows) if r[R_CODE] == CODE_VALID]
+        first = rows[0]
+        if not valid:
+            if first[R_CODE] == CODE_NONFINITE:
+                return Estimate.invalid(Invalid.NON_FINITE, index, t_s)
+            why = CODE_REASONS[int(first[R_CODE])]
+            return Estimate(
+                math.nan, False, why, first[R_CONTRAST], first[R_PERIOD], first[R_RESPONSE], t_s, index, confidence=0.0
+            )
+        omega, confidence = self._choose(
+            [r[R_OMEGA] for r in rows], [r[R_PERIOD] for r in rows], [r[R_CONF] for r in rows], valid
+        )
+        return Estimate(
+            omega, True, None, first[R_CONTRAST], first[R_PERIOD], first[R_RESPONSE], t_s, index, confidence=confidence
+        )  # the finest scale's fields: NaN where it saw non-finite pixels outside the coarser scales' blocks
 
     def _choose(self, omegas: list[float], periods: list[float], confs: list[float], valid: list[int]) -> tuple[float, float]:
         """(omega, confidence) of the blend from the scales' omegas, periods and confidences."""

@@ -21,7 +21,7 @@ BLUR_ROWS = 2  # rows the blur's "valid" convolution takes off
 
 
 @nb.njit(cache=True, nogil=True)
-def _pool(frame, k, scale, rows, out):  # pragma: no cover - compiled
+def pool_level(frame, k, scale, rows, out):  # pragma: no cover - compiled
     """rows[i] = the k x k block means of pooled row i (float32); out = rows blurred [1, 2, 1] / 4."""
     h, w = out.shape
     if k == 1:
@@ -69,14 +69,14 @@ def _pool(frame, k, scale, rows, out):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, nogil=True)
 def _pool_levels(frame, factors, scale, rows_flat, out_flat, shapes, rows_at, out_at):  # pragma: no cover - compiled
-    """``_pool`` for every level in one call: level i is ``factors[i]``, its buffers the
+    """``pool_level`` for every level in one call: level i is ``factors[i]``, its buffers the
     slices ``rows_flat[rows_at[i]:]`` and ``out_flat[out_at[i]:]`` of shape ``shapes[i]``."""
     for i in range(factors.shape[0]):
         h = shapes[i, 0]
         w = shapes[i, 1]
         rows = rows_flat[rows_at[i] : rows_at[i] + (h + BLUR_ROWS) * w].reshape(h + BLUR_ROWS, w)
         out = out_flat[out_at[i] : out_at[i] + h * w].reshape(h, w)
-        _pool(frame, factors[i], scale, rows, out)
+        pool_level(frame, factors[i], scale, rows, out)
 
 
 def pooled_shape(shape: tuple[int, int], k: int) -> tuple[int, int]:
@@ -99,7 +99,7 @@ class Pyramid:
 
     def pool(self, frame: NDArray, scale: float) -> NDArray[np.float32]:
         """``frame`` (rows, cols) of stored values times ``scale`` -> intensities in [0, 1]."""
-        _pool(frame, self.k, scale, self._rows, self._out)
+        pool_level(frame, self.k, scale, self._rows, self._out)
         return self._out
 
 
@@ -121,6 +121,10 @@ class Pyramids:
         self._out = np.zeros(sum(sizes_out), np.float32)
         self.outputs = [
             self._out[a : a + n].reshape(s) for a, n, s in zip(self._out_at.tolist(), sizes_out, self.shapes, strict=True)
+        ]
+        self.rows = [  # each level's pooled rows before the blur (scratch for pool_level)
+            self._rows[a : a + n].reshape(h + BLUR_ROWS, w)
+            for a, n, (h, w) in zip(self._rows_at.tolist(), sizes_rows, self.shapes, strict=True)
         ]
 
     @property

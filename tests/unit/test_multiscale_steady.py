@@ -1,0 +1,110 @@
+"""The multiscale decoder's compiled steady path (``avdm_uav/model/steady.py``) gives the same
+bits as the Python path it replaces (``AVDM.advance`` per scale, ``Decoder.decode``,
+``_QDecoder.by_q``, ``MultiscaleAVDM._blend``), frame by frame, on streams that exercise every
+branch: moving textures and gratings both ways, a static noisy scene (the noise gate), a
+uniform frame, a frame whose NaN only the finest scale sees, gaps, a reset, fitted and unfitted."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from avdm_uav.model import AVDMConfig
+from avdm_uav.model.multiscale import MultiscaleAVDM
+from avdm_uav.model.steady import SteadyScales
+from avdm_uav.paths import DEFAULT_AVDM_CONFIG
+from avdm_uav.stimuli import Eye, Grating, Texture, TextureKind, Waveform, grating_frames, texture_frames
+
+N = 90
+FIELDS = ("omega_deg_s", "valid", "reason", "contrast", "period_deg", "response", "t_s", "frame_index", "confidence")
+
+
+def _u8(frames: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(frames * 255.0), 0, 255).astype(np.uint8)
+
+
+def _streams() -> dict[str, np.ndarray]:
+    eye = Eye(66, 61)  # the last column lies outside the coarser scales' blocks
+    rng = np.random.default_rng(4)
+    static = np.clip(0.5 + 0.2 * rng.standard_normal((1, 66, 61)), 0, 1) + 0.01 * rng.standard_normal((N, 66, 61))
+    frames = {
+        "pink-u8": _u8(texture_frames(Texture(TextureKind.PINK, 250.0, seed=2), eye, N)),
+        "square-reverse-f32": grating_frames(Grating(19.0, 500.0, 0.7, Waveform.SQUARE, -1), eye, N).astype(np.float32),
+        "sine-slow-f64": grating_frames(Grating(45.0, 40.0, 0.5, Waveform.SINE), eye, N),
+        "static-noise-f32": np.clip(static, 0.0, 1.0).astype(np.float32),
+    }
+    uniform = frames["pink-u8"].copy()
+    uniform[60:70] = 128  # ten uniform frames: low contrast at every scale
+    frames["pink-uniform-u8"] = uniform
+    return frames
+
+
+def _times(n: int) -> list[float | None]:
+    t = [i / 200.0 for i in range(n)]
+    t[40:] = [x + 2 / 200.0 for x in t[40:]]  # two frames missed: bridged
+    t[75:] = [x + 9 / 200.0 for x in t[75:]]  # nine: a restart
+    out: list[float | None] = list(t)
+    out[50] = math.nan  # ignored
+    return out
+
+
+def _run(det: MultiscaleAVDM, frames: np.ndarray) -> dict[str, list[object]]:
+    got: dict[str, list[object]] = {f: [] for f in FIELDS}
+    for i, (frame, t_s) in enumerate(zip(frames, _times(len(frames)), strict=True)):
+        if i == 33:  # NaN in the last column: only the finest scale sees it
+            frame = frame.astype(np.float32) / (255.0 if frame.dtype == np.uint8 else 1.0)
+            frame[10, -1] = np.nan
+        if i == 84:
+            det.reset()
+        e = det.step(frame, t_s)
+        for f in FIELDS:
+            v = getattr(e, f)
+            got[f].append(np.float64(v).view(np.uint64) if isinstance(v, float) else v)  # bits, NaN included
+    return got
+
+
+@pytest.mark.parametrize("fitted", [True, False], ids=["fitted", "unfitted"])
+def test_that_the_steady_path_gives_the_same_bits_as_the_python_path(fitted: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    config = AVDMConfig.from_yaml(DEFAULT_AVDM_CONFIG)
+    if not fitted:
+        config = dataclasses.replace(config, decoder=dataclasses.replace(config.decoder, multiscale=None))
+    runs = 0
+    run = SteadyScales.run
+
+    def counted(self: SteadyScales, frame: np.ndarray, scale: float) -> list[list[float]]:
+        nonlocal runs
+        runs += 1
+        return run(self, frame, scale)
+
+    for name, frames in _streams().items():
+        shape = frames.shape[1:]
+        monkeypatch.setattr(SteadyScales, "run", counted)
+        fast = _run(MultiscaleAVDM(config, shape), frames)
+        monkeypatch.setattr(SteadyScales, "ready", lambda self, timing: False)
+        slow = _run(MultiscaleAVDM(config, shape), frames)
+        monkeypatch.undo()
+        for f in FIELDS:
+            assert fast[f] == slow[f], (
+                f"{name}: {f} differs first at frame {next(i for i, (a, b) in enumerate(zip(fast[f], slow[f], strict=True)) if a != b)}"
+            )
+        reasons = {r for r in fast["reason"] if r is not None}
+        assert any(fast["valid"]) or name.startswith("static"), name
+        assert name != "static-noise-f32" or "no-motion-above-noise" in reasons
+        assert name != "pink-uniform-u8" or "low-contrast" in reasons
+    assert runs > 150  # the steady path did run (about 35 frames a stream)
+
+
+def test_that_float_frames_out_of_range_with_a_nan_raise_on_the_steady_path_too() -> None:
+    config = AVDMConfig.from_yaml(DEFAULT_AVDM_CONFIG)
+    frames = texture_frames(Texture(TextureKind.PINK, 250.0, seed=2), Eye(66, 61), 40).astype(np.float32)
+    det = MultiscaleAVDM(config, (66, 61))
+    for frame in frames[:35]:
+        det.step(frame)
+    bad = frames[35].copy()
+    bad[10, -1] = np.nan  # the finest scale sees the NaN ...
+    bad[20:28, 4:12] = 1.5  # ... the coarser ones intensities above 1
+    with pytest.raises(ValueError, match=r"float frames must hold intensities in \[0, 1\]"):
+        det.step(bad)
