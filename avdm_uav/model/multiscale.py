@@ -159,10 +159,11 @@ class MultiscaleAVDM:
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
         self._frame_index = -1
         self._q = [_QDecoder(m) for m in self.models]
-        self._steady = SteadyScales(self.models, self._pyramids.rows, self.factors, by_q=not self.fitted)
+        self._steady = SteadyScales(self.models, self.factors, by_q=not self.fitted)
 
     def reset(self) -> None:
         self._clock.reset()
+        self._steady.release()
         for m in self.models:
             m.reset()
 
@@ -182,7 +183,7 @@ class MultiscaleAVDM:
         if timing is Timing.IGNORE:  # every scale ignores it, state untouched
             return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
         if self._steady.ready(timing):  # the common frame: every scale in one compiled call
-            return self._blend_rows(self._steady.run(checked, scale), t_s, index)
+            return self._blend_rows(self._steady.run(checked, scale).tolist(), t_s, index)
         pooled = self._pyramids.pool(checked, scale)
         results = [
             model.advance(level, 1.0, True, False, timing, reason, missed)

@@ -29,19 +29,22 @@ from avdm_uav.model.avdm import AVDM
 from avdm_uav.model.decoder import BlendedTable, CalibratedDecoder, normalised_response_scale
 from avdm_uav.model.estimate import Invalid
 from avdm_uav.model.frames import Timing
-from avdm_uav.model.pooling import pool_level
+from avdm_uav.model.pooling import BLUR_ROWS, pool_level
 
 # Decoder kinds (``floats[s, F_KIND]``).
 KIND_PAPER = 0.0  # eq 9 (decoder.PaperDecoder)
 KIND_CALIBRATED = 1.0  # the fitted table (decoder.CalibratedDecoder)
 
-# ``ints[s, :]``: the pooling factor and the AVDM instance's state for this frame.
-I_FACTOR, I_SLOT, I_HEAD, I_DELAY, I_RING_POS, I_N_RING = range(6)
-N_INTS = 6
-# ``floats[s, :]``: the scale's decoder and gate parameters, and the estimate a window ago.
+# ``ints[s, :]``: the scale's pooling factor, the model's constants and its state (``AVDM._slot`` ...).
+I_FACTOR, I_DELAY, I_LAGS, I_WINDOW, I_SLOT, I_HEAD, I_SINCE, I_ROWS = range(8)
+N_INTS = 8
+# ``at[s, :]``: where the scale's arrays lie in the shared buffers (see ``SteadyScales``).
+A_H, A_W, A_IMAGES, A_HIST, A_PIXELS, A_POOL, A_PERIODS, A_N_PERIODS, A_SPEEDS, A_N_SPEEDS, A_TAB = range(11)
+N_AT = 11
+# ``floats[s, :]``: the scale's decoder and gate parameters.
 F_KIND, F_BY_Q, F_ROWS, F_PITCH, F_ALPHA, F_MIN_CONTRAST, F_A, F_B, F_Q_SCALE, F_DEADBAND, F_MIN_SEP = range(11)
-F_FLOOR, F_NOISE_KAPPA, F_BEFORE = 11, 12, 13
-N_FLOATS = 14
+F_FLOOR, F_NOISE_KAPPA = 11, 12
+N_FLOATS = 13
 # ``results[s, :]``: what the scale gave.
 R_CODE, R_OMEGA, R_CONF, R_CONTRAST, R_PERIOD, R_RESPONSE, R_RING_OMEGA = range(7)
 N_RESULTS = 7
@@ -105,24 +108,31 @@ def decode(o, p, log_periods, log_w, tab):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _scale(frame, scale, bufs, k, slot, head, delay, ring_pos, n_ring, p, res):  # pragma: no cover - compiled
-    """One scale of :func:`steady_frame`: its row of ``res`` (``R_*``)."""
-    images, hist, coef, scratch, binary, ring, out, pool_rows, log_periods, log_w, tab = bufs
+def _scale(
+    frame, scale, images, hist, coef, scratch, binary, ring, out, pool_rows, tables, k, state, p, before, res
+):  # pragma: no cover - compiled
+    """One scale of :func:`steady_frame`: its row of ``res`` (``R_*``) from its arrays,
+    ``state`` (its ``ints`` row) and ``before`` (its estimate a window ago)."""
+    slot = state[I_SLOT]
+    window = state[I_WINDOW]
+    rows = state[I_ROWS]
     img = images[slot]
     pool_level(frame, k, scale, pool_rows, img)
     status = K.avdm_image(
-        img, True, False, images, slot, hist, head, coef, delay, True, scratch, binary, ring, ring_pos, n_ring, out, 0
-    )
+        img, True, False, images, slot, hist, state[I_HEAD], coef, state[I_DELAY], True, scratch, binary, ring,
+        rows % window, min(rows + 1, window), out, 0,
+    )  # fmt: skip
     if status != K.STATUS_OK:  # nothing decoded
         res[:] = math.nan
         res[R_CODE] = CODE_NONFINITE if status == K.STATUS_NONFINITE else CODE_OUT_OF_RANGE
         res[R_CONF] = 0.0
         return
+    log_periods, log_w, tab = tables
     code, omega, contrast, period, response = decode(out, p, log_periods, log_w, tab)
     conf = 0.0
     ring_omega = math.nan
     if code == CODE_VALID:  # AVDM.advance's gate (past warm-up, Timing.NEXT)
-        conf = certainty.assess(out, p[F_ALPHA], p[F_DEADBAND], p[F_FLOOR], p[F_NOISE_KAPPA], omega, p[F_BEFORE])
+        conf = certainty.assess(out, p[F_ALPHA], p[F_DEADBAND], p[F_FLOOR], p[F_NOISE_KAPPA], omega, before)
         if conf == certainty.NOISE_ONLY:
             code = _NO_MOTION
             conf = 0.0
@@ -158,60 +168,127 @@ def _scale(frame, scale, bufs, k, slot, head, delay, ring_pos, n_ring, p, res): 
 
 
 @nb.njit(cache=True, nogil=True)
-def steady_frame(frame, scale, bufs, ints, floats, results):  # pragma: no cover - compiled
+def steady_frame(frame, scale, flat, at, ints, floats, omegas, results):  # pragma: no cover - compiled
     """Every scale of one steady frame, finest first: ``results[s]`` (``R_*``) from the
-    frame's stored values times ``scale``, the scales' buffers ``bufs[s]`` (the AVDM
-    instance's arrays, its pyramid rows, its table) and ``ints[s]``, ``floats[s]``. A scale
-    whose kernel reports out-of-range intensities stops the frame there (``CODE_NOT_RUN``
-    after it), as the exception does in ``AVDM.advance``."""
-    n = ints.shape[0]
-    for s in range(n):
+    frame's stored values times ``scale``; scale ``s``'s arrays (the AVDM instance's own,
+    its pooling scratch, its table) are views of the shared buffers ``flat`` at ``at[s]``,
+    its constants and state ``ints[s]``, its parameters ``floats[s]``. Each scale's state
+    (``ints[s, I_SLOT:]`` and its last window's estimates ``omegas[s]``) is advanced as
+    ``AVDM.advance`` advances it. A scale whose kernel fails leaves its state untouched (its
+    code says why); one that reports out-of-range intensities stops the frame there
+    (``CODE_NOT_RUN`` after it), as the exception does in ``AVDM.advance``."""
+    images_all, hist_all, scratch_all, binary_all, pool_all, rings, outs, coefs, periods_all, speeds_all, tabs_all = flat
+    n_scales = ints.shape[0]
+    for s in range(n_scales):
         results[s, R_CODE] = CODE_NOT_RUN
-    for s in range(n):
+    for s in range(n_scales):
+        a = at[s]
         i = ints[s]
-        _scale(
-            frame,
-            scale,
-            bufs[s],
-            i[I_FACTOR],
-            i[I_SLOT],
-            i[I_HEAD],
-            i[I_DELAY],
-            i[I_RING_POS],
-            i[I_N_RING],
-            floats[s],
-            results[s],
+        h = a[A_H]
+        w = a[A_W]
+        n = h * w
+        lags = i[I_LAGS]
+        images = images_all[a[A_IMAGES] : a[A_IMAGES] + 2 * n].reshape(2, h, w)
+        hist = hist_all[a[A_HIST] : a[A_HIST] + lags * n].reshape(lags, n)
+        scratch = scratch_all[a[A_PIXELS] : a[A_PIXELS] + n]
+        binary = binary_all[a[A_PIXELS] : a[A_PIXELS] + n]
+        pool_rows = pool_all[a[A_POOL] : a[A_POOL] + (h + BLUR_ROWS) * w].reshape(h + BLUR_ROWS, w)
+        n_p = a[A_N_PERIODS]
+        n_w = a[A_N_SPEEDS]
+        tables = (
+            periods_all[a[A_PERIODS] : a[A_PERIODS] + n_p],
+            speeds_all[a[A_SPEEDS] : a[A_SPEEDS] + n_w],
+            tabs_all[a[A_TAB] : a[A_TAB] + 2 * n_p * (n_w + 2)].reshape(2, n_p, n_w + 2),
         )
-        if results[s, R_CODE] == CODE_OUT_OF_RANGE:
+        window = i[I_WINDOW]
+        since = i[I_SINCE] + 1
+        res = results[s]
+        _scale(
+            frame, scale, images, hist, coefs[s], scratch, binary, rings[s], outs[s], pool_rows, tables, i[I_FACTOR], i,
+            floats[s], omegas[s, since % window], res,
+        )  # fmt: skip
+        code = res[R_CODE]
+        if code == CODE_OUT_OF_RANGE:
             return
+        if code == CODE_NONFINITE:
+            continue
+        i[I_SLOT] ^= 1
+        i[I_HEAD] = (i[I_HEAD] + 1) % lags
+        i[I_SINCE] = since
+        i[I_ROWS] = i[I_ROWS] + 1
+        omegas[s, since % window] = res[R_RING_OMEGA]
 
 
 def empty_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Placeholders for a scale without a fitted table (its buffers keep one type)."""
+    """Placeholders for a scale without a fitted table (every scale's buffers keep one type)."""
     return np.zeros(1), np.zeros(1), np.zeros((2, 1, 3))
 
 
-class SteadyScales:
-    """The Python side of :func:`steady_frame` for the AVDM instances of a multiscale
-    decoder: their buffers gathered once, their state read before the call and written back
-    after it exactly as ``AVDM.advance`` writes it for such a frame."""
+def _concat(parts: list[np.ndarray], dtype: type) -> tuple[np.ndarray, list[int]]:
+    """One buffer holding ``parts`` one after another (flattened), and where each starts."""
+    at = np.cumsum([0] + [p.size for p in parts]).tolist()
+    flat = np.concatenate([p.reshape(-1) for p in parts]).astype(dtype) if parts else np.zeros(0, dtype)
+    return flat, at[:-1]
 
-    def __init__(self, models: list[AVDM], pool_rows: list[np.ndarray], factors: tuple[int, ...], by_q: bool) -> None:
+
+class SteadyScales:
+    """The Python side of :func:`steady_frame` for the AVDM instances of a multiscale decoder.
+
+    At construction each instance's arrays are moved into buffers shared by all scales, one
+    per kind (``flat``): the instance keeps views of them (same shapes, same contents), so
+    ``AVDM.advance`` and the steady path work on the same state, and the steady call takes a
+    dozen arrays instead of a dozen per scale. The instances' scalar state (``AVDM._slot``,
+    ``_head``, ``_since``, ``_rows``, ``_omegas``) is held here in arrays while the frames are
+    steady (``active``) and handed back when one is not (:meth:`release`), so that
+    ``AVDM.advance`` takes over where the steady path left off."""
+
+    def __init__(self, models: list[AVDM], factors: tuple[int, ...], by_q: bool) -> None:
         self.models = models
         n = len(models)
+        windows = {m._window for m in models}
+        if len(windows) != 1 or len({m._coef.size for m in models}) != 1:
+            raise ValueError("the steady path needs one window and one persistence for every scale")
+        self.active = False
         self._ints = np.zeros((n, N_INTS), np.int64)
+        self._at = np.zeros((n, N_AT), np.int64)
         self._floats = np.zeros((n, N_FLOATS))
+        self._omegas = np.zeros((n, windows.pop()))
         self._results = np.zeros((n, N_RESULTS))
-        bufs = []
-        for s, (m, rows, k) in enumerate(zip(models, pool_rows, factors, strict=True)):
+        tables = []
+        for m in models:
             d = m.decoder
             t = d.table if isinstance(d, CalibratedDecoder) else None
-            tables = empty_tables() if t is None else (t.log_periods, t.log_w, t.tab)
-            bufs.append((m._images, m._hist, m._coef, m._scratch, m._binary, m._ring, m._out, rows, *tables))
-            self._ints[s, I_FACTOR] = k
-            self._ints[s, I_DELAY] = m._delay
+            tables.append(empty_tables() if t is None else (t.log_periods, t.log_w, t.tab))
+        images, images_at = _concat([m._images for m in models], np.float32)
+        hist, hist_at = _concat([m._hist for m in models], np.float32)
+        scratch, px_at = _concat([m._scratch for m in models], np.float32)
+        binary, _ = _concat([m._binary for m in models], np.uint8)
+        pool, pool_at = _concat([np.zeros((m.shape[0] + BLUR_ROWS, m.shape[1]), np.float32) for m in models], np.float32)
+        periods, periods_at = _concat([t[0] for t in tables], np.float64)
+        speeds, speeds_at = _concat([t[1] for t in tables], np.float64)
+        tabs, tabs_at = _concat([t[2] for t in tables], np.float64)
+        rings = np.stack([m._ring for m in models])
+        outs = np.stack([m._out for m in models])
+        coefs = np.stack([m._coef for m in models])
+        for s, m in enumerate(models):  # the instances' arrays become views of the shared buffers
+            h, w = m.shape
+            m._images = images[images_at[s] : images_at[s] + m._images.size].reshape(m._images.shape)
+            m._hist = hist[hist_at[s] : hist_at[s] + m._hist.size].reshape(m._hist.shape)
+            m._scratch = scratch[px_at[s] : px_at[s] + m._scratch.size]
+            m._binary = binary[px_at[s] : px_at[s] + m._binary.size]
+            m._ring, m._out, m._coef = rings[s], outs[s], coefs[s]
+            self._at[s] = (h, w, images_at[s], hist_at[s], px_at[s], pool_at[s], periods_at[s], tables[s][0].size,
+                           speeds_at[s], tables[s][1].size, tabs_at[s])  # fmt: skip
+        self._flat = (images, hist, scratch, binary, pool, rings, outs, coefs, periods, speeds, tabs)
+        for s, (m, k) in enumerate(zip(models, factors, strict=True)):
+            i = self._ints[s]
+            i[I_FACTOR] = k
+            i[I_DELAY] = m._delay
+            i[I_LAGS] = m._lags
+            i[I_WINDOW] = m._window
+            d = m.decoder
             p = self._floats[s]
-            p[F_KIND] = KIND_PAPER if t is None else KIND_CALIBRATED
+            p[F_KIND] = KIND_CALIBRATED if isinstance(d, CalibratedDecoder) else KIND_PAPER
             p[F_BY_Q] = 1.0 if by_q else 0.0
             p[F_ROWS] = d.rows
             p[F_PITCH] = d.config.pixel_pitch_deg
@@ -221,44 +298,61 @@ class SteadyScales:
             p[F_B] = d.config.decoder.b
             p[F_Q_SCALE] = normalised_response_scale(m.config)
             p[F_MIN_SEP] = BlendedTable.MIN_SEPARATION
-        self._bufs = tuple(bufs)
 
     def ready(self, timing: Timing) -> bool:
-        """Whether a frame of this timing is steady at every scale."""
-        return timing is Timing.NEXT and all(m._since >= m._warm_up and m._tainted == 0 for m in self.models)
+        """Whether a frame of this timing is steady at every scale (if not, the state is
+        handed back to the instances first)."""
+        if timing is Timing.NEXT and (self.active or all(m._since >= m._warm_up and m._tainted == 0 for m in self.models)):
+            return True
+        self.release()
+        return False
 
-    def run(self, frame: np.ndarray, scale: float) -> list[list[float]]:
-        """Advance every scale by one steady frame: each scale's row of ``R_*`` values."""
-        ints, floats = self._ints, self._floats
+    def _take(self) -> None:
+        """Take the instances' state (and their gate's arguments, which the model owns)."""
         for s, m in enumerate(self.models):
-            window = m._window
-            rows = m._rows
-            i = ints[s]
+            i = self._ints[s]
             i[I_SLOT] = m._slot
             i[I_HEAD] = m._head
-            i[I_RING_POS] = rows % window
-            i[I_N_RING] = min(rows + 1, window)
-            p = floats[s]
+            i[I_SINCE] = m._since
+            i[I_ROWS] = m._rows
+            self._omegas[s] = m._omegas
+            p = self._floats[s]
             p[F_DEADBAND] = m._deadband
             p[F_FLOOR] = m._floor
             p[F_NOISE_KAPPA] = m.noise_kappa
-            p[F_BEFORE] = m._omegas[(m._since + 1) % window]
-        steady_frame(frame, scale, self._bufs, ints, floats, self._results)
-        out = self._results.tolist()
-        for m, r in zip(self.models, out, strict=True):
-            code = r[R_CODE]
+        self.active = True
+
+    def release(self) -> None:
+        """Hand the state back to the instances (before anything else advances or resets them)."""
+        if not self.active:
+            return
+        for m, (slot, head, since, rows), omegas in zip(
+            self.models, self._ints[:, I_SLOT:].tolist(), self._omegas.tolist(), strict=True
+        ):
+            m._slot, m._head, m._since, m._rows = slot, head, since, rows
+            m._omegas[:] = omegas
+        self.active = False
+
+    def run(self, frame: np.ndarray, scale: float) -> np.ndarray:
+        """Advance every scale by one steady frame: each scale's row of ``R_*`` values (a
+        reused array). A scale that saw non-finite pixels restarts, as in ``AVDM.advance``."""
+        if not self.active:
+            self._take()
+        results = self._results
+        steady_frame(frame, scale, self._flat, self._at, self._ints, self._floats, self._omegas, results)
+        codes = results[:, R_CODE].tolist()
+        if max(codes) >= CODE_NONFINITE:
+            self._fail(codes)
+        return results
+
+    def _fail(self, codes: list[float]) -> None:
+        self.release()
+        for m, code in zip(self.models, codes, strict=True):
             if code == CODE_NONFINITE:
-                m._restart()  # as AVDM.advance: the stream is broken here
-                continue
-            if code == CODE_OUT_OF_RANGE:
+                m._restart()  # the stream is broken here: refill the delay lines after it
+            elif code == CODE_OUT_OF_RANGE:
                 lo, hi = m._out[K.S_IMIN], m._out[K.S_IMAX]
                 raise ValueError(
                     f"float frames must hold intensities in [0, 1]; this one spans [{lo:.4g}, {hi:.4g}] "
                     "(pass uint8, or scale the frame)"
                 )
-            m._slot ^= 1
-            m._head = (m._head + 1) % m._lags
-            m._since = since = m._since + 1
-            m._rows += 1
-            m._omegas[since % m._window] = r[R_RING_OMEGA]
-        return out
