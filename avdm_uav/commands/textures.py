@@ -101,7 +101,20 @@ def format_table(gms: Sequence[tx.GroundMetrics], sums: Sequence[tx.DetectorSumm
         f"the worst ground's 95th percentile |omega| of those (target: none valid, or < {tx.STATIC_MAX_DEG_S:g} deg/s).",
         f"drop: {tx.FAULT_OMEGA_DEG_S:g} deg/s at {tx.FAULT_HEIGHT_M:g} m with one frame in {spec.drop_every} dropped: the lowest ground's "
         f"share of valid delivered frames (target >= {100 * tx.DROP_MIN_VALID:g} %) and the median |error|.",
+        "",
+        f"What the companion acts on (valid and confidence >= {tx.USABLE_CONFIDENCE:g}; less sure estimates hold the altitude), "
+        "natural grounds' textured points; not the targets' measure:",
+        f"{'detector':<12} {'usable':>7} {'med':>6} {'p90':>6}  " + " ".join(f"{'sp@' + h:>6}" for h in heights),
     ]
+    for s in sums:
+        lines.append(
+            f"{s.detector:<12} {_pct(s.usable_fraction):>7} {_pct(s.usable_natural_median):>6} {_pct(s.usable_natural_p90):>6}  "
+            + " ".join(f"{s.usable_spread_by_height.get(h, math.nan):6.1f}" for h in heights)
+        )
+    lines.append(
+        "usable: share of those frames; med, p90: |error| of the usable estimates' mean per point (-100 % with none); "
+        "sp@h: spread of the grounds' biases from them."
+    )
     return "\n".join(lines)
 
 

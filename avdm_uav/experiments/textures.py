@@ -46,6 +46,7 @@ import numpy as np
 
 from avdm_common.errors import ConfigError
 from avdm_uav.companion import CentreCrop
+from avdm_uav.control.config import ControllerConfig
 from avdm_uav.detectors import get_detector
 from avdm_uav.detectors.config import PeersConfig
 from avdm_uav.model import AVDMConfig
@@ -63,6 +64,10 @@ DROP_MIN_VALID = 0.9  # dropped frames: at least this share of the delivered fra
 TARGET_SPREAD_POINTS = 10.0  # bias spread across the natural grounds at each height, percentage points
 TARGET_MEDIAN, TARGET_P90 = 0.06, 0.20  # natural grounds pooled
 FEATURELESS_SNR = 3.0  # a region whose texture std is below this many noise stds is featureless
+# What the companion acts on: a valid estimate at least this sure (its default min_confidence;
+# less sure ones hold the altitude). The "usable" view beside the targets' (which count every
+# valid estimate) shows the error of those estimates and how much of the flight they cover.
+USABLE_CONFIDENCE = ControllerConfig().min_confidence
 NATURAL_TILE_M, NATURAL_TEXEL_M = 20.0, 0.01  # the procedural natural tiles: 2048 texels a side
 
 
@@ -170,13 +175,23 @@ class PointResult:
     textured: bool  # texture_rms >= FEATURELESS_SNR * the sensor's noise std: the error metrics count the point
     valid_fraction: float  # of the frames measured (the frames delivered, with drops)
     frames: int
+    omega_usable_deg_s: float = math.nan  # mean of the valid estimates with confidence >= USABLE_CONFIDENCE
+    usable_fraction: float = math.nan  # their share of the frames measured
 
     @property
     def relative_error(self) -> float:
         """(decoded - truth) / truth against the region's truth; a point never valid is -1."""
-        if not math.isfinite(self.omega_decoded_deg_s):
+        return self._error(self.omega_decoded_deg_s)
+
+    @property
+    def usable_error(self) -> float:
+        """``relative_error`` of the usable estimates; a point with none is -1."""
+        return self._error(self.omega_usable_deg_s)
+
+    def _error(self, decoded: float) -> float:
+        if not math.isfinite(decoded):
             return -1.0
-        return (self.omega_decoded_deg_s - self.omega_roi_deg_s) / self.omega_roi_deg_s
+        return (decoded - self.omega_roi_deg_s) / self.omega_roi_deg_s
 
 
 @dataclass(frozen=True)
@@ -219,13 +234,15 @@ def _run_point(
     out = []
     for name in job.detectors:
         det = get_detector(name, job.config, job.peers, spec.roi_shape)
-        values, measured = [], 0
+        values, sure, measured = [], [], 0
         for i, frame in zip(kept, frames, strict=True):
             est = det.step(frame, i / rate)
             if i >= settle:
                 measured += 1
                 if est.valid and math.isfinite(est.omega_deg_s):
                     values.append(est.omega_deg_s)
+                    if est.confidence >= USABLE_CONFIDENCE:
+                        sure.append(est.omega_deg_s)
         v = np.asarray(values)
         out.append(
             PointResult(
@@ -243,6 +260,8 @@ def _run_point(
                 textured=texture_rms >= FEATURELESS_SNR * max(cam_cfg.noise_std, 1.0 / 255.0),
                 valid_fraction=v.size / max(1, measured),
                 frames=measured,
+                omega_usable_deg_s=float(np.mean(sure)) if sure else math.nan,
+                usable_fraction=len(sure) / max(1, measured),
             )
         )
     return out
@@ -312,6 +331,8 @@ class GroundMetrics:
     texture_rms_by_height: dict[str, float]  # the region's texture std at each height (median over the speeds)
     featureless_points: int  # points below FEATURELESS_SNR (not in the errors)
     featureless_valid_fraction: float  # the detector's valid share on those (ideally 0); NaN without any
+    usable_bias_by_height: dict[str, float] = field(default_factory=dict)  # bias_by_height of the usable estimates
+    usable_fraction: float = math.nan  # the usable share over the textured points
 
 
 @dataclass(frozen=True)
@@ -329,14 +350,19 @@ class DetectorSummary:
     drop_valid_fraction: float  # one frame in drop_every dropped: valid among the delivered frames (lowest ground)
     drop_median_rel_error: float
     targets: dict[str, bool]
+    # the usable view (estimates the companion acts on, confidence >= USABLE_CONFIDENCE); not the targets'
+    usable_natural_median: float = math.nan  # a point with no usable estimate counts as -100 %
+    usable_natural_p90: float = math.nan
+    usable_fraction: float = math.nan  # usable share of the natural grounds' textured frames
+    usable_spread_by_height: dict[str, float] = field(default_factory=dict)
 
 
 def _key(h: float) -> str:
     return f"{h:g}"
 
 
-def _abs(rs: Iterable[PointResult]) -> np.ndarray:
-    return np.array([abs(r.relative_error) for r in rs])
+def _abs(rs: Iterable[PointResult], usable: bool = False) -> np.ndarray:
+    return np.array([abs(r.usable_error if usable else r.relative_error) for r in rs])
 
 
 def _stat(a: np.ndarray, q: float) -> float:
@@ -354,6 +380,7 @@ def ground_metrics(results: Sequence[PointResult]) -> list[GroundMetrics]:
         err = _abs(rs)
         heights = sorted({r.height_m for r in every})
         bias = {_key(h): _median([r.relative_error for r in rs if r.height_m == h]) for h in heights}
+        usable_bias = {_key(h): _median([r.usable_error for r in rs if r.height_m == h]) for h in heights}
         rms = {_key(h): _median([r.texture_rms for r in every if r.height_m == h]) for h in heights}
         out.append(
             GroundMetrics(
@@ -367,6 +394,8 @@ def ground_metrics(results: Sequence[PointResult]) -> list[GroundMetrics]:
                 texture_rms_by_height=rms,
                 featureless_points=len(flat),
                 featureless_valid_fraction=_mean([r.valid_fraction for r in flat]),
+                usable_bias_by_height=usable_bias,
+                usable_fraction=_mean([r.usable_fraction for r in rs]),
             )
         )
     return out
@@ -387,11 +416,12 @@ def summaries(results: Sequence[PointResult], gms: Sequence[GroundMetrics]) -> l
         nat = _abs(r for r in sweep if r.family == "natural" and r.textured)
         nat_all = _abs(r for r in sweep if r.family == "natural")
         grat = _abs(r for r in sweep if r.family == "grating" and r.textured)
-        spread: dict[str, float] = {}
-        for h in sorted({r.height_m for r in sweep}):
-            biases = [g.bias_by_height[_key(h)] for g in gms if g.detector == det and g.family == "natural"]
-            biases = [b for b in biases if math.isfinite(b)]  # a ground featureless at this height has no bias
-            spread[_key(h)] = 100.0 * (max(biases) - min(biases)) if len(biases) >= 2 else math.nan
+        natural = [g for g in gms if g.detector == det and g.family == "natural"]
+        heights = sorted({r.height_m for r in sweep})
+        spread = _spread(heights, [g.bias_by_height for g in natural])
+        usable_spread = _spread(heights, [g.usable_bias_by_height for g in natural])
+        nat_points = [r for r in sweep if r.family == "natural" and r.textured]
+        usable = _abs(nat_points, usable=True)
         static = [r for r in results if r.detector == det and r.case == "static"]
         drop = [r for r in results if r.detector == det and r.case == "drop"]
         s_frames = sum(r.frames for r in static)
@@ -426,6 +456,19 @@ def summaries(results: Sequence[PointResult], gms: Sequence[GroundMetrics]) -> l
                 drop_valid_fraction=d_valid,
                 drop_median_rel_error=d_err,
                 targets=targets,
+                usable_natural_median=_stat(usable, 50),
+                usable_natural_p90=_stat(usable, 90),
+                usable_fraction=_mean([r.usable_fraction for r in nat_points]),
+                usable_spread_by_height=usable_spread,
             )
         )
+    return out
+
+
+def _spread(heights: Sequence[float], biases_by_height: Sequence[dict[str, float]]) -> dict[str, float]:
+    """max - min, in points, of the grounds' biases at each height (a ground featureless there has none)."""
+    out = {}
+    for h in heights:
+        biases = [b[_key(h)] for b in biases_by_height if math.isfinite(b.get(_key(h), math.nan))]
+        out[_key(h)] = 100.0 * (max(biases) - min(biases)) if len(biases) >= 2 else math.nan
     return out

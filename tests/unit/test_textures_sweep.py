@@ -51,6 +51,7 @@ def test_that_the_sweep_writes_its_table_and_farneback_reads_1_over_f_ground_nea
     p = sweep[0]
     assert p["omega_nadir_deg_s"] == 150.0 and p["omega_roi_deg_s"] == pytest.approx(150.0 * doc["truth"]["roi_cos2"])
     assert p["textured"] and p["valid_fraction"] > 0.9
+    assert 0.0 <= p["usable_fraction"] <= p["valid_fraction"]  # usable: valid and at least min_confidence sure
     # Farneback pools its inner rows only (border_px 4), whose mean cos^2 is 4.2 % above the region's: +5 % here
     assert p["omega_decoded_deg_s"] == pytest.approx(p["omega_roi_deg_s"], rel=0.08)
     static = next(q for q in points if q["case"] == "static" and q["detector"] == "farneback")
@@ -74,3 +75,34 @@ def test_that_a_bad_out_is_one_line_and_exit_code_2(tmp_path: Path, capsys: pyte
 def test_that_an_unknown_ground_is_refused_by_name() -> None:
     with pytest.raises(ValueError, match="unknown ground 'moss'"):
         tx.TexturesSpec(grounds=("moss",))
+
+
+def _point(ground: str, h: float, decoded: float, usable: float, usable_fraction: float) -> tx.PointResult:
+    return tx.PointResult(
+        "avdm-ms", ground, "natural", h, "sweep", 100.0, 100.0, decoded, 1.0, decoded, 0.1, True, 1.0, 100,
+        omega_usable_deg_s=usable, usable_fraction=usable_fraction,
+    )  # fmt: skip
+
+
+def test_that_the_usable_view_keeps_only_sure_estimates_and_says_how_much_they_cover() -> None:
+    # snow-rock: garbage (+80 %) from its valid estimates, +5 % from the sure ones, which cover 40 % of its frames
+    pts = [
+        _point("snow-rock", 1.0, 180.0, 105.0, 0.4),
+        _point("pink", 1.0, 98.0, 98.0, 1.0),
+        _point("dots", 1.0, 102.0, math.nan, 0.0),
+    ]
+    gms = tx.ground_metrics(pts)
+    (s,) = tx.summaries(pts, gms)
+    assert s.spread_by_height["1"] == pytest.approx(82.0)  # the targets' view counts every valid estimate
+    assert s.targets["spread"] is False
+    # the usable view: dots has no sure estimate (-100 %), so its spread is 105 points and it cannot look better
+    assert s.usable_spread_by_height["1"] == pytest.approx(105.0)
+    assert s.usable_fraction == pytest.approx((0.4 + 1.0 + 0.0) / 3)
+    assert s.usable_natural_median == pytest.approx(0.05) and s.usable_natural_p90 == pytest.approx(0.81)
+    assert "What the companion acts on" in command.format_table(gms, [s], TINY, 0.914)
+
+
+def test_that_the_sweep_counts_an_estimate_as_usable_from_the_companions_min_confidence() -> None:
+    from avdm_uav.control.config import ControllerConfig
+
+    assert tx.USABLE_CONFIDENCE == ControllerConfig().min_confidence > 0.0
