@@ -22,6 +22,7 @@ import yaml
 import avdm_uav.commands.simflight as simflight
 from avdm_uav.commands.simflight import SitlFlight, fly_lockstep, fly_realtime, load_flight
 from avdm_uav.frameclock import FrameClock
+from avdm_uav.supervisor import SupervisorConfig
 from sim_bridge.scenario import CameraFault, FaultKind
 from sim_bridge.serve import load_truth
 from sim_bridge.simvehicle import FAULT_BITS, fault_names
@@ -221,8 +222,11 @@ def test_that_a_frozen_camera_is_no_vision_and_the_vehicle_is_handed_back(monkey
     assert s["handed_back_at_s"] == pytest.approx(first_invalid_s + 2.0, abs=0.05)  # 2 s without usable vision
     t = truth["t_s"]
     sent = truth["setpoints_rx"] > 0
-    blind = sent & (t > first_invalid_s + 0.1)  # once the estimates are invalid: the altitude held, never a command
-    assert np.all(truth["setpoint_vz_max_abs_m_s"][blind] == 0.0)
+    blind = sent & (t > first_invalid_s + 0.1)  # once the estimates are invalid: never a command, only the blind climb
+    cap = SupervisorConfig().blind_climb_max_m_s
+    assert np.all(truth["setpoint_vz_max_abs_m_s"][blind] <= cap + 1e-9)
+    rows = (companion["arrival_s"] > first_invalid_s + 0.1) & (companion["arrival_s"] < s["handed_back_at_s"] - 0.01)
+    assert rows.any() and np.all(companion["vz_sp_m_s"][rows] <= 0.0)  # NED down: a climb or the hold, never a descent
     assert not np.any(sent & (t > s["handed_back_at_s"] + 0.05))
 
 
@@ -231,9 +235,14 @@ def test_that_a_frozen_camera_never_drives_a_descent(monkeypatch: pytest.MonkeyP
     truth = r.trace
     t = truth["t_s"]
     during = (t >= 8.0) & (t < 11.0)
-    assert float(np.ptp(truth["altitude_m"][during])) <= 0.1  # the altitude held while the pixels are frozen
-    # so the height above ground changes only as the hills under the held altitude do
     first = int(np.argmax(during))
+    # the altitude held or climbing (the blind climb over the hills, docs/SAFETY.md) while the
+    # pixels are frozen: never below where it was, at most one calibration height above
+    h_cal = load_flight(FREEZE).settings.settings.companion.cruise.speed_m_s / np.radians(summarise(r)["omega_set_deg_s"])
+    alt = truth["altitude_m"][during]
+    assert float(alt.min()) >= float(truth["altitude_m"][first]) - 0.05
+    assert float(alt.max()) <= float(truth["altitude_m"][first]) + SupervisorConfig().blind_climb_max_heights * h_cal + 0.1
+    # so the height above ground never falls by more than the hills under it rise
     rise = float(truth["terrain_m"][during].max() - truth["terrain_m"][first])
     assert float(truth["agl_m"][during].min()) >= float(truth["agl_m"][first]) - rise - 0.05
 
