@@ -63,6 +63,8 @@ def render_avdm_yaml(config: AVDMConfig, header: Sequence[str] = ()) -> str:
         "# Validity",
         f"min_contrast: {_num(config.min_contrast)}  # Michelson contrast below which the estimate is invalid",
         f"timestamp_tolerance: {_num(config.timestamp_tolerance)}  # fraction of a frame interval a timestamp may be off",
+        f"gap_fill_max_frames: {config.gap_fill_max_frames}  # a gap of up to this many missed frames is bridged (0: every gap restarts the warm-up)",
+        f"gap_taint_frames: {config.gap_taint_frames}  # frames after a bridged gap left out of the averaging window",
         "",
         "# Decoding layer",
         "decoder:",

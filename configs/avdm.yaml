@@ -18,6 +18,8 @@ window_s: 0.05  # response and texture averaged over this window, seconds
 # Validity
 min_contrast: 0.02  # Michelson contrast below which the estimate is invalid
 timestamp_tolerance: 0.5  # fraction of a frame interval a timestamp may be off
+gap_fill_max_frames: 3  # a gap of up to this many missed frames is bridged (0: every gap restarts the warm-up)
+gap_taint_frames: 2  # frames after a bridged gap left out of the averaging window
 
 # Decoding layer
 decoder:

@@ -14,12 +14,11 @@ from avdm_uav.model.decoder import Decoded, make_decoder
 from avdm_uav.model.estimate import Estimate, Invalid
 from avdm_uav.model.frames import FrameClock, Timing, check_frame
 
-# Frame gaps of up to this many missed frames are bridged: the missed frames are synthesised
-# as the blend of the frames either side and run through the lamina (no estimate for them),
-# so the stream goes on; longer gaps restart the delay lines and the warm-up. (A candidate
-# for a config key.) Limit: see docs/MODEL.md, "Frame gaps".
-MAX_GAP_FILL_FRAMES = 3
-GAP_TAINT_FRAMES = 2  # frames after a bridged gap left out of the window (their motion layer still holds the blend)
+# Frame gaps of up to ``config.gap_fill_max_frames`` missed frames are bridged: the missed
+# frames are synthesised as the blend of the frames either side and run through the lamina
+# (no estimate for them), so the stream goes on; the next ``config.gap_taint_frames`` frames are
+# left out of the window; longer gaps restart the delay lines and the warm-up. Limit: see
+# docs/MODEL.md, "Frame gaps".
 
 
 class AVDM:
@@ -28,7 +27,7 @@ class AVDM:
     ``AVDM(config, shape=(rows, cols))``; ``step(frame, t_s=None) -> Estimate``;
     ``reset()``. Frames are 2-D, uint8 (or uint16) or float in [0, 1]. Without timestamps
     frames are taken as consecutive at ``config.frame_rate_hz``; with them, a frame that
-    goes backwards is ignored, a gap of up to ``MAX_GAP_FILL_FRAMES`` missed frames is
+    goes backwards is ignored, a gap of up to ``config.gap_fill_max_frames`` missed frames is
     bridged (the stream goes on) and a longer one refills the delay lines. Every valid
     estimate carries a confidence (``certainty.assess``); a window whose correlators show
     nothing above the spread of noise alone is invalid (``no-motion-above-noise``).
@@ -48,6 +47,8 @@ class AVDM:
         self._delay = config.delay_frames
         self._window = config.window_frames
         self._warm_up = config.warm_up_frames
+        self._gap_fill_max = config.gap_fill_max_frames
+        self._gap_taint = config.gap_taint_frames
         lags = max(config.persistence_steps, self._delay) + 1
         n = self.shape[0] * self.shape[1]
         self._coef = np.zeros(config.persistence_steps + 1, np.float32)
@@ -115,13 +116,13 @@ class AVDM:
             return reason or Invalid.TIMESTAMP_BACKWARDS, math.nan, None, 0.0
         fill = 0
         if timing is Timing.GAP:
-            if self._since > 0 and missed <= MAX_GAP_FILL_FRAMES:
+            if self._since > 0 and missed <= self._gap_fill_max:
                 fill = missed  # bridged: the stream goes on (see kernels.avdm_frame)
                 timing, reason = Timing.NEXT, None
             else:
                 self._restart()
         if fill:
-            self._tainted = GAP_TAINT_FRAMES
+            self._tainted = self._gap_taint
         # A frame whose motion layer still holds the synthetic frames writes the scratch row.
         window = self._window
         rows = self._rows

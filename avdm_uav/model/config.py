@@ -142,6 +142,8 @@ class AVDMConfig:
     window_s: float = 0.05  # response and texture averaged over this window
     min_contrast: float = 0.02  # below this Michelson contrast the estimate is invalid
     timestamp_tolerance: float = 0.5  # a frame interval may be off by this fraction
+    gap_fill_max_frames: int = 3  # a gap of up to this many missed frames is bridged (0: every gap restarts)
+    gap_taint_frames: int = 2  # frames after a bridged gap left out of the window (their motion layer holds the blend)
     decoder: DecoderConfig = field(default_factory=DecoderConfig)
 
     def __post_init__(self) -> None:
@@ -156,6 +158,8 @@ class AVDMConfig:
         require(_positive(self.window_s), "window_s", f"must be > 0, got {self.window_s}")
         require(0.0 <= self.min_contrast < 1.0, "min_contrast", f"must be in [0, 1), got {self.min_contrast}")
         require(0.0 < self.timestamp_tolerance < 1.0, "timestamp_tolerance", "must be in (0, 1)")
+        require(0 <= self.gap_fill_max_frames <= 10, "gap_fill_max_frames", f"must be in 0..10, got {self.gap_fill_max_frames}")
+        require(0 <= self.gap_taint_frames <= 10, "gap_taint_frames", f"must be in 0..10, got {self.gap_taint_frames}")
         frames = self.tau_s * self.frame_rate_hz
         require(
             round(frames) >= 1 and abs(frames - round(frames)) <= 0.1 * max(1, round(frames)),

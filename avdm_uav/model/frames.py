@@ -3,7 +3,7 @@
 ``check_frame`` separates programming errors (raised: not an array, wrong shape, wrong
 dtype) from bad data, which the detectors turn into invalid estimates. ``FrameClock``
 judges timestamps: a frame that goes backwards is ignored, a gap is reported with the
-number of frames missed (the AVDM bridges a short one, see ``avdm.MAX_GAP_FILL_FRAMES``;
+number of frames missed (the AVDM bridges a short one, see ``AVDMConfig.gap_fill_max_frames``;
 the peers and longer gaps refill the delay lines instead of correlating frames that are
 not one delay apart), and frames arriving faster than the configured rate are flagged.
 """

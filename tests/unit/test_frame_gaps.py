@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from avdm_uav.model import AVDM, AVDMConfig, Invalid
-from avdm_uav.model.avdm import MAX_GAP_FILL_FRAMES
 from avdm_uav.stimuli import Eye, Grating, Waveform, grating_frames
 from tests.unit.moving_textures import noise_texture_frames
+
+MAX_GAP_FILL_FRAMES = AVDMConfig().gap_fill_max_frames
 
 DT = 1.0 / 200.0
 N = 160
@@ -86,3 +87,22 @@ def test_that_the_same_frames_with_the_same_gaps_replay_bit_identically(shipped_
         (va, wa, ca), (vb, wb, cb) = a[i], b[i]
         assert va == vb
         assert (wa == wb or (math.isnan(wa) and math.isnan(wb))) and (ca == cb or (math.isnan(ca) and math.isnan(cb)))
+
+
+def test_that_the_gap_limits_are_config_keys(shipped_config: AVDMConfig) -> None:
+    import dataclasses
+
+    from avdm_common.errors import ConfigError
+
+    assert shipped_config.gap_fill_max_frames == MAX_GAP_FILL_FRAMES == 3 and shipped_config.gap_taint_frames == 2
+    frames = _frames("sine", 300.0)
+    for fill, bridged in ((0, False), (1, False), (2, True)):  # two missed frames
+        model = AVDM(dataclasses.replace(shipped_config, gap_fill_max_frames=fill))
+        for i in range(50):
+            model.step(frames[i], i * DT)
+        est = model.step(frames[52], 52 * DT)
+        assert est.valid is bridged and (bridged or est.reason is Invalid.GAP)
+    with pytest.raises(ConfigError, match="gap_fill_max_frames"):
+        AVDMConfig(gap_fill_max_frames=-1)
+    with pytest.raises(ConfigError, match="gap_taint_frames"):
+        AVDMConfig(gap_taint_frames=11)
