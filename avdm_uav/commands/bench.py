@@ -1,5 +1,10 @@
 """``avdm-uav bench``: AVDM.step and the multiscale detector ``avdm-ms`` against OpenCV
-Farneback on the same frames, one core."""
+Farneback on the same frames, one core.
+
+Each round times the three in turn on the same frames, by the wall clock and by the thread's
+own CPU time (``time.thread_time``: what the machine's other work does not inflate, the
+figure to compare on a shared machine); the medians over the rounds are reported. OpenCV
+runs single-threaded (``avdm_common.cv``), so its CPU time is all its work."""
 
 from __future__ import annotations
 
@@ -35,6 +40,11 @@ class BenchRow:
     ms_ratio: float  # Farneback's time per frame over avdm-ms's
     ms_us_per_frame: float
     ms_memory_bytes: int
+    cpu_ratio: float  # Farneback's CPU time per frame over AVDM.step's (thread CPU time, medians of the rounds)
+    ms_cpu_ratio: float  # ... over avdm-ms's
+    avdm_cpu_us_per_frame: float
+    ms_cpu_us_per_frame: float
+    farneback_cpu_us_per_frame: float
 
 
 def texture_frames(shape: tuple[int, int], n: int, seed: int = 0, speed_px: float = 0.75) -> np.ndarray:
@@ -59,17 +69,18 @@ def texture_frames(shape: tuple[int, int], n: int, seed: int = 0, speed_px: floa
     return frames
 
 
-def _time(fn, frames: np.ndarray, min_s: float) -> float:
-    """Seconds per frame, looping over ``frames`` for at least ``min_s``."""
+def _time(fn, frames: np.ndarray, min_s: float) -> tuple[float, float]:
+    """(wall seconds, thread CPU seconds) per frame, looping over ``frames`` for at least ``min_s``."""
     n = 0
     t0 = time.perf_counter()
+    c0 = time.thread_time()
     while True:
         for i in range(1, frames.shape[0]):
             fn(i)
         n += frames.shape[0] - 1
         dt = time.perf_counter() - t0
         if dt >= min_s:
-            return dt / n
+            return dt / n, (time.thread_time() - c0) / n
 
 
 def bench_size(shape: tuple[int, int], config: AVDMConfig, seconds: float = 1.0, rounds: int = 5) -> BenchRow:
@@ -90,15 +101,19 @@ def bench_size(shape: tuple[int, int], config: AVDMConfig, seconds: float = 1.0,
     avdm_step(1)
     ms_step(1)
     farneback_step(1)  # warm all three (JIT compile, OpenCV buffers)
-    a_times, m_times, f_times = [], [], []
+    times: dict[str, list[tuple[float, float]]] = {"avdm": [], "ms": [], "farneback": []}
     for _ in range(rounds):  # interleaved rounds; the median resists a busy neighbour
-        a_times.append(_time(avdm_step, frames, seconds / rounds))
-        m_times.append(_time(ms_step, frames, seconds / rounds))
-        f_times.append(_time(farneback_step, frames, seconds / rounds))
-    a, m, f = statistics.median(a_times), statistics.median(m_times), statistics.median(f_times)
+        times["avdm"].append(_time(avdm_step, frames, seconds / rounds))
+        times["ms"].append(_time(ms_step, frames, seconds / rounds))
+        times["farneback"].append(_time(farneback_step, frames, seconds / rounds))
+    wall = {k: statistics.median(t for t, _ in v) for k, v in times.items()}
+    cpu = {k: statistics.median(c for _, c in v) for k, v in times.items()}
+    a, m, f = wall["avdm"], wall["ms"], wall["farneback"]
     return BenchRow(
         shape[0], shape[1], 1.0 / a, 1.0 / f, f / a, a * 1e6, f * 1e6, model.memory_bytes,
         1.0 / m, f / m, m * 1e6, int(getattr(ms, "memory_bytes", 0)),
+        cpu["farneback"] / cpu["avdm"], cpu["farneback"] / cpu["ms"],
+        cpu["avdm"] * 1e6, cpu["ms"] * 1e6, cpu["farneback"] * 1e6,
     )  # fmt: skip
 
 
@@ -118,13 +133,13 @@ def run(
     print("AVDM.step and avdm-ms vs OpenCV Farneback, same frames, single thread (median of 5 interleaved rounds)")
     print(
         f"{'size':>9}  {'AVDM fps':>10}  {'ratio':>6}  {'AVDM us':>8}  {'avdm-ms fps':>11}  {'ratio':>6}  {'ms us':>8}"
-        f"  {'Farneback fps':>13}  {'state KiB':>9}  {'ms KiB':>8}"
+        f"  {'Farneback fps':>13}  {'state KiB':>9}  {'ms KiB':>8}  {'CPU-time ratios AVDM / ms':>25}"
     )
     for r in rows:
         print(
             f"{r.cols:>4}x{r.rows:<4}  {r.avdm_fps:>10.0f}  {r.ratio:>5.1f}x  {r.avdm_us_per_frame:>8.1f}"
             f"  {r.ms_fps:>11.0f}  {r.ms_ratio:>5.1f}x  {r.ms_us_per_frame:>8.1f}  {r.farneback_fps:>13.0f}"
-            f"  {r.avdm_memory_bytes / 1024:>9.1f}  {r.ms_memory_bytes / 1024:>8.1f}"
+            f"  {r.avdm_memory_bytes / 1024:>9.1f}  {r.ms_memory_bytes / 1024:>8.1f}  {r.cpu_ratio:>15.1f}x / {r.ms_cpu_ratio:.1f}x"
         )
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)

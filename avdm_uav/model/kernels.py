@@ -141,21 +141,21 @@ def _boundary_pass(img, thr, binary, row):  # pragma: no cover - compiled
     """Boundaries of the midpoint binarisation per line along the motion axis.
 
     The image is walked as one flat array: the pixel below ``p`` is ``p + w``, so the
-    boundaries are ``b[p] != b[p - w]``. ``binary`` (uint8) is scratch of the image's size.
+    boundaries are the pixels whose binarisation ``b[p] = img[p] >= thr`` differs from
+    ``b[p - w]``, compared on the fly (an integer count: exact in any order). ``binary``
+    (uint8, the image's size) is spare scratch.
     """
     h, w = img.shape
     n = h * w
     f = img.reshape(n)
-    for j in range(n):  # midpoint binarisation
-        binary[j] = np.uint8(1) if f[j] >= thr else np.uint8(0)
     count = 0
     for b0 in range(w, n, _CHUNK):
         e = min(n, b0 + _CHUNK)
-        below = binary[b0:e]
-        above = binary[b0 - w : e - w]
+        below = f[b0:e]
+        above = f[b0 - w : e - w]
         k = np.int32(0)
         for j in range(e - b0):  # an integer sum: exact, and it vectorises as it stands
-            k += np.int32(below[j] ^ above[j])
+            k += np.int32(below[j] >= thr) ^ np.int32(above[j] >= thr)
         count += k
     row[S_BOUNDARIES] = count / w
 

@@ -226,8 +226,8 @@ def empty_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _concat(parts: list[np.ndarray], dtype: type) -> tuple[np.ndarray, list[int]]:
     """One buffer holding ``parts`` one after another (flattened), and where each starts."""
-    at = np.cumsum([0] + [p.size for p in parts]).tolist()
-    flat = np.concatenate([p.reshape(-1) for p in parts]).astype(dtype) if parts else np.zeros(0, dtype)
+    at: list[int] = np.cumsum([0] + [p.size for p in parts]).tolist()
+    flat: np.ndarray = np.concatenate([p.reshape(-1) for p in parts]).astype(dtype)
     return flat, at[:-1]
 
 
