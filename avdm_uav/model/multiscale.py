@@ -48,18 +48,7 @@ from avdm_uav.model.decoder import Decoded, normalised_response
 from avdm_uav.model.estimate import Estimate, Invalid
 from avdm_uav.model.frames import FrameClock, Timing, check_frame
 from avdm_uav.model.pooling import Pyramids, pooled_shape
-from avdm_uav.model.steady import (
-    CODE_NONFINITE,
-    CODE_REASONS,
-    CODE_VALID,
-    R_CODE,
-    R_CONF,
-    R_CONTRAST,
-    R_OMEGA,
-    R_PERIOD,
-    R_RESPONSE,
-    SteadyScales,
-)
+from avdm_uav.model.steady import CODE_NONFINITE, CODE_REASONS, R_CODE, R_CONTRAST, R_PERIOD, R_RESPONSE, SteadyScales
 
 
 def scale_config(config: AVDMConfig, factor: int, shape: tuple[int, int], table_index: int) -> AVDMConfig:
@@ -159,7 +148,9 @@ class MultiscaleAVDM:
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
         self._frame_index = -1
         self._q = [_QDecoder(m) for m in self.models]
-        self._steady = SteadyScales(self.models, self.factors, by_q=not self.fitted)
+        self._steady = SteadyScales(
+            self.models, self.factors, not self.fitted, self._levels, self._min_period_deg, self._shift_unit
+        )  # fmt: skip
 
     def reset(self) -> None:
         self._clock.reset()
@@ -183,7 +174,7 @@ class MultiscaleAVDM:
         if timing is Timing.IGNORE:  # every scale ignores it, state untouched
             return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
         if self._steady.ready(timing):  # the common frame: every scale in one compiled call
-            return self._blend_rows(self._steady.run(checked, scale).tolist(), t_s, index)
+            return self._blend_rows(self._steady.run(checked, scale)[0].tolist(), self._steady.blend.tolist(), t_s, index)
         pooled = self._pyramids.pool(checked, scale)
         results = [
             model.advance(level, 1.0, True, False, timing, reason, missed)
@@ -221,22 +212,18 @@ class MultiscaleAVDM:
             return Estimate(omega, True, None, nan, nan, nan, t_s, index, confidence=confidence)
         return Estimate(omega, True, None, d.contrast, d.period_deg, d.response, t_s, index, confidence=confidence)
 
-    def _blend_rows(self, rows: list[list[float]], t_s: float | None, index: int) -> Estimate:
-        """``_blend`` over ``SteadyScales.run`` rows (``steady.R_*``): the same Estimate."""
-        valid = [i for i, r in enumerate(rows) if r[R_CODE] == CODE_VALID]
-        first = rows[0]
-        if not valid:
+    def _blend_rows(self, first: list[float], blend: list[float], t_s: float | None, index: int) -> Estimate:
+        """``_blend`` from a steady frame: the finest scale's row (``steady.R_*``) and
+        ``SteadyScales.blend`` (``_choose`` compiled): the same Estimate."""
+        if not blend[0]:  # no valid scale
             if first[R_CODE] == CODE_NONFINITE:
                 return Estimate.invalid(Invalid.NON_FINITE, index, t_s)
             why = CODE_REASONS[int(first[R_CODE])]
             return Estimate(
                 math.nan, False, why, first[R_CONTRAST], first[R_PERIOD], first[R_RESPONSE], t_s, index, confidence=0.0
             )
-        omega, confidence = self._choose(
-            [r[R_OMEGA] for r in rows], [r[R_PERIOD] for r in rows], [r[R_CONF] for r in rows], valid
-        )
         return Estimate(
-            omega, True, None, first[R_CONTRAST], first[R_PERIOD], first[R_RESPONSE], t_s, index, confidence=confidence
+            blend[1], True, None, first[R_CONTRAST], first[R_PERIOD], first[R_RESPONSE], t_s, index, confidence=blend[2]
         )  # the finest scale's fields: NaN where it saw non-finite pixels outside the coarser scales' blocks
 
     def _choose(self, omegas: list[float], periods: list[float], confs: list[float], valid: list[int]) -> tuple[float, float]:

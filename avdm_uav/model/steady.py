@@ -168,7 +168,70 @@ def _scale(
 
 
 @nb.njit(cache=True, nogil=True)
-def steady_frame(frame, scale, flat, at, ints, floats, omegas, results):  # pragma: no cover - compiled
+def choose(results, levels, min_period_deg, shift_unit, blend):  # pragma: no cover - compiled
+    """``MultiscaleAVDM._choose`` (with its ``_allowed`` and ``_interpolate``) written out over
+    the scales' rows: ``blend`` = (valid scales, omega, confidence); the same float
+    operations in the same order (no contraction), so the same bits as the Python blend,
+    which remains the definition (``tests/unit/test_multiscale_steady.py`` checks one
+    against the other)."""
+    n = results.shape[0]
+    allowed = np.empty(n, np.int64)
+    n_valid = 0
+    n_allowed = 0
+    for i in range(n):  # _allowed: the finest valid scale, then coarser ones while their period allows
+        if results[i, R_CODE] != CODE_VALID:
+            continue
+        n_valid += 1
+        if n_allowed == 0:
+            allowed[0] = i
+            n_allowed = 1
+        elif n_allowed == n_valid - 1:
+            period = results[i, R_PERIOD]
+            if math.isfinite(period) and period >= min_period_deg[i]:
+                allowed[n_allowed] = i
+                n_allowed += 1
+    blend[0] = n_valid
+    if n_valid == 0:
+        return
+    omega = results[allowed[n_allowed - 1], R_OMEGA]
+    lo = allowed[0]
+    hi = lo
+    w_lo = 1.0
+    w_hi = 0.0
+    for _ in range(2):
+        x = abs(omega) * shift_unit
+        level = math.log2(1e-12 if x < 1e-12 else x)  # Python max(x, 1e-12)
+        first = levels[allowed[0]]
+        last = levels[allowed[n_allowed - 1]]
+        if level <= first:  # _interpolate
+            lo = hi = allowed[0]
+            omega = results[lo, R_OMEGA]
+            w_lo, w_hi = 1.0, 0.0
+        elif level >= last:
+            lo = hi = allowed[n_allowed - 1]
+            omega = results[lo, R_OMEGA]
+            w_lo, w_hi = 1.0, 0.0
+        else:
+            j = 0
+            while j + 1 < n_allowed and not (level < levels[allowed[j + 1]]):  # bisect_right - 1
+                j += 1
+            lo = allowed[j]
+            hi = allowed[j + 1]
+            t = (level - levels[lo]) / (levels[hi] - levels[lo])
+            omega = (1.0 - t) * results[lo, R_OMEGA] + t * results[hi, R_OMEGA]
+            w_lo, w_hi = 1.0 - t, t
+    c_lo = results[lo, R_CONF]
+    if lo == hi:
+        confidence = 0.0 + w_lo * c_lo if math.isfinite(c_lo) else math.nan
+    else:
+        c_hi = results[hi, R_CONF]
+        confidence = 0.0 + w_lo * c_lo + w_hi * c_hi if math.isfinite(c_lo) and math.isfinite(c_hi) else math.nan
+    blend[1] = omega
+    blend[2] = confidence
+
+
+@nb.njit(cache=True, nogil=True)
+def steady_frame(frame, scale, flat, at, ints, floats, omegas, results, choice, blend):  # pragma: no cover - compiled
     """Every scale of one steady frame, finest first: ``results[s]`` (``R_*``) from the
     frame's stored values times ``scale``; scale ``s``'s arrays (the AVDM instance's own,
     its pooling scratch, its table) are views of the shared buffers ``flat`` at ``at[s]``,
@@ -176,7 +239,8 @@ def steady_frame(frame, scale, flat, at, ints, floats, omegas, results):  # prag
     (``ints[s, I_SLOT:]`` and its last window's estimates ``omegas[s]``) is advanced as
     ``AVDM.advance`` advances it. A scale whose kernel fails leaves its state untouched (its
     code says why); one that reports out-of-range intensities stops the frame there
-    (``CODE_NOT_RUN`` after it), as the exception does in ``AVDM.advance``."""
+    (``CODE_NOT_RUN`` after it), as the exception does in ``AVDM.advance``. Then the blend
+    (:func:`choose`, with ``choice`` = (levels, period limits, shift unit)) into ``blend``."""
     images_all, hist_all, scratch_all, binary_all, pool_all, rings, outs, coefs, periods_all, speeds_all, tabs_all = flat
     n_scales = ints.shape[0]
     for s in range(n_scales):
@@ -217,6 +281,8 @@ def steady_frame(frame, scale, flat, at, ints, floats, omegas, results):  # prag
         i[I_SINCE] = since
         i[I_ROWS] = i[I_ROWS] + 1
         omegas[s, since % window] = res[R_RING_OMEGA]
+    levels, min_period_deg, shift_unit = choice
+    choose(results, levels, min_period_deg, shift_unit, blend)
 
 
 def empty_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -242,8 +308,13 @@ class SteadyScales:
     steady (``active``) and handed back when one is not (:meth:`release`), so that
     ``AVDM.advance`` takes over where the steady path left off."""
 
-    def __init__(self, models: list[AVDM], factors: tuple[int, ...], by_q: bool) -> None:
+    def __init__(
+        self, models: list[AVDM], factors: tuple[int, ...], by_q: bool, levels: np.ndarray, min_period_deg: list[float],
+        shift_unit: float,
+    ) -> None:  # fmt: skip
         self.models = models
+        self._choice = (np.asarray(levels, np.float64), np.asarray(min_period_deg, np.float64), float(shift_unit))
+        self.blend = np.zeros(3)  # the last steady frame's (valid scales, omega, confidence)
         n = len(models)
         windows = {m._window for m in models}
         if len(windows) != 1 or len({m._coef.size for m in models}) != 1:
@@ -339,7 +410,9 @@ class SteadyScales:
         if not self.active:
             self._take()
         results = self._results
-        steady_frame(frame, scale, self._flat, self._at, self._ints, self._floats, self._omegas, results)
+        steady_frame(
+            frame, scale, self._flat, self._at, self._ints, self._floats, self._omegas, results, self._choice, self.blend
+        )  # fmt: skip
         codes = results[:, R_CODE].tolist()
         if max(codes) >= CODE_NONFINITE:
             self._fail(codes)
