@@ -22,8 +22,15 @@ BLUR_ROWS = 2  # rows the blur's "valid" convolution takes off
 
 @nb.njit(cache=True, nogil=True)
 def pool_level(frame, k, scale, rows, out):  # pragma: no cover - compiled
-    """rows[i] = the k x k block means of pooled row i (float32); out = rows blurred [1, 2, 1] / 4."""
+    """rows[i] = the k x k block means of pooled row i (float32); out = rows blurred [1, 2, 1] / 4.
+
+    A block's sum is its rows' column sums (each from zero, row by row), then those sums
+    from zero, column by column, times ``scale / k^2``; for k = 2 and 4 that order is
+    written out in one pass, for other k through a row of column sums."""
     h, w = out.shape
+    zero = np.float32(0.0)
+    q = np.float32(0.25)
+    hf = np.float32(0.5)
     if k == 1:
         sc = np.float32(scale)
         for i in range(h + BLUR_ROWS):
@@ -31,40 +38,54 @@ def pool_level(frame, k, scale, rows, out):  # pragma: no cover - compiled
             r = rows[i]
             for j in range(w):
                 r[j] = np.float32(src[j]) * sc
+    elif k == 2:
+        inv = np.float32(scale / 4)
+        for i in range(h + BLUR_ROWS):
+            a = frame[2 * i]
+            b = frame[2 * i + 1]
+            r = rows[i]
+            for j in range(w):
+                c0 = (zero + np.float32(a[2 * j])) + np.float32(b[2 * j])
+                c1 = (zero + np.float32(a[2 * j + 1])) + np.float32(b[2 * j + 1])
+                r[j] = ((zero + c0) + c1) * inv
+    elif k == 4:
+        inv = np.float32(scale / 16)
+        for i in range(h + BLUR_ROWS):
+            a = frame[4 * i]
+            b = frame[4 * i + 1]
+            c = frame[4 * i + 2]
+            d = frame[4 * i + 3]
+            r = rows[i]
+            for j in range(w):
+                acc = zero
+                for m in range(4 * j, 4 * j + 4):
+                    acc += (((zero + np.float32(a[m])) + np.float32(b[m])) + np.float32(c[m])) + np.float32(d[m])
+                r[j] = acc * inv
     else:
         inv = np.float32(scale / (k * k))
         wk = w * k
         wide = np.zeros(wk, np.float32)
-        zero = np.float32(0.0)
         for i in range(h + BLUR_ROWS):
             for j in range(wk):
                 wide[j] = 0.0
-            for a in range(i * k, i * k + k):
-                src = frame[a]
+            for a_row in range(i * k, i * k + k):
+                src = frame[a_row]
                 for j in range(wk):  # contiguous: vectorises
                     wide[j] += np.float32(src[j])
             r = rows[i]
-            if k == 2:  # the loop below with k = 2 and 4, unrolled (the same sums in the same order)
-                for j in range(w):
-                    r[j] = ((zero + wide[2 * j]) + wide[2 * j + 1]) * inv
-            elif k == 4:
-                for j in range(w):
-                    r[j] = ((((zero + wide[4 * j]) + wide[4 * j + 1]) + wide[4 * j + 2]) + wide[4 * j + 3]) * inv
-            else:
-                for j in range(w):
-                    acc = zero
-                    for b in range(k):
-                        acc += wide[j * k + b]
-                    r[j] = acc * inv
-    q = np.float32(0.25)
-    hf = np.float32(0.5)
-    for i in range(h):
-        o = out[i]
-        r0 = rows[i]
-        r1 = rows[i + 1]
-        r2 = rows[i + 2]
-        for j in range(w):
-            o[j] = q * r0[j] + hf * r1[j] + q * r2[j]
+            for j in range(w):
+                acc = zero
+                for m in range(k):
+                    acc += wide[j * k + m]
+                r[j] = acc * inv
+    n = h * w
+    flat = rows.reshape((h + BLUR_ROWS) * w)
+    r0 = flat[:n]
+    r1 = flat[w : w + n]
+    r2 = flat[2 * w : 2 * w + n]
+    o = out.reshape(n)
+    for p in range(n):  # the blur over the whole image as one flat loop (rows and out are contiguous)
+        o[p] = q * r0[p] + hf * r1[p] + q * r2[p]
 
 
 @nb.njit(cache=True, nogil=True)
