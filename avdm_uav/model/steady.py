@@ -18,12 +18,15 @@ is the AVDM instances' own: the caller reads it into ``ints`` and ``floats`` and
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
+from pathlib import Path
 
 import numba as nb
 import numpy as np
 
-from avdm_uav.model import certainty
+from avdm_uav.model import certainty, pooling
 from avdm_uav.model import kernels as K
 from avdm_uav.model.avdm import AVDM
 from avdm_uav.model.decoder import BlendedTable, CalibratedDecoder, normalised_response_scale
@@ -297,6 +300,37 @@ def _concat(parts: list[np.ndarray], dtype: type) -> tuple[np.ndarray, list[int]
     return flat, at[:-1]
 
 
+def _sources_digest() -> str:
+    """A digest of the modules the compiled functions here build on. Numba's cache notices a
+    change to this file only; the constants read from those modules (``kernels.S_*`` and
+    ``STATUS_*``, ``certainty.NOISE_ONLY``, ``pooling.BLUR_ROWS``) are frozen into the cached
+    code, so a change there must flush it (:func:`drop_stale_cache`)."""
+    h = hashlib.sha256()
+    for module in (K, certainty, pooling):
+        h.update(Path(str(module.__file__)).read_bytes())
+    return h.hexdigest()[:16]
+
+
+_SOURCES_DIGEST = _sources_digest()
+
+
+@nb.njit(cache=True, nogil=True)
+def _compiled_against():  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    return _SOURCES_DIGEST  # a global: frozen into the cached code
+
+
+@functools.cache
+def drop_stale_cache() -> bool:
+    """Flush this module's cached compiled code if it was built against other sources of
+    ``kernels``, ``certainty`` or ``pooling`` (once per process, before the first steady
+    frame); True if it was."""
+    if _compiled_against() == _SOURCES_DIGEST:
+        return False
+    for f in (decode, _scale, choose, steady_frame, _compiled_against):
+        f._cache.flush()  # type: ignore[union-attr]  # numba: the dispatcher's on-disk cache
+    return True
+
+
 class SteadyScales:
     """The Python side of :func:`steady_frame` for the AVDM instances of a multiscale decoder.
 
@@ -312,6 +346,7 @@ class SteadyScales:
         self, models: list[AVDM], factors: tuple[int, ...], by_q: bool, levels: np.ndarray, min_period_deg: list[float],
         shift_unit: float,
     ) -> None:  # fmt: skip
+        drop_stale_cache()
         self.models = models
         self._choice = (np.asarray(levels, np.float64), np.asarray(min_period_deg, np.float64), float(shift_unit))
         self.blend = np.zeros(3)  # the last steady frame's (valid scales, omega, confidence)
