@@ -62,7 +62,7 @@ class AVDM:
         self._out = np.zeros(K.N_STATS, np.float64)
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
         self._floor = certainty.evidence_floor(self.shape[0], self.shape[1], self._window)
-        self.noise_kappa = 0.0  # the coherence of noise alone in this model's input (certainty.coherence_beyond_noise)
+        self.noise_kappa = 0.0  # the coherence of noise alone in this model's input (certainty.relative_coherence)
         self._deadband = config.decoder.direction_deadband
         self._alpha = config.alpha
         self._omegas = [math.nan] * self._window  # the last window's estimates (NaN: invalid), for f_time

@@ -21,7 +21,7 @@ than a few pixels, opposite for pixel-scale ones), or makes one arm stronger tha
 
 ``E = max(|kappa|, |DI|)``. For noise alone both are zero within their sampling spread (kappa
 measured from the coherence of noise alone where the input's pixels share their noise, as the
-multiscale decoder's blurred scales do: ``coherence_beyond_noise``),
+multiscale decoder's blurred scales do: ``relative_coherence``),
 measured at ``1.4 / sqrt(N)`` (``N`` = detector pairs x window frames) for eyes of 8 x 8 to
 66 x 60; the estimate is invalid (``no-motion-above-noise``) unless ``E`` clears
 ``floor = NOISE_GATE / sqrt(N)`` (0.041 for the 66 x 60 eye, 0.060 for 30 x 60: well above
@@ -91,38 +91,26 @@ def evidence_floor(rows: int, cols: int, window_frames: int) -> float:
 NOISE_ONLY = -1.0  # what ``assess`` returns when the motion evidence is below the gate
 
 
-def coherence_beyond_noise(kappa: float, noise_kappa: float) -> float:
-    """The coherence ``kappa`` beyond what noise alone can give, when noise alone gives
-    somewhere between 0 (pixels whose noise is independent: a camera's own) and
-    ``noise_kappa`` (``k0``: pixels that share their noise, as the multiscale decoder's
-    blurred scales do: ``multiscale.noise_coherence``, -0.43 for its [1, 2, 1] blur). Inside
-    that interval: 0. On the far side of ``k0``: ``(kappa - k0) / (1 - k0 kappa)``, which
-    maps ``k0`` to 0 and keeps -1 where it is. On the side of 0 away from ``k0``: ``kappa``
-    itself. Why an interval, not ``k0`` alone: a window over ground partly featureless (snow)
-    mixes the blurred noise of the bare part with the moving texture's coherence and lands
-    between the two, where measuring from ``k0`` alone took it for strong evidence (measured:
-    snow-rock at 0.5 m read +19 % instead of +6 %); and a real camera's noise is partly
-    correlated itself (demosaicing, compression), so its ``k0`` is not known exactly. With
-    ``k0 = 0`` this is ``kappa``: the camera-pixel models are unchanged."""
-    if noise_kappa < 0.0:
-        if kappa < noise_kappa:
-            return (kappa - noise_kappa) / (1.0 - noise_kappa * kappa)
-        return 0.0 if kappa < 0.0 else kappa
-    if noise_kappa > 0.0:
-        if kappa > noise_kappa:
-            return (kappa - noise_kappa) / (1.0 - noise_kappa * kappa)
-        return 0.0 if kappa > 0.0 else kappa
-    return kappa
+def relative_coherence(kappa: float, noise_kappa: float) -> float:
+    """The coherence ``kappa`` measured from that of noise alone, ``noise_kappa``:
+    ``(kappa - k0) / (1 - k0 kappa)``, which maps ``k0`` to 0 and keeps -1 and 1 (a smooth
+    texture moving, a pixel-scale one) where they are. ``k0`` is 0 for a camera's own
+    pixels (their noise is independent); pixels that share noise, such as the multiscale
+    decoder's blurred scales (``multiscale.noise_coherence``: -0.43 for its [1, 2, 1] blur),
+    make static noise look coherent, which the gate must not count as motion."""
+    if noise_kappa == 0.0:
+        return kappa
+    return (kappa - noise_kappa) / (1.0 - noise_kappa * kappa)
 
 
 def motion_evidence(o: np.ndarray, noise_kappa: float = 0.0) -> float:
     """``E = max(|kappa|, |DI|)`` of a window aggregate (0 when the arms are empty), kappa
-    beyond what noise alone gives (:func:`coherence_beyond_noise`)."""
+    taken from that of noise alone (:func:`relative_coherence`)."""
     same = o[K.S_CORR_PREF] + o[K.S_CORR_NULL]
     cross = o[K.S_CROSS]
     if not same > 0.0:
         return 0.0
-    kappa = coherence_beyond_noise((same - cross) / (same + cross), noise_kappa)
+    kappa = relative_coherence((same - cross) / (same + cross), noise_kappa)
     di = (o[K.S_CORR_PREF] - o[K.S_CORR_NULL]) / same
     return float(max(abs(kappa), abs(di)))
 
@@ -133,7 +121,7 @@ def assess(o, alpha, deadband, floor, noise_kappa, omega_deg_s, omega_before_deg
     ``NOISE_ONLY`` when its motion evidence is below ``floor`` (:func:`evidence_floor`).
 
     ``o``: the window aggregate (float64, ``kernels.S_*`` columns); ``noise_kappa``: the
-    coherence of noise alone for this model's input (:func:`coherence_beyond_noise`; 0 for a
+    coherence of noise alone for this model's input (:func:`relative_coherence`; 0 for a
     camera's own pixels); ``omega_before_deg_s``:
     the estimate one window earlier (NaN: none). Compiled (strict IEEE, no fastmath: the same
     bits in every build) because it runs for every frame of every model; ``assess.py_func``
@@ -145,12 +133,8 @@ def assess(o, alpha, deadband, floor, noise_kappa, omega_deg_s, omega_before_deg
         return NOISE_ONLY
     cross = o[K.S_CROSS]
     kappa = (same - cross) / (same + cross)
-    if noise_kappa != 0.0:  # coherence_beyond_noise, inline
-        lo, hi = (noise_kappa, 0.0) if noise_kappa < 0.0 else (0.0, noise_kappa)
-        if (noise_kappa < 0.0 and kappa < lo) or (noise_kappa > 0.0 and kappa > hi):
-            kappa = (kappa - noise_kappa) / (1.0 - noise_kappa * kappa)
-        elif lo <= kappa <= hi:
-            kappa = 0.0
+    if noise_kappa != 0.0:
+        kappa = (kappa - noise_kappa) / (1.0 - noise_kappa * kappa)
     di = (pref - null) / same
     evidence = max(abs(kappa), abs(di))
     if evidence < floor:

@@ -85,7 +85,7 @@ NOISE_COHERENCE_WINDOWS = 16  # independent windows averaged
 @functools.lru_cache(maxsize=8)
 def noise_coherence(config: AVDMConfig) -> float:
     """The coherence ``kappa`` of the model at one of this decoder's scales when its input is
-    noise alone (see ``certainty.coherence_beyond_noise``): the scales' pixels are blurred
+    noise alone (see ``certainty.relative_coherence``): the scales' pixels are blurred
     [1, 2, 1] along the motion axis, so neighbours share their noise and a static scene's
     noise reads about -0.43 instead of 0, which cleared the noise gate (a static scene with
     1 % noise read up to 49 deg/s, valid). Measured, not fitted: the model advanced over

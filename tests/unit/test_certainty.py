@@ -10,7 +10,7 @@ import pytest
 
 from avdm_uav.model import AVDM, AVDMConfig, Estimate, Invalid
 from avdm_uav.model import kernels as K
-from avdm_uav.model.certainty import G_FLOOR, TEXTURE_NOISE_FLOOR, coherence_beyond_noise, evidence_floor
+from avdm_uav.model.certainty import G_FLOOR, TEXTURE_NOISE_FLOOR, evidence_floor, relative_coherence
 from avdm_uav.model.multiscale import MultiscaleAVDM, noise_coherence
 from avdm_uav.stimuli import Eye, Grating, Waveform, grating_frames
 from tests.unit.moving_textures import noise_texture_frames
@@ -89,20 +89,14 @@ def test_that_blurred_noise_has_a_coherence_of_its_own_and_unblurred_noise_none(
     assert abs(float(np.mean(kappas))) < 0.03  # a camera's own pixels: independent noise, no offset
 
 
-def test_that_coherence_inside_the_noise_interval_is_no_evidence_and_beyond_it_is_kept() -> None:
+def test_that_relative_coherence_maps_the_noise_to_zero_and_keeps_the_ends() -> None:
     for k0 in (-0.43, 0.2):
-        lo, hi = min(k0, 0.0), max(k0, 0.0)
-        xs = np.linspace(-0.99, 0.99, 41)
-        ys = [coherence_beyond_noise(float(k), k0) for k in xs]
-        assert all(y == 0.0 for k, y in zip(xs, ys, strict=True) if lo <= k <= hi)
-        assert coherence_beyond_noise(1.0, k0) == pytest.approx(1.0)
-        assert coherence_beyond_noise(-1.0, k0) == pytest.approx(-1.0)
-        assert all(b >= a for a, b in itertools.pairwise(ys))
-        away = 0.6 if k0 < 0 else -0.6  # the side of 0 away from k0: kappa itself
-        assert coherence_beyond_noise(away, k0) == away
-    assert coherence_beyond_noise(0.37, 0.0) == 0.37 and coherence_beyond_noise(-0.37, 0.0) == -0.37
-    # between blurred noise and a smooth texture's coherence (a window half over bare snow): no evidence
-    assert coherence_beyond_noise(-0.1, -0.43) == 0.0
+        assert relative_coherence(k0, k0) == 0.0
+        assert relative_coherence(1.0, k0) == pytest.approx(1.0)
+        assert relative_coherence(-1.0, k0) == pytest.approx(-1.0)
+        xs = [relative_coherence(k, k0) for k in np.linspace(-0.99, 0.99, 41)]
+        assert all(b > a for a, b in itertools.pairwise(xs))
+    assert relative_coherence(0.37, 0.0) == 0.37
 
 
 def test_that_the_compiled_gate_is_the_python_one() -> None:
