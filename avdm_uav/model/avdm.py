@@ -35,7 +35,7 @@ class AVDM:
 
     name = "avdm"
 
-    def __init__(self, config: AVDMConfig | None = None, shape: tuple[int, int] | None = None) -> None:
+    def __init__(self, config: AVDMConfig | None = None, shape: tuple[int, int] | None = None, noise_kappa: float = 0.0) -> None:
         self.config = config = config if config is not None else AVDMConfig()
         rows, cols = shape if shape is not None else (config.rows, config.cols)
         if not (isinstance(rows, (int, np.integer)) and isinstance(cols, (int, np.integer))):
@@ -62,7 +62,9 @@ class AVDM:
         self._out = np.zeros(K.N_STATS, np.float64)
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
         self._floor = certainty.evidence_floor(self.shape[0], self.shape[1], self._window)
-        self.noise_kappa = 0.0  # the coherence of noise alone in this model's input (certainty.relative_coherence)
+        # the coherence of noise alone in this model's input (certainty.relative_coherence): 0 for
+        # a camera's own pixels; the multiscale decoder passes its blurred scales' (multiscale.noise_coherence)
+        self.noise_kappa = float(noise_kappa)
         self._deadband = config.decoder.direction_deadband
         self._alpha = config.alpha
         self._omegas = [math.nan] * self._window  # the last window's estimates (NaN: invalid), for f_time

@@ -91,13 +91,22 @@ def evidence_floor(rows: int, cols: int, window_frames: int) -> float:
 NOISE_ONLY = -1.0  # what ``assess`` returns when the motion evidence is below the gate
 
 
-def relative_coherence(kappa: float, noise_kappa: float) -> float:
+def coherence(o: np.ndarray) -> float:
+    """``kappa = (S - X) / (S + X)`` of a window aggregate (NaN when both arms are empty)."""
+    same = o[K.S_CORR_PREF] + o[K.S_CORR_NULL]
+    cross = o[K.S_CROSS]
+    return float((same - cross) / (same + cross)) if same + cross > 0.0 else math.nan
+
+
+@nb.njit(cache=True, nogil=True)
+def relative_coherence(kappa, noise_kappa):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """The coherence ``kappa`` measured from that of noise alone, ``noise_kappa``:
     ``(kappa - k0) / (1 - k0 kappa)``, which maps ``k0`` to 0 and keeps -1 and 1 (a smooth
     texture moving, a pixel-scale one) where they are. ``k0`` is 0 for a camera's own
     pixels (their noise is independent); pixels that share noise, such as the multiscale
     decoder's blurred scales (``multiscale.noise_coherence``: -0.43 for its [1, 2, 1] blur),
-    make static noise look coherent, which the gate must not count as motion."""
+    make static noise look coherent, which the gate must not count as motion. Compiled: the
+    gate (``assess``) calls it for every frame; callable from Python as it is."""
     if noise_kappa == 0.0:
         return kappa
     return (kappa - noise_kappa) / (1.0 - noise_kappa * kappa)
@@ -107,10 +116,9 @@ def motion_evidence(o: np.ndarray, noise_kappa: float = 0.0) -> float:
     """``E = max(|kappa|, |DI|)`` of a window aggregate (0 when the arms are empty), kappa
     taken from that of noise alone (:func:`relative_coherence`)."""
     same = o[K.S_CORR_PREF] + o[K.S_CORR_NULL]
-    cross = o[K.S_CROSS]
     if not same > 0.0:
         return 0.0
-    kappa = relative_coherence((same - cross) / (same + cross), noise_kappa)
+    kappa = relative_coherence(coherence(o), noise_kappa)
     di = (o[K.S_CORR_PREF] - o[K.S_CORR_NULL]) / same
     return float(max(abs(kappa), abs(di)))
 
@@ -132,9 +140,7 @@ def assess(o, alpha, deadband, floor, noise_kappa, omega_deg_s, omega_before_deg
     if not same > 0.0:
         return NOISE_ONLY
     cross = o[K.S_CROSS]
-    kappa = (same - cross) / (same + cross)
-    if noise_kappa != 0.0:
-        kappa = (kappa - noise_kappa) / (1.0 - noise_kappa * kappa)
+    kappa = relative_coherence((same - cross) / (same + cross), noise_kappa)
     di = (pref - null) / same
     evidence = max(abs(kappa), abs(di))
     if evidence < floor:

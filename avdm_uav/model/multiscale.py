@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 
+from avdm_uav.model import certainty
 from avdm_uav.model import kernels as K
 from avdm_uav.model.avdm import AVDM, as_estimate
 from avdm_uav.model.config import AVDMConfig, DecoderConfig, DecoderKind, MultiscaleConfig
@@ -95,7 +96,7 @@ def noise_coherence(config: AVDMConfig) -> float:
     (pooled noise is white again), so measured once per config."""
     eye = scale_config(config, 1, NOISE_COHERENCE_SHAPE, 0)
     shape = pooled_shape(NOISE_COHERENCE_SHAPE, 1)
-    model = AVDM(eye, shape)
+    model = AVDM(eye, shape)  # noise_kappa 0: what is measured here is the raw coherence
     pyramid = Pyramids(NOISE_COHERENCE_SHAPE, (1,))
     rng = np.random.default_rng(20261216)
     window = eye.window_frames
@@ -106,9 +107,7 @@ def noise_coherence(config: AVDMConfig) -> float:
         (level,) = pyramid.pool(frame, 1.0)
         model.advance(level, 1.0, True, False, Timing.NEXT, None, 0)
         if n >= start and (n - start) % window == window - 1:
-            o = model.window_aggregate()
-            same = o[K.S_CORR_PREF] + o[K.S_CORR_NULL]
-            kappas.append((same - o[K.S_CROSS]) / (same + o[K.S_CROSS]))
+            kappas.append(certainty.coherence(model.window_aggregate()))
     return float(np.mean(kappas))
 
 
@@ -133,12 +132,11 @@ class MultiscaleAVDM:
         self.settings = ms
         self.shape = shape if shape is not None else (config.rows, config.cols)
         self.factors = usable_factors(ms, self.shape)
-        self.models = [
-            AVDM(scale_config(config, k, self.shape, i), pooled_shape(self.shape, k)) for i, k in enumerate(self.factors)
-        ]
         kappa0 = noise_coherence(config)  # their inputs are blurred: see noise_coherence
-        for m in self.models:
-            m.noise_kappa = kappa0
+        self.models = [
+            AVDM(scale_config(config, k, self.shape, i), pooled_shape(self.shape, k), noise_kappa=kappa0)
+            for i, k in enumerate(self.factors)
+        ]
         self._pyramids = Pyramids(self.shape, self.factors)
         self._levels = np.log2(np.asarray(self.factors, np.float64))
         self._level_list = self._levels.tolist()
