@@ -413,14 +413,14 @@ def summaries(results: Sequence[PointResult], gms: Sequence[GroundMetrics]) -> l
     out = []
     for det in dict.fromkeys(r.detector for r in results):
         sweep = [r for r in results if r.detector == det and r.case == "sweep"]
-        nat = _abs(r for r in sweep if r.family == "natural" and r.textured)
+        nat_points = [r for r in sweep if r.family == "natural" and r.textured]
+        nat = _abs(nat_points)
         nat_all = _abs(r for r in sweep if r.family == "natural")
         grat = _abs(r for r in sweep if r.family == "grating" and r.textured)
         natural = [g for g in gms if g.detector == det and g.family == "natural"]
         heights = sorted({r.height_m for r in sweep})
         spread = _spread(heights, [g.bias_by_height for g in natural])
         usable_spread = _spread(heights, [g.usable_bias_by_height for g in natural])
-        nat_points = [r for r in sweep if r.family == "natural" and r.textured]
         usable = _abs(nat_points, usable=True)
         static = [r for r in results if r.detector == det and r.case == "static"]
         drop = [r for r in results if r.detector == det and r.case == "drop"]
