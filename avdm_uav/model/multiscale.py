@@ -13,8 +13,10 @@ table only corrects what remains.
 
 Per frame, from the scales' estimates (finest first):
 
-1. a reference speed ``w`` from the coarsest valid scale (the one least likely to be
-   saturated), refined once from the blend below;
+1. a reference speed ``w`` from the allowed scales (step 2), coarse to fine: the coarsest
+   (the one least likely to be saturated) as far as its confidence goes, the finer ones for
+   the rest (:func:`_reference`; a scale at confidence 0 adds nothing), refined once from the
+   blend below;
 2. the ideal scale level ``L = log2(w dt / (phi max_shift_px))``, the level (``log2 k``) at
    which the image moves ``max_shift_px`` of that scale's pixels per frame; clamped to the
    finest scale below and, above, to the coarsest scale with at least ``min_period_px`` of its
@@ -227,7 +229,7 @@ class MultiscaleAVDM:
     def _choose(self, omegas: list[float], periods: list[float], confs: list[float], valid: list[int]) -> tuple[float, float]:
         """(omega, confidence) of the blend from the scales' omegas, periods and confidences."""
         allowed = self._allowed(periods, valid)
-        omega = omegas[allowed[-1]]
+        omega = _reference(omegas, confs, allowed)
         for _ in range(2):
             level = math.log2(max(abs(omega) * self._shift_unit, 1e-12))
             omega, weights = self._interpolate(omegas, allowed, level)
@@ -264,6 +266,26 @@ class MultiscaleAVDM:
 
 
 Result = tuple[Invalid | None, float, Decoded | None, float]  # AVDM.advance's
+
+
+def _reference(omegas: list[float], confs: list[float], allowed: list[int]) -> float:
+    """The blend's reference speed: the allowed scales' omegas from the finest to the
+    coarsest, each coarser one taken in proportion to its confidence, ``w = c omega + (1 - c)
+    w_finer``. A coarser scale is the one least likely to be saturated, so its speed
+    prevails as far as it is sure; its confidence is about the share of its response that
+    is motion rather than noise (``certainty``), and a confidence of 0 (no motion above the
+    noise, or its halves, pathways or last window contradicting it) is no measurement: such a
+    scale adds nothing and the finer scales' speed stands. A confidence that is not a number
+    counts as 1 (the coarser scale's speed, as when confidences did not exist)."""
+    w = omegas[allowed[0]]
+    for i in allowed[1:]:
+        c = confs[i]
+        if not c <= 1.0:  # NaN too
+            c = 1.0
+        elif not c >= 0.0:
+            c = 0.0
+        w = c * omegas[i] + (1.0 - c) * w
+    return w
 
 
 class _QDecoder:

@@ -172,7 +172,7 @@ def _scale(
 
 @nb.njit(cache=True, nogil=True)
 def choose(results, levels, min_period_deg, shift_unit, blend):  # pragma: no cover - compiled
-    """``MultiscaleAVDM._choose`` (with its ``_allowed`` and ``_interpolate``) written out over
+    """``MultiscaleAVDM._choose`` (with its ``_allowed``, ``_reference`` and ``_interpolate``) written out over
     the scales' rows: ``blend`` = (valid scales, omega, confidence); the same float
     operations in the same order (no contraction), so the same bits as the Python blend,
     which remains the definition (``tests/unit/test_multiscale_steady.py`` checks one
@@ -196,7 +196,14 @@ def choose(results, levels, min_period_deg, shift_unit, blend):  # pragma: no co
     blend[0] = n_valid
     if n_valid == 0:
         return
-    omega = results[allowed[n_allowed - 1], R_OMEGA]
+    omega = results[allowed[0], R_OMEGA]  # multiscale._reference: coarser scales as far as they are sure
+    for k in range(1, n_allowed):
+        c = results[allowed[k], R_CONF]
+        if not c <= 1.0:  # NaN too
+            c = 1.0
+        elif not c >= 0.0:
+            c = 0.0
+        omega = c * results[allowed[k], R_OMEGA] + (1.0 - c) * omega
     lo = allowed[0]
     hi = lo
     w_lo = 1.0

@@ -14,6 +14,7 @@ from avdm_uav.experiments.fitting import FitSpec, collect_multiscale, fit_multis
 from avdm_uav.experiments.gratings import HeldOutSpec, heldout_jobs
 from avdm_uav.model import AVDMConfig
 from avdm_uav.model.config import MultiscaleConfig
+from avdm_uav.model.estimate import Estimate
 from avdm_uav.model.multiscale import MultiscaleAVDM, usable_factors
 from avdm_uav.model.pooling import Pyramid, pooled_shape
 from avdm_uav.stimuli import Eye, Grating, Imaging, Texture, TextureKind, Waveform, grating_frames, texture_frames
@@ -56,6 +57,28 @@ def test_that_small_frames_drop_the_scales_they_cannot_hold() -> None:
     assert usable_factors(ms, (66, 60)) == (1, 2, 4)
     assert usable_factors(ms, (30, 60)) == (1, 2)
     assert usable_factors(ms, (12, 60)) == (1,)
+
+
+def _scales(*rows: tuple[float, float]) -> list[Estimate]:
+    """Valid estimates of scales 1, 2, 4 (omega, confidence), periods every scale allows."""
+    return [Estimate(om, True, None, 0.5, 80.0, 1.0, 0.0, 0, confidence=c) for om, c in rows]
+
+
+def test_that_a_coarse_scale_at_confidence_zero_does_not_set_the_reference_speed() -> None:
+    det = MultiscaleAVDM(AVDMConfig(), (66, 60))
+    assert det.factors == (1, 2, 4)
+    # slow motion (0.15 pixel per frame): the finest scale's speed; the coarsest reads garbage, unsure
+    unsure = det.blend(_scales((60.0, 0.7), (64.0, 0.5), (1200.0, 0.0)))
+    assert unsure.valid and unsure.omega_deg_s == 60.0 and unsure.confidence == 0.7
+    # the same garbage, sure of itself, takes the blend to the coarsest scale (as before confidences were used)
+    sure = det.blend(_scales((60.0, 0.7), (64.0, 0.5), (1200.0, 1.0)))
+    assert sure.omega_deg_s == 1200.0 and sure.confidence == 1.0
+    # fast motion (2.25 pixels per frame): finer scales saturated and slow, the coarsest sure: its speed
+    fast = det.blend(_scales((250.0, 0.8), (420.0, 0.8), (900.0, 0.9)))
+    assert fast.omega_deg_s == 900.0
+    # as sure as not: the reference lies between, the finer scales weigh in
+    half = det.blend(_scales((250.0, 0.8), (420.0, 0.8), (900.0, 0.5)))
+    assert 420.0 < half.omega_deg_s < 900.0
 
 
 def test_that_without_a_fit_each_scale_is_decoded_by_its_normalised_response() -> None:

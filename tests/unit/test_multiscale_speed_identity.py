@@ -7,6 +7,10 @@ The fixture was recorded from the model code before the multiscale decoder's spe
 a change that is *meant* to change estimates, and say so. Re-recorded once since: the noise
 gate of the multiscale decoder's blurred scales (``multiscale.noise_coherence``) changed
 ``avdm-ms``'s confidences, and nothing else (every omega, validity and reason the same).
+Re-recorded for ``avdm-ms`` and ``avdm-ms-unfitted`` only (``python -m
+tests.unit.test_multiscale_speed_identity avdm-ms avdm-ms-unfitted``, which checks that the
+others are unchanged bit for bit): the blend's reference speed weighs each coarser scale by its
+confidence (``multiscale._reference``), which changed blended omegas and confidences.
 
 The streams: sine and square gratings (``avdm_uav.stimuli``, float and uint8), a 1/f-noise
 texture, the bench's drifting texture at 320 x 240 (no timestamps), the companion's 30-row
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -149,7 +154,38 @@ def test_that_the_estimates_are_bit_identical_to_the_recorded_ones(recorded: dic
                 assert np.array_equal(want, got), key
 
 
+def rerecord(names: Sequence[str]) -> dict[str, np.ndarray]:
+    """The fixture with only ``names``' entries recorded again; every other detector's must
+    still match the saved ones bit for bit (ValueError naming the first that does not)."""
+    unknown = [n for n in names if n not in DETECTORS]
+    if unknown:
+        raise ValueError(f"unknown detector {unknown[0]!r}; the fixture's: {', '.join(DETECTORS)}")
+    fresh = record_all()
+    with np.load(FIXTURE) as saved:
+        kept = {k: saved[k] for k in saved.files}
+    for key, want in kept.items():
+        if key.split("|")[0] in names:
+            continue
+        got = fresh[key]
+        same = (
+            want.dtype == got.dtype
+            and want.shape == got.shape
+            and (
+                bool(((want.view(np.uint64) == got.view(np.uint64)) | (np.isnan(want) & np.isnan(got))).all())
+                if want.dtype == np.float64
+                else np.array_equal(want, got)
+            )
+        )
+        if not same:
+            raise ValueError(f"{key} changed, and its detector is not among those re-recorded")
+    return {**kept, **{k: v for k, v in fresh.items() if k.split("|")[0] in names}}
+
+
 if __name__ == "__main__":  # re-record the fixture (only for a change meant to change estimates)
+    # with detector names, only theirs (the others must be unchanged); without, every entry
+    import sys
+
     FIXTURE.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(FIXTURE, **record_all())  # type: ignore[arg-type]  # numpy stubs: the names could be allow_pickle
-    print(f"wrote {FIXTURE}")
+    flat = rerecord(sys.argv[1:]) if sys.argv[1:] else record_all()
+    np.savez_compressed(FIXTURE, **flat)  # type: ignore[arg-type]  # numpy stubs: the names could be allow_pickle
+    print(f"wrote {FIXTURE}" + (f" ({', '.join(sys.argv[1:])} re-recorded)" if sys.argv[1:] else ""))

@@ -2,7 +2,10 @@
 bits as the Python path it replaces (``AVDM.advance`` per scale, ``Decoder.decode``,
 ``_QDecoder.by_q``, ``MultiscaleAVDM._blend``), frame by frame, on streams that exercise every
 branch: moving textures and gratings both ways, a static noisy scene (the noise gate), a
-uniform frame, a frame whose NaN only the finest scale sees, gaps, a reset, fitted and unfitted."""
+uniform frame, a frame whose NaN only the finest scale sees, gaps, a reset, fitted and unfitted;
+and the blend's choice alone (``steady.choose`` against ``MultiscaleAVDM._choose``) on drawn
+rows that reach every branch of it (confidences of 0, 1, NaN and out of range, scales invalid
+or disallowed by their period)."""
 
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ import pytest
 
 from avdm_uav.model import AVDMConfig
 from avdm_uav.model.multiscale import MultiscaleAVDM
-from avdm_uav.model.steady import SteadyScales
+from avdm_uav.model.steady import CODE_VALID, N_RESULTS, R_CODE, R_CONF, R_OMEGA, R_PERIOD, SteadyScales, choose
 from avdm_uav.paths import DEFAULT_AVDM_CONFIG
 from avdm_uav.stimuli import Eye, Grating, Texture, TextureKind, Waveform, grating_frames, texture_frames
 
@@ -108,3 +111,35 @@ def test_that_float_frames_out_of_range_with_a_nan_raise_on_the_steady_path_too(
     bad[20:28, 4:12] = 1.5  # ... the coarser ones intensities above 1
     with pytest.raises(ValueError, match=r"float frames must hold intensities in \[0, 1\]"):
         det.step(bad)
+
+
+def test_that_the_compiled_choice_gives_the_same_bits_as_the_python_blend_for_any_rows() -> None:
+    det = MultiscaleAVDM(AVDMConfig.from_yaml(DEFAULT_AVDM_CONFIG), (66, 60))
+    assert det.factors == (1, 2, 4)
+    levels, min_period_deg, shift_unit = det._steady._choice
+    rng = np.random.default_rng(12)
+    confs_drawn = [0.0, 1.0, math.nan, -0.2, 1.3, 1e-9]
+    blended = 0
+    for _ in range(3000):
+        n = 3
+        omegas = (rng.choice([-1.0, 1.0], n) * 10.0 ** rng.uniform(0.5, 3.3, n)).tolist()
+        periods = [float(p) if rng.random() > 0.1 else math.nan for p in 10.0 ** rng.uniform(0.7, 2.2, n)]
+        confs = [float(c) if rng.random() > 0.3 else float(rng.choice(confs_drawn)) for c in rng.random(n)]
+        valid = [i for i in range(n) if rng.random() > 0.2]
+        rows = np.zeros((n, N_RESULTS))
+        rows[:, R_CODE] = [CODE_VALID if i in valid else 3.0 for i in range(n)]
+        rows[:, R_OMEGA] = [omegas[i] if i in valid else math.nan for i in range(n)]
+        rows[:, R_PERIOD] = periods
+        rows[:, R_CONF] = [confs[i] if i in valid else 0.0 for i in range(n)]
+        out = np.zeros(3)
+        choose(rows, levels, min_period_deg, shift_unit, out)
+        assert out[0] == len(valid)
+        if not valid:
+            continue
+        omega, confidence = det._choose(omegas, periods, confs, valid)
+        got = np.array([out[1], out[2]]).view(np.uint64).tolist()
+        want = np.array([omega, confidence]).view(np.uint64).tolist()
+        nan_same = [math.isnan(a) and math.isnan(b) for a, b in ((out[1], omega), (out[2], confidence))]
+        assert all(g == w or same for g, w, same in zip(got, want, nan_same, strict=True)), (omegas, periods, confs, valid)
+        blended += len(det._allowed(periods, valid)) > 1
+    assert blended > 500  # the reference from more than one scale was exercised
