@@ -16,13 +16,18 @@ Rules (``SupervisorConfig``):
   held (vz = 0, never the last command: that may be a descent) and the cruise goes on, so a
   short bare patch is crossed (braking would end the motion the vision needs to come back);
   for ``vision_lost_s`` in a row: brake and hand back. **Blind over rising ground**: meanwhile
-  it climbs as fast as the ground may be rising (``blind_climb``): the ground's last rise rate
-  (up only) plus ``blind_rise_sigmas`` times its RMS over the last ``ground_roughness_tau_s``
-  (``avdm_uav.control.ground.GroundRise``: altitude minus the vision's height v / omega, fitted
-  over ``ground_rise_tau_s``), at most ``blind_climb_max_m_s`` and ``blind_climb_max_heights``
-  calibration heights per blind stretch. Over flat ground seen flat that is no climb; over hills
-  a climb that covers a rise as steep as the hills have been. Never a descent. It is the one
-  owner of the blind climb (the controller's holding is level flight).
+  it keeps clear of the ground as it may have risen since it was last seen (``blind_climb``):
+  the ground's last rise rate (up only) plus ``blind_rise_sigmas`` times its RMS over the last
+  ``ground_roughness_tau_s`` (``avdm_uav.control.ground.GroundRise``: altitude minus the
+  vision's height v / omega, fitted over ``ground_rise_tau_s``), extrapolated from where the
+  ground was last seen. Once that worst-case ground would come nearer than
+  ``blind_clearance_heights`` calibration heights it climbs as fast as it rises, at most
+  ``blind_climb_max_m_s`` and ``blind_climb_max_heights`` calibration heights per blind
+  stretch. A vehicle above its height spends that margin first: a short bare patch costs no
+  climb (every blind climb is a height the following must lose again). Over flat ground seen
+  flat that is no climb; over hills a climb that covers a rise as steep as the hills have been.
+  Never a descent. It is the one owner of the blind climb (the controller's holding is level
+  flight).
 - **Vision not answering to height**: a climb at the controller's limit that has risen
   ``2 h`` (h = v / omega, the height the vision claimed when it began) should have cut omega to
   a third; if omega has not fallen by even ``unanswered_fall`` (15 %), the vision sees
@@ -70,6 +75,9 @@ class SupervisorConfig:
     blind_rise_sigmas: float = 2.0  # blind: the ground may rise at its last rate plus this many times that RMS
     blind_climb_max_m_s: float = 0.8  # ... climbed at most this fast
     blind_climb_max_heights: float = 1.0  # ... and at most this many calibration heights (v / omega_set) per blind stretch
+    blind_clearance_heights: float = (
+        0.5  # ... climbing once the ground, risen so, would be nearer than this many calibration heights
+    )
 
     def __post_init__(self) -> None:
         for name in ("frame_timeout_s", "vision_lost_s", "unanswered_climb_heights", "unanswered_fall", "limit_fraction",
@@ -81,7 +89,7 @@ class SupervisorConfig:
             self.unanswered_fall < 1.0 and self.limit_fraction <= 1.0, "unanswered_fall", "must be < 1 (and limit_fraction <= 1)"
         )
         require(isinstance(self.blind_climb, bool), "blind_climb", f"must be true or false, got {self.blind_climb!r}")
-        for name in ("blind_rise_sigmas", "blind_climb_max_m_s", "blind_climb_max_heights"):
+        for name in ("blind_rise_sigmas", "blind_climb_max_m_s", "blind_climb_max_heights", "blind_clearance_heights"):
             v = getattr(self, name)
             require(isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 10, name, f"must be in [0, 10], got {v!r}")
         m = self.max_altitude_above_start_m
@@ -216,7 +224,7 @@ class Supervisor:
             self._resume = False
         if (not usable or self._resume) and following:
             self.guard = Guard.HOLDING
-            out = hold if self._resume else self._blind(hold, altitude_m)
+            out = hold if self._resume else self._blind(now_s, hold, altitude_m)
         if not setpoint_finite(out):
             self.stats.non_finite += 1
             out = hold if setpoint_finite(hold) else brake_setpoint(setpoint)
@@ -265,19 +273,28 @@ class Supervisor:
         self.hand_back_reason = reason
         self._event(now_s, f"hand back: {reason}")
 
-    def _blind(self, hold: Setpoint, altitude_m: float) -> Setpoint:
-        """Blind while following: the altitude held with the cruise on, climbing as fast as the
-        ground may be rising (its last rate, up only, plus ``blind_rise_sigmas`` times its recent
-        RMS), at most ``blind_climb_max_m_s`` and ``blind_climb_max_heights`` calibration
+    def _blind(self, now_s: float, hold: Setpoint, altitude_m: float) -> Setpoint:
+        """Blind while following: the altitude held with the cruise on, kept
+        ``blind_clearance_heights`` calibration heights above the ground as it may have risen
+        since it was last seen (its last rate, up only, plus ``blind_rise_sigmas`` times its
+        recent RMS): the gap to that floor closed over ``CEILING_TIME_S``, then the floor's rise
+        followed; at most ``blind_climb_max_m_s`` and ``blind_climb_max_heights`` calibration
         heights over where the blind stretch began. Never a descent: the ground falling away
-        under a blind vehicle costs height above it, not the vehicle."""
+        under a blind vehicle costs height above it, not the vehicle. Without a calibration
+        height (or a ground seen), the climb is the worst-case rise itself."""
         c = self.config
         if not math.isfinite(self._blind_from_m):
             self._blind_from_m, self._blind_climbed = altitude_m, False
-        g, rms = self.ground.rate_m_s, self.ground.roughness_m_s
+        ground = self.ground
+        g, rms = ground.rate_m_s, ground.roughness_m_s
         if not (c.blind_climb and isinstance(hold, VelocityNedSetpoint) and math.isfinite(g) and math.isfinite(rms)):
             return hold
-        climb = min(max(0.0, g) + c.blind_rise_sigmas * rms, c.blind_climb_max_m_s, self.controller.max_climb_m_s)
+        rise = max(0.0, g) + c.blind_rise_sigmas * rms  # the fastest the ground may be rising
+        climb = rise
+        floor_m = ground.level_m + rise * (now_s - ground.t_s) + c.blind_clearance_heights * self.h_cal_m
+        if math.isfinite(floor_m) and math.isfinite(altitude_m):
+            climb = rise + (floor_m - altitude_m) / CEILING_TIME_S
+        climb = min(climb, c.blind_climb_max_m_s, self.controller.max_climb_m_s)
         climbed_m = altitude_m - self._blind_from_m
         if math.isfinite(self.h_cal_m) and math.isfinite(climbed_m):
             climb = min(climb, max(0.0, (c.blind_climb_max_heights * self.h_cal_m - climbed_m) / CEILING_TIME_S))

@@ -40,12 +40,13 @@ supervisor:                 # what the vehicle is told when things go wrong (doc
   frame_timeout_s: 0.5      # no frame this long: brake to a hover at this altitude
   vision_lost_s: 2.0        # no frame, or no usable estimate, this long: hand back (Hold / Loiter) and stop streaming
   max_altitude_above_start_m: null  # never above this over the take-over altitude; null: 3 calibration heights above the ground
-  blind_climb: true         # blind while following: climb as fast as the ground may be rising (never descend)
+  blind_climb: true         # blind while following: keep clear of the ground as it may be rising (never descend)
   ground_rise_tau_s: 0.25   # the ground's rise: a line fitted to altitude - v / omega over this long
   ground_roughness_tau_s: 3.0  # ... and its RMS over this long (how hilly the ground has been)
   blind_rise_sigmas: 2.0    # blind climb = max(rise, 0) + this x RMS ...
   blind_climb_max_m_s: 0.8  # ... at most this fast ...
   blind_climb_max_heights: 1.0  # ... and at most this many calibration heights per blind stretch
+  blind_clearance_heights: 0.5  # ... once the ground, risen so since last seen, would be nearer than this many calibration heights
 
 controller:
   law: climb-rate                    # climb-rate (PX4/ArduPilot velocity setpoints) or thrust (the paper's law)

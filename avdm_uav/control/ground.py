@@ -6,7 +6,8 @@ ground's altitude under the vehicle. ``GroundRise`` fits a line to it over the l
 ``rise_tau_s`` (an exponentially weighted least-squares fit, O(1) a frame): its slope is the
 ground's rise in m/s (up positive; ``v`` times the terrain's slope). It also keeps the rise's
 typical size over the last ``roughness_tau_s`` (an exponentially weighted RMS): how hilly the
-ground has been. A bias of the vision by a factor b, constant over the fit (a texture read
+ground has been, and the ground's altitude ``level_m`` at the last estimate (the fitted line
+there: where the ground was when the vision last saw it). A bias of the vision by a factor b, constant over the fit (a texture read
 10 % slow: b = 1.1), makes the rise ``b g + (1 - b) vz`` (g the true rise, vz the vehicle's
 climb): a tenth off, and exact in level flight.
 
@@ -20,8 +21,9 @@ import math
 
 
 class GroundRise:
-    """The ground's rise rate ``rate_m_s`` (m/s, up positive) and its recent RMS
-    ``roughness_m_s``; both NaN until the usable estimates span a fraction of ``rise_tau_s``."""
+    """The ground's rise rate ``rate_m_s`` (m/s, up positive), its recent RMS ``roughness_m_s``
+    and its altitude ``level_m`` at ``t_s`` (the last estimate's time); NaN until the usable
+    estimates span a fraction of ``rise_tau_s``."""
 
     def __init__(self, rise_tau_s: float, roughness_tau_s: float) -> None:
         if not (math.isfinite(rise_tau_s) and rise_tau_s > 0 and math.isfinite(roughness_tau_s) and roughness_tau_s > 0):
@@ -38,6 +40,8 @@ class GroundRise:
         self._weight_sq = 0.0  # the RMS's weight so far (it starts from nothing, not from 0)
         self.rate_m_s = math.nan
         self.roughness_m_s = math.nan
+        self.level_m = math.nan
+        self.t_s = math.nan
 
     def update(self, t_s: float, altitude_m: float, height_m: float) -> None:
         """A usable estimate at ``t_s``: the vehicle at ``altitude_m`` (up), ``height_m`` above
@@ -60,6 +64,8 @@ class GroundRise:
         if n < 2.0 or var <= (0.25 * self.rise_tau_s) ** 2:  # too short a stretch to fit a slope to
             return
         self.rate_m_s = (s[4] / n - s[1] / n * s[3] / n) / var
+        self.level_m = s[3] / n + self.rate_m_s * (x - s[1] / n)  # the fitted line at the last estimate
+        self.t_s = t_s
         r = math.exp(-min(dt, 10 * self.roughness_tau_s) / self.roughness_tau_s)
         self._mean_sq = r * self._mean_sq + (1 - r) * self.rate_m_s**2
         self._weight_sq = r * self._weight_sq + (1 - r)

@@ -48,15 +48,18 @@ def _cmd(omega: float, phase: Phase = Phase.FOLLOWING) -> Command:
     return Command(0.0, ControlLaw.CLIMB_RATE, 0.0, math.nan, phase, omega, 229.0, omega - 229.0, None)
 
 
-def _fly(ground: list[float], blind_from: int, config: SupervisorConfig | None = None,
-         altitude_m: float = 1.75) -> tuple[Supervisor, list[VelocityNedSetpoint]]:  # fmt: skip
+def _fly(ground: list[float], blind_from: int, config: SupervisorConfig | None = None, altitude_m: float = 1.75,
+         calibrated: bool = True) -> tuple[Supervisor, list[VelocityNedSetpoint], list[float]]:  # fmt: skip
     """A supervisor given the frames of a level flight at ``altitude_m`` over ``ground`` (its
     altitude at each frame), the vision usable until frame ``blind_from``, blind after it; the
-    vehicle climbs as it is told while blind. Returns what went out while blind."""
+    vehicle climbs as it is told while blind. Returns what went out while blind and the true
+    height above the ground at each blind frame."""
     s = Supervisor(config or SupervisorConfig(), ControllerConfig())
     s.start(0.0, 0.75)
-    s.calibrated(229.0, V, 0.75)  # h_cal = 0.75 m
+    if calibrated:
+        s.calibrated(229.0, V, 0.75)  # h_cal = 0.75 m
     out: list[VelocityNedSetpoint] = []
+    agl: list[float] = []
     alt = altitude_m
     for k, z in enumerate(ground):
         t = k * DT
@@ -68,39 +71,57 @@ def _fly(ground: list[float], blind_from: int, config: SupervisorConfig | None =
             sp = s.on_frame(t, blind, _cmd(math.nan, Phase.HOLDING), HOLD, alt, V, HOLD)
             assert isinstance(sp, VelocityNedSetpoint)
             out.append(sp)
+            agl.append(alt - z)
             alt -= sp.down_m_s * DT
-    return s, out
+    return s, out, agl
 
 
-def test_that_blind_over_a_rising_slope_it_climbs_at_the_rise_and_more_but_never_descends() -> None:
-    n = 600  # 3 s
+H_CAL = 0.75  # the calibration height the helper sets (3 m/s at 229 deg/s)
+
+
+def test_that_blind_over_a_rising_slope_it_keeps_its_clearance_and_never_descends() -> None:
+    n = 760  # 3.8 s: blind for 1.8 s (the hand-back comes at vision_lost_s, 2 s)
     rising = [0.3 * max(0.0, k * DT - 1.0) for k in range(n)]  # flat for 1 s, then rising at 0.3 m/s
-    s, out = _fly(rising, 400)  # blind after 1 s of the slope
+    # at its height (h_cal above the ground) when the vision goes: it spends the margin down to
+    # blind_clearance_heights first, then climbs with the worst-case ground (its rise, 0.3 m/s,
+    # plus 2 x its RMS over the last 3 s, ~0.2 m/s), within the cap
+    config = SupervisorConfig()
+    s, out, agl = _fly(rising, 400, altitude_m=0.3 + H_CAL)
     climbs = [-o.down_m_s for o in out]
-    assert s.guard is Guard.HOLDING or s.guard is Guard.HANDED_BACK
-    # the rise (0.3 m/s) plus 2 x its RMS over the last 3 s (the slope for 1 of the 2 s seen: ~0.2 m/s), within the cap
-    assert 0.3 < climbs[0] <= SupervisorConfig().blind_climb_max_m_s
-    assert all(c >= 0.0 for c in climbs) and s.stats.blind_climbs == 1
-    assert sum(climbs) * DT > 0.3  # more than the ground rose in the 1 s blind
+    assert s.guard is Guard.HOLDING and s.stats.blind_climbs == 1
+    assert all(c >= 0.0 for c in climbs) and max(climbs) <= config.blind_climb_max_m_s
+    assert climbs[0] < 0.3 < max(climbs)  # less than the rise at first (the margin), more than it later
+    floor_m = config.blind_clearance_heights * H_CAL
+    assert min(agl) > floor_m  # the true ground rises slower than the worst case: never nearer than the floor
+    assert sum(climbs) * DT > 0.3 * 1.8 - (H_CAL - floor_m)  # it climbed what the ground rose, less the margin spent
+    # the same without the clearance (blind_clearance_heights 0): it lets the margin go to 0 first
+    _, _, agl0 = _fly(rising, 400, SupervisorConfig(blind_clearance_heights=0.0), altitude_m=0.3 + H_CAL)
+    assert min(agl0) < min(agl) and min(agl0) > 0.0
+    # high above the ground (2 h_cal) over a short bare patch (0.5 s): no climb at all, the margin is enough
+    s, short, _ = _fly(rising[:500], 400, altitude_m=0.3 + 2 * H_CAL)
+    assert all(o.down_m_s == 0.0 for o in short) and s.stats.blind_climbs == 0
+    # without a calibration height there is no floor: the climb is the worst-case rise from the start
+    s, uncal, _ = _fly(rising, 400, calibrated=False)
+    assert 0.3 < -uncal[0].down_m_s <= config.blind_climb_max_m_s
     # at most blind_climb_max_heights calibration heights (here 0.4 x 0.75 m) climbed blind
-    s, capped = _fly(rising, 400, SupervisorConfig(blind_climb_max_heights=0.4))
+    s, capped, _ = _fly(rising, 400, SupervisorConfig(blind_climb_max_heights=0.4), altitude_m=0.3 + 0.5 * H_CAL)
     climbed = sum(-o.down_m_s for o in capped) * DT  # nearing the cap over CEILING_TIME_S (0.5 s), never past it
     assert 0.25 < climbed <= 0.3 and -capped[-1].down_m_s < 0.1 and s.stats.blind_climb_max_m <= 0.3
-    # falling ground: never a descent; the climb is the roughness term alone (the ground may turn)
+    # falling ground: never a descent, and near the floor a climb of the roughness term alone (the ground may turn)
     falling = [-0.3 * max(0.0, k * DT - 1.0) for k in range(n)]
-    _, down = _fly(falling, 400)
+    _, down, _ = _fly(falling, 400, altitude_m=-0.3 + 0.5 * H_CAL)
     assert all(o.down_m_s <= 0.0 for o in down)
     assert 0.2 < -down[0].down_m_s < 0.6
-    # flat ground, seen flat: nothing to climb for
-    _, flat = _fly([0.0] * n, 400)
+    # flat ground, seen flat, at the height: nothing to climb for
+    _, flat, _ = _fly([0.0] * n, 400, altitude_m=H_CAL)
     assert all(o.down_m_s == pytest.approx(0.0, abs=0.02) for o in flat)
     # switched off: the altitude held
-    _, off = _fly(rising, 400, SupervisorConfig(blind_climb=False))
+    _, off, _ = _fly(rising, 400, SupervisorConfig(blind_climb=False))
     assert all(o == HOLD for o in off)
 
 
 def test_that_the_blind_climb_keys_are_checked() -> None:
     for bad in ({"blind_rise_sigmas": -1.0}, {"blind_climb_max_m_s": math.nan}, {"ground_rise_tau_s": 0.0},
-                {"blind_climb": "yes"}, {"blind_climb_max_heights": 11.0}):  # fmt: skip
+                {"blind_climb": "yes"}, {"blind_climb_max_heights": 11.0}, {"blind_clearance_heights": -0.5}):  # fmt: skip
         with pytest.raises(ConfigError):
             SupervisorConfig(**bad)  # type: ignore[arg-type]
