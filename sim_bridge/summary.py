@@ -11,7 +11,8 @@ autopilot (the following is judged up to then; the crash and fly-away tests to t
 ``agl_cal_dev_p95``: the same percentile of ``|AGL / AGL at calibration - 1|`` (the issue-12
 snow target's metric: it does not forgive a calibration that read the speed wrong).
 ``confidence_median`` and ``unsure_fraction``: the estimates' confidence while following, and
-the share of frames with none (invalid) or too little to fly on.
+the share of frames with none (invalid) or too little to fly on (below the companion's
+``controller.min_confidence``, which the flight reports in ``FlightResult.min_confidence``).
 
 ``agl_rel_rms`` is the standard deviation of the height above ground divided by its mean,
 after calibration: how much the height above ground varies, whatever height omega_set
@@ -51,6 +52,7 @@ class FlightResult:
     handed_back: str | None = None  # why the companion's supervisor handed the vehicle back (the vision lost ...)
     handed_back_at_s: float = math.nan  # when (the trace's clock); the flight goes on under the autopilot
     extra: dict[str, Any] = field(default_factory=dict)
+    min_confidence: float = math.nan  # the companion's controller.min_confidence; NaN: not known (no unsure share)
 
     @property
     def frames(self) -> int:
@@ -103,7 +105,7 @@ def summarise(result: FlightResult) -> dict[str, Any]:
         "crashed": bool(result.crashed),
         **following,
         "agl_cal_dev_p95": cal_dev,
-        **_confidence(tr, after),
+        **_confidence(tr, after, result.min_confidence),
         "vision_lost": bool(vision_lost),
         "handed_back": result.handed_back,
         "handed_back_at_s": handed_at,
@@ -164,19 +166,18 @@ def one_paragraph(s: dict[str, Any]) -> str:
     )
 
 
-def _confidence(tr: dict[str, np.ndarray], after: np.ndarray) -> dict[str, float]:
+def _confidence(tr: dict[str, np.ndarray], after: np.ndarray, min_confidence: float) -> dict[str, float]:
     """The estimates' confidence while following: its median over the frames that have one, and
-    the share of frames with none at all (invalid, 0) or too little to fly on (< 0.1, the
-    controller's default min_confidence); NaN where the trace has no such column."""
+    the share of frames with none at all (invalid, 0) or too little to fly on (below the
+    companion's ``min_confidence``); NaN where the trace has no such column (and the share NaN
+    where the threshold is not known)."""
     conf = tr.get("confidence")
     if conf is None or not after.any():
         return {"confidence_median": math.nan, "unsure_fraction": math.nan}
     c = conf[after]
     known = np.isfinite(c)
-    return {
-        "confidence_median": float(np.median(c[known])) if known.any() else math.nan,
-        "unsure_fraction": float(np.mean(known & (c < 0.1))),
-    }
+    unsure = float(np.mean(known & (c < min_confidence))) if math.isfinite(min_confidence) else math.nan
+    return {"confidence_median": float(np.median(c[known])) if known.any() else math.nan, "unsure_fraction": unsure}
 
 
 BRAKING_CODE = 2  # the trace's guard column: the supervisor's Guard.BRAKING (avdm_uav.supervisor.GUARD_CODES)

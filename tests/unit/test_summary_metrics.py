@@ -14,7 +14,7 @@ from sim_bridge.summary import FlightResult, summarise
 SCENARIO = Path(__file__).resolve().parents[2] / "configs" / "scenarios" / "flat.yaml"
 
 
-def result(agl: np.ndarray, confidence: np.ndarray | None, omega_set: float) -> FlightResult:
+def result(agl: np.ndarray, confidence: np.ndarray | None, omega_set: float, min_confidence: float = 0.1) -> FlightResult:
     n = agl.size
     t = np.arange(n) * 0.005
     tr = {
@@ -24,7 +24,8 @@ def result(agl: np.ndarray, confidence: np.ndarray | None, omega_set: float) -> 
     }  # fmt: skip
     if confidence is not None:
         tr["confidence"] = confidence
-    return FlightResult(load_scenario(SCENARIO, seed=0), "avdm-cal", tr, [None] * n, False, n, 50.0, omega_set, 0.0, 1.0)
+    return FlightResult(load_scenario(SCENARIO, seed=0), "avdm-cal", tr, [None] * n, False, n, 50.0, omega_set, 0.0, 1.0,
+                        min_confidence=min_confidence)  # fmt: skip
 
 
 def test_that_the_calibration_height_metric_does_not_forgive_a_wrong_omega_set() -> None:
@@ -41,3 +42,7 @@ def test_that_the_confidence_metrics_count_unsure_and_invalid_frames() -> None:
     conf = np.concatenate([np.full(300, 0.8), np.full(50, 0.05), np.zeros(50)])
     s = summarise(result(np.full(400, 1.0), conf, math.degrees(3.0)))
     assert s["confidence_median"] == pytest.approx(0.8) and s["unsure_fraction"] == pytest.approx(0.25)
+    # the threshold is the companion's min_confidence, as the flight reports it
+    assert summarise(result(np.full(400, 1.0), conf, math.degrees(3.0), min_confidence=0.9))["unsure_fraction"] == 1.0
+    assert summarise(result(np.full(400, 1.0), conf, math.degrees(3.0), min_confidence=0.01))["unsure_fraction"] == 0.125
+    assert math.isnan(summarise(result(np.full(400, 1.0), conf, math.degrees(3.0), min_confidence=math.nan))["unsure_fraction"])
