@@ -47,11 +47,21 @@ from avdm_uav.model import certainty
 from avdm_uav.model import kernels as K
 from avdm_uav.model.avdm import AVDM, as_estimate
 from avdm_uav.model.config import AVDMConfig, DecoderConfig, DecoderKind, MultiscaleConfig
-from avdm_uav.model.decoder import Decoded, normalised_response
+from avdm_uav.model.decoder import CalibratedDecoder, Decoded, normalised_response_scale
 from avdm_uav.model.estimate import Estimate, Invalid
 from avdm_uav.model.frames import FrameClock, Timing, check_frame
 from avdm_uav.model.pooling import Pyramids, pooled_shape
-from avdm_uav.model.steady import CODE_NONFINITE, CODE_REASONS, R_CODE, R_CONTRAST, R_PERIOD, R_RESPONSE, SteadyScales
+from avdm_uav.model.steady import (
+    CODE_NONFINITE,
+    CODE_REASONS,
+    R_CODE,
+    R_CONTRAST,
+    R_PERIOD,
+    R_RESPONSE,
+    SteadyScales,
+    noise_free_response,
+    temporal_noise,
+)
 
 
 def scale_config(config: AVDMConfig, factor: int, shape: tuple[int, int], table_index: int) -> AVDMConfig:
@@ -85,17 +95,19 @@ NOISE_COHERENCE_SHAPE = (34, 64)  # the eye noise_coherence measures on (pooled 
 NOISE_COHERENCE_WINDOWS = 16  # independent windows averaged
 
 
+NOISE_STD = 0.05  # the white noise noise_alone measures with (kappa and the arms per variance do not depend on it)
+
+
 @functools.lru_cache(maxsize=8)
-def noise_coherence(config: AVDMConfig) -> float:
-    """The coherence ``kappa`` of the model at one of this decoder's scales when its input is
-    noise alone (see ``certainty.relative_coherence``): the scales' pixels are blurred
-    [1, 2, 1] along the motion axis, so neighbours share their noise and a static scene's
-    noise reads about -0.43 instead of 0, which cleared the noise gate (a static scene with
-    1 % noise read up to 49 deg/s, valid). Measured, not fitted: the model advanced over
-    seeded white noise through the same pooling (temporally independent, as sensor noise is,
-    and of any level: kappa is a ratio, and a static texture adds nothing the lamina passes),
-    the mean over ``NOISE_COHERENCE_WINDOWS`` independent windows. The same at every scale
-    (pooled noise is white again), so measured once per config."""
+def noise_alone(config: AVDMConfig) -> tuple[float, tuple[float, float, float]]:
+    """What the model at one of this decoder's scales measures when its input is white noise
+    alone: ``(kappa, per_variance)``, the coherence (see ``noise_coherence``) and, per unit
+    variance of the input's noise, the mean response of a correlator arm and the texture
+    layer's ``S_GRAD`` and ``S_GRAD_SQ`` (see ``_ScaleDecoder``).
+    Measured, not fitted: the model advanced over seeded white noise through the same pooling
+    (temporally independent, as sensor noise is), the means over ``NOISE_COHERENCE_WINDOWS``
+    independent windows. At factor 1; box pooling by ``k`` leaves the noise white with
+    ``1 / k^2`` of its variance."""
     eye = scale_config(config, 1, NOISE_COHERENCE_SHAPE, 0)
     shape = pooled_shape(NOISE_COHERENCE_SHAPE, 1)
     model = AVDM(eye, shape)  # noise_kappa 0: what is measured here is the raw coherence
@@ -104,13 +116,73 @@ def noise_coherence(config: AVDMConfig) -> float:
     window = eye.window_frames
     start = eye.warm_up_frames + window
     kappas = []
+    stats = []
     for n in range(start + NOISE_COHERENCE_WINDOWS * window):
-        frame = (0.5 + 0.05 * rng.standard_normal(NOISE_COHERENCE_SHAPE)).astype(np.float32)
+        frame = (0.5 + NOISE_STD * rng.standard_normal(NOISE_COHERENCE_SHAPE)).astype(np.float32)
         (level,) = pyramid.pool(frame, 1.0)
         model.advance(level, 1.0, True, False, Timing.NEXT, None, 0)
         if n >= start and (n - start) % window == window - 1:
-            kappas.append(certainty.coherence(model.window_aggregate()))
-    return float(np.mean(kappas))
+            o = model.window_aggregate()
+            kappas.append(certainty.coherence(o))
+            stats.append((0.5 * (o[K.S_CORR_PREF] + o[K.S_CORR_NULL]), o[K.S_GRAD], o[K.S_GRAD_SQ]))
+    arm, grad, grad_sq = (float(v) / NOISE_STD**2 for v in np.mean(stats, axis=0))
+    return float(np.mean(kappas)), (arm, grad, grad_sq)
+
+
+def noise_coherence(config: AVDMConfig) -> float:
+    """The coherence ``kappa`` of the model at one of this decoder's scales when its input is
+    noise alone (see ``certainty.relative_coherence``): the scales' pixels are blurred
+    [1, 2, 1] along the motion axis, so neighbours share their noise and a static scene's
+    noise reads about -0.43 instead of 0, which cleared the noise gate (a static scene with
+    1 % noise read up to 49 deg/s, valid). Measured by :func:`noise_alone` (of any noise
+    level: kappa is a ratio, and a static texture adds nothing the lamina passes). The same
+    at every scale (pooled noise is white again), so measured once per config."""
+    return noise_alone(config)[0]
+
+
+class NoiseMeter:
+    """The sensor noise's variance, measured from the frames themselves: the temporal second
+    difference ``d = I(t) - 2 I(t-1) + I(t-2)`` of each pixel holds ``6 sigma^2`` of
+    temporally independent noise, and of the moving texture only its change of slope over two
+    frames (``(v dt)^2 I''``: a hundredth of a pixel's worth of texture at an eighth of a
+    pixel per frame, where the noise matters). Gaussian noise: ``sigma^2 = (pi / 2) mean(|d|)^2
+    / 6``, the mean of the last ``window`` frames' values (the correlators' window). Frames
+    must be consecutive (``Timing.NEXT``); anything else starts the differences again, and so
+    does a frame with non-finite pixels. 0 until a value exists. Texture leaks in at speed
+    (a pixel a frame and more), where the texture's own response is larger by the square of
+    the speed."""
+
+    def __init__(self, shape: tuple[int, int], window: int) -> None:
+        self._prev = np.zeros((2, *shape), np.float32)
+        self._values = [0.0] * window
+        self._slot = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self._have = 0  # frames in _prev of the current run of consecutive frames
+        self._count = 0  # values measured (the mean is over min(count, window) of them)
+        self._values[:] = [0.0] * len(self._values)
+        self.variance = 0.0
+
+    def update(self, frame: np.ndarray, scale: float, timing: Timing, slow: bool = True) -> float:
+        """Take one frame (checked, as the model takes it) and return the variance estimate;
+        its value counts only if ``slow`` (the image known to move slowly enough that the
+        texture's second difference is small beside the noise's)."""
+        if timing is not Timing.NEXT:
+            self._have = 0
+        slot = self._slot
+        m = temporal_noise(frame, scale, self._prev, slot)
+        self._slot = 1 - slot
+        if not math.isfinite(m):
+            self._have = 0
+            return self.variance
+        self._have = have = min(self._have + 1, 3)
+        if have >= 3 and slow:
+            n = len(self._values)
+            self._values[self._count % n] = (0.5 * math.pi / 6.0) * m * m
+            self._count += 1
+            self.variance = math.fsum(self._values) / min(self._count, n)
+        return self.variance
 
 
 class MultiscaleAVDM:
@@ -134,11 +206,17 @@ class MultiscaleAVDM:
         self.settings = ms
         self.shape = shape if shape is not None else (config.rows, config.cols)
         self.factors = usable_factors(ms, self.shape)
-        kappa0 = noise_coherence(config)  # their inputs are blurred: see noise_coherence
+        kappa0, per_variance = noise_alone(config)  # their inputs are blurred: see noise_coherence
         self.models = [
             AVDM(scale_config(config, k, self.shape, i), pooled_shape(self.shape, k), noise_kappa=kappa0)
             for i, k in enumerate(self.factors)
         ]
+        for m in self.models:
+            if isinstance(m.decoder, CalibratedDecoder):
+                m.decoder = _ScaleDecoder(m.config, m.shape[0])
+        # the noise's response (per arm, S_GRAD, S_GRAD_SQ) at each scale per unit variance of the camera's noise
+        self._per_variance = [tuple(v / (k * k) for v in per_variance) for k in self.factors]
+        self._noise = NoiseMeter(self.shape, config.window_frames)
         self._pyramids = Pyramids(self.shape, self.factors)
         self._levels = np.log2(np.asarray(self.factors, np.float64))
         self._level_list = self._levels.tolist()
@@ -147,6 +225,7 @@ class MultiscaleAVDM:
         self._min_period_deg = [phi * k for k in self.factors]  # the coarse scales' period limits
         self._clock = FrameClock(config.frame_interval_s, config.timestamp_tolerance)
         self._frame_index = -1
+        self._last_omega = math.nan  # the last estimate (NaN: invalid), for the noise meter
         self._q = [_QDecoder(m) for m in self.models]
         self._steady = SteadyScales(
             self.models, self.factors, not self.fitted, self._levels, self._min_period_deg, self._shift_unit
@@ -154,6 +233,8 @@ class MultiscaleAVDM:
 
     def reset(self) -> None:
         self._clock.reset()
+        self._noise.reset()
+        self._last_omega = math.nan
         self._steady.release()
         for m in self.models:
             m.reset()
@@ -173,16 +254,31 @@ class MultiscaleAVDM:
         timing, reason, missed = self._clock.classify(t_s)
         if timing is Timing.IGNORE:  # every scale ignores it, state untouched
             return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
+        # the noise is measured while the last estimate says the finest scale moves at most max_shift_px a frame
+        slow = abs(self._last_omega) * self._shift_unit <= 1.0  # False for NaN (no estimate)
+        self._set_noise(self._noise.update(checked, scale, timing, slow))
         if self._steady.ready(timing):  # the common frame: every scale in one compiled call
-            return self._blend_rows(self._steady.run(checked, scale)[0].tolist(), self._steady.blend.tolist(), t_s, index)
-        pooled = self._pyramids.pool(checked, scale)
-        results = [
-            model.advance(level, 1.0, True, False, timing, reason, missed)
-            for model, level in zip(self.models, pooled, strict=True)
-        ]
-        if not self.fitted:
-            results = [q.by_q(r) for q, r in zip(self._q, results, strict=True)]
-        return self._blend(results, t_s, index)
+            est = self._blend_rows(self._steady.run(checked, scale)[0].tolist(), self._steady.blend.tolist(), t_s, index)
+        else:
+            pooled = self._pyramids.pool(checked, scale)
+            results = [
+                model.advance(level, 1.0, True, False, timing, reason, missed)
+                for model, level in zip(self.models, pooled, strict=True)
+            ]
+            if not self.fitted:
+                results = [q.by_q(r) for q, r in zip(self._q, results, strict=True)]
+            est = self._blend(results, t_s, index)
+        self._last_omega = est.omega_deg_s if est.valid else math.nan
+        return est
+
+    def _set_noise(self, variance: float) -> None:
+        """Each scale's noise response for this frame (``_ScaleDecoder.noise``), for both paths."""
+        noise = [(a * variance, g * variance, g2 * variance) for a, g, g2 in self._per_variance]
+        for m, q, n in zip(self.models, self._q, noise, strict=True):
+            if isinstance(m.decoder, _ScaleDecoder):
+                m.decoder.noise = n
+            q.noise = n
+        self._steady.set_noise(noise)
 
     def blend(self, estimates: list[Estimate]) -> Estimate:
         """The per-frame choice of scales (see the module docstring), from each scale's Estimate."""
@@ -297,16 +393,48 @@ class _QDecoder:
         self.model = model
         self.config = model.config
         self.deadband = model.config.decoder.direction_deadband
+        self.q_scale = normalised_response_scale(model.config)
+        self.noise = (0.0, 0.0, 0.0)  # see _ScaleDecoder
 
     def by_q(self, result: Result) -> Result:
         why, _, decoded, conf = result
         if why is not None or decoded is None:
             return result
         out = self.model._out  # the window aggregate, read in place
-        q, _ = normalised_response(self.config, out)
+        pref, null = float(out[K.S_CORR_PREF]), float(out[K.S_CORR_NULL])
+        arm, noise_grad, noise_grad_sq = self.noise
+        r = noise_free_response(pref, null, self.config.alpha, arm)
+        grad = float(out[K.S_GRAD]) - noise_grad
+        ok = r > 0.0 and grad > 0.0 and float(out[K.S_GRAD_SQ]) - noise_grad_sq > 0.0
+        q = self.q_scale * math.sqrt(r / grad) if ok else math.nan
         if not math.isfinite(q):
             d = decoded
             return Invalid.NON_POSITIVE_RESPONSE, math.nan, Decoded(math.nan, None, d.contrast, d.period_deg, math.nan), 0.0
-        pref, null = float(out[K.S_CORR_PREF]), float(out[K.S_CORR_NULL])
         sign = -1.0 if (pref - null) / (pref + null) < -self.deadband else 1.0
         return None, sign * q, decoded, conf
+
+
+class _ScaleDecoder(CalibratedDecoder):
+    """The calibrated decoder of one scale, on the window's statistics less what the camera's
+    noise alone puts in them: ``noise`` = (per correlator arm, in ``S_GRAD``, in ``S_GRAD_SQ``),
+    set every frame by the multiscale decoder from the measured noise (``NoiseMeter``) and
+    what white noise gives the scale (``noise_alone``). Rectified products of independent
+    noise are positive, so noise adds to each arm and to the texture's gradient energy; at
+    slow speed the arms' share is larger than the texture's response (1 % noise made 1/f
+    ground read +29 to +40 % at 50 deg/s). The direction index, the gate and the confidence
+    still read the statistics as they are. With ``noise`` 0 it is ``CalibratedDecoder``."""
+
+    noise = (0.0, 0.0, 0.0)
+
+    def _response(self, pref: float, null: float) -> float:
+        return float(noise_free_response(pref, null, self.alpha, self.noise[0]))
+
+    def _omega(self, o: list[float], contrast: float, period: float, response: float) -> tuple[float, Invalid | None]:
+        grad, grad_sq = o[K.S_GRAD] - self.noise[1], o[K.S_GRAD_SQ] - self.noise[2]
+        if not (grad > 0.0 and grad_sq > 0.0):
+            return math.nan, Invalid.NO_BOUNDARIES
+        q = self.q_scale * math.sqrt(response / grad)
+        omega = self.table.omega(period, q, grad / grad_sq)
+        pref, null = o[K.S_CORR_PREF], o[K.S_CORR_NULL]
+        direction_index = (pref - null) / (pref + null)
+        return (-omega if direction_index < -self.deadband else omega), None

@@ -47,7 +47,9 @@ N_AT = 11
 # ``floats[s, :]``: the scale's decoder and gate parameters.
 F_KIND, F_BY_Q, F_ROWS, F_PITCH, F_ALPHA, F_MIN_CONTRAST, F_A, F_B, F_Q_SCALE, F_DEADBAND, F_MIN_SEP = range(11)
 F_FLOOR, F_NOISE_KAPPA = 11, 12
-N_FLOATS = 13
+F_NOISE_ARM = 13  # the sensor noise's own response in each correlator arm this frame (multiscale.NoiseMeter)
+F_NOISE_GRAD, F_NOISE_GRAD_SQ = 14, 15  # ... and in the texture's S_GRAD and S_GRAD_SQ
+N_FLOATS = 16
 # ``results[s, :]``: what the scale gave.
 R_CODE, R_OMEGA, R_CONF, R_CONTRAST, R_PERIOD, R_RESPONSE, R_RING_OMEGA = range(7)
 N_RESULTS = 7
@@ -70,6 +72,46 @@ CODE_NOT_RUN = 102
 
 
 @nb.njit(cache=True, nogil=True)
+def noise_free_response(pref, null, alpha, noise_arm):  # pragma: no cover - compiled
+    """The calibrated response (the stronger arm minus alpha times the weaker) of the arms
+    less ``noise_arm``, the response sensor noise alone gives each arm (rectified products
+    of independent noise are positive: see ``multiscale._ScaleDecoder``), floored at 0. With
+    ``noise_arm`` 0 it is ``max(pref, null) - alpha min(pref, null)`` bit for bit. Compiled;
+    the Python decoders call it too (one definition)."""
+    a = pref - noise_arm
+    b = null - noise_arm
+    a = a if a > 0.0 else 0.0
+    b = b if b > 0.0 else 0.0
+    strong = b if b > a else a  # Python's max / min: the first argument unless the second is larger / smaller
+    weak = b if b < a else a
+    return strong - alpha * weak
+
+
+@nb.njit(cache=True, nogil=True)
+def temporal_noise(frame, scale, prev, slot):  # pragma: no cover - compiled
+    """Mean ``|I(t) - 2 I(t-1) + I(t-2)|`` over the frame (intensities ``frame * scale``), with
+    ``I(t-1)`` in ``prev[1 - slot]`` and ``I(t-2)`` in ``prev[slot]``, which then takes ``I(t)``
+    (float32). NaN if a pixel is not finite. See ``multiscale.NoiseMeter``."""
+    h, w = frame.shape
+    sc = np.float32(scale)
+    two = np.float32(2.0)
+    older = prev[slot]
+    last = prev[1 - slot]
+    acc = 0.0
+    for i in range(h):
+        src = frame[i]
+        o = older[i]
+        b = last[i]
+        row = np.float32(0.0)
+        for j in range(w):
+            x = np.float32(src[j]) * sc
+            row += abs(x - two * b[j] + o[j])
+            o[j] = x
+        acc += row
+    return acc / (h * w)
+
+
+@nb.njit(cache=True, nogil=True)
 def decode(o, p, log_periods, log_w, tab):  # pragma: no cover - compiled
     """``Decoder.decode`` of the window aggregate ``o`` with the parameters ``p`` (``F_*``):
     ``(code, omega_deg_s, contrast, period_deg, response)``."""
@@ -83,10 +125,8 @@ def decode(o, p, log_periods, log_w, tab):  # pragma: no cover - compiled
     null = o[K.S_CORR_NULL]
     alpha = p[F_ALPHA]
     calibrated = p[F_KIND] == KIND_CALIBRATED
-    if calibrated:  # Python's max / min: the first argument unless the second is larger / smaller
-        strong = null if null > pref else pref
-        weak = null if null < pref else pref
-        response = strong - alpha * weak
+    if calibrated:  # multiscale.noise_free_response
+        response = noise_free_response(pref, null, alpha, p[F_NOISE_ARM])
     else:
         response = pref - alpha * null
     if contrast != contrast:  # decoder.contrast_gate
@@ -100,8 +140,8 @@ def decode(o, p, log_periods, log_w, tab):  # pragma: no cover - compiled
     if not calibrated:  # decoder.paper_omega
         omega = p[F_A] * period ** p[F_B] * (1.0 + contrast) / (2.0 * contrast) * math.sqrt(response)
         return CODE_VALID, omega, contrast, period, response
-    grad = o[K.S_GRAD]
-    grad_sq = o[K.S_GRAD_SQ]
+    grad = o[K.S_GRAD] - p[F_NOISE_GRAD]  # the texture's, less the noise's (multiscale._ScaleDecoder)
+    grad_sq = o[K.S_GRAD_SQ] - p[F_NOISE_GRAD_SQ]
     if not (grad > 0.0 and grad_sq > 0.0):
         return _NO_BOUNDARIES, math.nan, contrast, period, response
     q = p[F_Q_SCALE] * math.sqrt(response / grad)
@@ -146,11 +186,9 @@ def _scale(
     elif p[F_BY_Q] != 0.0:  # _QDecoder.by_q
         pref = out[K.S_CORR_PREF]
         null = out[K.S_CORR_NULL]
-        strong = null if null > pref else pref
-        weak = null if null < pref else pref
-        r = strong - p[F_ALPHA] * weak
-        grad = out[K.S_GRAD]
-        if r > 0.0 and grad > 0.0 and out[K.S_GRAD_SQ] > 0.0:
+        r = noise_free_response(pref, null, p[F_ALPHA], p[F_NOISE_ARM])
+        grad = out[K.S_GRAD] - p[F_NOISE_GRAD]
+        if r > 0.0 and grad > 0.0 and out[K.S_GRAD_SQ] - p[F_NOISE_GRAD_SQ] > 0.0:
             q = p[F_Q_SCALE] * math.sqrt(r / grad)
         else:
             q = math.nan
@@ -333,7 +371,7 @@ def drop_stale_cache() -> bool:
     frame); True if it was."""
     if _compiled_against() == _SOURCES_DIGEST:
         return False
-    for f in (decode, _scale, choose, steady_frame, _compiled_against):
+    for f in (noise_free_response, temporal_noise, decode, _scale, choose, steady_frame, _compiled_against):
         f._cache.flush()  # type: ignore[union-attr]  # numba: the dispatcher's on-disk cache
     return True
 
@@ -411,6 +449,11 @@ class SteadyScales:
             p[F_B] = d.config.decoder.b
             p[F_Q_SCALE] = normalised_response_scale(m.config)
             p[F_MIN_SEP] = BlendedTable.MIN_SEPARATION
+
+    def set_noise(self, noise: list[tuple[float, float, float]]) -> None:
+        """Each scale's noise response (per arm, in S_GRAD, in S_GRAD_SQ) for the next frames
+        (``multiscale.MultiscaleAVDM._set_noise``)."""
+        self._floats[:, F_NOISE_ARM : F_NOISE_GRAD_SQ + 1] = noise
 
     def ready(self, timing: Timing) -> bool:
         """Whether a frame of this timing is steady at every scale (if not, the state is

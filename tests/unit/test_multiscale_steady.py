@@ -1,7 +1,8 @@
 """The multiscale decoder's compiled steady path (``avdm_uav/model/steady.py``) gives the same
 bits as the Python path it replaces (``AVDM.advance`` per scale, ``Decoder.decode``,
 ``_QDecoder.by_q``, ``MultiscaleAVDM._blend``), frame by frame, on streams that exercise every
-branch: moving textures and gratings both ways, a static noisy scene (the noise gate), a
+branch: moving textures and gratings both ways, a static noisy scene (the noise gate), slow
+motion with noise (the noise taken out of the statistics), a
 uniform frame, a frame whose NaN only the finest scale sees, gaps, a reset, fitted and unfitted;
 and the blend's choice alone (``steady.choose`` against ``MultiscaleAVDM._choose``) on drawn
 rows that reach every branch of it (confidences of 0, 1, NaN and out of range, scales invalid
@@ -38,6 +39,10 @@ def _streams() -> dict[str, np.ndarray]:
         "square-reverse-f32": grating_frames(Grating(19.0, 500.0, 0.7, Waveform.SQUARE, -1), eye, N).astype(np.float32),
         "sine-slow-f64": grating_frames(Grating(45.0, 40.0, 0.5, Waveform.SINE), eye, N),
         "static-noise-f32": np.clip(static, 0.0, 1.0).astype(np.float32),
+        # slow, with 2 % noise: the noise taken out of the statistics (multiscale.NoiseMeter, _ScaleDecoder)
+        "pink-slow-noisy-u8": _u8(
+            texture_frames(Texture(TextureKind.PINK, 50.0, seed=3), eye, N) + 0.02 * rng.standard_normal((N, 66, 61))
+        ),
     }
     uniform = frames["pink-u8"].copy()
     uniform[60:70] = 128  # ten uniform frames: low contrast at every scale
@@ -98,6 +103,10 @@ def test_that_the_steady_path_gives_the_same_bits_as_the_python_path(fitted: boo
         assert name != "static-noise-f32" or "no-motion-above-noise" in reasons
         assert name != "pink-uniform-u8" or "low-contrast" in reasons
     assert runs > 150  # the steady path did run (about 35 frames a stream)
+    noisy = MultiscaleAVDM(config, (66, 61))
+    for frame in _streams()["pink-slow-noisy-u8"][:40]:
+        noisy.step(frame)
+    assert noisy._noise.variance > 2e-4  # the noise correction was exercised (about 2 % noise)
 
 
 def test_that_float_frames_out_of_range_with_a_nan_raise_on_the_steady_path_too() -> None:
