@@ -152,6 +152,8 @@ class NoiseMeter:
     (a pixel a frame and more), where the texture's own response is larger by the square of
     the speed."""
 
+    ROW_STEP = 3  # every third row: white noise needs no more pixels (a 30 x 60 frame: 600, 3 % in sigma)
+
     def __init__(self, shape: tuple[int, int], window: int) -> None:
         self._prev = np.zeros((2, *shape), np.float32)
         self._values = [0.0] * window
@@ -171,7 +173,7 @@ class NoiseMeter:
         if timing is not Timing.NEXT:
             self._have = 0
         slot = self._slot
-        m = temporal_noise(frame, scale, self._prev, slot)
+        m = temporal_noise(frame, scale, self._prev, slot, self.ROW_STEP)
         self._slot = 1 - slot
         if not math.isfinite(m):
             self._have = 0
@@ -215,7 +217,8 @@ class MultiscaleAVDM:
             if isinstance(m.decoder, CalibratedDecoder):
                 m.decoder = _ScaleDecoder(m.config, m.shape[0])
         # the noise's response (per arm, S_GRAD, S_GRAD_SQ) at each scale per unit variance of the camera's noise
-        self._per_variance = [tuple(v / (k * k) for v in per_variance) for k in self.factors]
+        arm, grad, grad_sq = per_variance
+        self._per_variance = [(arm / (k * k), grad / (k * k), grad_sq / (k * k)) for k in self.factors]
         self._noise = NoiseMeter(self.shape, config.window_frames)
         self._pyramids = Pyramids(self.shape, self.factors)
         self._levels = np.log2(np.asarray(self.factors, np.float64))
@@ -230,6 +233,8 @@ class MultiscaleAVDM:
         self._steady = SteadyScales(
             self.models, self.factors, not self.fitted, self._levels, self._min_period_deg, self._shift_unit
         )  # fmt: skip
+        self._steady.set_noise(self._per_variance)
+        self._steady_variance = 0.0  # the variance the steady call's parameters hold
 
     def reset(self) -> None:
         self._clock.reset()
@@ -256,10 +261,12 @@ class MultiscaleAVDM:
             return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
         # the noise is measured while the last estimate says the finest scale moves at most max_shift_px a frame
         slow = abs(self._last_omega) * self._shift_unit <= 1.0  # False for NaN (no estimate)
-        self._set_noise(self._noise.update(checked, scale, timing, slow))
+        variance = self._noise.update(checked, scale, timing, slow)
         if self._steady.ready(timing):  # the common frame: every scale in one compiled call
+            self._set_noise(variance, True)
             est = self._blend_rows(self._steady.run(checked, scale)[0].tolist(), self._steady.blend.tolist(), t_s, index)
         else:
+            self._set_noise(variance, False)
             pooled = self._pyramids.pool(checked, scale)
             results = [
                 model.advance(level, 1.0, True, False, timing, reason, missed)
@@ -271,14 +278,19 @@ class MultiscaleAVDM:
         self._last_omega = est.omega_deg_s if est.valid else math.nan
         return est
 
-    def _set_noise(self, variance: float) -> None:
-        """Each scale's noise response for this frame (``_ScaleDecoder.noise``), for both paths."""
-        noise = [(a * variance, g * variance, g2 * variance) for a, g, g2 in self._per_variance]
-        for m, q, n in zip(self.models, self._q, noise, strict=True):
+    def _set_noise(self, variance: float, steady: bool) -> None:
+        """Each scale's noise response for this frame (``_ScaleDecoder.noise``): in the steady
+        call's parameters, or in the Python decoders' (``steady`` False)."""
+        if steady:
+            if variance != self._steady_variance:
+                self._steady.set_noise_variance(variance)
+                self._steady_variance = variance
+            return
+        for m, q, (a, g, g2) in zip(self.models, self._q, self._per_variance, strict=True):
+            n = (a * variance, g * variance, g2 * variance)
             if isinstance(m.decoder, _ScaleDecoder):
                 m.decoder.noise = n
             q.noise = n
-        self._steady.set_noise(noise)
 
     def blend(self, estimates: list[Estimate]) -> Estimate:
         """The per-frame choice of scales (see the module docstring), from each scale's Estimate."""

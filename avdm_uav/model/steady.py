@@ -47,9 +47,10 @@ N_AT = 11
 # ``floats[s, :]``: the scale's decoder and gate parameters.
 F_KIND, F_BY_Q, F_ROWS, F_PITCH, F_ALPHA, F_MIN_CONTRAST, F_A, F_B, F_Q_SCALE, F_DEADBAND, F_MIN_SEP = range(11)
 F_FLOOR, F_NOISE_KAPPA = 11, 12
-F_NOISE_ARM = 13  # the sensor noise's own response in each correlator arm this frame (multiscale.NoiseMeter)
+F_NOISE_ARM = 13  # per unit variance of the camera's noise: its response in each correlator arm (multiscale.noise_alone)
 F_NOISE_GRAD, F_NOISE_GRAD_SQ = 14, 15  # ... and in the texture's S_GRAD and S_GRAD_SQ
-N_FLOATS = 16
+F_NOISE_VAR = 16  # the camera's noise variance this frame (multiscale.NoiseMeter)
+N_FLOATS = 17
 # ``results[s, :]``: what the scale gave.
 R_CODE, R_OMEGA, R_CONF, R_CONTRAST, R_PERIOD, R_RESPONSE, R_RING_OMEGA = range(7)
 N_RESULTS = 7
@@ -88,27 +89,28 @@ def noise_free_response(pref, null, alpha, noise_arm):  # pragma: no cover - com
 
 
 @nb.njit(cache=True, nogil=True)
-def temporal_noise(frame, scale, prev, slot):  # pragma: no cover - compiled
-    """Mean ``|I(t) - 2 I(t-1) + I(t-2)|`` over the frame (intensities ``frame * scale``), with
-    ``I(t-1)`` in ``prev[1 - slot]`` and ``I(t-2)`` in ``prev[slot]``, which then takes ``I(t)``
-    (float32). NaN if a pixel is not finite. See ``multiscale.NoiseMeter``."""
+def temporal_noise(frame, scale, prev, slot, row_step):  # pragma: no cover - compiled
+    """Mean ``|I(t) - 2 I(t-1) + I(t-2)|`` over every ``row_step``-th row of the frame
+    (intensities ``frame * scale``), with ``I(t-1)`` in ``prev[1 - slot]`` and ``I(t-2)`` in
+    ``prev[slot]``, which then takes ``I(t)`` (float32, those rows). NaN if a pixel is not
+    finite. See ``multiscale.NoiseMeter``."""
     h, w = frame.shape
     sc = np.float32(scale)
     two = np.float32(2.0)
-    older = prev[slot]
-    last = prev[1 - slot]
-    acc = 0.0
-    for i in range(h):
+    total = 0.0
+    n = 0
+    for i in range(0, h, row_step):
         src = frame[i]
-        o = older[i]
-        b = last[i]
+        o = prev[slot, i]
+        b = prev[1 - slot, i]
         row = np.float32(0.0)
         for j in range(w):
             x = np.float32(src[j]) * sc
             row += abs(x - two * b[j] + o[j])
             o[j] = x
-        acc += row
-    return acc / (h * w)
+        total += row
+        n += w
+    return total / n
 
 
 @nb.njit(cache=True, nogil=True)
@@ -125,8 +127,9 @@ def decode(o, p, log_periods, log_w, tab):  # pragma: no cover - compiled
     null = o[K.S_CORR_NULL]
     alpha = p[F_ALPHA]
     calibrated = p[F_KIND] == KIND_CALIBRATED
-    if calibrated:  # multiscale.noise_free_response
-        response = noise_free_response(pref, null, alpha, p[F_NOISE_ARM])
+    var = p[F_NOISE_VAR]
+    if calibrated:  # multiscale._ScaleDecoder
+        response = noise_free_response(pref, null, alpha, p[F_NOISE_ARM] * var)
     else:
         response = pref - alpha * null
     if contrast != contrast:  # decoder.contrast_gate
@@ -140,8 +143,8 @@ def decode(o, p, log_periods, log_w, tab):  # pragma: no cover - compiled
     if not calibrated:  # decoder.paper_omega
         omega = p[F_A] * period ** p[F_B] * (1.0 + contrast) / (2.0 * contrast) * math.sqrt(response)
         return CODE_VALID, omega, contrast, period, response
-    grad = o[K.S_GRAD] - p[F_NOISE_GRAD]  # the texture's, less the noise's (multiscale._ScaleDecoder)
-    grad_sq = o[K.S_GRAD_SQ] - p[F_NOISE_GRAD_SQ]
+    grad = o[K.S_GRAD] - p[F_NOISE_GRAD] * var  # the texture's, less the noise's (multiscale._ScaleDecoder)
+    grad_sq = o[K.S_GRAD_SQ] - p[F_NOISE_GRAD_SQ] * var
     if not (grad > 0.0 and grad_sq > 0.0):
         return _NO_BOUNDARIES, math.nan, contrast, period, response
     q = p[F_Q_SCALE] * math.sqrt(response / grad)
@@ -186,9 +189,10 @@ def _scale(
     elif p[F_BY_Q] != 0.0:  # _QDecoder.by_q
         pref = out[K.S_CORR_PREF]
         null = out[K.S_CORR_NULL]
-        r = noise_free_response(pref, null, p[F_ALPHA], p[F_NOISE_ARM])
-        grad = out[K.S_GRAD] - p[F_NOISE_GRAD]
-        if r > 0.0 and grad > 0.0 and out[K.S_GRAD_SQ] - p[F_NOISE_GRAD_SQ] > 0.0:
+        var = p[F_NOISE_VAR]
+        r = noise_free_response(pref, null, p[F_ALPHA], p[F_NOISE_ARM] * var)
+        grad = out[K.S_GRAD] - p[F_NOISE_GRAD] * var
+        if r > 0.0 and grad > 0.0 and out[K.S_GRAD_SQ] - p[F_NOISE_GRAD_SQ] * var > 0.0:
             q = p[F_Q_SCALE] * math.sqrt(r / grad)
         else:
             q = math.nan
@@ -450,10 +454,14 @@ class SteadyScales:
             p[F_Q_SCALE] = normalised_response_scale(m.config)
             p[F_MIN_SEP] = BlendedTable.MIN_SEPARATION
 
-    def set_noise(self, noise: list[tuple[float, float, float]]) -> None:
-        """Each scale's noise response (per arm, in S_GRAD, in S_GRAD_SQ) for the next frames
-        (``multiscale.MultiscaleAVDM._set_noise``)."""
-        self._floats[:, F_NOISE_ARM : F_NOISE_GRAD_SQ + 1] = noise
+    def set_noise(self, per_variance: list[tuple[float, float, float]]) -> None:
+        """Each scale's noise response per unit variance (per arm, in S_GRAD, in S_GRAD_SQ;
+        ``multiscale.noise_alone``), once."""
+        self._floats[:, F_NOISE_ARM : F_NOISE_GRAD_SQ + 1] = per_variance
+
+    def set_noise_variance(self, variance: float) -> None:
+        """The camera's noise variance for the next frames (``multiscale.NoiseMeter``)."""
+        self._floats[:, F_NOISE_VAR] = variance
 
     def ready(self, timing: Timing) -> bool:
         """Whether a frame of this timing is steady at every scale (if not, the state is

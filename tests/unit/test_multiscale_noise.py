@@ -91,6 +91,7 @@ def _decoded(config: AVDMConfig, frames: np.ndarray, corrected: bool = True) -> 
     det = get_detector("avdm-ms", config, None, SHAPE)
     if not corrected:  # the statistics as they are: what the decoder read before it took the noise out
         det._per_variance = [(0.0, 0.0, 0.0)] * len(det._per_variance)
+        det._steady.set_noise(det._per_variance)
     values = [e.omega_deg_s for i, f in enumerate(frames) if (e := det.step(f, i / 200.0)).valid and i >= 30]
     return float(np.mean(values)) if values else math.nan
 
