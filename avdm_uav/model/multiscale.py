@@ -140,22 +140,30 @@ def noise_coherence(config: AVDMConfig) -> float:
     return noise_alone(config)[0]
 
 
+MEDIAN_ABS_NORMAL = 0.6744897501960817  # the median of |x| for a standard normal x
+
+
 class NoiseMeter:
     """The sensor noise's variance, measured from the frames themselves: the temporal second
     difference ``d = I(t) - 2 I(t-1) + I(t-2)`` of each pixel holds ``6 sigma^2`` of
-    temporally independent noise, and of the moving texture only its change of slope over two
-    frames (``(v dt)^2 I''``: a hundredth of a pixel's worth of texture at an eighth of a
-    pixel per frame, where the noise matters). Gaussian noise: ``sigma^2 = (pi / 2) mean(|d|)^2
-    / 6``, the mean of the last ``window`` frames' values (the correlators' window). Frames
-    must be consecutive (``Timing.NEXT``); anything else starts the differences again, and so
-    does a frame with non-finite pixels. 0 until a value exists. Texture leaks in at speed
-    (a pixel a frame and more), where the texture's own response is larger by the square of
-    the speed."""
+    temporally independent noise, and of a smoothly moving texture only its change of slope
+    over two frames (``(v dt)^2 I''``: a hundredth of a pixel's worth of texture at an eighth of
+    a pixel per frame, where the noise matters). Sharp edges (square waves, point-sampled
+    pixels) change ``d`` a lot, but only at the few pixels an edge crosses, so the estimate is
+    the median: ``sigma^2 = (median |d| / 0.674)^2 / 6`` for Gaussian noise (a mean of
+    ``|d|`` read noise-free point-sampled gratings as noisy), the mean of the last ``window``
+    frames' values (the correlators' window). Only frames that follow their predecessor
+    (``Timing.NEXT``) and on which the caller's ``slow`` holds count; anything else starts the
+    differences again, and so does a frame with non-finite pixels. 0 until a value exists."""
 
-    ROW_STEP = 3  # every third row: white noise needs no more pixels (a 30 x 60 frame: 600, 3 % in sigma)
+    SAMPLES = 600  # pixels measured (every row, columns spread over the frame)
+    EVERY = 5  # frames: one measurement in this many that qualify (a median costs a few microseconds)
 
     def __init__(self, shape: tuple[int, int], window: int) -> None:
+        rows, cols = shape
+        self.col_step = max(1, cols // max(1, -(-self.SAMPLES // rows)))  # a 30 x 60 frame: every third column
         self._prev = np.zeros((2, *shape), np.float32)
+        self._scratch = np.zeros(rows * -(-cols // self.col_step), np.float32)
         self._values = [0.0] * window
         self._slot = 0
         self.reset()
@@ -163,6 +171,7 @@ class NoiseMeter:
     def reset(self) -> None:
         self._have = 0  # frames in _prev of the current run of consecutive frames
         self._count = 0  # values measured (the mean is over min(count, window) of them)
+        self._since = 0  # frames that qualified (one in EVERY is measured, the first at once)
         self._values[:] = [0.0] * len(self._values)
         self.variance = 0.0
 
@@ -173,15 +182,19 @@ class NoiseMeter:
         if timing is not Timing.NEXT:
             self._have = 0
         slot = self._slot
-        m = temporal_noise(frame, scale, self._prev, slot, self.ROW_STEP)
+        have = min(self._have + 1, 3)
+        measure = have >= 3 and slow and self._since % self.EVERY == 0
+        m = temporal_noise(frame, scale, self._prev, slot, self.col_step, self._scratch, measure)
         self._slot = 1 - slot
         if not math.isfinite(m):
             self._have = 0
             return self.variance
-        self._have = have = min(self._have + 1, 3)
+        self._have = have
         if have >= 3 and slow:
+            self._since += 1
+        if measure:
             n = len(self._values)
-            self._values[self._count % n] = (0.5 * math.pi / 6.0) * m * m
+            self._values[self._count % n] = (m / MEDIAN_ABS_NORMAL) ** 2 / 6.0
             self._count += 1
             self.variance = math.fsum(self._values) / min(self._count, n)
         return self.variance

@@ -89,28 +89,86 @@ def noise_free_response(pref, null, alpha, noise_arm):  # pragma: no cover - com
 
 
 @nb.njit(cache=True, nogil=True)
-def temporal_noise(frame, scale, prev, slot, row_step):  # pragma: no cover - compiled
-    """Mean ``|I(t) - 2 I(t-1) + I(t-2)|`` over every ``row_step``-th row of the frame
-    (intensities ``frame * scale``), with ``I(t-1)`` in ``prev[1 - slot]`` and ``I(t-2)`` in
-    ``prev[slot]``, which then takes ``I(t)`` (float32, those rows). NaN if a pixel is not
-    finite. See ``multiscale.NoiseMeter``."""
+def temporal_noise(frame, scale, prev, slot, col_step, scratch, measure):  # pragma: no cover - compiled
+    """The median of ``|I(t) - 2 I(t-1) + I(t-2)|`` over every ``col_step``-th column of every
+    row of the frame (intensities ``frame * scale``) if ``measure`` (else -1, not measured),
+    with ``I(t-1)`` in ``prev[1 - slot]`` and ``I(t-2)`` in ``prev[slot]``, which then takes
+    ``I(t)`` (float32, those pixels); ``scratch`` holds the values (float32, at least one per
+    pixel measured). Columns, not rows, are skipped: the image moves along the rows, and rows
+    a grating's period apart would change together. NaN if a pixel is not finite. See
+    ``multiscale.NoiseMeter``."""
     h, w = frame.shape
     sc = np.float32(scale)
     two = np.float32(2.0)
-    total = 0.0
     n = 0
-    for i in range(0, h, row_step):
+    finite = True
+    for i in range(h):
         src = frame[i]
         o = prev[slot, i]
-        b = prev[1 - slot, i]
-        row = np.float32(0.0)
-        for j in range(w):
-            x = np.float32(src[j]) * sc
-            row += abs(x - two * b[j] + o[j])
-            o[j] = x
-        total += row
-        n += w
-    return total / n
+        if measure:
+            b = prev[1 - slot, i]
+            for j in range(0, w, col_step):
+                x = np.float32(src[j]) * sc
+                scratch[n] = abs(x - two * b[j] + o[j])
+                o[j] = x
+                n += 1
+        else:
+            for j in range(0, w, col_step):
+                x = np.float32(src[j]) * sc
+                finite = finite and np.isfinite(x)
+                o[j] = x
+    if not measure:
+        return -1.0 if finite else math.nan
+    values = scratch[:n]
+    for j in range(n):
+        if not np.isfinite(values[j]):
+            return math.nan
+    return _median(values)
+
+
+@nb.njit(cache=True, nogil=True)
+def _median(a):  # pragma: no cover - compiled
+    """The median of ``a`` (finite float32, reordered in place): the mean of the two middle
+    values for an even count; Hoare's selection, deterministic (middle pivot)."""
+    n = a.size
+    hi_k = n // 2
+    upper = _select(a, hi_k)
+    if n % 2:
+        return np.float64(upper)
+    lower = a[0]  # the largest of a[:hi_k], which _select left at or below a[hi_k]
+    for j in range(1, hi_k):
+        if a[j] > lower:
+            lower = a[j]
+    return 0.5 * (np.float64(lower) + np.float64(upper))
+
+
+@nb.njit(cache=True, nogil=True)
+def _select(a, k):  # pragma: no cover - compiled
+    """The k-th smallest value of ``a``, which is reordered so that a[:k] <= a[k] <= a[k+1:]."""
+    lo = 0
+    hi = a.size - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i = lo
+        j = hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                t = a[i]
+                a[i] = a[j]
+                a[j] = t
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return a[k]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -375,7 +433,7 @@ def drop_stale_cache() -> bool:
     frame); True if it was."""
     if _compiled_against() == _SOURCES_DIGEST:
         return False
-    for f in (noise_free_response, temporal_noise, decode, _scale, choose, steady_frame, _compiled_against):
+    for f in (noise_free_response, temporal_noise, _median, _select, decode, _scale, choose, steady_frame, _compiled_against):
         f._cache.flush()  # type: ignore[union-attr]  # numba: the dispatcher's on-disk cache
     return True
 

@@ -49,6 +49,7 @@ def test_that_the_noise_meter_measures_the_noise_and_not_a_slowly_moving_texture
 def test_that_a_gap_restarts_the_differences_and_a_reset_forgets_the_noise() -> None:
     frames = _noisy(np.full((8, *SHAPE), 0.5, np.float32), 0.02, seed=5)
     meter = NoiseMeter(SHAPE, 10)
+    meter.EVERY = 1  # every frame that qualifies measured (one in EVERY otherwise: the next test)
     for i in range(4):
         v = meter.update(frames[i], 1.0, Timing.NEXT)
     assert v > 0.0
@@ -61,6 +62,15 @@ def test_that_a_gap_restarts_the_differences_and_a_reset_forgets_the_noise() -> 
     assert meter.update(nan_frame, 1.0, Timing.NEXT) == held
     meter.reset()
     assert meter.variance == 0.0
+
+
+def test_that_one_qualifying_frame_in_every_few_is_measured_and_only_slow_ones_qualify() -> None:
+    frames = _noisy(np.full((40, *SHAPE), 0.5, np.float32), 0.01, seed=9)
+    meter = NoiseMeter(SHAPE, 10)
+    values = [meter.update(f, 1.0, Timing.NEXT, slow=i < 30) for i, f in enumerate(frames)]
+    changed = [i for i in range(1, len(values)) if values[i] != values[i - 1]]
+    assert changed == list(range(2, 30, meter.EVERY))  # the first once two frames precede it
+    assert values[-1] == pytest.approx(1e-4, rel=0.1)
 
 
 def test_that_the_noise_free_response_is_the_calibrated_one_without_noise_and_never_negative() -> None:
