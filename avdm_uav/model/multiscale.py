@@ -24,6 +24,13 @@ Per frame, from the scales' estimates (finest first):
    that aliases in the coarse scale's pooled pixels);
 3. omega blended linearly between the two scales bracketing ``L`` (only valid ones).
 
+Each scale decodes its window statistics less what the camera's noise puts in them
+(:class:`_ScaleDecoder`): rectified products of independent noise are positive, so noise adds
+to both correlator arms and to the texture's gradient energy, which at slow speed over faint
+ground read fast (1/f ground, 1 % noise, 50 deg/s: +29 to +40 %). What white noise gives a scale
+per unit variance is measured once (:func:`noise_alone`), the camera's noise variance from the
+frames (:class:`NoiseMeter`).
+
 The estimate is invalid when no scale is valid (with the finest scale's reason). Its
 ``contrast``, ``period_deg`` and ``response`` are the finest scale's; its confidence is the
 blend's (where the scales give one).

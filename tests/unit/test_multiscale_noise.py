@@ -114,7 +114,7 @@ def test_that_noise_no_longer_makes_slow_motion_over_faint_texture_read_fast(
     the statistics as they are read +19 % at 50 deg/s against the noise-free frames; less
     the noise, within 12 % (the rest is the rectification's: where the texture's response
     is larger than the noise's, noise adds less than it does alone, so this over-corrects
-    dense faint textures, -10 % here), and within 6 % at 200 deg/s."""
+    dense faint textures, -8 % here), and within 6 % at 200 deg/s."""
     clean = _low_contrast(noise_texture_frames(omega_deg_s, 80, SHAPE, seed=7), 0.3)
     noisy = _noisy(clean, 0.01, seed=8)
     without = _decoded(config, clean)
