@@ -141,8 +141,12 @@ class CalibratedDecoder(Decoder):
         """The stronger arm minus alpha times the weaker: the same for either direction."""
         return max(pref, null) - self.alpha * min(pref, null)
 
+    def _gradients(self, o: list[float]) -> tuple[float, float]:
+        """The window's gradient energies (``S_GRAD``, ``S_GRAD_SQ``) the table reads."""
+        return o[K.S_GRAD], o[K.S_GRAD_SQ]
+
     def _omega(self, o: list[float], contrast: float, period: float, response: float) -> tuple[float, Invalid | None]:
-        grad, grad_sq = o[K.S_GRAD], o[K.S_GRAD_SQ]
+        grad, grad_sq = self._gradients(o)
         if not (grad > 0.0 and grad_sq > 0.0):
             return math.nan, Invalid.NO_BOUNDARIES
         q = self.q_scale * math.sqrt(response / grad)

@@ -461,12 +461,5 @@ class _ScaleDecoder(CalibratedDecoder):
     def _response(self, pref: float, null: float) -> float:
         return float(noise_free_response(pref, null, self.alpha, self.noise[0]))
 
-    def _omega(self, o: list[float], contrast: float, period: float, response: float) -> tuple[float, Invalid | None]:
-        grad, grad_sq = o[K.S_GRAD] - self.noise[1], o[K.S_GRAD_SQ] - self.noise[2]
-        if not (grad > 0.0 and grad_sq > 0.0):
-            return math.nan, Invalid.NO_BOUNDARIES
-        q = self.q_scale * math.sqrt(response / grad)
-        omega = self.table.omega(period, q, grad / grad_sq)
-        pref, null = o[K.S_CORR_PREF], o[K.S_CORR_NULL]
-        direction_index = (pref - null) / (pref + null)
-        return (-omega if direction_index < -self.deadband else omega), None
+    def _gradients(self, o: list[float]) -> tuple[float, float]:
+        return o[K.S_GRAD] - self.noise[1], o[K.S_GRAD_SQ] - self.noise[2]
