@@ -75,9 +75,7 @@ class SupervisorConfig:
     blind_rise_sigmas: float = 2.0  # blind: the ground may rise at its last rate plus this many times that RMS
     blind_climb_max_m_s: float = 0.8  # ... climbed at most this fast
     blind_climb_max_heights: float = 1.0  # ... and at most this many calibration heights (v / omega_set) per blind stretch
-    blind_clearance_heights: float = (
-        0.5  # ... climbing once the ground, risen so, would be nearer than this many calibration heights
-    )
+    blind_clearance_heights: float = 0.5  # ... kept this many calibration heights above that risen ground
 
     def __post_init__(self) -> None:
         for name in ("frame_timeout_s", "vision_lost_s", "unanswered_climb_heights", "unanswered_fall", "limit_fraction",
