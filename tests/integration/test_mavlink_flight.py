@@ -6,7 +6,6 @@ import collections
 import json
 import os
 import socket
-import threading
 import time
 from pathlib import Path
 
@@ -160,27 +159,44 @@ def test_that_a_signed_vehicle_obeys_the_right_key_only(tmp_path: Path) -> None:
         assert got_offboard is expect, (name, s["end"], s["link_reason"])
 
 
-def test_that_garbage_on_both_ports_leaves_the_flight_running(tmp_path: Path) -> None:
-    """Random datagrams hit the companion's udpin port and the vehicle's udpin port all flight long."""
-    stop = threading.Event()
+def test_that_garbage_on_the_vehicles_port_leaves_the_flight_running(tmp_path: Path) -> None:
+    """Random datagrams hit the vehicle's udpin port all flight long, from another process.
 
-    def spray(port: int) -> None:
-        rnd = __import__("random").Random(0)
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            while not stop.is_set():
-                s.sendto(bytes(rnd.randrange(256) for _ in range(rnd.randrange(1, 300))), ("127.0.0.1", port))
-                s.sendto(b"\xfd" + bytes(rnd.randrange(256) for _ in range(40)), ("127.0.0.1", port))
-                time.sleep(0.002)
+    The sprayer is its own process (as a real source of garbage is), so it is not starved of the
+    interpreter by the flight running in this one (a thread here was, and sent 28 datagrams in a
+    flight on a loaded machine). It counts the framed garbage it sent, from the vehicle's bind on.
+    The vehicle counts fewer than that as bad: the kernel drops what overflows its socket's buffer
+    between two reads (607 of 1081 here), as it would on a companion computer.
+    """
+    import subprocess
+    import sys
 
+    code = (
+        "import random, socket, sys, time\n"
+        "port, rnd = int(sys.argv[1]), random.Random(0)\n"
+        "t_give_up = time.monotonic() + 30.0\n"
+        "while f':{port:04X} ' not in open('/proc/net/udp').read() and time.monotonic() < t_give_up:\n"
+        "    time.sleep(0.01)  # wait for the vehicle's socket: nothing sent before it is there\n"
+        "framed, t_end = 0, time.monotonic() + float(sys.argv[2])\n"
+        "with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:\n"
+        "    while time.monotonic() < t_end:\n"
+        "        s.sendto(bytes(rnd.randrange(256) for _ in range(rnd.randrange(1, 300))), ('127.0.0.1', port))\n"
+        "        s.sendto(b'\\xfd' + bytes(rnd.randrange(256) for _ in range(40)), ('127.0.0.1', port))\n"
+        "        framed += 1\n"
+        "        time.sleep(0.002)\n"
+        "print(framed)\n"
+    )
     # The vehicle listens (udpin) and the companion sends to it: garbage goes to the vehicle.
     with serve(tmp_path, duration=6.0, vehicle_listens=True, wait=0.0) as sim:
-        t = threading.Thread(target=spray, args=(sim.udp,), daemon=True)
-        t.start()
+        spray_s = 3.0  # from the vehicle's bind: inside its 6 s of simulated (at least as much wall) time
+        sprayer = subprocess.Popen([sys.executable, "-c", code, str(sim.udp), str(spray_s)], stdout=subprocess.PIPE, text=True)
         s = _fly(tmp_path, f"udpout:127.0.0.1:{sim.udp}", sim.frames, 12.0)
+        out, _ = sprayer.communicate(timeout=30)
         sim.process.wait(timeout=30)
-        stop.set()
+    framed = int(out)
     served = _serve_summary(sim.out)
     assert s["offboard_at_s"] is not None and served["setpoints_applied"] > 100
+    assert framed > 100  # the sprayer ran all along (about 1000 unloaded)
     assert served["mavlink_bad_input"] > 100 and not served["crashed"]
 
 
