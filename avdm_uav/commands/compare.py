@@ -110,8 +110,9 @@ def table(summaries: Sequence[dict[str, Any]], detectors: Sequence[str],
     """One row per scenario, one cell per detector: flights, failed flights (they raised: no
     result, in no statistic), flights never calibrated (``n/a``: no omega_set, so in no height
     statistic), crashes, fly-aways, then what a summary leads with (agl_dev_p95:
-    the 95th percentile of |AGL / h_ref - 1|), the following ratio, the pitch-rate spread and
-    the share of the rotational error removed. ``failed``: failed flights' ``key`` dicts."""
+    the 95th percentile of |AGL / h_ref - 1|), the lowest AGL of any flight (a flight that skimmed
+    the ground and flew on is not crashed, and a short skim barely moves a p95), the following
+    ratio, the pitch-rate spread and the share of the rotational error removed. ``failed``: failed flights' ``key`` dicts."""
     rows: list[dict[str, Any]] = []
     names = [s["scenario"] for s in summaries] + [k["scenario_name"] for k in failed]
     for scen in dict.fromkeys(names):
@@ -138,9 +139,9 @@ def table(summaries: Sequence[dict[str, Any]], detectors: Sequence[str],
             }
         rows.append(row)
     f = lambda x: "  n/a" if not math.isfinite(x) else f"{x:5.3f}"  # noqa: E731
-    head = f"{'scenario':<16}" + "".join(f" | {d:^77}" for d in detectors)
+    head = f"{'scenario':<16}" + "".join(f" | {d:^85}" for d in detectors)
     sub = f"{'':<16}" + "".join(f" | {'crash':>7} {'fail':>4} {'n/a':>4} {'away':>4} {'p95 med':>7} {'p95 max':>7} {'cal p95':>7} "
-                                 f"{'ratio':>6} {'q std':>6} {'derot':>6}" for _ in detectors)  # fmt: skip
+                                 f"{'min m':>7} {'ratio':>6} {'q std':>6} {'derot':>6}" for _ in detectors)  # fmt: skip
     lines = [head, sub, "-" * len(sub)]
     for r in rows:
         cells = ""
@@ -149,13 +150,14 @@ def table(summaries: Sequence[dict[str, Any]], detectors: Sequence[str],
             crash = f"{c['crashes']}/{c['flights'] - c['failed']}"
             fail = f"{c['failed']}!" if c["failed"] else "0"
             cells += (f" | {crash:>7} {fail:>4} {c['never_calibrated']:>4} {c['flew_away']:>4} {f(c['agl_dev_p95_median']):>7} "
-                      f"{f(c['agl_dev_p95_max']):>7} {f(c['agl_cal_dev_p95_median']):>7} {f(c['following_ratio_median']):>6} "
+                      f"{f(c['agl_dev_p95_max']):>7} {f(c['agl_cal_dev_p95_median']):>7} "
+                      f"{f(c['agl_min_m']):>7} {f(c['following_ratio_median']):>6} "
                       f"{c['pitch_rate_std_median_deg_s']:>6.2f} {f(c['rotation_removed_median']):>6}")  # fmt: skip
         lines.append(f"{r['scenario']:<16}{cells}")
     lines.append("crash: crashed / flown to the end; fail: flights that raised (no result, in no statistic); "
                  "n/a: flown but never calibrated (no omega_set: in no height statistic); "
                  "p95: agl_dev_p95 = 95th percentile of |AGL / h_ref - 1|, h_ref = v / omega_set; "
-                 "cal p95: agl_cal_dev_p95 (median), the same of |AGL / AGL at calibration - 1|; ratio: following_ratio "
+                 "cal p95: agl_cal_dev_p95 (median), the same of |AGL / AGL at calibration - 1|; min m: the lowest AGL of any flight, m; ratio: following_ratio "
                  "(median); q std: pitch-rate spread, deg/s; derot: share of the rotational error removed")  # fmt: skip
     return "\n".join(lines), rows
 

@@ -143,3 +143,14 @@ def test_that_flights_never_calibrated_are_counted_in_the_table_and_its_json() -
     header, row = text.splitlines()[1].split(), text.splitlines()[3].split()
     assert header[1:5] == ["crash", "fail", "n/a", "away"] and row[2:6] == ["0/5", "0", "2", "0"]
     assert "n/a: flown but never calibrated" in text
+
+
+def test_that_a_flight_that_skimmed_the_ground_shows_in_the_tables_lowest_agl() -> None:
+    """snow_mountain seed 35 flew on at 0.18 m over a 0.75 m set height: not crashed, and its p95
+    barely moved. The table's ``min m`` column is the lowest AGL of any flight in the cell."""
+    good = [_summary(0, agl_min_m=0.61), _summary(1, agl_min_m=0.18), _summary(2, agl_min_m=math.nan)]
+    text, rows = table(good, ["oracle"])
+    assert rows[0]["oracle"]["agl_min_m"] == pytest.approx(0.18) and rows[0]["oracle"]["crashes"] == 0
+    header, row = text.splitlines()[1].split(), text.splitlines()[3].split()
+    assert header[9:13] == ["cal", "p95", "min", "m"] and row[8:10] == ["n/a", "0.180"]  # no cal p95 here
+    assert "min m: the lowest AGL of any flight" in text
