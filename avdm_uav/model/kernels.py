@@ -87,6 +87,71 @@ def _lane_sum(acc):  # pragma: no cover - compiled
     return t
 
 
+# The lane sums below are ``for j0 in range(0, full, LANES): for k in range(LANES): acc[k] +=
+# f(x[j0 + k])`` over a chunk's whole rows of ``LANES`` (then its last ``m % LANES`` elements
+# into lane 0), with the lanes' loop innermost and ``_ROWS`` rows at a time: each lane still
+# adds its elements one by one in the same order (the same bits), but the lanes' loop
+# vectorises, ``_ROWS`` additions a lane in registers between loads and stores of ``acc``.
+# Unsigned indices: a signed one is wrapped if negative, which hides from LLVM that the lanes'
+# addresses are consecutive (it gathered them one by one, slower than the scalar loop).
+_ROWS = 4
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def _square_lanes(g, acc):  # pragma: no cover - compiled
+    """acc[k] = the sum of g[j]^2 of lane k (see above), float32."""
+    lanes = np.uint64(acc.size)
+    m = np.uint64(g.size)
+    full = m - m % lanes
+    step = np.uint64(_ROWS) * lanes
+    acc[:] = 0.0
+    o = np.uint64(0)
+    while o + step <= full:
+        for k in range(lanes):
+            s = acc[k]
+            for i in range(_ROWS):
+                v = g[o + np.uint64(i) * lanes + k]
+                s += v * v
+            acc[k] = s
+        o += step
+    while o < full:
+        for k in range(lanes):
+            v = g[o + k]
+            acc[k] += v * v
+        o += lanes
+    for j in range(full, m):
+        v = g[j]
+        acc[0] += v * v
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def _pair_lanes(above, below, acc):  # pragma: no cover - compiled
+    """acc[k] = the sum of ab + |ab|, ab = above[j] below[j], of lane k (see above), float32."""
+    lanes = np.uint64(acc.size)
+    m = np.uint64(below.size)
+    full = m - m % lanes
+    step = np.uint64(_ROWS) * lanes
+    acc[:] = 0.0
+    o = np.uint64(0)
+    while o + step <= full:
+        for k in range(lanes):
+            s = acc[k]
+            for i in range(_ROWS):
+                j = o + np.uint64(i) * lanes + k
+                ab = above[j] * below[j]
+                s += ab + abs(ab)
+            acc[k] = s
+        o += step
+    while o < full:
+        for k in range(lanes):
+            ab = above[o + k] * below[o + k]
+            acc[k] += ab + abs(ab)
+        o += lanes
+    for j in range(full, m):
+        ab = above[j] * below[j]
+        acc[0] += ab + abs(ab)
+
+
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
 def _intensity_pass(frame, scale, img):  # pragma: no cover - compiled
     """img = frame * scale as float32."""
@@ -182,18 +247,9 @@ def _grad_pass_float(img, grad, row):  # pragma: no cover - compiled
         p3 = f[b0 + 3 * w : e + 3 * w]
         m3 = f[b0 - 3 * w : e - 3 * w]
         g = grad[b0:e]
-        m = e - b0
-        full = m - m % LANES
-        for j in range(m):
+        for j in range(e - b0):
             g[j] = c45 * (p1[j] - m1[j]) - c9 * (p2[j] - m2[j]) + (p3[j] - m3[j])
-        acc[:] = 0.0
-        for j0 in range(0, full, LANES):
-            for k in range(LANES):
-                v = g[j0 + k]
-                acc[k] += v * v
-        for j in range(full, m):
-            v = g[j]
-            acc[0] += v * v
+        _square_lanes(g, acc)
         energy += _lane_sum(acc)
     mid = _grad_mid(h, w)
     halves = np.zeros(2)
@@ -203,18 +259,7 @@ def _grad_pass_float(img, grad, row):  # pragma: no cover - compiled
         prod = 0.0
         for b0 in range(start, stop, _CHUNK):
             e = min(stop, b0 + _CHUNK)
-            below = grad[b0:e]
-            above = grad[b0 - w : e - w]
-            m = e - b0
-            full = m - m % LANES
-            acc2[:] = 0.0
-            for j0 in range(0, full, LANES):
-                for k in range(LANES):
-                    ab = above[j0 + k] * below[j0 + k]
-                    acc2[k] += ab + abs(ab)
-            for j in range(full, m):
-                ab = above[j] * below[j]
-                acc2[0] += ab + abs(ab)
+            _pair_lanes(grad[b0 - w : e - w], grad[b0:e], acc2)
             prod += _lane_sum(acc2)
         halves[half] = prod
     # (ab + |ab|) is twice the rectified product; /2 more for the ON and OFF halves; 60^2
