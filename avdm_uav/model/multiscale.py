@@ -186,13 +186,22 @@ class NoiseMeter:
         """Take one frame (checked, as the model takes it) and return the variance estimate;
         its value counts only if ``slow`` (the image known to move slowly enough that the
         texture's second difference is small beside the noise's)."""
+        slot, have, measure = self.begin(timing, slow)
+        m = temporal_noise(frame, scale, self._prev, slot, self.col_step, self._scratch, measure)
+        return self.end(m, have, slow, measure)
+
+    def begin(self, timing: Timing, slow: bool) -> tuple[int, int, bool]:
+        """``update`` before its compiled call: ``(slot, have, measure)``, the slot of
+        ``_prev`` the frame goes into and whether its pixels are measured; ``end`` takes the
+        compiled call's value (the steady path runs that call with the scales' when not measuring)."""
         if timing is not Timing.NEXT:
             self._have = 0
-        slot = self._slot
         have = min(self._have + 1, 3)
-        measure = have >= 3 and slow and self._since % self.EVERY == 0
-        m = temporal_noise(frame, scale, self._prev, slot, self.col_step, self._scratch, measure)
-        self._slot = 1 - slot
+        return self._slot, have, have >= 3 and slow and self._since % self.EVERY == 0
+
+    def end(self, m: float, have: int, slow: bool, measure: bool) -> float:
+        """``update`` after its compiled call (``m``: what ``temporal_noise`` returned): the variance."""
+        self._slot = 1 - self._slot
         if not math.isfinite(m):
             self._have = 0
             return self.variance
@@ -251,8 +260,10 @@ class MultiscaleAVDM:
         self._last_omega = math.nan  # the last estimate (NaN: invalid), for the noise meter
         self._q = [_QDecoder(m) for m in self.models]
         self._steady = SteadyScales(
-            self.models, self.factors, not self.fitted, self._levels, self._min_period_deg, self._shift_unit
+            self.models, self.factors, not self.fitted, self._levels, self._min_period_deg, self._shift_unit,
+            self._noise._prev, self._noise.col_step,
         )  # fmt: skip
+        self._noise._prev = self._steady.noise_prev  # the same values, in the steady call's buffer
         self._steady.set_noise(self._per_variance)
         self._steady_variance = 0.0  # the variance the steady call's parameters hold
 
@@ -281,12 +292,22 @@ class MultiscaleAVDM:
             return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
         # the noise is measured while the last estimate says the finest scale moves at most max_shift_px a frame
         slow = abs(self._last_omega) * self._shift_unit <= 1.0  # False for NaN (no estimate)
-        variance = self._noise.update(checked, scale, timing, slow)
-        if self._steady.ready(timing):  # the common frame: every scale in one compiled call
-            self._set_noise(variance, True)
-            est = self._blend_rows(self._steady.run(checked, scale)[0].tolist(), self._steady.blend.tolist(), t_s, index)
+        noise = self._noise
+        if self._steady.ready(timing):  # the common frame: every scale in one compiled call ...
+            slot, have, measure = noise.begin(timing, slow)
+            if measure:  # ... after the noise meter's own call when it measures (one frame in NoiseMeter.EVERY)
+                m = temporal_noise(checked, scale, noise._prev, slot, noise.col_step, noise._scratch, True)
+                self._set_noise(noise.end(m, have, slow, True), True)
+                first = self._steady.run(checked, scale)[0].tolist()
+            else:  # ... with the noise meter's copy of the frame's pixels
+                self._set_noise(noise.variance, True)
+                try:
+                    first = self._steady.run(checked, scale, slot)[0].tolist()
+                finally:
+                    noise.end(self._steady.noise_result, have, slow, False)
+            est = self._blend_rows(first, self._steady.blend.tolist(), t_s, index)
         else:
-            self._set_noise(variance, False)
+            self._set_noise(noise.update(checked, scale, timing, slow), False)
             pooled = self._pyramids.pool(checked, scale)
             results = [
                 model.advance(level, 1.0, True, False, timing, reason, missed)

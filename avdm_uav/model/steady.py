@@ -41,9 +41,16 @@ KIND_CALIBRATED = 1.0  # the fitted table (decoder.CalibratedDecoder)
 # ``ints[s, :]``: the scale's pooling factor, the model's constants and its state (``AVDM._slot`` ...).
 I_FACTOR, I_DELAY, I_LAGS, I_WINDOW, I_SLOT, I_HEAD, I_SINCE, I_ROWS = range(8)
 N_INTS = 8
-# ``at[s, :]``: where the scale's arrays lie in the shared buffers (see ``SteadyScales``).
-A_H, A_W, A_IMAGES, A_HIST, A_PIXELS, A_POOL, A_PERIODS, A_N_PERIODS, A_SPEEDS, A_N_SPEEDS, A_TAB = range(11)
-N_AT = 11
+# ``at[s, :]``: the scale's image shape and where its arrays lie in the shared buffers (see ``SteadyScales``).
+A_H, A_W, A_IMAGES, A_HIST, A_SCRATCH, A_BINARY, A_POOL, A_COEF, A_N_COEF, A_RING, A_OUT = range(11)
+A_PERIODS, A_N_PERIODS, A_SPEEDS, A_N_SPEEDS, A_TAB = range(11, 16)
+N_AT = 16
+# ``i64[:N_HEADER]``: the number of scales, their window, and where the shared arrays lie in
+# the buffers (``i64`` itself, ``f64``, ``f32``): every array the steady call needs is in one
+# of four buffers, so a call converts four arrays instead of twenty (a few microseconds a frame).
+H_N, H_WINDOW, H_AT, H_INTS, H_FLOATS, H_OMEGAS, H_RESULTS, H_LEVELS, H_MIN_PERIOD, H_SHIFT = range(10)
+H_BLEND, H_NOISE_PREV, H_NOISE_COL_STEP, H_NOISE_OUT = range(10, 14)
+N_HEADER = 14
 # ``floats[s, :]``: the scale's decoder and gate parameters.
 F_KIND, F_BY_Q, F_ROWS, F_PITCH, F_ALPHA, F_MIN_CONTRAST, F_A, F_B, F_Q_SCALE, F_DEADBAND, F_MIN_SEP = range(11)
 F_FLOOR, F_NOISE_KAPPA = 11, 12
@@ -341,20 +348,34 @@ def choose(results, levels, min_period_deg, shift_unit, blend):  # pragma: no co
 
 
 @nb.njit(cache=True, nogil=True)
-def steady_frame(frame, scale, flat, at, ints, floats, omegas, results, choice, blend):  # pragma: no cover - compiled
+def steady_frame(frame, scale, f32, u8, f64, i64, noise_slot):  # pragma: no cover - compiled
     """Every scale of one steady frame, finest first: ``results[s]`` (``R_*``) from the
-    frame's stored values times ``scale``; scale ``s``'s arrays (the AVDM instance's own,
-    its pooling scratch, its table) are views of the shared buffers ``flat`` at ``at[s]``,
-    its constants and state ``ints[s]``, its parameters ``floats[s]``. Each scale's state
+    frame's stored values times ``scale``; returns the largest code (``CODE_*``: at least
+    ``CODE_NONFINITE`` if a scale's kernel failed). The arrays are views of the four shared
+    buffers (``f32``, ``u8``, ``f64``, ``i64``; where: ``i64[H_*]`` and each scale's row of
+    ``at``): scale ``s``'s own (the AVDM instance's, its pooling scratch, its table), its
+    constants and state ``ints[s]``, its parameters ``floats[s]``. Each scale's state
     (``ints[s, I_SLOT:]`` and its last window's estimates ``omegas[s]``) is advanced as
     ``AVDM.advance`` advances it. A scale whose kernel fails leaves its state untouched (its
     code says why); one that reports out-of-range intensities stops the frame there
     (``CODE_NOT_RUN`` after it), as the exception does in ``AVDM.advance``. Then the blend
-    (:func:`choose`, with ``choice`` = (levels, period limits, shift unit)) into ``blend``."""
-    images_all, hist_all, scratch_all, binary_all, pool_all, rings, outs, coefs, periods_all, speeds_all, tabs_all = flat
-    n_scales = ints.shape[0]
+    (:func:`choose`) into ``blend``. First, if ``noise_slot`` >= 0, the noise meter's pixels
+    of this frame into its ``prev[noise_slot]`` (:func:`temporal_noise`, not measuring; what
+    it returns into ``f64[i64[H_NOISE_OUT]]``)."""
+    n_scales = i64[H_N]
+    window = i64[H_WINDOW]
+    at = i64[i64[H_AT] : i64[H_AT] + n_scales * N_AT].reshape(n_scales, N_AT)
+    ints = i64[i64[H_INTS] : i64[H_INTS] + n_scales * N_INTS].reshape(n_scales, N_INTS)
+    floats = f64[i64[H_FLOATS] : i64[H_FLOATS] + n_scales * N_FLOATS].reshape(n_scales, N_FLOATS)
+    omegas = f64[i64[H_OMEGAS] : i64[H_OMEGAS] + n_scales * window].reshape(n_scales, window)
+    results = f64[i64[H_RESULTS] : i64[H_RESULTS] + n_scales * N_RESULTS].reshape(n_scales, N_RESULTS)
+    if noise_slot >= 0:
+        rows, cols = frame.shape
+        prev = f32[i64[H_NOISE_PREV] : i64[H_NOISE_PREV] + 2 * rows * cols].reshape(2, rows, cols)
+        f64[i64[H_NOISE_OUT]] = temporal_noise(frame, scale, prev, noise_slot, i64[H_NOISE_COL_STEP], f32[:0], False)
     for s in range(n_scales):
         results[s, R_CODE] = CODE_NOT_RUN
+    worst = CODE_VALID
     for s in range(n_scales):
         a = at[s]
         i = ints[s]
@@ -362,28 +383,31 @@ def steady_frame(frame, scale, flat, at, ints, floats, omegas, results, choice, 
         w = a[A_W]
         n = h * w
         lags = i[I_LAGS]
-        images = images_all[a[A_IMAGES] : a[A_IMAGES] + 2 * n].reshape(2, h, w)
-        hist = hist_all[a[A_HIST] : a[A_HIST] + lags * n].reshape(lags, n)
-        scratch = scratch_all[a[A_PIXELS] : a[A_PIXELS] + n]
-        binary = binary_all[a[A_PIXELS] : a[A_PIXELS] + n]
-        pool_rows = pool_all[a[A_POOL] : a[A_POOL] + (h + BLUR_ROWS) * w].reshape(h + BLUR_ROWS, w)
+        images = f32[a[A_IMAGES] : a[A_IMAGES] + 2 * n].reshape(2, h, w)
+        hist = f32[a[A_HIST] : a[A_HIST] + lags * n].reshape(lags, n)
+        scratch = f32[a[A_SCRATCH] : a[A_SCRATCH] + n]
+        binary = u8[a[A_BINARY] : a[A_BINARY] + n]
+        pool_rows = f32[a[A_POOL] : a[A_POOL] + (h + BLUR_ROWS) * w].reshape(h + BLUR_ROWS, w)
+        coef = f32[a[A_COEF] : a[A_COEF] + a[A_N_COEF]]
+        ring = f64[a[A_RING] : a[A_RING] + (window + 1) * K.N_STATS].reshape(window + 1, K.N_STATS)
+        out = f64[a[A_OUT] : a[A_OUT] + K.N_STATS]
         n_p = a[A_N_PERIODS]
         n_w = a[A_N_SPEEDS]
         tables = (
-            periods_all[a[A_PERIODS] : a[A_PERIODS] + n_p],
-            speeds_all[a[A_SPEEDS] : a[A_SPEEDS] + n_w],
-            tabs_all[a[A_TAB] : a[A_TAB] + 2 * n_p * (n_w + 2)].reshape(2, n_p, n_w + 2),
+            f64[a[A_PERIODS] : a[A_PERIODS] + n_p],
+            f64[a[A_SPEEDS] : a[A_SPEEDS] + n_w],
+            f64[a[A_TAB] : a[A_TAB] + 2 * n_p * (n_w + 2)].reshape(2, n_p, n_w + 2),
         )
-        window = i[I_WINDOW]
         since = i[I_SINCE] + 1
         res = results[s]
         _scale(
-            frame, scale, images, hist, coefs[s], scratch, binary, rings[s], outs[s], pool_rows, tables, i[I_FACTOR], i,
+            frame, scale, images, hist, coef, scratch, binary, ring, out, pool_rows, tables, i[I_FACTOR], i,
             floats[s], omegas[s, since % window], res,
         )  # fmt: skip
-        code = res[R_CODE]
+        code = int(res[R_CODE])
+        worst = max(worst, code)
         if code == CODE_OUT_OF_RANGE:
-            return
+            return worst
         if code == CODE_NONFINITE:
             continue
         i[I_SLOT] ^= 1
@@ -391,8 +415,10 @@ def steady_frame(frame, scale, flat, at, ints, floats, omegas, results, choice, 
         i[I_SINCE] = since
         i[I_ROWS] = i[I_ROWS] + 1
         omegas[s, since % window] = res[R_RING_OMEGA]
-    levels, min_period_deg, shift_unit = choice
-    choose(results, levels, min_period_deg, shift_unit, blend)
+    levels = f64[i64[H_LEVELS] : i64[H_LEVELS] + n_scales]
+    min_period_deg = f64[i64[H_MIN_PERIOD] : i64[H_MIN_PERIOD] + n_scales]
+    choose(results, levels, min_period_deg, f64[i64[H_SHIFT]], f64[i64[H_BLEND] : i64[H_BLEND] + 3])
+    return worst
 
 
 def empty_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -400,11 +426,31 @@ def empty_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.zeros(1), np.zeros(1), np.zeros((2, 1, 3))
 
 
-def _concat(parts: list[np.ndarray], dtype: type) -> tuple[np.ndarray, list[int]]:
-    """One buffer holding ``parts`` one after another (flattened), and where each starts."""
-    at: list[int] = np.cumsum([0] + [p.size for p in parts]).tolist()
-    flat: np.ndarray = np.concatenate([p.reshape(-1) for p in parts]).astype(dtype)
-    return flat, at[:-1]
+class _Pack:
+    """Arrays of one dtype laid one after another in one buffer (``add``, then ``build``;
+    ``view`` gives an array's place in the built buffer)."""
+
+    def __init__(self, dtype: type) -> None:
+        self.dtype = dtype
+        self._parts: list[tuple[int, np.ndarray]] = []
+        self.size = 0
+        self.buffer: np.ndarray = np.zeros(0, dtype)
+
+    def add(self, a: np.ndarray) -> int:
+        """Where ``a`` (its values, flattened) goes; copied there by ``build``."""
+        at = self.size
+        self._parts.append((at, np.asarray(a).reshape(-1)))
+        self.size += int(np.asarray(a).size)
+        return at
+
+    def build(self) -> np.ndarray:
+        self.buffer = np.zeros(self.size, self.dtype)
+        for at, part in self._parts:
+            self.buffer[at : at + part.size] = part
+        return self.buffer
+
+    def view(self, at: int, shape: tuple[int, ...]) -> np.ndarray:
+        return self.buffer[at : at + math.prod(shape)].reshape(shape)
 
 
 def _sources_digest() -> str:
@@ -441,58 +487,79 @@ def drop_stale_cache() -> bool:
 class SteadyScales:
     """The Python side of :func:`steady_frame` for the AVDM instances of a multiscale decoder.
 
-    At construction each instance's arrays are moved into buffers shared by all scales, one
-    per kind (``flat``): the instance keeps views of them (same shapes, same contents), so
-    ``AVDM.advance`` and the steady path work on the same state, and the steady call takes a
-    dozen arrays instead of a dozen per scale. The instances' scalar state (``AVDM._slot``,
-    ``_head``, ``_since``, ``_rows``, ``_omegas``) is held here in arrays while the frames are
-    steady (``active``) and handed back when one is not (:meth:`release`), so that
-    ``AVDM.advance`` takes over where the steady path left off."""
+    At construction each instance's arrays are moved into four buffers shared by all scales,
+    one per dtype (``f32``, ``u8``, ``f64``, ``i64``; the noise meter's last frames too): the
+    instance keeps views of them (same shapes, same contents), so ``AVDM.advance`` and the
+    steady path work on the same state, and the steady call takes four arrays. The instances'
+    scalar state (``AVDM._slot``, ``_head``, ``_since``, ``_rows``, ``_omegas``) is held here
+    in arrays while the frames are steady (``active``) and handed back when one is not
+    (:meth:`release`), so that ``AVDM.advance`` takes over where the steady path left off."""
 
     def __init__(
         self, models: list[AVDM], factors: tuple[int, ...], by_q: bool, levels: np.ndarray, min_period_deg: list[float],
-        shift_unit: float,
+        shift_unit: float, noise_prev: np.ndarray, noise_col_step: int,
     ) -> None:  # fmt: skip
         drop_stale_cache()
         self.models = models
-        self._choice = (np.asarray(levels, np.float64), np.asarray(min_period_deg, np.float64), float(shift_unit))
-        self.blend = np.zeros(3)  # the last steady frame's (valid scales, omega, confidence)
         n = len(models)
         windows = {m._window for m in models}
         if len(windows) != 1 or len({m._coef.size for m in models}) != 1:
             raise ValueError("the steady path needs one window and one persistence for every scale")
+        window = windows.pop()
         self.active = False
-        self._ints = np.zeros((n, N_INTS), np.int64)
-        self._at = np.zeros((n, N_AT), np.int64)
-        self._floats = np.zeros((n, N_FLOATS))
-        self._omegas = np.zeros((n, windows.pop()))
-        self._results = np.zeros((n, N_RESULTS))
-        tables = []
-        for m in models:
+        f32, u8, f64, i64 = _Pack(np.float32), _Pack(np.uint8), _Pack(np.float64), _Pack(np.int64)
+        header = np.zeros(N_HEADER, np.int64)
+        i64.add(header)
+        at = np.zeros((n, N_AT), np.int64)
+        header[H_AT] = i64.add(at)
+        header[H_INTS] = i64.add(np.zeros((n, N_INTS)))
+        for s, m in enumerate(models):
             d = m.decoder
             t = d.table if isinstance(d, CalibratedDecoder) else None
-            tables.append(empty_tables() if t is None else (t.log_periods, t.log_w, t.tab))
-        images, images_at = _concat([m._images for m in models], np.float32)
-        hist, hist_at = _concat([m._hist for m in models], np.float32)
-        scratch, px_at = _concat([m._scratch for m in models], np.float32)
-        binary, _ = _concat([m._binary for m in models], np.uint8)
-        pool, pool_at = _concat([np.zeros((m.shape[0] + BLUR_ROWS, m.shape[1]), np.float32) for m in models], np.float32)
-        periods, periods_at = _concat([t[0] for t in tables], np.float64)
-        speeds, speeds_at = _concat([t[1] for t in tables], np.float64)
-        tabs, tabs_at = _concat([t[2] for t in tables], np.float64)
-        rings = np.stack([m._ring for m in models])
-        outs = np.stack([m._out for m in models])
-        coefs = np.stack([m._coef for m in models])
-        for s, m in enumerate(models):  # the instances' arrays become views of the shared buffers
+            periods, speeds, tab = empty_tables() if t is None else (t.log_periods, t.log_w, t.tab)
             h, w = m.shape
-            m._images = images[images_at[s] : images_at[s] + m._images.size].reshape(m._images.shape)
-            m._hist = hist[hist_at[s] : hist_at[s] + m._hist.size].reshape(m._hist.shape)
-            m._scratch = scratch[px_at[s] : px_at[s] + m._scratch.size]
-            m._binary = binary[px_at[s] : px_at[s] + m._binary.size]
-            m._ring, m._out, m._coef = rings[s], outs[s], coefs[s]
-            self._at[s] = (h, w, images_at[s], hist_at[s], px_at[s], pool_at[s], periods_at[s], tables[s][0].size,
-                           speeds_at[s], tables[s][1].size, tabs_at[s])  # fmt: skip
-        self._flat = (images, hist, scratch, binary, pool, rings, outs, coefs, periods, speeds, tabs)
+            at[s, A_H], at[s, A_W] = h, w
+            at[s, A_IMAGES] = f32.add(m._images)
+            at[s, A_HIST] = f32.add(m._hist)
+            at[s, A_SCRATCH] = f32.add(m._scratch)
+            at[s, A_BINARY] = u8.add(m._binary)
+            at[s, A_POOL] = f32.add(np.zeros((h + BLUR_ROWS, w), np.float32))
+            at[s, A_COEF], at[s, A_N_COEF] = f32.add(m._coef), m._coef.size
+            at[s, A_RING] = f64.add(m._ring)
+            at[s, A_OUT] = f64.add(m._out)
+            at[s, A_PERIODS], at[s, A_N_PERIODS] = f64.add(periods), periods.size
+            at[s, A_SPEEDS], at[s, A_N_SPEEDS] = f64.add(speeds), speeds.size
+            at[s, A_TAB] = f64.add(tab)
+        header[H_N], header[H_WINDOW] = n, window
+        header[H_FLOATS] = f64.add(np.zeros((n, N_FLOATS)))
+        header[H_OMEGAS] = f64.add(np.zeros((n, window)))
+        header[H_RESULTS] = f64.add(np.zeros((n, N_RESULTS)))
+        header[H_LEVELS] = f64.add(np.asarray(levels, np.float64))
+        header[H_MIN_PERIOD] = f64.add(np.asarray(min_period_deg, np.float64))
+        header[H_SHIFT] = f64.add(np.array([shift_unit], np.float64))
+        header[H_BLEND] = f64.add(np.zeros(3))
+        header[H_NOISE_OUT] = f64.add(np.zeros(1))
+        header[H_NOISE_PREV] = f32.add(noise_prev)
+        header[H_NOISE_COL_STEP] = noise_col_step
+        self._buffers = (f32.build(), u8.build(), f64.build(), i64.build())
+        self._f64 = f64.buffer
+        for s, m in enumerate(models):  # the instances' arrays become views of the shared buffers
+            a = at[s]
+            m._images = f32.view(int(a[A_IMAGES]), m._images.shape)
+            m._hist = f32.view(int(a[A_HIST]), m._hist.shape)
+            m._scratch = f32.view(int(a[A_SCRATCH]), m._scratch.shape)
+            m._binary = u8.view(int(a[A_BINARY]), m._binary.shape)
+            m._coef = f32.view(int(a[A_COEF]), m._coef.shape)
+            m._ring = f64.view(int(a[A_RING]), m._ring.shape)
+            m._out = f64.view(int(a[A_OUT]), m._out.shape)
+        self.noise_prev = f32.view(int(header[H_NOISE_PREV]), noise_prev.shape)  # the noise meter's, from now on
+        self._ints = i64.view(int(header[H_INTS]), (n, N_INTS))
+        self._floats = f64.view(int(header[H_FLOATS]), (n, N_FLOATS))
+        self._omegas = f64.view(int(header[H_OMEGAS]), (n, window))
+        self._results = f64.view(int(header[H_RESULTS]), (n, N_RESULTS))
+        self.blend = f64.view(int(header[H_BLEND]), (3,))  # the last steady frame's (valid scales, omega, confidence)
+        self._noise_out = int(header[H_NOISE_OUT])
+        self._choice = (f64.view(int(header[H_LEVELS]), (n,)), f64.view(int(header[H_MIN_PERIOD]), (n,)), float(shift_unit))
         for s, (m, k) in enumerate(zip(models, factors, strict=True)):
             i = self._ints[s]
             i[I_FACTOR] = k
@@ -555,19 +622,23 @@ class SteadyScales:
             m._omegas[:] = omegas
         self.active = False
 
-    def run(self, frame: np.ndarray, scale: float) -> np.ndarray:
+    def run(self, frame: np.ndarray, scale: float, noise_slot: int = -1) -> np.ndarray:
         """Advance every scale by one steady frame: each scale's row of ``R_*`` values (a
-        reused array). A scale that saw non-finite pixels restarts, as in ``AVDM.advance``."""
+        reused array). A scale that saw non-finite pixels restarts, as in ``AVDM.advance``.
+        With ``noise_slot`` >= 0 the same call takes the frame's pixels into the noise
+        meter's ``prev[noise_slot]`` (``temporal_noise`` not measuring; what it returned is
+        ``noise_result``)."""
         if not self.active:
             self._take()
         results = self._results
-        steady_frame(
-            frame, scale, self._flat, self._at, self._ints, self._floats, self._omegas, results, self._choice, self.blend
-        )  # fmt: skip
-        codes = results[:, R_CODE].tolist()
-        if max(codes) >= CODE_NONFINITE:
-            self._fail(codes)
+        if steady_frame(frame, scale, *self._buffers, noise_slot) >= CODE_NONFINITE:
+            self._fail(results[:, R_CODE].tolist())
         return results
+
+    @property
+    def noise_result(self) -> float:
+        """What the last ``run`` with a ``noise_slot`` had ``temporal_noise`` return (-1, or NaN)."""
+        return float(self._f64[self._noise_out])
 
     def _fail(self, codes: list[float]) -> None:
         self.release()
