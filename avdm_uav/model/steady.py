@@ -426,25 +426,33 @@ def empty_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.zeros(1), np.zeros(1), np.zeros((2, 1, 3))
 
 
+ALIGN_BYTES = 64  # where each array of a shared buffer starts (a cache line: the kernels' vector loads stay aligned)
+
+
 class _Pack:
-    """Arrays of one dtype laid one after another in one buffer (``add``, then ``build``;
-    ``view`` gives an array's place in the built buffer)."""
+    """Arrays of one dtype laid one after another in one buffer, each from a multiple of
+    ``ALIGN_BYTES`` (``add``, then ``build``; ``view`` gives an array's place in the built buffer)."""
 
     def __init__(self, dtype: type) -> None:
-        self.dtype = dtype
+        self.dtype = np.dtype(dtype)
         self._parts: list[tuple[int, np.ndarray]] = []
         self.size = 0
         self.buffer: np.ndarray = np.zeros(0, dtype)
 
     def add(self, a: np.ndarray) -> int:
         """Where ``a`` (its values, flattened) goes; copied there by ``build``."""
-        at = self.size
-        self._parts.append((at, np.asarray(a).reshape(-1)))
-        self.size += int(np.asarray(a).size)
+        step = ALIGN_BYTES // self.dtype.itemsize
+        at = -(-self.size // step) * step
+        part = np.asarray(a).reshape(-1)
+        self._parts.append((at, part))
+        self.size = at + part.size
         return at
 
     def build(self) -> np.ndarray:
-        self.buffer = np.zeros(self.size, self.dtype)
+        step = ALIGN_BYTES // self.dtype.itemsize
+        raw = np.zeros(self.size + step, self.dtype)
+        skip = (-raw.ctypes.data % ALIGN_BYTES) // self.dtype.itemsize  # the buffer itself from an aligned address
+        self.buffer = raw[skip : skip + self.size]
         for at, part in self._parts:
             self.buffer[at : at + part.size] = part
         return self.buffer
