@@ -298,11 +298,11 @@ class MultiscaleAVDM:
             if measure:  # ... after the noise meter's own call when it measures (one frame in NoiseMeter.EVERY)
                 m = temporal_noise(checked, scale, noise._prev, slot, noise.col_step, noise._scratch, True)
                 self._set_noise(noise.end(m, have, slow, True), True)
-                first = self._steady.run(checked, scale)[0].tolist()
+                first = self._steady.run(checked, scale, -1, not check_range)[0].tolist()
             else:  # ... with the noise meter's copy of the frame's pixels
                 self._set_noise(noise.variance, True)
                 try:
-                    first = self._steady.run(checked, scale, slot)[0].tolist()
+                    first = self._steady.run(checked, scale, slot, not check_range)[0].tolist()
                 finally:
                     noise.end(self._steady.noise_result, have, slow, False)
             est = self._blend_rows(first, self._steady.blend.tolist(), t_s, index)

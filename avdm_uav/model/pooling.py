@@ -29,8 +29,6 @@ def pool_level(frame, k, scale, rows, out):  # pragma: no cover - compiled
     written out in one pass, for other k through a row of column sums."""
     h, w = out.shape
     zero = np.float32(0.0)
-    q = np.float32(0.25)
-    hf = np.float32(0.5)
     if k == 1:
         sc = np.float32(scale)
         for i in range(h + BLUR_ROWS):
@@ -78,6 +76,15 @@ def pool_level(frame, k, scale, rows, out):  # pragma: no cover - compiled
                 for m in range(k):
                     acc += wide[j * k + m]
                 r[j] = acc * inv
+    _blur(rows, out)
+
+
+@nb.njit(cache=True, nogil=True)
+def _blur(rows, out):  # pragma: no cover - compiled
+    """out = rows blurred [1, 2, 1] / 4 along the motion axis ("valid": two rows fewer)."""
+    h, w = out.shape
+    q = np.float32(0.25)
+    hf = np.float32(0.5)
     n = h * w
     flat = rows.reshape((h + BLUR_ROWS) * w)
     r0 = flat[:n]
@@ -86,6 +93,43 @@ def pool_level(frame, k, scale, rows, out):  # pragma: no cover - compiled
     o = out.reshape(n)
     for p in range(n):  # the blur over the whole image as one flat loop (rows and out are contiguous)
         o[p] = q * r0[p] + hf * r1[p] + q * r2[p]
+
+
+@nb.njit(cache=True, nogil=True)
+def pool_level_sums(frame, k, scale, rows, out, sums, finer):  # pragma: no cover - compiled
+    """``pool_level`` that also leaves each block's sum of stored values (before ``scale``)
+    in ``sums`` (float32, the shape of ``rows``), for k = 2 from the frame, or for any k from
+    ``finer``, the sums of level ``k / 2`` (a block's sum: its four sub-blocks' sums).
+    For frames of integers only (uint8, uint16, blocks up to 16 x 16): every partial sum is
+    then an integer below 2^24, exact in float32 in any order, so the block sums and the
+    pooled rows ``sum * (scale / k^2)`` are those of ``pool_level``, bit for bit, at a
+    quarter of the reads (a level from the finer level's sums instead of the frame)."""
+    h, w = out.shape
+    zero = np.float32(0.0)
+    inv = np.float32(scale / (k * k))
+    if finer.shape[0] == 0:  # k = 2, from the frame: pool_level's sums in its order
+        for i in range(h + BLUR_ROWS):
+            a = frame[2 * i]
+            b = frame[2 * i + 1]
+            r = rows[i]
+            t = sums[i]
+            for j in range(w):
+                c0 = (zero + np.float32(a[2 * j])) + np.float32(b[2 * j])
+                c1 = (zero + np.float32(a[2 * j + 1])) + np.float32(b[2 * j + 1])
+                v = (zero + c0) + c1
+                t[j] = v
+                r[j] = v * inv
+    else:
+        for i in range(h + BLUR_ROWS):
+            a = finer[2 * i]
+            b = finer[2 * i + 1]
+            r = rows[i]
+            t = sums[i]
+            for j in range(w):
+                v = (a[2 * j] + a[2 * j + 1]) + (b[2 * j] + b[2 * j + 1])
+                t[j] = v
+                r[j] = v * inv
+    _blur(rows, out)
 
 
 @nb.njit(cache=True, nogil=True)

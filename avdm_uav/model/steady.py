@@ -32,7 +32,7 @@ from avdm_uav.model.avdm import AVDM
 from avdm_uav.model.decoder import BlendedTable, CalibratedDecoder, normalised_response_scale
 from avdm_uav.model.estimate import Invalid
 from avdm_uav.model.frames import Timing
-from avdm_uav.model.pooling import BLUR_ROWS, pool_level
+from avdm_uav.model.pooling import BLUR_ROWS, pool_level, pool_level_sums
 
 # Decoder kinds (``floats[s, F_KIND]``).
 KIND_PAPER = 0.0  # eq 9 (decoder.PaperDecoder)
@@ -40,11 +40,15 @@ KIND_CALIBRATED = 1.0  # the fitted table (decoder.CalibratedDecoder)
 
 # ``ints[s, :]``: the scale's pooling factor, the model's constants and its state (``AVDM._slot`` ...).
 I_FACTOR, I_DELAY, I_LAGS, I_WINDOW, I_SLOT, I_HEAD, I_SINCE, I_ROWS = range(8)
-N_INTS = 8
+I_POOL = 8  # how the scale pools a frame of integers (POOL_*)
+N_INTS = 9
+POOL_FRAME = 0  # pooling.pool_level from the frame
+POOL_KEEP_SUMS = 1  # pooling.pool_level_sums from the frame (k = 2), keeping the block sums
+POOL_FROM_FINER = 2  # pooling.pool_level_sums from the finer scale's block sums (k twice its factor)
 # ``at[s, :]``: the scale's image shape and where its arrays lie in the shared buffers (see ``SteadyScales``).
 A_H, A_W, A_IMAGES, A_HIST, A_SCRATCH, A_BINARY, A_POOL, A_COEF, A_N_COEF, A_RING, A_OUT = range(11)
-A_PERIODS, A_N_PERIODS, A_SPEEDS, A_N_SPEEDS, A_TAB = range(11, 16)
-N_AT = 16
+A_PERIODS, A_N_PERIODS, A_SPEEDS, A_N_SPEEDS, A_TAB, A_SUMS = range(11, 17)
+N_AT = 17
 # ``i64[:N_HEADER]``: the number of scales, their window, and where the shared arrays lie in
 # the buffers (``i64`` itself, ``f64``, ``f32``): every array the steady call needs is in one
 # of four buffers, so a call converts four arrays instead of twenty (a few microseconds a frame).
@@ -219,16 +223,14 @@ def decode(o, p, log_periods, log_w, tab):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _scale(
-    frame, scale, images, hist, coef, scratch, binary, ring, out, pool_rows, tables, k, state, p, before, res
-):  # pragma: no cover - compiled
-    """One scale of :func:`steady_frame`: its row of ``res`` (``R_*``) from its arrays,
-    ``state`` (its ``ints`` row) and ``before`` (its estimate a window ago)."""
+def _scale(frame, images, hist, coef, scratch, binary, ring, out, tables, state, p, before, res):  # pragma: no cover - compiled
+    """One scale of :func:`steady_frame`, its frame pooled into ``images[state[I_SLOT]]``:
+    its row of ``res`` (``R_*``) from its arrays, ``state`` (its ``ints`` row) and ``before``
+    (its estimate a window ago)."""
     slot = state[I_SLOT]
     window = state[I_WINDOW]
     rows = state[I_ROWS]
     img = images[slot]
-    pool_level(frame, k, scale, pool_rows, img)
     status = K.avdm_image(
         img, True, False, images, slot, hist, state[I_HEAD], coef, state[I_DELAY], True, scratch, binary, ring,
         rows % window, min(rows + 1, window), out, 0,
@@ -348,20 +350,21 @@ def choose(results, levels, min_period_deg, shift_unit, blend):  # pragma: no co
 
 
 @nb.njit(cache=True, nogil=True)
-def steady_frame(frame, scale, f32, u8, f64, i64, noise_slot):  # pragma: no cover - compiled
+def steady_frame(frame, scale, f32, u8, f64, i64, noise_slot, integers):  # pragma: no cover - compiled
     """Every scale of one steady frame, finest first: ``results[s]`` (``R_*``) from the
     frame's stored values times ``scale``; returns the largest code (``CODE_*``: at least
     ``CODE_NONFINITE`` if a scale's kernel failed). The arrays are views of the four shared
     buffers (``f32``, ``u8``, ``f64``, ``i64``; where: ``i64[H_*]`` and each scale's row of
     ``at``): scale ``s``'s own (the AVDM instance's, its pooling scratch, its table), its
     constants and state ``ints[s]``, its parameters ``floats[s]``. Each scale's state
-    (``ints[s, I_SLOT:]`` and its last window's estimates ``omegas[s]``) is advanced as
+    (``ints[s, I_SLOT : I_ROWS + 1]`` and its last window's estimates ``omegas[s]``) is advanced as
     ``AVDM.advance`` advances it. A scale whose kernel fails leaves its state untouched (its
     code says why); one that reports out-of-range intensities stops the frame there
     (``CODE_NOT_RUN`` after it), as the exception does in ``AVDM.advance``. Then the blend
     (:func:`choose`) into ``blend``. First, if ``noise_slot`` >= 0, the noise meter's pixels
     of this frame into its ``prev[noise_slot]`` (:func:`temporal_noise`, not measuring; what
-    it returns into ``f64[i64[H_NOISE_OUT]]``)."""
+    it returns into ``f64[i64[H_NOISE_OUT]]``). A frame of ``integers`` (uint8, uint16) is
+    pooled from the finer scales' block sums where it can (``I_POOL``; bit for bit the same)."""
     n_scales = i64[H_N]
     window = i64[H_WINDOW]
     at = i64[i64[H_AT] : i64[H_AT] + n_scales * N_AT].reshape(n_scales, N_AT)
@@ -398,12 +401,20 @@ def steady_frame(frame, scale, f32, u8, f64, i64, noise_slot):  # pragma: no cov
             f64[a[A_SPEEDS] : a[A_SPEEDS] + n_w],
             f64[a[A_TAB] : a[A_TAB] + 2 * n_p * (n_w + 2)].reshape(2, n_p, n_w + 2),
         )
+        mode = i[I_POOL] if integers else POOL_FRAME
+        if mode == POOL_FRAME:
+            pool_level(frame, i[I_FACTOR], scale, pool_rows, images[i[I_SLOT]])
+        else:
+            sums = f32[a[A_SUMS] : a[A_SUMS] + (h + BLUR_ROWS) * w].reshape(h + BLUR_ROWS, w)
+            if mode == POOL_KEEP_SUMS:
+                finer = f32[:0].reshape(0, w)
+            else:
+                f = at[s - 1]
+                finer = f32[f[A_SUMS] : f[A_SUMS] + (f[A_H] + BLUR_ROWS) * f[A_W]].reshape(f[A_H] + BLUR_ROWS, f[A_W])
+            pool_level_sums(frame, i[I_FACTOR], scale, pool_rows, images[i[I_SLOT]], sums, finer)
         since = i[I_SINCE] + 1
         res = results[s]
-        _scale(
-            frame, scale, images, hist, coef, scratch, binary, ring, out, pool_rows, tables, i[I_FACTOR], i,
-            floats[s], omegas[s, since % window], res,
-        )  # fmt: skip
+        _scale(frame, images, hist, coef, scratch, binary, ring, out, tables, i, floats[s], omegas[s, since % window], res)
         code = int(res[R_CODE])
         worst = max(worst, code)
         if code == CODE_OUT_OF_RANGE:
@@ -538,6 +549,7 @@ class SteadyScales:
             at[s, A_PERIODS], at[s, A_N_PERIODS] = f64.add(periods), periods.size
             at[s, A_SPEEDS], at[s, A_N_SPEEDS] = f64.add(speeds), speeds.size
             at[s, A_TAB] = f64.add(tab)
+            at[s, A_SUMS] = f32.add(np.zeros((h + BLUR_ROWS, w), np.float32))
         header[H_N], header[H_WINDOW] = n, window
         header[H_FLOATS] = f64.add(np.zeros((n, N_FLOATS)))
         header[H_OMEGAS] = f64.add(np.zeros((n, window)))
@@ -574,6 +586,10 @@ class SteadyScales:
             i[I_DELAY] = m._delay
             i[I_LAGS] = m._lags
             i[I_WINDOW] = m._window
+            if k == 2:
+                i[I_POOL] = POOL_KEEP_SUMS
+            elif s > 0 and k == 2 * factors[s - 1] and self._ints[s - 1, I_POOL] != POOL_FRAME and k <= 16:
+                i[I_POOL] = POOL_FROM_FINER  # integer sums of up to 16 x 16 uint16 pixels stay below 2^24
             d = m.decoder
             p = self._floats[s]
             p[F_KIND] = KIND_CALIBRATED if isinstance(d, CalibratedDecoder) else KIND_PAPER
@@ -624,22 +640,22 @@ class SteadyScales:
         if not self.active:
             return
         for m, (slot, head, since, rows), omegas in zip(
-            self.models, self._ints[:, I_SLOT:].tolist(), self._omegas.tolist(), strict=True
+            self.models, self._ints[:, I_SLOT : I_ROWS + 1].tolist(), self._omegas.tolist(), strict=True
         ):
             m._slot, m._head, m._since, m._rows = slot, head, since, rows
             m._omegas[:] = omegas
         self.active = False
 
-    def run(self, frame: np.ndarray, scale: float, noise_slot: int = -1) -> np.ndarray:
+    def run(self, frame: np.ndarray, scale: float, noise_slot: int = -1, integers: bool = False) -> np.ndarray:
         """Advance every scale by one steady frame: each scale's row of ``R_*`` values (a
         reused array). A scale that saw non-finite pixels restarts, as in ``AVDM.advance``.
         With ``noise_slot`` >= 0 the same call takes the frame's pixels into the noise
         meter's ``prev[noise_slot]`` (``temporal_noise`` not measuring; what it returned is
-        ``noise_result``)."""
+        ``noise_result``). ``integers``: the frame holds integers (uint8, uint16)."""
         if not self.active:
             self._take()
         results = self._results
-        if steady_frame(frame, scale, *self._buffers, noise_slot) >= CODE_NONFINITE:
+        if steady_frame(frame, scale, *self._buffers, noise_slot, integers) >= CODE_NONFINITE:
             self._fail(results[:, R_CODE].tolist())
         return results
 

@@ -82,10 +82,10 @@ def test_that_the_steady_path_gives_the_same_bits_as_the_python_path(fitted: boo
     runs = 0
     run = SteadyScales.run
 
-    def counted(self: SteadyScales, frame: np.ndarray, scale: float, noise_slot: int = -1) -> np.ndarray:
+    def counted(self: SteadyScales, frame: np.ndarray, scale: float, noise_slot: int = -1, integers: bool = False) -> np.ndarray:
         nonlocal runs
         runs += 1
-        return run(self, frame, scale, noise_slot)
+        return run(self, frame, scale, noise_slot, integers)
 
     for name, frames in _streams().items():
         shape = frames.shape[1:]
