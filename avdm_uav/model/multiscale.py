@@ -277,7 +277,9 @@ class MultiscaleAVDM:
 
     @property
     def memory_bytes(self) -> int:
-        return sum(m.memory_bytes for m in self.models) + self._pyramids.nbytes
+        """Bytes of state arrays: the steady call's buffers (which hold the scales' own arrays
+        and the noise meter's last frames), the pyramid of the other frames, the meter's scratch."""
+        return self._steady.nbytes + self._pyramids.nbytes + self._noise._scratch.nbytes
 
     def step(self, frame: np.ndarray, t_s: float | None = None) -> Estimate:
         """Process one frame at every scale and return the blended estimate."""

@@ -603,6 +603,10 @@ class SteadyScales:
             p[F_Q_SCALE] = normalised_response_scale(m.config)
             p[F_MIN_SEP] = BlendedTable.MIN_SEPARATION
 
+    @property
+    def nbytes(self) -> int:
+        return sum(b.nbytes for b in self._buffers)
+
     def set_noise(self, per_variance: list[tuple[float, float, float]]) -> None:
         """Each scale's noise response per unit variance (per arm, in S_GRAD, in S_GRAD_SQ;
         ``multiscale.noise_alone``), once."""
