@@ -222,9 +222,11 @@ class Companion:
             flow.crosstrack = CrossTrackAVDM(model, roi, along=detector if isinstance(detector, AVDM) else None)
         return cls(detector, TerrainFollower(controller), crop, derotator, texture, flow)
 
-    def on_frame(self, frame: np.ndarray, t_s: float, steady: bool = True) -> tuple[Estimate, Command]:
+    def on_frame(self, frame: np.ndarray, t_s: float, steady: bool = True,
+                 speed_ratio: float = math.nan) -> tuple[Estimate, Command]:  # fmt: skip
         """A frame taken at ``t_s`` (the vehicle's clock); ``steady``: the flight is steady
-        enough to calibrate on."""
+        enough to calibrate on; ``speed_ratio``: its speed along the course over the cruise
+        (NaN: not known; the calibration reads the estimates at the cruise)."""
         if self.crop is not None:
             frame = self.crop(frame)
         est = self.detector.step(frame, t_s)
@@ -252,7 +254,7 @@ class Companion:
                 self.flow_out = self.flow.on_frame(est, t_vehicle_s, flow2d.cross_deg_s, flow2d.confidence, flow2d.along_deg_s)
             else:
                 self.flow_out = self.flow.on_frame(est, t_vehicle_s)
-        return est, self.follower.update(est, t_s, steady)
+        return est, self.follower.update(est, t_s, steady, speed_ratio)
 
 
 class Takeoff:
@@ -325,6 +327,7 @@ class PilotStep(NamedTuple):
     setpoint: Setpoint
     steady: bool  # what the controller was told: the flight is steady enough to calibrate on
     guard: Guard = Guard.NOMINAL  # what the supervisor did with the command
+    speed_ratio: float = math.nan  # ... and its speed along the course over the cruise (NaN: not known)
 
 
 class OffboardPilot:
@@ -441,7 +444,8 @@ class OffboardPilot:
         steady = active and self.steady.update(self.telemetry, t_s)
         if steady:
             self._follow_nadir(t_s)
-        est, cmd = self.companion.on_frame(frame, t_s, steady)
+        speed_ratio = self.steady.speed_ratio if active else math.nan
+        est, cmd = self.companion.on_frame(frame, t_s, steady, speed_ratio)
         for m in self.companion.flow_out:  # the optical flow, whether the vehicle is ours or not
             link.send_sensor(to_msg(m), now_s)
         self.companion.flow_out = []
@@ -476,7 +480,7 @@ class OffboardPilot:
         self._send(setpoint, now_s)
         before = link.setpoints_sent
         link.service(now_s)
-        return PilotStep(est, cmd, link.setpoints_sent > before, active, setpoint, steady, sup.guard)
+        return PilotStep(est, cmd, link.setpoints_sent > before, active, setpoint, steady, sup.guard, speed_ratio)
 
     def _send(self, setpoint: Setpoint, now_s: float) -> None:
         self._setpoint = setpoint

@@ -182,8 +182,10 @@ _ACTIVE = Field("active", Kind.BOOLEAN, "the vehicle was the companion's (OFFBOA
                 "false: the neutral setpoint streamed before", required=True)  # fmt: skip
 _STEADY = Field("steady", Kind.BOOLEAN, "the flight was steady enough to calibrate on (at the cruise, not rotating)",
                 required=True)  # fmt: skip
+_SPEED_RATIO = Field("speed_ratio", Kind.NUMBER, "the speed along the course over the cruise, as the controller was told "
+                     "(its calibration reads the estimates at the cruise; absent: not known)")  # fmt: skip
 _ESTIMATE_MESSAGE = (_SEQ, _T_S, *ESTIMATE_FIELDS)
-_COMMAND_MESSAGE = (_SEQ, _T_S, *COMMAND_FIELDS, _SENT, _ACTIVE, _STEADY)
+_COMMAND_MESSAGE = (_SEQ, _T_S, *COMMAND_FIELDS, _SENT, _ACTIVE, _STEADY, _SPEED_RATIO)
 _EVENT_MESSAGE = (Field("t_s", Kind.NUMBER, "the flight's time, s"), Field("text", Kind.STRING, "what happened", required=True))
 _FRAME_EXTRA = {  # ours, beside Foxglove's RawImage ("timestamp" is the message's log time)
     "seq": _SEQ.property() | {"description": "avdm-uav: the frame's sequence number"},
@@ -397,13 +399,14 @@ class FlightRecorder:
         self._write(ESTIMATE_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
     def command(self, seq: int, t_s: float, cmd: Command | tuple, sent: bool, log_time_ns: int | None = None,
-                active: bool = True, steady: bool = True) -> None:  # fmt: skip
+                active: bool = True, steady: bool = True, speed_ratio: float = math.nan) -> None:  # fmt: skip
         """One controller command, or its ``command_values``; ``sent``: it went out to the
         autopilot as a setpoint; ``active``: the vehicle was the companion's (the command is
         the controller's, not the neutral setpoint streamed before); ``steady``: the controller
-        was told the flight was steady enough to calibrate on."""
+        was told the flight was steady enough to calibrate on; ``speed_ratio``: and its speed
+        over the cruise (NaN: not known, absent from the message)."""
         values = cmd if isinstance(cmd, tuple) else command_values(cmd)
-        message = json_object(_COMMAND_MESSAGE, (seq, t_s, *values, sent, active, steady))
+        message = json_object(_COMMAND_MESSAGE, (seq, t_s, *values, sent, active, steady, speed_ratio))
         self._write(COMMAND_TOPIC, self._log_time(log_time_ns), message, int(seq))
 
     def event(self, t_s: float, text: str, log_time_ns: int | None = None) -> None:

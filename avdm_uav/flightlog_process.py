@@ -153,12 +153,13 @@ class RecorderProcess:
 
     # -- records ---------------------------------------------------------------------
     def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool, log_time_ns: int,
-              active: bool = True, steady: bool = True) -> None:  # fmt: skip
+              active: bool = True, steady: bool = True, speed_ratio: float = math.nan) -> None:  # fmt: skip
         """One frame as it entered the model, (H, W) uint8, with its estimate and command."""
         check_mono8(frame, "a recorded frame")
         ns = check_log_time_ns(log_time_ns)  # raised here: the child could only note it
         e, c = estimate_values(est), command_values(cmd)  # plain values: the child needs no model or controller
-        self._send(("f", int(seq), t_s, frame.tobytes(), frame.shape, e, c, bool(sent), ns, bool(active), bool(steady)))
+        self._send(("f", int(seq), t_s, frame.tobytes(), frame.shape, e, c, bool(sent), ns, bool(active), bool(steady),
+                    float(speed_ratio)))  # fmt: skip
 
     def mavlink(self, name: str, fields: dict, log_time_ns: int, properties: dict[str, JsonSchema] | None = None,
                 nbytes: int | None = None) -> None:  # fmt: skip
@@ -449,10 +450,10 @@ def serve(records: BinaryIO, replies: BinaryIO) -> int:
             told = True
         try:
             if kind == "f":
-                _, seq, t_s, pixels, shape, est, cmd, sent, ns, active, steady = record
+                _, seq, t_s, pixels, shape, est, cmd, sent, ns, active, steady, speed_ratio = record
                 rec.frame(seq, t_s, np.frombuffer(pixels, np.uint8).reshape(shape), ns)
                 rec.estimate(seq, t_s, est, ns)
-                rec.command(seq, t_s, cmd, sent, ns, active, steady)
+                rec.command(seq, t_s, cmd, sent, ns, active, steady, speed_ratio)
             elif kind == "m":
                 rec.mavlink(record[1], record[2], record[3], record[4])
             elif kind == "e":

@@ -270,12 +270,12 @@ class FlightLoop:
                 out.recorder_cpu_at_first_frame_s = process_cpu_s(self.recording.recorder_pid)
         out.last_seq = seq
         out.frames += 1
-        est, cmd, sent, active, setpoint, steady, guard = step
+        est, cmd, sent, active, setpoint, steady, guard, speed_ratio = step
         latency_s = clock.now_s() - arrival_s if sent else math.nan
         if sent and active:
             out.latencies_s.append(latency_s)
         if self.recording is not None:
-            self.recording.frame(seq, f.t_s, f.frame, est, cmd, sent, active, steady)
+            self.recording.frame(seq, f.t_s, f.frame, est, cmd, sent, active, steady, speed_ratio)
         reason = REASON_CODES.get(None if est.reason is None else str(est.reason), 0)
         vn_sp, ve_sp = (
             (setpoint.north_m_s, setpoint.east_m_s) if isinstance(setpoint, VelocityNedSetpoint) else (math.nan, math.nan)

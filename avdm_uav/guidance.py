@@ -18,7 +18,9 @@ is a hover: zero velocity (climb-rate law) or level at hover thrust (thrust law)
 
 ``SteadyFlight`` says when the flight is steady enough to calibrate on: the speed within a
 tolerance of the cruise and the body rates small, for a while. omega_set must never come
-from the acceleration out of a hover.
+from the acceleration out of a hover. It also gives the speed along the course as a share of
+the cruise (``speed_ratio``): within the tolerance the vehicle may still be a few per cent
+short of the cruise, and omega = v / h is that much short of what the cruise will see.
 """
 
 from __future__ import annotations
@@ -165,16 +167,19 @@ class SteadyFlight:
         self.config = config
         self.guidance = guidance
         self._since_s = math.nan
+        self.speed_ratio = math.nan  # the speed along the course / the cruise at the last update; NaN: not known
 
     def update(self, telemetry: VehicleTelemetry, t_s: float) -> bool:
         c, g = self.config, self.guidance
         ok = True
+        self.speed_ratio = math.nan
         vn, ve, _ = telemetry.velocity_ned_m_s
         speed = g.speed_m_s
         if math.isfinite(vn) and math.isfinite(ve) and speed > 0 and math.isfinite(g.course_deg):
             course = g.course_deg * DEG_TO_RAD
             along = vn * math.cos(course) + ve * math.sin(course)
-            ok = abs(along / speed - 1.0) <= c.speed_tolerance
+            self.speed_ratio = along / speed
+            ok = abs(self.speed_ratio - 1.0) <= c.speed_tolerance
         if ok and telemetry.rates:
             last = telemetry.rates[-1]
             ok = max(abs(last.p_rad_s), abs(last.q_rad_s), abs(last.r_rad_s)) * RAD_TO_DEG <= c.max_rate_deg_s
@@ -187,3 +192,4 @@ class SteadyFlight:
 
     def reset(self) -> None:
         self._since_s = math.nan
+        self.speed_ratio = math.nan

@@ -11,6 +11,7 @@ files; the frames, estimates, commands and events never are.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -76,12 +77,13 @@ class FlightRecording:
         return int(self.clock_s() * 1e9)
 
     def frame(self, seq: int, t_s: float, frame: np.ndarray, est: Estimate, cmd: Command, sent: bool, active: bool,
-              steady: bool) -> None:  # fmt: skip
+              steady: bool, speed_ratio: float = math.nan) -> None:  # fmt: skip
         """One frame as the companion saw it: the pixels, the estimate, the command; ``sent``:
         a setpoint went out; ``active``: the vehicle was the companion's (the command is the
         controller's, not the neutral setpoint); ``steady``: what the controller was told of
-        the flight's steadiness (from the telemetry; replay gives it back)."""
-        self.mcap.frame(seq, t_s, frame, est, cmd, sent, self._now_ns(), active, steady)
+        the flight's steadiness (from the telemetry; replay gives it back), and ``speed_ratio``
+        its speed over the cruise."""
+        self.mcap.frame(seq, t_s, frame, est, cmd, sent, self._now_ns(), active, steady, speed_ratio)
 
     def message(self, msg: Any, _now_s: float | None = None) -> None:
         """A MAVLink message the companion received (the tlog gets its bytes from the link)."""

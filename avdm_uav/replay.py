@@ -235,6 +235,9 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
     fed = 0
     start = controller_start_seq(frames.log)
     steady_by_seq = {c["seq"]: c["steady"] for c in frames.log.commands if c.get("steady") is not None} if frames.log else {}
+    speed_by_seq = (
+        {c["seq"]: c["speed_ratio"] for c in frames.log.commands if c.get("speed_ratio") is not None} if frames.log else {}
+    )
     offset_by_seq = (
         {e["seq"]: e["roi_row_offset"] for e in frames.log.estimates if e.get("roi_row_offset") is not None} if frames.log else {}
     )
@@ -250,7 +253,8 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
             started = True
         if seq in offset_by_seq:
             pipeline.recentre(int(offset_by_seq[seq]))  # where the flight put its region of interest
-        est, cmd = pipeline.on_frame(frame, t_s, steady_by_seq.get(seq, True))  # the flight's own steadiness
+        # the flight's own steadiness and speed (a log without the speed: not known, as it flew)
+        est, cmd = pipeline.on_frame(frame, t_s, steady_by_seq.get(seq, True), speed_by_seq.get(seq, math.nan))
         estimates.append((seq, t_s, est))
         commands.append(cmd if started else None)
     if isinstance(frames.frames, StreamedFrames):

@@ -109,9 +109,12 @@ class TerrainFollower:
         return Command(t_s, c.law, math.nan, thrust, Phase.FOLLOWING, omega, self.omega_set_deg_s, eps, None)
 
     # -- the one verb ----------------------------------------------------------------
-    def update(self, estimate: Estimate, t_s: float, steady: bool = True) -> Command:
+    def update(self, estimate: Estimate, t_s: float, steady: bool = True, speed_ratio: float = math.nan) -> Command:
         """The command for time ``t_s`` given this frame's estimate; ``steady``: the flight is
-        steady enough to calibrate on (at the cruise, not rotating; see ``guidance``)."""
+        steady enough to calibrate on (at the cruise, not rotating; see ``guidance``);
+        ``speed_ratio``: the speed along the course over the cruise speed (NaN: not known).
+        Calibration reads each estimate at the cruise: over level ground omega = v / h, so an
+        estimate taken at 0.96 of the cruise is 0.96 of what the cruise will give."""
         if not math.isfinite(t_s):  # not a measurement: the filter and the timers never see it
             self.invalid_reasons["timestamp-not-finite"] += 1
             phase = self.phase if self.phase is not Phase.FOLLOWING else Phase.HOLDING
@@ -131,7 +134,7 @@ class TerrainFollower:
         if self.phase is Phase.ABORTED:
             return self._level(t_s, Phase.ABORTED, omega, "calibration-failed")
         if self.phase is Phase.CALIBRATING:
-            return self._calibrate(estimate, valid, t_s, omega, steady)
+            return self._calibrate(estimate, valid, t_s, omega, steady, speed_ratio)
         if valid and math.isfinite(omega):
             cmd = self._law(t_s, omega, rate if math.isfinite(rate) else 0.0)
             if math.isfinite(cmd.climb_rate_m_s if cmd.law is ControlLaw.CLIMB_RATE else cmd.thrust_norm):
@@ -180,10 +183,12 @@ class TerrainFollower:
             return self._filter.update(z, t_s, confidence)
         return self._filter.predict_to(t_s)
 
-    def _calibrate(self, estimate: Estimate, valid: bool, t_s: float, omega: float, steady: bool) -> Command:
+    def _calibrate(self, estimate: Estimate, valid: bool, t_s: float, omega: float, steady: bool,
+                   speed_ratio: float) -> Command:  # fmt: skip
         """Level flight; once steady for ``settle_s``, omega_set from a window of valid
-        estimates. Unsteady (accelerating, turning, pitching) restarts the settling and the
-        window: omega_set never comes from a transient."""
+        estimates, each scaled to the cruise speed (``speed_ratio``, when known). Unsteady
+        (accelerating, turning, pitching) restarts the settling and the window: omega_set never
+        comes from a transient."""
         cal = self.config.calibration
         assert self._t0 is not None
         if not steady:
@@ -206,7 +211,8 @@ class TerrainFollower:
                 self._window_start = t_s
             self._window_frames += 1
             if valid:
-                self._window.append(estimate.omega_deg_s)
+                at_cruise = 1.0 / speed_ratio if math.isfinite(speed_ratio) and speed_ratio > 0 else 1.0
+                self._window.append(estimate.omega_deg_s * at_cruise)
             if t_s - self._window_start >= cal.window_s:
                 w = self._window
                 if w and len(w) >= cal.min_valid_fraction * self._window_frames:

@@ -54,7 +54,10 @@ def test_that_the_oracle_regulates_the_true_v_over_h(tmp_path: Path) -> None:
     r = fly_lockstep(load_flight(HILLS, duration_s=8.0, detector="oracle"))
     assert math.isfinite(r.calibrated_at_s)
     window = (r.trace["t_s"] > r.calibrated_at_s - 0.5) & (r.trace["t_s"] <= r.calibrated_at_s)  # calibration's window
-    assert r.omega_set_deg_s == pytest.approx(float(np.mean(r.trace["omega_true_deg_s"][window])), rel=1e-3)
+    # the true v/h read at the 3 m/s cruise: the window is flown at 2.7-3 m/s, "steady" within 10 %
+    at_cruise = r.trace["omega_true_deg_s"][window] * 3.0 / r.trace["vx_m_s"][window]
+    assert r.omega_set_deg_s == pytest.approx(float(np.mean(at_cruise)), rel=1e-3)
+    assert r.omega_set_deg_s > 1.03 * float(np.mean(r.trace["omega_true_deg_s"][window]))  # not as flown (4.5 % short)
     assert r.omega_set_deg_s == pytest.approx(3.0 / 0.75 * 180 / math.pi, rel=0.1)  # near the start's v/h
 
 

@@ -53,6 +53,27 @@ def test_that_calibration_flies_level_then_sets_omega_set_to_the_mean_estimate()
     assert 0.3 - DT <= f.calibrated_at_s <= 0.3 + DT
 
 
+def test_that_calibration_reads_its_estimates_at_the_cruise_speed() -> None:
+    """snow_mountain: "steady" is within 10 % of the cruise, and the window was flown at 2.86-2.90
+    m/s for a 3 m/s cruise: omega_set came out 4 % short of what the cruise sees at that height,
+    and the vehicle flew 4 % high. Each estimate is read at the cruise (omega = v / h over level
+    ground); without a speed (NaN) it is taken as it is."""
+    cfg = dataclasses.replace(NO_KF, calibration=CalibrationConfig(settle_s=0.0, window_s=0.2))
+
+    def omega_set(speed_ratio: float) -> float:
+        f = TerrainFollower(cfg)
+        k = 0
+        while f.phase is Phase.CALIBRATING:
+            ratio = speed_ratio if math.isnan(speed_ratio) else speed_ratio + 0.0005 * k  # still speeding up
+            omega = 229.0 * (1.0 if math.isnan(speed_ratio) else ratio)  # what the camera sees at this speed
+            f.update(est(omega, k), k * DT, True, ratio)
+            k += 1
+        return f.omega_set_deg_s
+
+    assert omega_set(0.95) == pytest.approx(229.0, rel=1e-9)
+    assert omega_set(math.nan) == pytest.approx(229.0, rel=1e-9)
+
+
 def test_that_the_ground_coming_closer_climbs_and_receding_descends() -> None:
     f, i = calibrated(NO_KF)
     up = f.update(est(300.0, i), i * DT)

@@ -156,6 +156,21 @@ def test_that_a_flight_is_steady_only_at_the_cruise_without_rotation_for_a_while
     assert not steady.update(tel, 0.6) and steady.update(tel, 0.95)
 
 
+def test_that_the_steady_flight_gives_the_speed_along_the_course_over_the_cruise() -> None:
+    """Steady within 10 % of the cruise is not at the cruise: the calibration reads its estimates
+    at the cruise with this ratio. Unknown (no velocity telemetry, or after a reset) is NaN."""
+    g = Guidance(CruiseConfig(3.0, 90.0), ControlLaw.CLIMB_RATE, 0.5)  # east
+    g.take_over(0.0)
+    steady = SteadyFlight(SteadyConfig(), g)
+    tel = VehicleTelemetry()
+    assert not steady.update(tel, 0.0) and math.isnan(steady.speed_ratio)
+    tel.on_message(velocity(1.0, 2.85), 0.1)  # 2.85 m/s along the course, 1 m/s across it
+    steady.update(tel, 0.1)
+    assert steady.speed_ratio == pytest.approx(0.95)
+    steady.reset()
+    assert math.isnan(steady.speed_ratio)
+
+
 def test_that_calibration_waits_for_a_steady_flight_and_gives_up_if_it_never_comes() -> None:
     f = TerrainFollower(ControllerConfig())
     est = Estimate(200.0, True, None, 0.5, 20.0, 1.0, None, 0)
