@@ -316,6 +316,10 @@ class MavsdkLink:
         self.vehicle_address = vehicle_address
         self.tlog = tlog if self._udp else None
         self.on_message = on_message  # with a tlog only: the vehicle's messages, as parsed from the raw bytes
+        # ... parsed on the receiver's thread and handed to ``on_message`` on the caller's, in
+        # ``service``: the telemetry they update is read there (a deque a thread appends to while
+        # the flight iterates over it raised "deque mutated during iteration" mid-flight)
+        self._inbox: collections.deque[tuple[MavMessage, float]] = collections.deque(maxlen=10_000)  # bounded: oldest dropped
         self._raw: _RawUdp | None = None
         self.setpoint: Setpoint = neutral
         self._neutral = neutral
@@ -414,7 +418,8 @@ class MavsdkLink:
         m = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
         self._mavsdk = m
         if self._udp:
-            self._raw = _RawUdp(self.url, self.tlog, self.on_message, self.heartbeat_timeout_s, self.vehicle_system_id,
+            deliver = None if self.on_message is None else lambda msg, t: self._inbox.append((msg, t))
+            self._raw = _RawUdp(self.url, self.tlog, deliver, self.heartbeat_timeout_s, self.vehicle_system_id,
                                 self.vehicle_address)  # fmt: skip
             self._raw.attach(m)
         else:
@@ -538,6 +543,12 @@ class MavsdkLink:
             self._run(self._enter_offboard)
 
     def service(self, now_s: float) -> None:
+        self._service(now_s)
+        inbox, deliver = self._inbox, self.on_message  # after the setpoint went out: it waits for no telemetry
+        while inbox and deliver is not None:  # the receiver's messages, on this thread (deque pops are atomic)
+            deliver(*inbox.popleft())
+
+    def _service(self, now_s: float) -> None:
         self._check_link(now_s)
         if self.state is not State.ACTIVE:
             return
