@@ -70,7 +70,7 @@ class ControllerConfig:
     climb_gain_m_s_per_deg_s: float = 0.01  # K: climb rate per deg/s of error
     derivative_time_s: float = 0.0  # T_d: phase lead from the filtered error's rate
     max_climb_m_s: float = 1.5  # clamp up
-    max_descent_m_s: float = 1.0  # clamp down
+    max_descent_m_s: float = 1.5  # clamp down; = the climb's: unequal limits turn the estimate's noise into a bias up
     # thrust law (paper, eq 11-12): lift = m g + rho * eps
     rho_n_per_deg_s: float = 0.04  # Table 1 rho: newtons of extra lift per deg/s of error
     thrust_derivative_n_per_deg_s2: float = 0.0  # optional damping from d eps/dt (0: the paper's law)

@@ -70,7 +70,7 @@ controller:
   climb_gain_m_s_per_deg_s: 0.05     # K: climb rate per deg/s of error
   derivative_time_s: 0.1             # T_d: lead from the error's rate
   max_climb_m_s: 1.5
-  max_descent_m_s: 1.0
+  max_descent_m_s: 1.5               # = the climb's: unequal limits turn the estimate's noise into flying high
   rho_n_per_deg_s: 0.04              # thrust law: newtons per deg/s (Table 1)
   hold_s: 0.5                        # invalid estimates hold the altitude (never the last command): 'holding', then 'level'
   calibration:
