@@ -145,6 +145,7 @@ def serve(scenario: Scenario, opts: ServeOptions) -> dict[str, Any]:
         "events": [f"{t:.2f}s {e}" for t, e in ep.events],
         "events_dropped": ep.events_dropped,
         "mavlink_bad_input": conn.wire.bad,
+        "mavlink_foreign_datagrams": conn.counters.get("foreign_datagrams", 0),  # UDP from others than the peer: dropped unparsed
         "serial_dropped": conn.counters.get("serial_dropped", 0),  # packets a saturated serial line could not take
         "tlog_capped": tlog.cap.dropped_total if tlog is not None else 0,  # packets over the tlog's flood cap
         "camera_faults": [f"{f.kind} at {f.at_s:g} s" for f in c.faults],

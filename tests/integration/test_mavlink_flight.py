@@ -164,9 +164,12 @@ def test_that_garbage_on_the_vehicles_port_leaves_the_flight_running(tmp_path: P
 
     The sprayer is its own process (as a real source of garbage is), so it is not starved of the
     interpreter by the flight running in this one (a thread here was, and sent 28 datagrams in a
-    flight on a loaded machine). It counts the framed garbage it sent, from the vehicle's bind on.
-    The vehicle counts fewer than that as bad: the kernel drops what overflows its socket's buffer
-    between two reads (607 of 1081 here), as it would on a companion computer.
+    flight on a loaded machine). It counts the framed garbage it sent, from the vehicle's bind
+    until the vehicle closes its socket.
+    Until the vehicle adopts its peer (the companion's first heartbeat) it parses the garbage and
+    counts it bad; after that a stranger's datagrams are dropped unparsed and counted foreign
+    (in CI the companion came first and only 3 were bad). Together they are fewer than were
+    sent: the kernel drops what overflows the socket's buffer between two reads.
     """
     import subprocess
     import sys
@@ -177,19 +180,22 @@ def test_that_garbage_on_the_vehicles_port_leaves_the_flight_running(tmp_path: P
         "t_give_up = time.monotonic() + 30.0\n"
         "while f':{port:04X} ' not in open('/proc/net/udp').read() and time.monotonic() < t_give_up:\n"
         "    time.sleep(0.01)  # wait for the vehicle's socket: nothing sent before it is there\n"
-        "framed, t_end = 0, time.monotonic() + float(sys.argv[2])\n"
+        "framed, open_ = 0, True\n"
         "with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:\n"
-        "    while time.monotonic() < t_end:\n"
+        "    while open_ and time.monotonic() < t_give_up + 60.0:  # until the vehicle's socket is gone\n"
         "        s.sendto(bytes(rnd.randrange(256) for _ in range(rnd.randrange(1, 300))), ('127.0.0.1', port))\n"
         "        s.sendto(b'\\xfd' + bytes(rnd.randrange(256) for _ in range(40)), ('127.0.0.1', port))\n"
         "        framed += 1\n"
         "        time.sleep(0.002)\n"
+        "        if framed % 25 == 0:\n"
+        "            open_ = f':{port:04X} ' in open('/proc/net/udp').read()\n"
         "print(framed)\n"
     )
     # The vehicle listens (udpin) and the companion sends to it: garbage goes to the vehicle.
     with serve(tmp_path, duration=6.0, vehicle_listens=True, wait=0.0) as sim:
-        spray_s = 3.0  # from the vehicle's bind: inside its 6 s of simulated (at least as much wall) time
-        sprayer = subprocess.Popen([sys.executable, "-c", code, str(sim.udp), str(spray_s)], stdout=subprocess.PIPE, text=True)
+        # from the vehicle's bind until it closes: its start-up (a cold numba cache compiles for
+        # seconds after the bind) and its whole flight
+        sprayer = subprocess.Popen([sys.executable, "-c", code, str(sim.udp)], stdout=subprocess.PIPE, text=True)
         s = _fly(tmp_path, f"udpout:127.0.0.1:{sim.udp}", sim.frames, 12.0)
         out, _ = sprayer.communicate(timeout=30)
         sim.process.wait(timeout=30)
@@ -197,7 +203,7 @@ def test_that_garbage_on_the_vehicles_port_leaves_the_flight_running(tmp_path: P
     served = _serve_summary(sim.out)
     assert s["offboard_at_s"] is not None and served["setpoints_applied"] > 100
     assert framed > 100  # the sprayer ran all along (about 1000 unloaded)
-    assert served["mavlink_bad_input"] > 100 and not served["crashed"]
+    assert served["mavlink_bad_input"] + served["mavlink_foreign_datagrams"] > 100 and not served["crashed"]
 
 
 @pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
