@@ -11,7 +11,7 @@ from avdm_uav.model import certainty
 from avdm_uav.model import kernels as K
 from avdm_uav.model.config import AVDMConfig
 from avdm_uav.model.decoder import Decoded, make_decoder
-from avdm_uav.model.estimate import Estimate, Invalid
+from avdm_uav.model.estimate import Estimate, Invalid, quick_estimate
 from avdm_uav.model.frames import FrameClock, Timing, check_frame
 
 # Frame gaps of up to ``config.gap_fill_max_frames`` missed frames are bridged: the missed
@@ -183,5 +183,5 @@ def as_estimate(
         return Estimate.invalid(why or Invalid.NON_FINITE, index, t_s)
     d = decoded
     if why is None:
-        return Estimate(omega_deg_s, True, None, d.contrast, d.period_deg, d.response, t_s, index, confidence=confidence)
-    return Estimate(math.nan, False, why, d.contrast, d.period_deg, d.response, t_s, index, confidence=0.0)
+        return quick_estimate(omega_deg_s, True, None, d.contrast, d.period_deg, d.response, t_s, index, confidence)
+    return quick_estimate(math.nan, False, why, d.contrast, d.period_deg, d.response, t_s, index, 0.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import Any
 
 
 class Invalid(enum.StrEnum):
@@ -63,4 +64,54 @@ class Estimate:
         period_deg: float = math.nan,
         response: float = math.nan,
     ) -> Estimate:
-        return Estimate(math.nan, False, reason, contrast, period_deg, response, t_s, frame_index, confidence=0.0)
+        return quick_estimate(math.nan, False, reason, contrast, period_deg, response, t_s, frame_index, 0.0)
+
+
+class _Draft:
+    """An Estimate's slots (the same names in the same order) on a plain class: assigning them
+    is a plain slot store, where the frozen dataclass's ``__init__`` goes through
+    ``object.__setattr__`` for each of its eleven fields (about 2.8 us an Estimate on this
+    project's machine, against 0.5 us here)."""
+
+    __slots__ = Estimate.__slots__
+
+
+def quick_estimate(
+    omega_deg_s: float,
+    valid: bool,
+    reason: Invalid | None,
+    contrast: float,
+    period_deg: float,
+    response: float,
+    t_s: float | None,
+    frame_index: int,
+    confidence: float,
+) -> Estimate:
+    """``Estimate(omega_deg_s, valid, reason, contrast, period_deg, response, t_s,
+    frame_index, confidence=confidence)``, the same object (an ``Estimate``, frozen, equal to
+    the constructor's), built about five times faster: its fields are stored on a ``_Draft``,
+    whose class is then set to ``Estimate`` (the two have the same slots, so Python allows it).
+    For the detectors' per-frame path; ``rotation_deg_s`` and ``roi_row_offset`` take their
+    defaults."""
+    d: Any = _Draft()  # its slots are Estimate's (which mypy does not follow)
+    d.omega_deg_s = omega_deg_s
+    d.valid = valid
+    d.reason = reason
+    d.contrast = contrast
+    d.period_deg = period_deg
+    d.response = response
+    d.t_s = t_s
+    d.frame_index = frame_index
+    d.rotation_deg_s = math.nan
+    d.roi_row_offset = 0
+    d.confidence = confidence
+    d.__class__ = Estimate  # the same slots: a layout-compatible class change
+    e: Estimate = d
+    return e
+
+
+if Estimate.__slots__ != (  # quick_estimate sets every field by name: a new field must be set there too
+    "omega_deg_s", "valid", "reason", "contrast", "period_deg", "response", "t_s", "frame_index",
+    "rotation_deg_s", "roi_row_offset", "confidence",
+):  # fmt: skip
+    raise RuntimeError("Estimate's fields changed: update estimate.quick_estimate")
