@@ -55,16 +55,20 @@ from avdm_uav.model import kernels as K
 from avdm_uav.model.avdm import AVDM, as_estimate
 from avdm_uav.model.config import AVDMConfig, DecoderConfig, DecoderKind, MultiscaleConfig
 from avdm_uav.model.decoder import CalibratedDecoder, Decoded, normalised_response_scale
-from avdm_uav.model.estimate import Estimate, Invalid
+from avdm_uav.model.estimate import Estimate, Invalid, quick_estimate
 from avdm_uav.model.frames import FrameClock, Timing, check_frame
 from avdm_uav.model.pooling import Pyramids, pooled_shape
 from avdm_uav.model.steady import (
     CODE_NONFINITE,
     CODE_REASONS,
-    R_CODE,
-    R_CONTRAST,
-    R_PERIOD,
-    R_RESPONSE,
+    U_CODE,
+    U_CONFIDENCE,
+    U_CONTRAST,
+    U_NOISE,
+    U_OMEGA,
+    U_PERIOD,
+    U_RESPONSE,
+    U_VALID_SCALES,
     SteadyScales,
     noise_free_response,
     temporal_noise,
@@ -295,19 +299,24 @@ class MultiscaleAVDM:
         # the noise is measured while the last estimate says the finest scale moves at most max_shift_px a frame
         slow = abs(self._last_omega) * self._shift_unit <= 1.0  # False for NaN (no estimate)
         noise = self._noise
-        if self._steady.ready(timing):  # the common frame: every scale in one compiled call ...
+        steady = self._steady
+        if steady.ready(timing):  # the common frame: every scale in one compiled call ...
             slot, have, measure = noise.begin(timing, slow)
             if measure:  # ... after the noise meter's own call when it measures (one frame in NoiseMeter.EVERY)
                 m = temporal_noise(checked, scale, noise._prev, slot, noise.col_step, noise._scratch, True)
                 self._set_noise(noise.end(m, have, slow, True), True)
-                first = self._steady.run(checked, scale, -1, not check_range)[0].tolist()
+                summary = steady.run(checked, scale, -1, not check_range)
             else:  # ... with the noise meter's copy of the frame's pixels
-                self._set_noise(noise.variance, True)
+                variance = noise.variance
+                if variance != self._steady_variance:  # _set_noise(variance, True)
+                    self._set_noise(variance, True)
                 try:
-                    first = self._steady.run(checked, scale, slot, not check_range)[0].tolist()
-                finally:
-                    noise.end(self._steady.noise_result, have, slow, False)
-            est = self._blend_rows(first, self._steady.blend.tolist(), t_s, index)
+                    summary = steady.run(checked, scale, slot, not check_range)
+                except BaseException:  # out-of-range intensities: the meter has the frame's pixels all the same
+                    noise.end(steady.noise_result, have, slow, False)
+                    raise
+                noise.end(summary[U_NOISE], have, slow, False)
+            est = self._summary_estimate(summary, t_s, index)
         else:
             self._set_noise(noise.update(checked, scale, timing, slow), False)
             pooled = self._pyramids.pool(checked, scale)
@@ -360,21 +369,20 @@ class MultiscaleAVDM:
         omega, confidence = self._choose([r[1] for r in results], periods, [r[3] for r in results], valid)
         d = first[2]
         if d is None:  # the finest scale saw non-finite pixels outside the coarser scales' blocks
-            return Estimate(omega, True, None, nan, nan, nan, t_s, index, confidence=confidence)
-        return Estimate(omega, True, None, d.contrast, d.period_deg, d.response, t_s, index, confidence=confidence)
+            return quick_estimate(omega, True, None, nan, nan, nan, t_s, index, confidence)
+        return quick_estimate(omega, True, None, d.contrast, d.period_deg, d.response, t_s, index, confidence)
 
-    def _blend_rows(self, first: list[float], blend: list[float], t_s: float | None, index: int) -> Estimate:
-        """``_blend`` from a steady frame: the finest scale's row (``steady.R_*``) and
-        ``SteadyScales.blend`` (``_choose`` compiled): the same Estimate."""
-        if not blend[0]:  # no valid scale
-            if first[R_CODE] == CODE_NONFINITE:
+    @staticmethod
+    def _summary_estimate(s: list[float], t_s: float | None, index: int) -> Estimate:
+        """``_blend`` from a steady frame's summary (``SteadyScales.run``: the blend, ``_choose``
+        compiled, and the finest scale's code and fields): the same Estimate."""
+        if not s[U_VALID_SCALES]:  # no valid scale
+            if s[U_CODE] == CODE_NONFINITE:
                 return Estimate.invalid(Invalid.NON_FINITE, index, t_s)
-            why = CODE_REASONS[int(first[R_CODE])]
-            return Estimate(
-                math.nan, False, why, first[R_CONTRAST], first[R_PERIOD], first[R_RESPONSE], t_s, index, confidence=0.0
-            )
-        return Estimate(
-            blend[1], True, None, first[R_CONTRAST], first[R_PERIOD], first[R_RESPONSE], t_s, index, confidence=blend[2]
+            why = CODE_REASONS[int(s[U_CODE])]
+            return quick_estimate(math.nan, False, why, s[U_CONTRAST], s[U_PERIOD], s[U_RESPONSE], t_s, index, 0.0)
+        return quick_estimate(
+            s[U_OMEGA], True, None, s[U_CONTRAST], s[U_PERIOD], s[U_RESPONSE], t_s, index, s[U_CONFIDENCE]
         )  # the finest scale's fields: NaN where it saw non-finite pixels outside the coarser scales' blocks
 
     def _choose(self, omegas: list[float], periods: list[float], confs: list[float], valid: list[int]) -> tuple[float, float]:

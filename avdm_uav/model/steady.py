@@ -51,10 +51,16 @@ A_PERIODS, A_N_PERIODS, A_SPEEDS, A_N_SPEEDS, A_TAB, A_SUMS = range(11, 17)
 N_AT = 17
 # ``i64[:N_HEADER]``: the number of scales, their window, and where the shared arrays lie in
 # the buffers (``i64`` itself, ``f64``, ``f32``): every array the steady call needs is in one
-# of four buffers, so a call converts four arrays instead of twenty (a few microseconds a frame).
+# of four typed regions of one byte buffer (``i64`` first), so a call converts one array
+# instead of twenty (each array argument costs about 0.2 us of dispatch).
 H_N, H_WINDOW, H_AT, H_INTS, H_FLOATS, H_OMEGAS, H_RESULTS, H_LEVELS, H_MIN_PERIOD, H_SHIFT = range(10)
-H_BLEND, H_NOISE_PREV, H_NOISE_COL_STEP, H_NOISE_OUT = range(10, 14)
-N_HEADER = 14
+H_SUMMARY, H_NOISE_PREV, H_NOISE_COL_STEP = range(10, 13)
+H_I64_N, H_F64_AT, H_F64_N, H_F32_AT, H_F32_N, H_U8_AT, H_U8_N = range(13, 20)  # the regions: byte offset, length
+N_HEADER = 20
+# ``f64[i64[H_SUMMARY]:][:N_SUMMARY]``: what the caller needs of a steady frame, in one place (one
+# ``tolist``): the blend (``choose``), the finest scale's code and fields, ``temporal_noise``'s return.
+U_VALID_SCALES, U_OMEGA, U_CONFIDENCE, U_CODE, U_CONTRAST, U_PERIOD, U_RESPONSE, U_NOISE = range(8)
+N_SUMMARY = 8
 # ``floats[s, :]``: the scale's decoder and gate parameters.
 F_KIND, F_BY_Q, F_ROWS, F_PITCH, F_ALPHA, F_MIN_CONTRAST, F_A, F_B, F_Q_SCALE, F_DEADBAND, F_MIN_SEP = range(11)
 F_FLOOR, F_NOISE_KAPPA = 11, 12
@@ -350,21 +356,29 @@ def choose(results, levels, min_period_deg, shift_unit, blend):  # pragma: no co
 
 
 @nb.njit(cache=True, nogil=True)
-def steady_frame(frame, scale, f32, u8, f64, i64, noise_slot, integers):  # pragma: no cover - compiled
+def steady_frame(frame, scale, raw, noise_slot, integers):  # pragma: no cover - compiled
     """Every scale of one steady frame, finest first: ``results[s]`` (``R_*``) from the
     frame's stored values times ``scale``; returns the largest code (``CODE_*``: at least
-    ``CODE_NONFINITE`` if a scale's kernel failed). The arrays are views of the four shared
-    buffers (``f32``, ``u8``, ``f64``, ``i64``; where: ``i64[H_*]`` and each scale's row of
-    ``at``): scale ``s``'s own (the AVDM instance's, its pooling scratch, its table), its
+    ``CODE_NONFINITE`` if a scale's kernel failed). The arrays are views of the four typed
+    regions of the shared byte buffer ``raw`` (``f32``, ``u8``, ``f64``, ``i64``, this one
+    first; where: ``i64[H_*]`` and each scale's row of ``at``): scale ``s``'s own (the AVDM
+    instance's, its pooling scratch, its table), its
     constants and state ``ints[s]``, its parameters ``floats[s]``. Each scale's state
     (``ints[s, I_SLOT : I_ROWS + 1]`` and its last window's estimates ``omegas[s]``) is advanced as
     ``AVDM.advance`` advances it. A scale whose kernel fails leaves its state untouched (its
     code says why); one that reports out-of-range intensities stops the frame there
     (``CODE_NOT_RUN`` after it), as the exception does in ``AVDM.advance``. Then the blend
-    (:func:`choose`) into ``blend``. First, if ``noise_slot`` >= 0, the noise meter's pixels
-    of this frame into its ``prev[noise_slot]`` (:func:`temporal_noise`, not measuring; what
-    it returns into ``f64[i64[H_NOISE_OUT]]``). A frame of ``integers`` (uint8, uint16) is
-    pooled from the finer scales' block sums where it can (``I_POOL``; bit for bit the same)."""
+    (:func:`choose`) and the finest scale's fields into the summary (``U_*``). First, if
+    ``noise_slot`` >= 0, the noise meter's pixels of this frame into its ``prev[noise_slot]``
+    (:func:`temporal_noise`, not measuring; what it returns into the summary's ``U_NOISE``). A
+    frame of ``integers`` (uint8, uint16) is pooled from the finer scales' block sums where it
+    can (``I_POOL``; bit for bit the same)."""
+    i64 = raw[: 8 * N_HEADER].view(np.int64)
+    i64 = raw[: 8 * i64[H_I64_N]].view(np.int64)
+    f64 = raw[i64[H_F64_AT] : i64[H_F64_AT] + 8 * i64[H_F64_N]].view(np.float64)
+    f32 = raw[i64[H_F32_AT] : i64[H_F32_AT] + 4 * i64[H_F32_N]].view(np.float32)
+    u8 = raw[i64[H_U8_AT] : i64[H_U8_AT] + i64[H_U8_N]]
+    summary = f64[i64[H_SUMMARY] : i64[H_SUMMARY] + N_SUMMARY]
     n_scales = i64[H_N]
     window = i64[H_WINDOW]
     at = i64[i64[H_AT] : i64[H_AT] + n_scales * N_AT].reshape(n_scales, N_AT)
@@ -375,7 +389,7 @@ def steady_frame(frame, scale, f32, u8, f64, i64, noise_slot, integers):  # prag
     if noise_slot >= 0:
         rows, cols = frame.shape
         prev = f32[i64[H_NOISE_PREV] : i64[H_NOISE_PREV] + 2 * rows * cols].reshape(2, rows, cols)
-        f64[i64[H_NOISE_OUT]] = temporal_noise(frame, scale, prev, noise_slot, i64[H_NOISE_COL_STEP], f32[:0], False)
+        summary[U_NOISE] = temporal_noise(frame, scale, prev, noise_slot, i64[H_NOISE_COL_STEP], f32[:0], False)
     for s in range(n_scales):
         results[s, R_CODE] = CODE_NOT_RUN
     worst = CODE_VALID
@@ -428,7 +442,12 @@ def steady_frame(frame, scale, f32, u8, f64, i64, noise_slot, integers):  # prag
         omegas[s, since % window] = res[R_RING_OMEGA]
     levels = f64[i64[H_LEVELS] : i64[H_LEVELS] + n_scales]
     min_period_deg = f64[i64[H_MIN_PERIOD] : i64[H_MIN_PERIOD] + n_scales]
-    choose(results, levels, min_period_deg, f64[i64[H_SHIFT]], f64[i64[H_BLEND] : i64[H_BLEND] + 3])
+    choose(results, levels, min_period_deg, f64[i64[H_SHIFT]], summary)
+    first = results[0]
+    summary[U_CODE] = first[R_CODE]
+    summary[U_CONTRAST] = first[R_CONTRAST]
+    summary[U_PERIOD] = first[R_PERIOD]
+    summary[U_RESPONSE] = first[R_RESPONSE]
     return worst
 
 
@@ -442,7 +461,8 @@ ALIGN_BYTES = 64  # where each array of a shared buffer starts (a cache line: th
 
 class _Pack:
     """Arrays of one dtype laid one after another in one buffer, each from a multiple of
-    ``ALIGN_BYTES`` (``add``, then ``build``; ``view`` gives an array's place in the built buffer)."""
+    ``ALIGN_BYTES`` (``add``, then ``build_buffer`` places every pack in one byte buffer;
+    ``view`` gives an array's place in it)."""
 
     def __init__(self, dtype: type) -> None:
         self.dtype = np.dtype(dtype)
@@ -451,7 +471,7 @@ class _Pack:
         self.buffer: np.ndarray = np.zeros(0, dtype)
 
     def add(self, a: np.ndarray) -> int:
-        """Where ``a`` (its values, flattened) goes; copied there by ``build``."""
+        """Where ``a`` (its values, flattened) goes; copied there by ``place``."""
         step = ALIGN_BYTES // self.dtype.itemsize
         at = -(-self.size // step) * step
         part = np.asarray(a).reshape(-1)
@@ -459,17 +479,39 @@ class _Pack:
         self.size = at + part.size
         return at
 
-    def build(self) -> np.ndarray:
-        step = ALIGN_BYTES // self.dtype.itemsize
-        raw = np.zeros(self.size + step, self.dtype)
-        skip = (-raw.ctypes.data % ALIGN_BYTES) // self.dtype.itemsize  # the buffer itself from an aligned address
-        self.buffer = raw[skip : skip + self.size]
+    def place(self, raw: np.ndarray, offset_bytes: int) -> int:
+        """Copy the arrays into ``raw`` (uint8) from ``offset_bytes`` (a multiple of
+        ``ALIGN_BYTES``), where ``buffer`` then lies; the byte after it."""
+        end = offset_bytes + self.size * self.dtype.itemsize
+        self.buffer = raw[offset_bytes:end].view(self.dtype)
         for at, part in self._parts:
             self.buffer[at : at + part.size] = part
-        return self.buffer
+        return end
 
     def view(self, at: int, shape: tuple[int, ...]) -> np.ndarray:
         return self.buffer[at : at + math.prod(shape)].reshape(shape)
+
+
+def buffer_layout(packs: tuple[_Pack, ...]) -> list[int]:
+    """Where each pack starts in :func:`build_buffer`'s buffer (bytes; the first at 0, each
+    from a multiple of ``ALIGN_BYTES``), and the buffer's length last."""
+    at = [0]
+    for p in packs:
+        at[-1] = -(-at[-1] // ALIGN_BYTES) * ALIGN_BYTES
+        at.append(at[-1] + p.size * p.dtype.itemsize)
+    return at
+
+
+def build_buffer(packs: tuple[_Pack, ...]) -> np.ndarray:
+    """One byte buffer from an aligned address holding every pack where ``buffer_layout``
+    says; each pack's ``buffer`` becomes its view of it."""
+    at = buffer_layout(packs)
+    base = np.zeros(at[-1] + ALIGN_BYTES, np.uint8)
+    skip = -base.ctypes.data % ALIGN_BYTES
+    raw = base[skip : skip + at[-1]]
+    for p, offset in zip(packs, at, strict=False):
+        p.place(raw, offset)
+    return raw
 
 
 def _sources_digest() -> str:
@@ -557,12 +599,13 @@ class SteadyScales:
         header[H_LEVELS] = f64.add(np.asarray(levels, np.float64))
         header[H_MIN_PERIOD] = f64.add(np.asarray(min_period_deg, np.float64))
         header[H_SHIFT] = f64.add(np.array([shift_unit], np.float64))
-        header[H_BLEND] = f64.add(np.zeros(3))
-        header[H_NOISE_OUT] = f64.add(np.zeros(1))
+        header[H_SUMMARY] = f64.add(np.zeros(N_SUMMARY))
         header[H_NOISE_PREV] = f32.add(noise_prev)
         header[H_NOISE_COL_STEP] = noise_col_step
-        self._buffers = (f32.build(), u8.build(), f64.build(), i64.build())
-        self._f64 = f64.buffer
+        header[H_I64_N], header[H_F64_N], header[H_F32_N], header[H_U8_N] = i64.size, f64.size, f32.size, u8.size
+        packs = (i64, f64, f32, u8)  # i64 first: the header at byte 0
+        _, header[H_F64_AT], header[H_F32_AT], header[H_U8_AT], _ = buffer_layout(packs)
+        self._raw = build_buffer(packs)
         for s, m in enumerate(models):  # the instances' arrays become views of the shared buffers
             a = at[s]
             m._images = f32.view(int(a[A_IMAGES]), m._images.shape)
@@ -577,8 +620,7 @@ class SteadyScales:
         self._floats = f64.view(int(header[H_FLOATS]), (n, N_FLOATS))
         self._omegas = f64.view(int(header[H_OMEGAS]), (n, window))
         self._results = f64.view(int(header[H_RESULTS]), (n, N_RESULTS))
-        self.blend = f64.view(int(header[H_BLEND]), (3,))  # the last steady frame's (valid scales, omega, confidence)
-        self._noise_out = int(header[H_NOISE_OUT])
+        self._summary = f64.view(int(header[H_SUMMARY]), (N_SUMMARY,))  # the last steady frame's (U_*)
         self._choice = (f64.view(int(header[H_LEVELS]), (n,)), f64.view(int(header[H_MIN_PERIOD]), (n,)), float(shift_unit))
         for s, (m, k) in enumerate(zip(models, factors, strict=True)):
             i = self._ints[s]
@@ -605,7 +647,7 @@ class SteadyScales:
 
     @property
     def nbytes(self) -> int:
-        return sum(b.nbytes for b in self._buffers)
+        return int(self._raw.nbytes)
 
     def set_noise(self, per_variance: list[tuple[float, float, float]]) -> None:
         """Each scale's noise response per unit variance (per arm, in S_GRAD, in S_GRAD_SQ;
@@ -650,23 +692,28 @@ class SteadyScales:
             m._omegas[:] = omegas
         self.active = False
 
-    def run(self, frame: np.ndarray, scale: float, noise_slot: int = -1, integers: bool = False) -> np.ndarray:
-        """Advance every scale by one steady frame: each scale's row of ``R_*`` values (a
-        reused array). A scale that saw non-finite pixels restarts, as in ``AVDM.advance``.
+    def run(self, frame: np.ndarray, scale: float, noise_slot: int = -1, integers: bool = False) -> list[float]:
+        """Advance every scale by one steady frame: the summary (``U_*``: the blend, the
+        finest scale's code and fields; each scale's row of ``R_*`` values is in ``results``).
+        A scale that saw non-finite pixels restarts, as in ``AVDM.advance``.
         With ``noise_slot`` >= 0 the same call takes the frame's pixels into the noise
         meter's ``prev[noise_slot]`` (``temporal_noise`` not measuring; what it returned is
-        ``noise_result``). ``integers``: the frame holds integers (uint8, uint16)."""
+        the summary's ``U_NOISE``, and ``noise_result``). ``integers``: the frame holds integers (uint8, uint16)."""
         if not self.active:
             self._take()
-        results = self._results
-        if steady_frame(frame, scale, *self._buffers, noise_slot, integers) >= CODE_NONFINITE:
-            self._fail(results[:, R_CODE].tolist())
-        return results
+        if steady_frame(frame, scale, self._raw, noise_slot, integers) >= CODE_NONFINITE:
+            self._fail(self._results[:, R_CODE].tolist())
+        return self._summary.tolist()
+
+    @property
+    def results(self) -> np.ndarray:
+        """Each scale's row of ``R_*`` values from the last ``run`` (a reused array)."""
+        return self._results
 
     @property
     def noise_result(self) -> float:
         """What the last ``run`` with a ``noise_slot`` had ``temporal_noise`` return (-1, or NaN)."""
-        return float(self._f64[self._noise_out])
+        return float(self._summary[U_NOISE])
 
     def _fail(self, codes: list[float]) -> None:
         self.release()
