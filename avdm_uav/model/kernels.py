@@ -353,6 +353,10 @@ def _lamina_pass(img, prev, hist, head, coef, has_prev, gain):  # pragma: no cov
     The image is done ``_CHUNK`` pixels at a time, every lag for one chunk before the next,
     so the output chunk stays in L1 while the lags stream past once (each pixel sees the
     same operations in the same order as lag by lag over the whole image: the same bits).
+    With ``gain`` 1 the frame's change and the first four lags are one sweep
+    (``(a - z) + (c1 q1 + ...)``: ``(a - z) * 1`` is ``a - z``), and the last one to three
+    lags are one sweep (``((out + ca qa) + cb qb) + ...``, the additions in the same order):
+    two to three sweeps over the chunk instead of five for m = 10, the same bits.
     """
     n = img.size
     lags = hist.shape[0]
@@ -361,11 +365,27 @@ def _lamina_pass(img, prev, hist, head, coef, has_prev, gain):  # pragma: no cov
     now = img.reshape(n)
     before = prev.reshape(n)
     g = np.float32(gain)
+    merged = has_prev and gain == 1.0 and m >= 4  # the change and lags 1-4 in one sweep
     for b0 in range(0, n, _CHUNK):
         e = min(n, b0 + _CHUNK)
         length = e - b0
         out = cur[b0:e]
-        if has_prev:
+        i = 1
+        if merged:
+            a = now[b0:e]
+            z = before[b0:e]
+            c1 = coef[1]
+            c2 = coef[2]
+            c3 = coef[3]
+            c4 = coef[4]
+            q1 = hist[(head - 1) % lags, b0:e]
+            q2 = hist[(head - 2) % lags, b0:e]
+            q3 = hist[(head - 3) % lags, b0:e]
+            q4 = hist[(head - 4) % lags, b0:e]
+            for p in range(length):
+                out[p] = (a[p] - z[p]) + (c1 * q1[p] + c2 * q2[p] + c3 * q3[p] + c4 * q4[p])
+            i = 5
+        elif has_prev:
             a = now[b0:e]
             z = before[b0:e]
             for p in range(length):
@@ -373,7 +393,6 @@ def _lamina_pass(img, prev, hist, head, coef, has_prev, gain):  # pragma: no cov
         else:
             for p in range(length):
                 out[p] = 0.0
-        i = 1
         while i + 3 <= m:
             c1 = coef[i]
             c2 = coef[i + 1]
@@ -386,12 +405,28 @@ def _lamina_pass(img, prev, hist, head, coef, has_prev, gain):  # pragma: no cov
             for p in range(length):
                 out[p] += c1 * q1[p] + c2 * q2[p] + c3 * q3[p] + c4 * q4[p]
             i += 4
-        while i <= m:
-            ci = coef[i]
-            q = hist[(head - i) % lags, b0:e]
+        rest = m - i + 1  # 0 to 3 lags left: one sweep
+        if rest == 3:
+            c1 = coef[i]
+            c2 = coef[i + 1]
+            c3 = coef[i + 2]
+            q1 = hist[(head - i) % lags, b0:e]
+            q2 = hist[(head - i - 1) % lags, b0:e]
+            q3 = hist[(head - i - 2) % lags, b0:e]
             for p in range(length):
-                out[p] += ci * q[p]
-            i += 1
+                out[p] = ((out[p] + c1 * q1[p]) + c2 * q2[p]) + c3 * q3[p]
+        elif rest == 2:
+            c1 = coef[i]
+            c2 = coef[i + 1]
+            q1 = hist[(head - i) % lags, b0:e]
+            q2 = hist[(head - i - 1) % lags, b0:e]
+            for p in range(length):
+                out[p] = (out[p] + c1 * q1[p]) + c2 * q2[p]
+        elif rest == 1:
+            c1 = coef[i]
+            q1 = hist[(head - i) % lags, b0:e]
+            for p in range(length):
+                out[p] += c1 * q1[p]
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
