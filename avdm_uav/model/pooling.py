@@ -23,20 +23,27 @@ BLUR_ROWS = 2  # rows the blur's "valid" convolution takes off
 @nb.njit(cache=True, nogil=True)
 def pool_level(frame, k, scale, rows, out):  # pragma: no cover - compiled
     """rows[i] = the k x k block means of pooled row i (float32); out = rows blurred [1, 2, 1] / 4.
+    For k = 1 the blur reads the pixels times ``scale`` straight from the frame (``rows`` is
+    not written: one pass instead of two, the same bits).
 
     A block's sum is its rows' column sums (each from zero, row by row), then those sums
     from zero, column by column, times ``scale / k^2``; for k = 2 and 4 that order is
     written out in one pass, for other k through a row of column sums."""
     h, w = out.shape
     zero = np.float32(0.0)
-    if k == 1:
+    if k == 1:  # the blur straight from the pixels: the same operations, without rows (left untouched)
         sc = np.float32(scale)
-        for i in range(h + BLUR_ROWS):
-            src = frame[i]
-            r = rows[i]
+        q = np.float32(0.25)
+        hf = np.float32(0.5)
+        for i in range(h):
+            a = frame[i]
+            b = frame[i + 1]
+            c = frame[i + 2]
+            o = out[i]
             for j in range(w):
-                r[j] = np.float32(src[j]) * sc
-    elif k == 2:
+                o[j] = q * (np.float32(a[j]) * sc) + hf * (np.float32(b[j]) * sc) + q * (np.float32(c[j]) * sc)
+        return
+    if k == 2:
         inv = np.float32(scale / 4)
         for i in range(h + BLUR_ROWS):
             a = frame[2 * i]
