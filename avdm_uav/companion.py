@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -28,7 +29,7 @@ from avdm_common.errors import ConfigError, FrameError
 from avdm_common.flowmsgs import FlowMessage, to_msg
 from avdm_common.setpoints import Setpoint, VelocityNedSetpoint
 from avdm_uav.confidence import ConfidenceConfig, Texture, TextureConfidence
-from avdm_uav.control import Command, ControllerConfig, TerrainFollower, level_command
+from avdm_uav.control import Command, ControlLaw, ControllerConfig, TerrainFollower, level_command
 from avdm_uav.derotation import Derotator
 from avdm_uav.detectors import Detector, get_detector
 from avdm_uav.flowsensor import FlowOutput, FlowSensor, flow_output
@@ -313,6 +314,24 @@ class Takeoff:
 
 
 FOLLOWER_RESET = "follower reset: calibration starts"  # the event logged when the controller is reset
+VERTICAL_LIMITS = "the autopilot limits vertical velocity to"  # the event logged when the law keeps to them
+_LIMITS_TEXT = re.compile(re.escape(VERTICAL_LIMITS) + r" (\S+) m/s up, (\S+) m/s down")
+
+
+def vertical_limits_text(limits: tuple[float, float]) -> str:
+    """The event's text: the values exact (``repr``), so a replay applies what the flight did."""
+    return f"{VERTICAL_LIMITS} {limits[0]!r} m/s up, {limits[1]!r} m/s down"
+
+
+def vertical_limits_of(text: str) -> tuple[float, float] | None:
+    """The limits of a ``vertical_limits_text`` event; None for any other text."""
+    m = _LIMITS_TEXT.match(text)
+    if m is None:
+        return None
+    try:
+        return float(m.group(1)), float(m.group(2))
+    except ValueError:
+        return None
 
 
 class PilotStep(NamedTuple):
@@ -370,6 +389,7 @@ class OffboardPilot:
         self._timers_started = False
         self.takeoff: Takeoff | None = None  # under way while not None and not done
         self.took_off = False
+        self.vertical_limits_m_s: tuple[float, float] | None = None  # the autopilot's, once flown within
 
     @property
     def hand_back_reason(self) -> str | None:
@@ -389,10 +409,30 @@ class OffboardPilot:
             self._event(t_s, f"link {self._link_state} -> {link.state}" + (f": {link.reason}" if link.reason else ""))
             self._link_state = str(link.state)
         active = link.active
+        limits = link.vertical_limits_m_s
+        if limits is not None and limits != self.vertical_limits_m_s:
+            self._limit_vertical(t_s, limits)
         if not active and self.following:  # lost (the link, a mode change): calibrate again when it is back
             self.following = False
             self.takeoff = None
         return active
+
+    def _limit_vertical(self, t_s: float, limits: tuple[float, float]) -> None:
+        """Fly within the autopilot's vertical velocity limits (``TerrainFollower.limit_vertical``;
+        the supervisor's climbs too), and say so, and say when they leave the law's clamps
+        unequal: over a noisy estimate unequal clamps turn the noise into a climb (docs/SITL.md)."""
+        self.vertical_limits_m_s = limits
+        f = self.companion.follower
+        own = f.configured
+        c = f.limit_vertical(*limits)
+        self.supervisor.controller = c
+        text = vertical_limits_text(limits)
+        if (c.max_climb_m_s, c.max_descent_m_s) != (own.max_climb_m_s, own.max_descent_m_s):
+            text += (f": the controller's clamps {own.max_climb_m_s:g} / {own.max_descent_m_s:g} m/s become "
+                     f"{c.max_climb_m_s:g} / {c.max_descent_m_s:g}")  # fmt: skip
+        if c.law is ControlLaw.CLIMB_RATE and not math.isclose(c.max_climb_m_s, c.max_descent_m_s):
+            text += " (unequal: the estimate's noise averages to a climb; equal limits fly truer)"
+        self._event(t_s, text)
 
     def _take_over(self, t_s: float, now_s: float) -> None:
         if self.link.vehicle.in_air is False and not self.took_off:  # on the ground: take off first

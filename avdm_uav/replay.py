@@ -24,7 +24,7 @@ from avdm_common.camera import CameraGeometry
 from avdm_common.configio import build
 from avdm_common.errors import ConfigError
 from avdm_uav.camera_sources import EndOfSource, SourceError, open_source
-from avdm_uav.companion import FOLLOWER_RESET, Companion, CompanionConfig
+from avdm_uav.companion import FOLLOWER_RESET, Companion, CompanionConfig, vertical_limits_of
 from avdm_uav.confidence import ConfidenceConfig
 from avdm_uav.control import Command, ControlLaw, ControllerConfig, TerrainFollower
 from avdm_uav.flightlog import FlightLog, read_flight
@@ -234,10 +234,15 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
     rates = _rate_messages(frames.log)
     fed = 0
     start = controller_start_seq(frames.log)
-    steady_by_seq = {c["seq"]: c["steady"] for c in frames.log.commands if c.get("steady") is not None} if frames.log else {}
-    speed_by_seq = (
-        {c["seq"]: c["speed_ratio"] for c in frames.log.commands if c.get("speed_ratio") is not None} if frames.log else {}
-    )
+    # the flight's own steadiness and speed, per frame (a log without the speed: not known, as it flew)
+    steady_by_seq: dict[int, bool] = {}
+    speed_by_seq: dict[int, float] = {}
+    for c in frames.log.commands if frames.log else ():
+        if c.get("steady") is not None:
+            steady_by_seq[c["seq"]] = c["steady"]
+        if c.get("speed_ratio") is not None:
+            speed_by_seq[c["seq"]] = c["speed_ratio"]
+    limits = _vertical_limits_events(frames.log)
     offset_by_seq = (
         {e["seq"]: e["roi_row_offset"] for e in frames.log.estimates if e.get("roi_row_offset") is not None} if frames.log else {}
     )
@@ -253,7 +258,8 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
             started = True
         if seq in offset_by_seq:
             pipeline.recentre(int(offset_by_seq[seq]))  # where the flight put its region of interest
-        # the flight's own steadiness and speed (a log without the speed: not known, as it flew)
+        while limits and limits[0][0] <= t_s:  # the autopilot's vertical limits, from the frame the flight took them
+            pipeline.follower.limit_vertical(*limits.pop(0)[1])
         est, cmd = pipeline.on_frame(frame, t_s, steady_by_seq.get(seq, True), speed_by_seq.get(seq, math.nan))
         estimates.append((seq, t_s, est))
         commands.append(cmd if started else None)
@@ -300,6 +306,13 @@ def compare_with_log(result: ReplayResult) -> dict[str, Any]:
     return {"identical": identical and matched > 0, "compared": matched, "logged": len(logged), "both_valid": both_valid,
             "missing_frames": missing,
             "max_abs_diff_deg_s": max_diff, "validity_differs": validity_differs, "first_difference": first_diff}  # fmt: skip
+
+
+def _vertical_limits_events(log: FlightLog | None) -> list[tuple[float, tuple[float, float]]]:
+    """(time, (climb, descent)) of each time the flight's law took the autopilot's vertical limits
+    (``companion.vertical_limits_text``), in time order."""
+    found = [(e["t_s"], vertical_limits_of(e.get("text") or "")) for e in (log.events if log is not None else [])]
+    return sorted((t, v) for t, v in found if v is not None and isinstance(t, float) and math.isfinite(t))
 
 
 def _controller_doc(result: ReplayResult, follower: TerrainFollower, controller: ControllerConfig,

@@ -145,6 +145,10 @@ PROFILES = {
             Param("MAV_SYS_ID", 1, _INT32, 1, 255),
             Param("COM_DISARM_LAND", 2.0, _REAL, -1.0, 20.0),  # s landed before the auto-disarm (< 0: never)
             Param("COM_DISARM_PRFLT", 10.0, _REAL, -1.0, 20.0),  # ... when it has not taken off since arming
+            # the flight controller's own (MulticopterConfig), served and set through it: the
+            # position controller clips every velocity setpoint to them (PX4's ranges)
+            Param("MPC_Z_VEL_MAX_UP", 3.0, _REAL, 0.5, 8.0),
+            Param("MPC_Z_VEL_MAX_DN", 1.5, _REAL, 0.5, 4.0),
         ),
         hover_param="MPC_THR_HOVER",
         sysid_param="MAV_SYS_ID",

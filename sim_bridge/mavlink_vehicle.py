@@ -80,6 +80,9 @@ Semantics chosen where PX4 and ArduPilot differ or the spec is silent:
 * ``MPC_THR_HOVER`` / ``MOT_THST_HOVER`` report the autopilot's hover thrust (a property
   of the simulated motors): setting them is stored and echoed but changes no physics.
   ``MAV_SYS_ID`` / ``SYSID_THISMAV`` likewise take effect only "after a reboot" (never).
+* PX4's ``MPC_Z_VEL_MAX_UP`` / ``MPC_Z_VEL_MAX_DN`` are the flight controller's own
+  (``MulticopterConfig``): read from it and set through it, so a new descent limit is flown
+  from the next step on (the companion reads them to fly within them).
   PARAM_SET of a known id with a bad value (non-finite, out of range, a PX4 type mismatch)
   changes nothing and echoes the current value.
 * DO_SET_MODE's SAFETY_ARMED bit does not arm or disarm: use ARM_DISARM. Modes other than
@@ -171,6 +174,11 @@ class VehicleEndpoint:
         self._params[prof.hover_param] = controller.config.mpc_thr_hover
         self._params[prof.sysid_param] = config.system_id
         self._params.update(config.params)
+        # the flight controller's parameters in the profile: its values, unless the endpoint's config sets them
+        self._controller_params = frozenset(self._params) & frozenset(controller.params) - {prof.hover_param}
+        for name in self._controller_params - frozenset(config.params):
+            self._params[name] = controller.params[name]
+        self._set_controller_params({name: config.params[name] for name in self._controller_params & frozenset(config.params)})
         self._home_x_m = initial.x_m
         self._home_y_m = initial.y_m
         self._home_alt_m = initial.terrain_m
@@ -600,7 +608,7 @@ class VehicleEndpoint:
 
     def _param_msg(self, index: int) -> MavMessage:
         spec = self._profile.params[index]
-        value = self._params[spec.name]
+        value = self.controller.params[spec.name] if spec.name in self._controller_params else self._params[spec.name]
         wire = float_bits(int(value)) if spec.integer and self._profile.bytewise_params else float(value)
         return mw.param_value(spec.name, wire, spec.param_type, len(self._profile.params), index)
 
@@ -627,10 +635,18 @@ class VehicleEndpoint:
             value = as_int(msg.param_value)
         if value is not None and spec.accepts(value):
             self._params[spec.name] = value
+            if spec.name in self._controller_params:
+                self._set_controller_params({spec.name: float(value)})
             self._event(now_s, f"param {spec.name} = {value:g}")
         else:
             self._event(now_s, f"param {spec.name} rejected: {msg.param_value!r} (type {msg.param_type})")
         return [self._param_msg(index)]
+
+    def _set_controller_params(self, values: dict[str, float]) -> None:
+        """Parameters that are the flight controller's (``MulticopterConfig``) take effect there."""
+        if values:
+            fc = self.controller
+            fc.set_config(fc.config.with_params(values))
 
     def _on_ping(self, msg: MavMessage, now_s: float, state: VehicleState) -> Replies:
         if msg.target_system != 0 or msg.target_component != 0:

@@ -176,6 +176,8 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "vision_lost": pilot.hand_back_reason is not None and pilot.hand_back_reason.startswith("vision lost"),
         "handed_back": pilot.hand_back_reason,
         "ceiling_above_start_m": pilot.supervisor.ceiling_m - pilot.supervisor.start_altitude_m,
+        # the autopilot's (climb, descent) limits the controller flew within; None: not read (ArduPilot, no answer)
+        "vertical_limits_m_s": None if pilot.vertical_limits_m_s is None else list(pilot.vertical_limits_m_s),
         "faults": loop_faults(outcome, pilot),
         "link_state": str(link.state),
         "link_reason": link.reason,

@@ -249,6 +249,7 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
             "offboard_at_s": link.activated_at_s,
             "companion_end": outcome.end,
             "ceiling_above_start_m": sup.ceiling_m - sup.start_altitude_m,
+            "vertical_limits_m_s": None if pilot.vertical_limits_m_s is None else list(pilot.vertical_limits_m_s),
             "faults": loop_faults(outcome, pilot),
             "setpoints_applied": float(vehicle.endpoint.setpoints_applied),
             "optical_flow": flow_summary(companion),
@@ -490,6 +491,7 @@ def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", auto
         extra={
             "companion_end": fly_summary["end"],
             "ceiling_above_start_m": fly_summary.get("ceiling_above_start_m"),
+            "vertical_limits_m_s": fly_summary.get("vertical_limits_m_s"),
             "faults": fly_summary.get("faults"),
             "frames_processed": processed,
             "frames_dropped": len(reasons) - processed - after_companion,  # lost on the way while it flew

@@ -71,7 +71,8 @@ def level_command(law: ControlLaw, hover_thrust: float, t_s: float = 0.0, phase:
 
 class TerrainFollower:
     def __init__(self, config: ControllerConfig) -> None:
-        self.config = config
+        self.config = config  # in force: the configured one, its clamps lowered to the autopilot's (limit_vertical)
+        self.configured = config
         self._filter = OmegaFilter(config.kalman) if config.kalman.enabled else None
         self.invalid_reasons: Counter[str] = Counter()
         self.reset()
@@ -92,6 +93,19 @@ class TerrainFollower:
         if self._filter is not None:
             self._filter.reset()
         self.invalid_reasons.clear()
+
+    def limit_vertical(self, climb_m_s: float, descent_m_s: float) -> ControllerConfig:
+        """Fly within the autopilot's own vertical velocity limits (PX4 clips every setpoint
+        to them, so a command beyond them is not what is flown, and the log would not say what
+        was): ``config``'s clamps become the lower of the configured ones and these. Kept
+        across ``reset`` (they are the vehicle's); a later call starts from the configured
+        clamps again. Returns the config now in force."""
+        if not (math.isfinite(climb_m_s) and climb_m_s > 0 and math.isfinite(descent_m_s) and descent_m_s > 0):
+            raise ValueError(f"vertical limits must be positive m/s, got {climb_m_s!r} / {descent_m_s!r}")
+        c = self.configured
+        self.config = dataclasses.replace(c, max_climb_m_s=min(c.max_climb_m_s, climb_m_s),
+                                          max_descent_m_s=min(c.max_descent_m_s, descent_m_s))  # fmt: skip
+        return self.config
 
     # -- commands ------------------------------------------------------------------
     def _level(self, t_s: float, phase: Phase, omega: float, reason: str | None) -> Command:

@@ -74,6 +74,11 @@ class FlightLink(Protocol):
         """Seconds from the start of the link to the autopilot's first heartbeat; NaN before."""
 
     @property
+    def vertical_limits_m_s(self) -> tuple[float, float] | None:
+        """The autopilot's own (climb, descent) velocity limits in m/s, which it clips every
+        setpoint to (PX4's ``MPC_Z_VEL_MAX_UP`` / ``_DN``), once read; None: not known."""
+
+    @property
     def active(self) -> bool: ...
     def begin(self, now_s: float) -> None: ...
     def receive(self, now_s: float) -> None:
@@ -138,6 +143,10 @@ class MavlinkFlightLink:
     def discovered_after_s(self) -> float:
         """Seconds from the start of the link to the autopilot's first heartbeat; NaN before."""
         return self.session.vehicle.first_heartbeat_s
+
+    @property
+    def vertical_limits_m_s(self) -> tuple[float, float] | None:
+        return self.session.vertical_limits_m_s
 
     def begin(self, now_s: float) -> None:
         self.service(now_s)

@@ -41,12 +41,13 @@ from mavsdk import Autopilot as MavsdkAutopilot
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import Attitude, Offboard, OffboardError, VelocityBodyYawspeed, VelocityNedYaw
+from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 from avdm_common.errors import AVDMError
 from avdm_common.mavwire import MavMessage, TlogWriter, Wire, is_autopilot_heartbeat, split_packets
 from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityBodySetpoint, VelocityNedSetpoint
-from avdm_uav.link.session import MAX_EVENTS, Autopilot, SessionConfig, State, _next_due
+from avdm_uav.link.session import MAX_EVENTS, PX4_VERTICAL_LIMITS, Autopilot, SessionConfig, State, _next_due, vertical_limits
 
 
 def _quietly(call: Callable[[], object]) -> None:
@@ -328,6 +329,7 @@ class MavsdkLink:
         self.stream_s = stream_s
         self.connect_timeout_s = connect_timeout_s
         self.vehicle = MavsdkVehicle()
+        self.vertical_limits_m_s: tuple[float, float] | None = None  # PX4's, read by the handshake (session.vertical_limits)
         self.state = State.WAIT_HEARTBEAT
         self.reason: str | None = None
         self.setpoints_sent = 0
@@ -461,9 +463,24 @@ class MavsdkLink:
                 set_rate(hz)
             except Exception as exc:  # a vehicle that cannot: fly with what it streams, and say so
                 self.events.append((now_s + time.monotonic() - t0, f"{set_rate.__name__}({hz:g}) refused: {exc}"))
+        self._read_limits(system, now_s + time.monotonic() - t0)
         self._offboard = Offboard(system)
         self._action = Action(system)
         self._enter_offboard()
+
+    def _read_limits(self, system: object, now_s: float) -> None:
+        """PX4's vertical velocity limits through MAVSDK's Param plugin (``session.vertical_limits``);
+        an autopilot that does not answer is flown without them, and the events say so."""
+        if self.vehicle.autopilot is not Autopilot.PX4:
+            return
+        param = Param(system)
+        values: dict[str, float] = {}
+        for name in PX4_VERTICAL_LIMITS:
+            try:
+                values[name] = float(param.get_param_float(name))
+            except Exception as exc:  # MAVSDK raises ParamError with the result (timeout, no such param)
+                self.events.append((now_s, f"{name} not read: {exc}"))
+        self.vertical_limits_m_s = vertical_limits(self.vehicle.autopilot, values)
 
     def _enter_offboard(self) -> None:
         """STREAMING (the neutral setpoint for ``stream_s``), ARMING if asked, REQUESTING_MODE

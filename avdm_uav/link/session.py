@@ -22,6 +22,11 @@ UDP in real time (``avdm-uav fly``) and over an in-memory link in the lockstep S
   until the heartbeat shows it; refused for ``mode_timeout_s`` -> FAILED.
 - ARMING (only when asked to arm and the vehicle is not armed): ARM_DISARM until armed.
 - ACTIVE: the controller's commands go out at the setpoint rate.
+- From STREAMING to ACTIVE, PX4's vertical velocity limits ``MPC_Z_VEL_MAX_UP`` and
+  ``MPC_Z_VEL_MAX_DN`` are read (PARAM_REQUEST_READ, up to three times a second apart, the
+  flight not waiting for them): PX4's position controller clips every velocity setpoint to
+  them, so a descent the controller commands beyond ``MPC_Z_VEL_MAX_DN`` is not flown.
+  ``vertical_limits_m_s`` gives them once both have come (the pilot flies within them).
 - LINK_LOST (from STREAMING to ACTIVE): no heartbeat from the vehicle for
   ``heartbeat_timeout_s``. No setpoint goes out at all (our own HEARTBEAT does), so the
   autopilot's own offboard-loss failsafe can fire; ``reason`` says why, ``active`` is False.
@@ -126,7 +131,11 @@ def telemetry_bytes_per_s(config: SessionConfig) -> float:
 MAX_ACKS = 256  # the latest COMMAND_ACKs kept (the session reads the last few)
 MAX_TEXTS = 256  # the latest STATUSTEXTs kept
 MAX_EVENTS = 1000  # the latest events kept (a flapping link must not grow them without bound)
-MAX_PARAMS = 256  # distinct parameter names kept (the session reads one: GUID_OPTIONS)
+MAX_PARAMS = 256  # distinct parameter names kept (the session reads GUID_OPTIONS and the vertical limits)
+# PX4's vertical velocity limits (m/s, both positive): its position controller clips every
+# velocity setpoint, offboard's too, to -MPC_Z_VEL_MAX_UP .. MPC_Z_VEL_MAX_DN (NED, down positive).
+PX4_VERTICAL_LIMITS = ("MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN")
+LIMIT_ASKS = 3  # PARAM_REQUEST_READs of the vertical limits, a second apart, before going on without them
 MAX_SENSOR_QUEUE = 64  # sensor messages waiting for the next tick (a flow message per frame: a few at most)
 
 
@@ -156,6 +165,19 @@ class VehicleView:
         if self.autopilot is Autopilot.ARDUPILOT:
             return apm_mode_name(self.custom_mode)
         return "unknown"
+
+
+def vertical_limits(autopilot: Autopilot | None, params: dict[str, float]) -> tuple[float, float] | None:
+    """The autopilot's own (climb, descent) velocity limits in m/s from the parameters read,
+    or None: not PX4, not read yet, or a value that is not a positive finite number.
+    ArduPilot's GUIDED velocity is not clipped to a parameter (``AC_PosControl``'s
+    ``input_vel_accel_z`` shapes only its acceleration), so none is read there."""
+    if autopilot is not Autopilot.PX4:
+        return None
+    values = [params.get(name, math.nan) for name in PX4_VERTICAL_LIMITS]
+    if not all(math.isfinite(x) and x > 0.0 for x in values):
+        return None
+    return values[0], values[1]
 
 
 def _next_due(due_s: float, now_s: float, period_s: float) -> float:
@@ -189,6 +211,8 @@ class OffboardSession:
         self._want_guid_options = False
         self._streams_asked = 0
         self._streams_asked_s = -math.inf
+        self._limits_asked = 0
+        self._limits_asked_s = -math.inf
         self.setpoints_sent = 0
         self.activated_at_s = math.nan
         self.events: collections.deque[tuple[float, str]] = collections.deque(maxlen=MAX_EVENTS)
@@ -309,6 +333,7 @@ class OffboardSession:
         state = self.state
         if state in _STREAMING:
             out.extend(self._setpoint_due(now_s))
+            out.extend(self._limit_requests(now_s))
         while (step := self._steps.get(state)) is not None:
             out.extend(step(now_s))
             if self.state is state or self.state not in _STEP_ON_ENTRY:
@@ -381,6 +406,26 @@ class OffboardSession:
         return [self._command(mw.MAV_CMD_SET_MESSAGE_INTERVAL, float(mw.message_id(name)), 1e6 / hz)
                 for name, hz in self.config.streams_hz]  # fmt: skip
 
+    @property
+    def vertical_limits_m_s(self) -> tuple[float, float] | None:
+        """The autopilot's (climb, descent) velocity limits, m/s, once read (``vertical_limits``)."""
+        return vertical_limits(self.vehicle.autopilot, self.vehicle.params)
+
+    def _limit_requests(self, now_s: float) -> list[MavMessage]:
+        """PARAM_REQUEST_READ of PX4's vertical limits not yet read: up to ``LIMIT_ASKS`` times,
+        a second apart, from STREAMING on (an autopilot that does not answer is flown without)."""
+        v = self.vehicle
+        if v.autopilot is not Autopilot.PX4 or self._limits_asked >= LIMIT_ASKS or now_s - self._limits_asked_s < 1.0:
+            return []
+        missing = [name for name in PX4_VERTICAL_LIMITS if name not in v.params]
+        if not missing:
+            return []
+        self._limits_asked += 1
+        self._limits_asked_s = now_s
+        if self._limits_asked == LIMIT_ASKS:
+            self.events.append((now_s, f"asked for {', '.join(missing)} {LIMIT_ASKS} times: flying without them if no answer"))
+        return [mw.param_request_read(v.system_id, v.component_id, name, -1) for name in missing]
+
     def _tick_requesting_mode(self, now_s: float) -> list[MavMessage]:
         """Sends DO_SET_MODE OFFBOARD (PX4) / GUIDED (ArduPilot) once a second, as an ack may be
         lost and a busy autopilot may refuse. Moves on when the heartbeat shows the mode: to
@@ -427,6 +472,8 @@ class OffboardSession:
             self.reason = None
             self._streams_asked = 0
             self._streams_asked_s = -math.inf
+            self._limits_asked = 0
+            self._limits_asked_s = -math.inf
             self._want_guid_options = v.autopilot is Autopilot.ARDUPILOT and self.law is ControlLaw.THRUST
             self._to(State.STREAMING, now_s)
         return []

@@ -309,3 +309,27 @@ def test_that_a_video_at_another_frame_rate_needs_and_takes_a_decoder_fitted_for
     rc, doc = _replay(video, tmp_path / "r", "--config", str(cfg))
     assert rc == 0 and doc["model"]["frame_rate_hz"] == 60
     assert doc["summary"]["omega_median_deg_s"] == pytest.approx(60.0, rel=0.15)  # a coarse (--quick) fit
+
+
+def test_that_a_replay_keeps_to_the_vertical_limits_the_flight_took_from_its_autopilot(tmp_path: Path) -> None:
+    """A PX4 whose MPC_Z_VEL_MAX_DN (1.0) is below the controller's 1.5: the flight's commands kept
+    to it, and its replay, which knows it from the flight's event, reproduces them."""
+    text = (CONFIGS / "scenarios" / "gusty_hills.yaml").read_text()
+    older_px4 = text.replace("model: ../avdm.yaml", f"model: {CONFIGS / 'avdm.yaml'}").replace(
+        "autopilot:", "autopilot:\n  mpc_z_vel_max_dn_m_s: 1.0", 1
+    )
+    assert older_px4.count("mpc_z_vel_max_dn_m_s: 1.0") == 1 and str(CONFIGS / "avdm.yaml") in older_px4
+    scenario = tmp_path / "gusty_older_px4.yaml"
+    scenario.write_text(older_px4)
+    summary = sitl.run(scenario, tmp_path / "sitl", duration_s=12.0, quiet=True)
+    assert summary["vertical_limits_m_s"] == [3.0, 1.0]
+    log = read_flight(tmp_path / "sitl" / "flight.mcap")
+    assert any(e["text"].startswith("the autopilot limits vertical velocity to 3.0 m/s up, 1.0 m/s down") for e in log.events)
+    assert min(c["climb_rate_m_s"] for c in log.commands if c["active"] and c["phase"] == "following") == -1.0
+    frames = ReplayFrames("mcap", "flight", [(f.seq, f.t_s, f.frame) for f in log.frames], RATE_HZ, log)
+    model, companion, controller, shape = model_from_log(log)
+    r = replay(frames, model, companion.detector, companion, shape, controller)
+    assert r.controller["identical"] is True and r.controller["compared"] > 1000
+    blind = dataclasses.replace(frames, log=dataclasses.replace(log, events=[]))  # the limits' event left out
+    r = replay(blind, model, companion.detector, companion, shape, controller)
+    assert r.controller["identical"] is False and r.controller["max_abs_diff"] == pytest.approx(0.5)  # -1.5 against -1.0

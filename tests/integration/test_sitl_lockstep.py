@@ -124,3 +124,26 @@ def test_that_lockstep_flies_the_ardupilot_personality_too() -> None:
 
     s = summarise(fly_lockstep(load_flight(HILLS, duration_s=8.0), personality=Personality.ARDUPILOT))
     assert not s["crashed"] and s["aborted"] is None and s["following_ratio"] < 0.6
+
+
+@pytest.mark.slow
+def test_that_the_controller_flies_within_the_autopilots_descent_limit() -> None:
+    """An older PX4's MPC_Z_VEL_MAX_DN of 1.0 m/s against the controller's 1.5: the companion
+    reads it and its commands keep to it (PX4 would clip them anyway; the log must say what flew)."""
+    from dataclasses import replace
+
+    base = load_flight(CONFIGS / "scenarios" / "gusty_hills.yaml", duration_s=12.0)  # it descends at the limit
+    assert base.settings.settings.controller.max_descent_m_s == 1.5
+    cfg = base.scenario.config
+    older_px4 = replace(cfg, autopilot=replace(cfg.autopilot, mpc_z_vel_max_dn_m_s=1.0))
+    slow_down = replace(base, scenario=replace(base.scenario, config=older_px4))
+    r = fly_lockstep(slow_down)
+    assert r.extra["vertical_limits_m_s"] == [3.0, 1.0]
+    following = r.trace["phase"] == 1  # Phase.FOLLOWING's code
+    climb = r.trace["climb_sp_m_s"][following]
+    assert following.sum() > 1000
+    assert np.nanmin(climb) >= -1.0 - 1e-9 and np.nanmin(climb) == pytest.approx(-1.0)  # at the limit, not beyond
+    assert np.nanmax(climb) == pytest.approx(1.5)  # the climb keeps the controller's own (PX4's is 3)
+    own = fly_lockstep(base)  # the simulated PX4's own 1.5: the same flight commands beyond 1.0
+    assert own.extra["vertical_limits_m_s"] == [3.0, 1.5]
+    assert np.nanmin(own.trace["climb_sp_m_s"][own.trace["phase"] == 1]) == pytest.approx(-1.5)

@@ -21,6 +21,7 @@ def test_that_a_realtime_flight_gives_the_lockstep_outputs_without_losing_frames
     assert s["mode"] == "realtime" and not s["crashed"] and s["aborted"] is None
     assert s["frames"] == 1200 and s["frames_dropped"] == 0 and s["frames_processed"] == 1200
     assert s["setpoints_applied"] > 100
+    assert s["vertical_limits_m_s"] == [3.0, 1.5]  # PX4's MPC_Z_VEL_MAX_UP / _DN, read over the wire by either backend
     assert s["latency_p99_ms"] is not None and s["latency_median_ms"] < 5.0
     rows = list(csv.DictReader((tmp_path / "trace.csv").open()))
     assert len(rows) == 1200 and all(r["omega_true_deg_s"] for r in rows)

@@ -90,6 +90,22 @@ def test_that_the_climb_rate_is_clamped_both_ways() -> None:
     assert f.update(est(10.0, i + 1), (i + 1) * DT).climb_rate_m_s == -0.4
 
 
+def test_that_the_autopilots_vertical_limits_lower_the_clamps_and_survive_a_reset() -> None:
+    cfg = dataclasses.replace(NO_KF, max_climb_m_s=1.5, max_descent_m_s=1.5)
+    f, i = calibrated(cfg)
+    in_force = f.limit_vertical(3.0, 1.0)  # PX4: MPC_Z_VEL_MAX_UP 3, MPC_Z_VEL_MAX_DN 1 (an older default)
+    assert (in_force.max_climb_m_s, in_force.max_descent_m_s) == (1.5, 1.0) and f.config is in_force
+    assert f.update(est(10.0, i), i * DT).climb_rate_m_s == -1.0  # the autopilot's, not the config's 1.5
+    assert f.update(est(1000.0, i + 1), (i + 1) * DT).climb_rate_m_s == 1.5  # the config's: below PX4's 3
+    f.reset()
+    assert f.config.max_descent_m_s == 1.0  # the vehicle's limit, not the flight's state
+    f.limit_vertical(3.0, 2.0)  # a vehicle with a looser limit: back to the configured clamp, no higher
+    assert (f.config.max_climb_m_s, f.config.max_descent_m_s) == (1.5, 1.5) and f.configured is cfg
+    for bad in (math.nan, 0.0, -1.0, math.inf):
+        with pytest.raises(ValueError, match="vertical limits"):
+            f.limit_vertical(3.0, bad)
+
+
 def test_that_the_thrust_law_is_weight_plus_rho_times_the_error() -> None:
     cfg = dataclasses.replace(NO_KF, law=ControlLaw.THRUST, rho_n_per_deg_s=0.04, mass_kg=1.0, hover_thrust=0.5)
     f, i = calibrated(cfg)

@@ -893,13 +893,16 @@ def test_that_px4_params_are_listed_read_and_set_with_integers_bit_cast() -> Non
         "MAV_SYS_ID",
         "COM_DISARM_LAND",
         "COM_DISARM_PRFLT",
+        "MPC_Z_VEL_MAX_UP",
+        "MPC_Z_VEL_MAX_DN",
     }
     assert values["COM_OF_LOSS_T"].param_value == pytest.approx(1.0)
+    assert (values["MPC_Z_VEL_MAX_UP"].param_value, values["MPC_Z_VEL_MAX_DN"].param_value) == (3.0, 1.5)  # the controller's
     assert values["MPC_THR_HOVER"].param_value == pytest.approx(0.5)
     sysid = values["MAV_SYS_ID"]
     assert sysid.param_type == mav.MAV_PARAM_TYPE_INT32 and struct.unpack("<i", struct.pack("<f", sysid.param_value)) == (1,)
     assert sysid.param_value != 1.0  # bit-cast, not converted
-    assert {m.param_index for m in values.values()} == set(range(6)) and {m.param_count for m in values.values()} == {6}
+    assert {m.param_index for m in values.values()} == set(range(8)) and {m.param_count for m in values.values()} == {8}
     [by_id] = rig.send(mav.MAVLink_param_request_read_message(1, 1, b"COM_OF_LOSS_T", -1))
     [by_index] = rig.send(mav.MAVLink_param_request_read_message(1, 1, b"", by_id.param_index))
     assert by_index.param_id == "COM_OF_LOSS_T"
@@ -912,6 +915,14 @@ def test_that_px4_params_are_listed_read_and_set_with_integers_bit_cast() -> Non
     assert echo.param_value == pytest.approx(1.0)
     assert rig.param_set("NO_SUCH_PARAM", 1.0) == []
     assert rig.send(mav.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1)) == []
+    # the descent limit is the flight controller's: set here, flown there; out of PX4's range, refused
+    [echo] = rig.param_set("MPC_Z_VEL_MAX_DN", 1.0)
+    assert echo.param_value == pytest.approx(1.0) and rig.ep.controller.config.mpc_z_vel_max_dn_m_s == pytest.approx(1.0)
+    [echo] = rig.param_set("MPC_Z_VEL_MAX_DN", 9.0)
+    assert echo.param_value == pytest.approx(1.0) and rig.ep.controller.config.mpc_z_vel_max_dn_m_s == pytest.approx(1.0)
+    [echo] = rig.param_set("MPC_THR_HOVER", 0.4)  # a property of the motors: echoed, not flown
+    assert echo.param_value == pytest.approx(0.4) and rig.ep.controller.config.mpc_thr_hover == pytest.approx(0.5)
+    assert Rig(PX4, params={"MPC_Z_VEL_MAX_DN": 1.2}).ep.controller.config.mpc_z_vel_max_dn_m_s == pytest.approx(1.2)
 
 
 def test_that_ardupilot_params_travel_as_plain_floats() -> None:

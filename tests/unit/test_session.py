@@ -175,8 +175,10 @@ def test_that_each_tick_sends_its_messages_in_order_and_a_state_entered_takes_it
     session.handle(px4_heartbeat(hold, armed=False), 0.0)
     assert tick(0.0) == [("HEARTBEAT", None)] and session.state is State.STREAMING  # streaming starts next tick
     # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT at the companion's rates:
+    # and PX4's vertical limits (PARAM_REQUEST_READ, a second apart until answered):
     interval = ("COMMAND_LONG", mav.MAV_CMD_SET_MESSAGE_INTERVAL)
-    streamed = [("SET_POSITION_TARGET_LOCAL_NED", 0.0), interval, interval, interval]
+    limits = [("PARAM_REQUEST_READ", None)] * 2
+    streamed = [("SET_POSITION_TARGET_LOCAL_NED", 0.0), *limits, interval, interval, interval]
     assert tick(0.05) == streamed
     assert tick(1.25) == [("HEARTBEAT", None), *streamed, ("COMMAND_LONG", 176)]
     assert session.state is State.REQUESTING_MODE  # the stream ended and the mode request went out in one tick
@@ -386,3 +388,58 @@ def test_that_a_flood_of_acks_and_texts_keeps_memory_bounded() -> None:
         session.vehicle.last_heartbeat_s = -10.0 if i % 2 else 2.0 + i
         session.tick(2.0 + i)
     assert len(session.events) <= 1000
+
+
+# -- the autopilot's vertical velocity limits ------------------------------------------
+
+
+def test_that_px4s_vertical_limits_are_read_from_the_autopilot_it_talks_to() -> None:
+    rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE)
+    rig.ap.set_config(rig.ap.config.with_params({"MPC_Z_VEL_MAX_DN": 1.0}))  # an older PX4's default
+    rig.run(3.0)
+    assert rig.session.state is State.ACTIVE
+    assert rig.session.vertical_limits_m_s == pytest.approx((3.0, 1.0))
+    assert rig.link.vertical_limits_m_s == rig.session.vertical_limits_m_s
+
+
+def test_that_the_simulated_px4_flies_the_limit_it_reports_and_takes_a_new_one() -> None:
+    rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE).run(3.0)
+    assert rig.session.vertical_limits_m_s == pytest.approx((3.0, 1.5))  # the simulated PX4's defaults
+    rig.mem.b.send(mav.MAVLink_param_set_message(1, 1, b"MPC_Z_VEL_MAX_DN", 0.8, mav.MAV_PARAM_TYPE_REAL32))
+    rig.run(3.5)
+    assert rig.ap.config.mpc_z_vel_max_dn_m_s == pytest.approx(0.8)  # the flight controller's own limit changed
+    assert rig.session.vertical_limits_m_s == pytest.approx((3.0, 0.8))  # PARAM_VALUE answered the set
+    # (that the flight controller clips a velocity setpoint to its config's limit: test_flight_control)
+
+
+def test_that_an_autopilot_that_does_not_answer_is_asked_three_times_and_flown_without() -> None:
+    rig = Rig(Personality.PX4, ControlLaw.CLIMB_RATE)
+    answer = rig.ep.handle
+    asked: list[str] = []
+
+    def no_params(msg: Any, now_s: float, st: VehicleState) -> list[Any]:
+        if msg.get_type() == "PARAM_REQUEST_READ":
+            asked.append(msg.param_id)
+            return []
+        return answer(msg, now_s, st)
+
+    rig.ep.handle = no_params  # type: ignore[method-assign]
+    rig.run(8.0)
+    assert rig.session.state is State.ACTIVE  # the flight did not wait for them
+    assert rig.session.vertical_limits_m_s is None
+    assert sorted(asked) == sorted(["MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN"] * 3)
+
+
+def test_that_ardupilot_is_not_asked_for_vertical_limits() -> None:
+    session, *_ = fly(Personality.ARDUPILOT, ControlLaw.CLIMB_RATE, 3.0)
+    assert session.state is State.ACTIVE and session.vertical_limits_m_s is None
+    assert not any(name.startswith("MPC_") for name in session.vehicle.params)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), 0.0, -1.0, float("inf")])
+def test_that_a_vertical_limit_that_is_not_a_positive_number_is_not_believed(bad: float) -> None:
+    from avdm_uav.link.session import vertical_limits
+
+    assert vertical_limits(Autopilot.PX4, {"MPC_Z_VEL_MAX_UP": 3.0, "MPC_Z_VEL_MAX_DN": bad}) is None
+    assert vertical_limits(Autopilot.PX4, {"MPC_Z_VEL_MAX_UP": 3.0}) is None
+    assert vertical_limits(Autopilot.PX4, {"MPC_Z_VEL_MAX_UP": 3.0, "MPC_Z_VEL_MAX_DN": 1.0}) == (3.0, 1.0)
