@@ -61,6 +61,7 @@ from avdm_uav.model.pooling import Pyramids, pooled_shape
 from avdm_uav.model.steady import (
     CODE_NONFINITE,
     CODE_REASONS,
+    N_SUMMARY,
     U_CODE,
     U_CONFIDENCE,
     U_CONTRAST,
@@ -300,23 +301,30 @@ class MultiscaleAVDM:
         slow = abs(self._last_omega) * self._shift_unit <= 1.0  # False for NaN (no estimate)
         noise = self._noise
         steady = self._steady
-        if steady.ready(timing):  # the common frame: every scale in one compiled call ...
+        if (timing is Timing.NEXT and steady.active) or steady.ready(
+            timing
+        ):  # the common frame: every scale in one compiled call ...
             slot, have, measure = noise.begin(timing, slow)
             if measure:  # ... after the noise meter's own call when it measures (one frame in NoiseMeter.EVERY)
                 m = temporal_noise(checked, scale, noise._prev, slot, noise.col_step, noise._scratch, True)
                 self._set_noise(noise.end(m, have, slow, True), True)
-                summary = steady.run(checked, scale, -1, not check_range)
+                n_valid, omega, conf, code, contrast, period, response, _ = steady.run(checked, scale, -1, not check_range)
             else:  # ... with the noise meter's copy of the frame's pixels
                 variance = noise.variance
                 if variance != self._steady_variance:  # _set_noise(variance, True)
                     self._set_noise(variance, True)
-                try:
-                    summary = steady.run(checked, scale, slot, not check_range)
+                try:  # the summary, in the order of steady.U_*
+                    n_valid, omega, conf, code, contrast, period, response, m = steady.run(checked, scale, slot, not check_range)
                 except BaseException:  # out-of-range intensities: the meter has the frame's pixels all the same
                     noise.end(steady.noise_result, have, slow, False)
                     raise
-                noise.end(summary[U_NOISE], have, slow, False)
-            est = self._summary_estimate(summary, t_s, index)
+                noise.end(m, have, slow, False)
+            if n_valid:  # _blend from the summary: the same Estimate
+                est = quick_estimate(omega, True, None, contrast, period, response, t_s, index, conf)
+            else:
+                est = self._no_valid_scale(code, contrast, period, response, t_s, index)
+            self._last_omega = omega if n_valid else math.nan
+            return est
         else:
             self._set_noise(noise.update(checked, scale, timing, slow), False)
             pooled = self._pyramids.pool(checked, scale)
@@ -373,17 +381,14 @@ class MultiscaleAVDM:
         return quick_estimate(omega, True, None, d.contrast, d.period_deg, d.response, t_s, index, confidence)
 
     @staticmethod
-    def _summary_estimate(s: list[float], t_s: float | None, index: int) -> Estimate:
-        """``_blend`` from a steady frame's summary (``SteadyScales.run``: the blend, ``_choose``
-        compiled, and the finest scale's code and fields): the same Estimate."""
-        if not s[U_VALID_SCALES]:  # no valid scale
-            if s[U_CODE] == CODE_NONFINITE:
-                return Estimate.invalid(Invalid.NON_FINITE, index, t_s)
-            why = CODE_REASONS[int(s[U_CODE])]
-            return quick_estimate(math.nan, False, why, s[U_CONTRAST], s[U_PERIOD], s[U_RESPONSE], t_s, index, 0.0)
-        return quick_estimate(
-            s[U_OMEGA], True, None, s[U_CONTRAST], s[U_PERIOD], s[U_RESPONSE], t_s, index, s[U_CONFIDENCE]
-        )  # the finest scale's fields: NaN where it saw non-finite pixels outside the coarser scales' blocks
+    def _no_valid_scale(
+        code: float, contrast: float, period_deg: float, response: float, t_s: float | None, index: int
+    ) -> Estimate:
+        """``_blend``'s Estimate of a steady frame on which no scale is valid, from the finest
+        scale's code and fields (``SteadyScales.run``'s summary)."""
+        if code == CODE_NONFINITE:
+            return Estimate.invalid(Invalid.NON_FINITE, index, t_s)
+        return quick_estimate(math.nan, False, CODE_REASONS[int(code)], contrast, period_deg, response, t_s, index, 0.0)
 
     def _choose(self, omegas: list[float], periods: list[float], confs: list[float], valid: list[int]) -> tuple[float, float]:
         """(omega, confidence) of the blend from the scales' omegas, periods and confidences."""
@@ -425,6 +430,10 @@ class MultiscaleAVDM:
 
 
 Result = tuple[Invalid | None, float, Decoded | None, float]  # AVDM.advance's
+
+# MultiscaleAVDM.step unpacks the steady call's summary in this order
+if tuple(range(N_SUMMARY)) != (U_VALID_SCALES, U_OMEGA, U_CONFIDENCE, U_CODE, U_CONTRAST, U_PERIOD, U_RESPONSE, U_NOISE):
+    raise RuntimeError("steady.U_* changed: update MultiscaleAVDM.step's unpacking of the summary")
 
 
 def _reference(omegas: list[float], confs: list[float], allowed: list[int]) -> float:
