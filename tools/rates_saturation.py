@@ -38,8 +38,8 @@ and what the scale's shipped table (the period index) decodes on the textures. A
 
 Prints the table; writes ``OUT/rates_saturation.json`` (every point and the table) and
 ``OUT/rates_saturation.png`` (q / omega against kappa and against the period estimate, and where
-each stimulus lies in (sharpness, kappa)). About 4 minutes for both rates; ``--from-json``
-re-analyses a run.
+each stimulus lies in (sharpness, kappa)). About 8 minutes for both rates (the table half of it); ``--from-json``
+redraws a run (``--reanalyse``: and recomputes its table, a few minutes).
 """
 
 from __future__ import annotations
@@ -71,6 +71,8 @@ GRATING_IMAGING = ("gauss0.75", "gauss1.5", "box")  # the multiscale fit's
 TEXTURE_IMAGING = ("box", "gauss1")
 TEXTURE_KINDS = ("pink", "dots", "grass", "gravel")
 FIT_SEEDS = (1, 2, 3)
+TEXTURE_SCALE_DEG = 6.0  # the kinds' default feature size (the evaluation's)
+COARSER_SCALES_DEG = (12.0, 24.0)  # the same kinds with coarser features (box pixels): a family the fit never saw
 CONTRAST = 0.6
 SETTLE_S = 0.15
 MEASURE_S = 0.8
@@ -137,8 +139,18 @@ def collect(config: AVDMConfig, rate_hz: float, seed: int = 7) -> list[Point]:
                 for om in SPEEDS_DEG_S:
                     m = _measure(config, texture_frames(Texture(TextureKind(kind), om, seed=s), eye, n))
                     out.append({"set": "texture", "stimulus": kind, "imaging": im, "period_deg": math.nan, "seed": s,
-                                "rate_hz": rate_hz, "omega_deg_s": om, **m})  # fmt: skip
+                                "scale_deg": TEXTURE_SCALE_DEG, "rate_hz": rate_hz, "omega_deg_s": om, **m})  # fmt: skip
         print(f"  {rate_hz:g} Hz {im}: done", file=sys.stderr)
+    eye = _eye(config, "box")
+    for scale in COARSER_SCALES_DEG:
+        for kind in TEXTURE_KINDS:
+            for s in FIT_SEEDS:
+                for om in SPEEDS_DEG_S:
+                    t = Texture(TextureKind(kind), om, seed=s, scale_deg=scale)
+                    m = _measure(config, texture_frames(t, eye, n))
+                    out.append({"set": "texture-coarse", "stimulus": kind, "imaging": "box", "period_deg": math.nan, "seed": s,
+                                "scale_deg": scale, "rate_hz": rate_hz, "omega_deg_s": om, **m})  # fmt: skip
+    print(f"  {rate_hz:g} Hz coarser textures: done", file=sys.stderr)
     return out
 
 
@@ -214,6 +226,7 @@ def carry(points: list[Point], rate_hz: float, lo: float = 180.0, hi: float = 40
     ]  # fmt: skip
     grat = [p for p in ok if p["set"] == "grating"]
     tex = [p for p in ok if p["set"] == "texture"]
+    coarse = [p for p in ok if p["set"] == "texture-coarse"]
 
     def band(ps: list[Point]) -> list[Point]:
         return [p for p in ps if lo <= p["omega_deg_s"] <= hi]
@@ -237,11 +250,14 @@ def carry(points: list[Point], rate_hz: float, lo: float = 180.0, hi: float = 40
         out[name] = {
             "gratings -> textures": _stats(_errors(grat, band(tex), name)),
             "+textures -> unseen kind": _stats(unseen),
+            "gratings -> coarser textures": _stats(_errors(grat, band(coarse), name)),
+            "+textures -> coarser textures": _stats(_errors(grat + tex, band(coarse), name)),
             "gratings, a period left out": _stats(lopo),
             "gratings, a period left out, with the textures": _stats(lopo_tex),
         }
     shipped = [abs(p["omega"] / p["omega_deg_s"] - 1.0) * 100.0 for p in band(tex) if math.isfinite(p["omega"])]
-    out["shipped table"] = {"gratings -> textures": _stats(shipped)}
+    shipped_coarse = [abs(p["omega"] / p["omega_deg_s"] - 1.0) * 100.0 for p in band(coarse) if math.isfinite(p["omega"])]
+    out["shipped table"] = {"gratings -> textures": _stats(shipped), "gratings -> coarser textures": _stats(shipped_coarse)}
     return out
 
 
@@ -261,6 +277,7 @@ def figure(points: list[Point], path: Path) -> None:
         mine = [p for p in points if p["rate_hz"] == rate and math.isfinite(p["q"]) and p["q"] > 0]
         grat = [p for p in mine if p["set"] == "grating"]
         tex = [p for p in mine if p["set"] == "texture"]
+        coarse = [p for p in mine if p["set"] == "texture-coarse"]
         for c, (key, label) in enumerate((("kappa", "coherence kappa"), ("period", "period estimate (deg)"))):
             ax = axes[r, c]
             for wf, marker in markers.items():
@@ -277,6 +294,8 @@ def figure(points: list[Point], path: Path) -> None:
                     s=20,
                     label=f"{kind} (seeds 1-3)",
                 )
+            ax.scatter([p[key] for p in coarse], [p["q"] / p["omega_deg_s"] for p in coarse], color="tab:blue", marker="x", s=14,
+                       alpha=0.6, label="the kinds, 12 and 24 deg features")  # fmt: skip
             if key == "period":
                 ax.set_xscale("log")
             ax.set_xlabel(label)
@@ -286,10 +305,10 @@ def figure(points: list[Point], path: Path) -> None:
             if r == 0 and c == 0:
                 ax.legend(fontsize=7, loc="lower right")
         ax = axes[r, 2]
-        for ps, marker, label in ((grat, "o", "gratings"), (tex, "^", "textures")):
+        for ps, marker, label in ((grat, "o", "gratings"), (tex, "^", "textures"), (coarse, "X", "textures, coarser features")):
             sc = ax.scatter([p["sharpness"] for p in ps], [p["kappa"] for p in ps], c=[p["q"] / p["omega_deg_s"] for p in ps],
                             cmap="viridis", vmin=0.4, vmax=1.1, marker=marker, s=18 if marker == "o" else 30, label=label,
-                            edgecolors="k" if marker == "^" else "none", linewidths=0.4)  # fmt: skip
+                            edgecolors="none" if marker == "o" else "k", linewidths=0.4)  # fmt: skip
         fig.colorbar(sc, ax=ax, label="q / omega")
         ax.set_xlabel("sharpness G / <g^2>")
         ax.set_ylabel("coherence kappa")
@@ -301,10 +320,22 @@ def figure(points: list[Point], path: Path) -> None:
     plt.close(fig)
 
 
+SHORT = {
+    "gratings -> textures": "gr -> tex",
+    "+textures -> unseen kind": "+tex -> kind",
+    "gratings -> coarser textures": "gr -> coarse",
+    "+textures -> coarser textures": "+tex -> coarse",
+    "gratings, a period left out": "gr, period out",
+    "gratings, a period left out, with the textures": "+tex, period out",
+}
+
+
 def format_carry(summary: dict[str, dict[str, dict[str, dict[str, float]]]], lo: float, hi: float) -> str:
     cols = (
         "gratings -> textures",
         "+textures -> unseen kind",
+        "gratings -> coarser textures",
+        "+textures -> coarser textures",
         "gratings, a period left out",
         "gratings, a period left out, with the textures",
     )
@@ -313,10 +344,11 @@ def format_carry(summary: dict[str, dict[str, dict[str, dict[str, float]]]], lo:
         lines.append(
             f"{rate} frames/s, scale {FACTOR} x {FACTOR}, {lo:g}-{hi:g} deg/s: |omega error| median / p90 in %, omega = q / (q/omega at the index)"
         )
-        lines.append("  index (and log q)        " + " | ".join(f"{c:>24s}" for c in cols))
+        lines.append("  index (and log q)        " + " | ".join(f"{SHORT[c]:>15s}" for c in cols))
         for name, v in res.items():
-            cells = [f"{v[c]['median']:6.1f} / {v[c]['p90']:6.1f}" if v.get(c) else "" for c in cols]
-            lines.append(f"  {name:24s} " + " | ".join(f"{x:>24s}" for x in cells))
+            cells = [f"{v[c]['median']:5.1f} / {v[c]['p90']:5.1f}" if v.get(c) else "" for c in cols]
+            lines.append(f"  {name:24s} " + " | ".join(f"{x:>15s}" for x in cells))
+    lines.append("  (" + "; ".join(f"{v}: {k}" for k, v in SHORT.items()) + ")")
     return "\n".join(lines)
 
 
@@ -324,7 +356,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("--configs", default="", help="RATE=config.yaml,... (each rate's own fit)")
     ap.add_argument("--out", type=Path, default=Path("runs/rates_saturation"))
-    ap.add_argument("--from-json", action="store_true", help="re-analyse OUT/rates_saturation.json, measure nothing")
+    ap.add_argument("--from-json", action="store_true", help="use OUT/rates_saturation.json's points, measure nothing")
+    ap.add_argument("--reanalyse", action="store_true", help="with --from-json: recompute the table, not the stored one")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     path = a.out / "rates_saturation.json"
@@ -341,7 +374,10 @@ def main(argv: list[str] | None = None) -> int:
                 ap.error(f"{cfg_path} runs at {config.frame_rate_hz:g} Hz, not {rate_s}")
             points += collect(config, float(rate_s))
     lo, hi = 180.0, 400.0
-    summary = {f"{r:g}": carry(points, r, lo, hi) for r in sorted({p["rate_hz"] for p in points})}
+    if a.from_json and not a.reanalyse and "carry" in json.loads(path.read_text()):
+        summary = json.loads(path.read_text())["carry"]
+    else:  # a few minutes: every candidate, every split
+        summary = {f"{r:g}": carry(points, r, lo, hi) for r in sorted({p["rate_hz"] for p in points})}
     path.write_text(json.dumps({"band_deg_s": [lo, hi], "points": points, "carry": summary}, indent=1, allow_nan=True) + "\n")
     figure(points, a.out / "rates_saturation.png")
     print(format_carry(summary, lo, hi))
