@@ -23,8 +23,9 @@ BLUR_ROWS = 2  # rows the blur's "valid" convolution takes off
 @nb.njit(cache=True, nogil=True)
 def pool_level(frame, k, scale, rows, out):  # pragma: no cover - compiled
     """rows[i] = the k x k block means of pooled row i (float32); out = rows blurred [1, 2, 1] / 4.
-    For k = 1 the blur reads the pixels times ``scale`` straight from the frame (``rows`` is
-    not written: one pass instead of two, the same bits).
+    For k = 1 the blur reads the pixels times ``scale`` straight from the frame as one flat
+    loop (``rows`` is not written: one pass instead of two, the same bits; a frame that is not
+    C-contiguous is copied first).
 
     A block's sum is its rows' column sums (each from zero, row by row), then those sums
     from zero, column by column, times ``scale / k^2``; for k = 2 and 4 that order is
@@ -32,16 +33,17 @@ def pool_level(frame, k, scale, rows, out):  # pragma: no cover - compiled
     h, w = out.shape
     zero = np.float32(0.0)
     if k == 1:  # the blur straight from the pixels: the same operations, without rows (left untouched)
+        n = h * w
+        flat = np.ascontiguousarray(frame).reshape((h + BLUR_ROWS) * w)  # a C-contiguous frame itself (a copy otherwise)
+        a = flat[:n]
+        b = flat[w : w + n]
+        c = flat[2 * w : 2 * w + n]
+        o = out.reshape(n)
         sc = np.float32(scale)
         q = np.float32(0.25)
         hf = np.float32(0.5)
-        for i in range(h):
-            a = frame[i]
-            b = frame[i + 1]
-            c = frame[i + 2]
-            o = out[i]
-            for j in range(w):
-                o[j] = q * (np.float32(a[j]) * sc) + hf * (np.float32(b[j]) * sc) + q * (np.float32(c[j]) * sc)
+        for p in range(n):  # one flat loop over the image (the rows three apart in the frame are w apart here)
+            o[p] = q * (np.float32(a[p]) * sc) + hf * (np.float32(b[p]) * sc) + q * (np.float32(c[p]) * sc)
         return
     if k == 2:
         inv = np.float32(scale / 4)
