@@ -103,6 +103,7 @@ from avdm_common import mavwire as mw
 from avdm_common.mavwire import GUID_OPTIONS_THRUST_BIT, MavMessage, px4_custom_mode, px4_mode_parts
 from avdm_common.setpoints import Setpoint, SetpointRejected, VelocityBodySetpoint, VelocityNedSetpoint, from_msg
 from sim_bridge.battery import Battery
+from sim_bridge.estimator import Estimator, EstimatorConfig
 from sim_bridge.flight_control import FlightController
 from sim_bridge.flight_control import Mode as FcMode
 from sim_bridge.mavlink_personality import (
@@ -164,9 +165,12 @@ class _Cmd:
 class VehicleEndpoint:
     """The autopilot's MAVLink side: give it messages and the time, send what it returns."""
 
-    def __init__(self, config: EndpointConfig, controller: FlightController, initial: VehicleState) -> None:
+    def __init__(self, config: EndpointConfig, controller: FlightController, initial: VehicleState,
+                 estimator: Estimator | None = None) -> None:  # fmt: skip
         self.config = config
         self.controller = controller
+        # what the autopilot believes its state is (its loops fly it, its telemetry reports it); None: the truth
+        self.estimator = estimator if estimator is not None else Estimator(EstimatorConfig(), 0)
         self._profile = PROFILES[config.personality]
         prof = self._profile
         self._param_index = {p.name: i for i, p in enumerate(prof.params)}
@@ -269,7 +273,8 @@ class VehicleEndpoint:
         """What is due at ``now_s``: the land detector, takeoff/landing progress, auto-disarm,
         failsafes, heartbeat, telemetry."""
         self._land_detector(now_s, state)
-        self._progress(now_s, state)
+        believed = self.estimator.observe(state)  # the estimate: the takeoff's progress and the telemetry
+        self._progress(now_s, believed)
         self._auto_disarm(now_s, state)
         self._failsafes(now_s, state)
         out: Replies = []
@@ -277,7 +282,7 @@ class VehicleEndpoint:
             out.append(self._heartbeat())
         for name in STREAMS:
             if self._is_due(name, self._rates[name], now_s):
-                out.append(self._telemetry(name, now_s, state))
+                out.append(self._telemetry(name, now_s, believed))
         return out
 
     def actuate(self, state: VehicleState, dt_s: float) -> Actuators:
@@ -286,6 +291,7 @@ class VehicleEndpoint:
         (``SimWorld.step`` calls this at the controller's rate). The battery delivers the
         rotors' thrust now over ``dt_s``."""
         self.battery.draw(state.thrust_n, dt_s)
+        state = self.estimator.update(state)  # the loops fly the estimate
         if not self.armed or self._mode.act is Act.MANUAL:
             return DISARMED
         if not self._lifting:

@@ -23,6 +23,7 @@ import numpy as np
 from avdm_common.configio import build, load_yaml, require
 from avdm_common.errors import ConfigError
 from sim_bridge.camera import CameraConfig
+from sim_bridge.estimator import EstimatorConfig
 from sim_bridge.flight_control import MulticopterConfig
 from sim_bridge.jsbsim_vehicle import MultirotorConfig, WindConfig
 from sim_bridge.terrain import TerrainConfig
@@ -103,6 +104,7 @@ class ScenarioConfig:
     vehicle: MultirotorConfig = field(default_factory=MultirotorConfig)
     autopilot: MulticopterConfig = field(default_factory=MulticopterConfig)
     wind: WindConfig = field(default_factory=WindConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)  # the autopilot's state estimate's errors (none: truth)
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     texture: TextureConfig = field(default_factory=TextureConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -149,10 +151,11 @@ class Seeds:
     noise: int
     wind: int  # JSBSim's turbulence and the gusts (< 2^31)
     latency: int  # the frames' delivery jitter
+    estimator: int  # the autopilot's estimate's errors
 
     @staticmethod
     def from_seed(seed: int) -> Seeds:
-        children = np.random.SeedSequence(seed).spawn(6)  # child i is the same whatever the count: old seeds keep
+        children = np.random.SeedSequence(seed).spawn(7)  # child i is the same whatever the count: old seeds keep
         ints = [int(c.generate_state(1)[0]) for c in children]
         ints[4] %= 2**31
         return Seeds(*ints)

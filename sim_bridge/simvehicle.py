@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 
 from avdm_common.frames import EndOfSource, SourceFrame
 from avdm_common.setpoints import VelocityBodySetpoint, VelocityNedSetpoint
+from sim_bridge.estimator import Estimator
 from sim_bridge.jsbsim_vehicle import VehicleState
 from sim_bridge.mavlink_vehicle import EndpointConfig, VehicleEndpoint
 from sim_bridge.scenario import CameraFault, FaultKind, Scenario
@@ -211,7 +212,8 @@ class SimulatedVehicle:
             endpoint = dataclasses.replace(endpoint, start_armed=False)  # landed means disarmed, on the ground
         self.scenario = scenario
         self.world = SimWorld(scenario, on_ground=not endpoint.start_armed)
-        self.endpoint = VehicleEndpoint(endpoint, self.world.controller, self.world.state)
+        estimator = Estimator(scenario.config.estimator, scenario.seeds.estimator)
+        self.endpoint = VehicleEndpoint(endpoint, self.world.controller, self.world.state, estimator)
         self.port = port
         self.clock_offset_s = 0.0
         self.frames = scenario.frames if frames is None else frames

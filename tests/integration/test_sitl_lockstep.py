@@ -147,3 +147,29 @@ def test_that_the_controller_flies_within_the_autopilots_descent_limit() -> None
     own = fly_lockstep(base)  # the simulated PX4's own 1.5: the same flight commands beyond 1.0
     assert own.extra["vertical_limits_m_s"] == [3.0, 1.5]
     assert np.nanmin(own.trace["climb_sp_m_s"][own.trace["phase"] == 1]) == pytest.approx(-1.5)
+
+
+@pytest.mark.slow
+def test_that_the_companion_flies_on_the_autopilots_estimate_not_the_truth() -> None:
+    """A scenario's ``estimator:`` gives the autopilot a baro-like height drift and an EKF's
+    velocity wander: its telemetry and its own loops carry them, the rangefinder stays true."""
+    from dataclasses import replace
+
+    from sim_bridge.estimator import EstimatorConfig
+
+    base = load_flight(HILLS, seed=2, duration_s=8.0)
+    drift = EstimatorConfig(altitude_drift_m=0.3, altitude_drift_tau_s=1e4, velocity_noise_m_s=0.05)  # a near-constant offset
+    cfg = replace(base.scenario.config, estimator=drift)
+    r = fly_lockstep(replace(base, scenario=replace(base.scenario, config=cfg)))
+    truth = fly_lockstep(base)
+    told = r.trace["altitude_telemetry_m"]  # what LOCAL_POSITION_NED said, the height above home
+    seen = np.isfinite(told)
+    assert seen.sum() > 1000
+    offset = told[seen] - (r.trace["altitude_m"][seen] - r.trace["terrain_m"][0])  # home: the ground at the start
+    assert abs(float(np.median(offset))) > 0.02 and float(np.std(offset)) < 0.02  # the drift, nearly constant here
+    told_truth = truth.trace["altitude_telemetry_m"]
+    ok = np.isfinite(told_truth)
+    exact = told_truth[ok] - (truth.trace["altitude_m"][ok] - truth.trace["terrain_m"][0])
+    assert np.max(np.abs(exact)) < 0.005  # without an estimator the telemetry is the truth (to the float32 and frame timing)
+    assert not summarise(r)["crashed"] and math.isfinite(r.omega_set_deg_s)
+    assert not np.array_equal(r.trace["vx_m_s"], truth.trace["vx_m_s"])  # the loops flew the estimate's velocity
