@@ -53,7 +53,10 @@ controller:
   climb_gain_m_s_per_deg_s: 0.03     # K: climb rate per deg/s of error (lower than SITL's 0.05 at 20 Hz setpoints)
   derivative_time_s: 0.1             # T_d: lead from the error's rate
   max_climb_m_s: 1.0                 # clamp up
-  max_descent_m_s: 0.7               # clamp down
+  max_descent_m_s: 1.0               # clamp down; = the climb's: unequal clamps turn the estimate's noise into flying high
+                                     # (this controller over snow_mountain, tools/companion_limits.py, held-out seeds 100-109:
+                                     # agl_cal_dev_p95 median 0.404 with 0.7, 0.343 with 1.0; lowest AGL 0.24 -> 0.27 m).
+                                     # PX4 clips it to MPC_Z_VEL_MAX_DN (1.0 on older PX4s): the launcher reads it and says so.
   rho_n_per_deg_s: 0.04              # thrust law: newtons per deg/s (Table 1)
   thrust_derivative_n_per_deg_s2: 0.02  # thrust law: damping from the estimate's rate (0: the paper's law)
   mass_kg: 1.0                       # the vehicle's mass (thrust law)
