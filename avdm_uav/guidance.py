@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from avdm_common.configio import require
 from avdm_common.errors import ConfigError
 from avdm_common.setpoints import AttitudeSetpoint, Setpoint, VelocityNedSetpoint
 from avdm_uav.control import Command, ControlLaw
@@ -155,10 +156,22 @@ class SteadyConfig:
     speed_tolerance: float = 0.1  # |speed along the course / cruise - 1| below this ...
     max_rate_deg_s: float = 15.0  # ... and every body rate below this ...
     hold_s: float = 0.3  # ... for this long: steady
+    leave_tolerance: float = 0.2  # once steady, it stays so while the speed is within this of the cruise
+
+    def __post_init__(self) -> None:
+        require(0 < self.speed_tolerance <= self.leave_tolerance < 1, "leave_tolerance",
+                f"must be in [speed_tolerance, 1), got {self.leave_tolerance!r} (speed_tolerance {self.speed_tolerance!r})")  # fmt: skip
 
 
 class SteadyFlight:
     """Steady enough to calibrate on: at the cruise speed, not rotating, for ``hold_s``.
+
+    A hysteresis on the speed: steady is entered within ``speed_tolerance`` of the cruise (the
+    acceleration out of a hover kept out) and left beyond ``leave_tolerance`` (a gust's
+    excursion is no transient: each calibration estimate is read at the cruise anyway, times
+    ``1 / speed_ratio``). Without it, in gusts with an EKF's velocity wander every steady
+    stretch was shorter than the calibration's settle and window (docs/SITL.md). The rates
+    have no hysteresis: a rotating camera is not measuring v / h.
 
     Without velocity telemetry (a vehicle that does not send LOCAL_POSITION_NED) the speed
     is not checked; without rates, the rates are not."""
@@ -167,6 +180,7 @@ class SteadyFlight:
         self.config = config
         self.guidance = guidance
         self._since_s = math.nan
+        self._steady = False
         self.speed_ratio = math.nan  # the speed along the course / the cruise at the last update; NaN: not known
 
     def update(self, telemetry: VehicleTelemetry, t_s: float) -> bool:
@@ -179,17 +193,20 @@ class SteadyFlight:
             course = g.course_deg * DEG_TO_RAD
             along = vn * math.cos(course) + ve * math.sin(course)
             self.speed_ratio = along / speed
-            ok = abs(self.speed_ratio - 1.0) <= c.speed_tolerance
+            ok = abs(self.speed_ratio - 1.0) <= (c.leave_tolerance if self._steady else c.speed_tolerance)
         if ok and telemetry.rates:
             last = telemetry.rates[-1]
             ok = max(abs(last.p_rad_s), abs(last.q_rad_s), abs(last.r_rad_s)) * RAD_TO_DEG <= c.max_rate_deg_s
         if not ok:
             self._since_s = math.nan
+            self._steady = False
             return False
         if not math.isfinite(self._since_s):
             self._since_s = t_s
-        return t_s - self._since_s >= c.hold_s
+        self._steady = t_s - self._since_s >= c.hold_s
+        return self._steady
 
     def reset(self) -> None:
         self._since_s = math.nan
+        self._steady = False
         self.speed_ratio = math.nan

@@ -156,6 +156,33 @@ def test_that_a_flight_is_steady_only_at_the_cruise_without_rotation_for_a_while
     assert not steady.update(tel, 0.6) and steady.update(tel, 0.95)
 
 
+def test_that_steady_is_entered_near_the_cruise_and_left_only_well_off_it() -> None:
+    """A hysteresis on the speed: the acceleration out of a hover never counts (entered within
+    10 %), a gust's excursion within 20 % does not end a steady stretch; rotation always does."""
+    g = Guidance(CruiseConfig(3.0, 0.0), ControlLaw.CLIMB_RATE, 0.5)
+    g.take_over(0.0)
+    steady = SteadyFlight(SteadyConfig(), g)
+    tel = VehicleTelemetry()
+    tel.on_message(velocity(2.55, 0.0), 0.0)  # 15 % short, on the way up from a hover: not yet
+    assert not steady.update(tel, 0.0) and not steady.update(tel, 0.5)
+    tel.on_message(velocity(2.95, 0.0), 0.6)
+    assert not steady.update(tel, 0.6) and steady.update(tel, 0.91)
+    tel.on_message(velocity(2.55, 0.0), 1.0)  # a gust: 15 % short, steady still
+    assert steady.update(tel, 1.0) and steady.speed_ratio == pytest.approx(0.85)
+    tel.on_message(velocity(3.5, 0.0), 1.1)  # 17 % over: still
+    assert steady.update(tel, 1.1)
+    tel.on_message(velocity(2.3, 0.0), 1.2)  # 23 % short: left
+    assert not steady.update(tel, 1.2)
+    tel.on_message(velocity(2.55, 0.0), 1.3)  # and 15 % short is not enough to enter again
+    assert not steady.update(tel, 1.3) and not steady.update(tel, 1.7)
+    tel.on_message(velocity(3.0, 0.0), 1.8)
+    assert not steady.update(tel, 1.8) and steady.update(tel, 2.1)
+    tel.on_message(attitude(2.2, q_rad_s=math.radians(30.0)), 2.2)  # rotation ends it at once
+    assert not steady.update(tel, 2.2)
+    with pytest.raises(ConfigError, match="leave_tolerance"):
+        SteadyConfig(speed_tolerance=0.2, leave_tolerance=0.1)
+
+
 def test_that_the_steady_flight_gives_the_speed_along_the_course_over_the_cruise() -> None:
     """Steady within 10 % of the cruise is not at the cruise: the calibration reads its estimates
     at the cruise with this ratio. Unknown (no velocity telemetry, or after a reset) is NaN."""
