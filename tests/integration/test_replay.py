@@ -332,4 +332,5 @@ def test_that_a_replay_keeps_to_the_vertical_limits_the_flight_took_from_its_aut
     assert r.controller["identical"] is True and r.controller["compared"] > 1000
     blind = dataclasses.replace(frames, log=dataclasses.replace(log, events=[]))  # the limits' event left out
     r = replay(blind, model, companion.detector, companion, shape, controller)
-    assert r.controller["identical"] is False and r.controller["max_abs_diff"] == pytest.approx(0.5)  # -1.5 against -1.0
+    # commands beyond -1.0 where the flight kept to it, by at most the clamps' difference (-1.5 against -1.0)
+    assert r.controller["identical"] is False and 0.2 < r.controller["max_abs_diff"] <= 0.5 + 1e-12

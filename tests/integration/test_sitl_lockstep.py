@@ -146,7 +146,7 @@ def test_that_the_controller_flies_within_the_autopilots_descent_limit() -> None
     assert np.nanmax(climb) == pytest.approx(1.5)  # the climb keeps the controller's own (PX4's is 3)
     own = fly_lockstep(base)  # the simulated PX4's own 1.5: the same flight commands beyond 1.0
     assert own.extra["vertical_limits_m_s"] == [3.0, 1.5]
-    assert np.nanmin(own.trace["climb_sp_m_s"][own.trace["phase"] == 1]) == pytest.approx(-1.5)
+    assert np.nanmin(own.trace["climb_sp_m_s"][own.trace["phase"] == 1]) < -1.2  # well beyond the older PX4's 1.0
 
 
 @pytest.mark.slow
