@@ -8,4 +8,6 @@ an autopilot over MAVLink.
 
 from __future__ import annotations
 
+from avdm_common import numba_target  # noqa: F401  (first: one numba compile target on every CPU model)
+
 __version__ = "0.1.0"

@@ -295,8 +295,10 @@ def test_that_the_models_pixel_pitch_comes_from_the_camera() -> None:
 # ---------------------------------------------------------------------------------------
 # Frames at zero attitude: recorded before the camera could pitch and roll (sha256 prefixes of
 # the uint8 frame and the float32 intensity of three poses per case, numba 0.68.1, numpy 2.4.6,
-# x86-64 AVX2). A new vectoriser or CPU may round the fastmath kernels differently: then
-# re-record these on the old code, do not edit them to match.
+# x86-64 AVX2, an Intel CPU). A new vectoriser or CPU model may round the fastmath kernels
+# differently: an AMD EPYC (znver3) did in 12 cases until every kernel was compiled for one
+# model (``avdm_common/numba_target.py``: ``skylake``). Re-record these on the old code, do not
+# edit them to match.
 
 ZERO_ATTITUDE_HASHES = {
     "sine/flat/default": "7e77cae58d479c0c",
