@@ -27,6 +27,9 @@ MAX_WHOLE = 2**63 - 1  # the largest whole number a config may hold (a 64-bit se
 __all__ = ["build", "dump_yaml", "load_yaml", "require", "to_mapping"]
 
 
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # the same safe YAML, parsed in C (fitted tables are long)
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML file whose top level is a mapping; errors name the file."""
     p = Path(path)
@@ -37,7 +40,7 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_SAFE_LOADER)  # a safe loader (libyaml's where installed)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""

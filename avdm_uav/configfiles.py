@@ -153,8 +153,24 @@ def render_multiscale_yaml(ms: MultiscaleConfig | None) -> str:
             out.append(f"          sharpness: {_exact_flow(curves.sharpness)}")
             out.append("          response_deg_s:")
             out.extend(f"            - {_exact_flow(row)}" for row in curves.response_deg_s)
+    if ms.saturation:
+        out.append("    saturation:  # one per factor: log(omega / omega_table) for natural textures, by sharpness, kappa, q")
+        for k, sat in zip(ms.factors, ms.saturation, strict=True):
+            out.append(f"      - sharpness_nodes: {_exact_flow(sat.sharpness_nodes)}  # factor {k}")
+            out.append(f"        kappa_nodes: {_exact_flow(sat.kappa_nodes)}")
+            out.append(f"        q_nodes_deg_s: {_exact_flow(sat.q_nodes_deg_s)}")
+            out.append(f"        log_ratio: {_fixed_flow(sat.log_ratio)}  # sharpness slowest, then kappa, then q")
     return "\n".join(out) + "\n"
 
 
 def _exact_flow(values: Sequence[float]) -> str:
     return "[" + ", ".join(repr(float(v)) if not float(v).is_integer() else str(int(v)) for v in values) + "]"
+
+
+def _fixed_flow(values: Sequence[float]) -> str:
+    """Fixed-point text (YAML 1.1 reads ``1e-05`` as a string): exact for values rounded to 5 decimals."""
+    text = []
+    for v in values:
+        t = f"{float(v):.5f}".rstrip("0").rstrip(".")
+        text.append("0" if t in ("-0", "") else t)
+    return "[" + ", ".join(text) + "]"

@@ -83,6 +83,40 @@ class CalibrationTable:
 
 
 @dataclass(frozen=True)
+class SaturationTable:
+    """One scale's correction of its calibrated table for textures unlike gratings.
+
+    The table is indexed by the texture's period estimate and fitted on gratings; a broadband
+    texture (1/f noise, dots, grass) with the same period estimate decorrelates faster or
+    slower than the grating it is decoded as, so once its image moves about a pixel per frame
+    the table over- or under-corrects its saturation (at 30 frames/s natural ground read
+    17-21 % fast at 220 deg/s). The correction is indexed by what the window measures:
+    the sharpness ``G / <g^2>``, the coherence ``kappa = (S - X) / (S + X)`` and ``log q``.
+    ``log_ratio`` holds ``log(omega / omega_table)`` at every node, sharpness slowest, then
+    kappa, then q (row-major, flat), fitted by ``avdm-uav fit`` on gratings and on natural
+    textures of the fit's own seeds, a kernel average that falls to 0 (no correction) away
+    from what the fit saw. Looked up trilinearly, clamped to the nodes."""
+
+    sharpness_nodes: tuple[float, ...]
+    kappa_nodes: tuple[float, ...]
+    q_nodes_deg_s: tuple[float, ...]
+    log_ratio: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        for key in ("sharpness_nodes", "kappa_nodes", "q_nodes_deg_s"):
+            v = getattr(self, key)
+            require(
+                len(v) >= 2 and all(math.isfinite(x) for x in v) and all(b > a for a, b in itertools.pairwise(v)),
+                key,
+                "must be finite and increasing (two or more)",
+            )
+        require(self.q_nodes_deg_s[0] > 0, "q_nodes_deg_s", "must be positive")
+        n = len(self.sharpness_nodes) * len(self.kappa_nodes) * len(self.q_nodes_deg_s)
+        require(len(self.log_ratio) == n, "log_ratio", f"needs one value per node ({n}), got {len(self.log_ratio)}")
+        require(all(math.isfinite(x) and abs(x) < 5.0 for x in self.log_ratio), "log_ratio", "values must be finite, |x| < 5")
+
+
+@dataclass(frozen=True)
 class MultiscaleConfig:
     """The multiscale decoder (``avdm_uav/model/multiscale.py``): the model run on the frame
     box-pooled ``k x k`` for each ``k`` in ``factors`` (pitch ``k phi``), each scale with the
@@ -95,6 +129,7 @@ class MultiscaleConfig:
     min_period_px: float = 4.5  # a scale is used only for textures at least this many of its pixels per period
     min_rows: int = 10  # a scale needs this many pooled rows (coarser factors are dropped for small frames)
     tables: tuple[CalibrationTable, ...] = ()  # one per factor, fitted on pooled frames (`avdm-uav fit`)
+    saturation: tuple[SaturationTable, ...] = ()  # one per factor (or none): the tables' correction for natural textures
 
     def __post_init__(self) -> None:
         f = self.factors
@@ -104,6 +139,11 @@ class MultiscaleConfig:
         require(_positive(self.min_period_px), "min_period_px", f"must be > 0, got {self.min_period_px}")
         require(8 <= self.min_rows <= 4096, "min_rows", f"must be in 8..4096, got {self.min_rows}")
         require(len(self.tables) in (0, len(f)), "tables", f"needs one table per factor ({len(f)}), got {len(self.tables)}")
+        require(
+            len(self.saturation) in (0, len(self.tables)),
+            "saturation",
+            f"needs one correction per table ({len(self.tables)}), got {len(self.saturation)}",
+        )
 
 
 @dataclass(frozen=True)
@@ -114,6 +154,7 @@ class DecoderConfig:
     a: float = PAPER_A  # eq 9 scale, deg/s per (deg^b * sqrt(response))
     b: float = PAPER_B  # eq 9 exponent of the spatial period
     table: CalibrationTable | None = None  # for kind: calibrated
+    saturation: SaturationTable | None = None  # calibrated: the table's correction for natural textures (a multiscale scale's)
     direction_deadband: float = 0.01  # calibrated: |direction index| below this counts as preferred
     multiscale: MultiscaleConfig | None = None  # for kind: multiscale
     fitted_pixel_pitch_deg: float | None = None  # the eye the fit was made for; None: paper values

@@ -134,6 +134,12 @@ class CalibratedDecoder(Decoder):
         if table is None:
             raise ConfigError("decoder.table: the calibrated decoder needs a fitted table; run `avdm-uav fit`")
         self.table = BlendedTable(table)
+        sat = config.decoder.saturation
+        self.saturation = (
+            K.EMPTY_SATURATION
+            if sat is None
+            else K.pack_saturation(sat.sharpness_nodes, sat.kappa_nodes, sat.q_nodes_deg_s, sat.log_ratio)
+        )
         self.q_scale = normalised_response_scale(config)
         self.deadband = config.decoder.direction_deadband
 
@@ -152,6 +158,10 @@ class CalibratedDecoder(Decoder):
         q = self.q_scale * math.sqrt(response / grad)
         omega = self.table.omega(period, q, grad / grad_sq)
         pref, null = o[K.S_CORR_PREF], o[K.S_CORR_NULL]
+        if self.saturation[0] > 0:  # the correction for natural textures (config.SaturationTable)
+            same, cross = pref + null, o[K.S_CROSS]
+            kappa = (same - cross) / (same + cross) if same + cross > 0.0 else math.nan
+            omega *= math.exp(K.saturation_log_ratio(grad / grad_sq, kappa, math.log(q), self.saturation))
         direction_index = (pref - null) / (pref + null)
         return (-omega if direction_index < -self.deadband else omega), None
 

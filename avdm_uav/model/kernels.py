@@ -30,6 +30,8 @@ State lives in arrays owned by the caller; on any non-OK status the state is unt
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
@@ -654,3 +656,44 @@ def calibrated_omega(lp, lq, sharpness, log_periods, log_w, tab, min_separation)
     smooth = (1.0 - t) * _curve(tab, 0, i, log_w, lq) + t * _curve(tab, 0, j, log_w, lq)
     edges = (1.0 - t) * _curve(tab, 1, i, log_w, lq) + t * _curve(tab, 1, j, log_w, lq)
     return np.exp(wgt * smooth + (1.0 - wgt) * edges)
+
+
+# ---------------------------------------------------------------------------------------
+# The tables' correction for natural textures (config.SaturationTable), packed flat as
+# [n_s, n_k, n_q, sharpness nodes, kappa nodes, log q nodes, log ratio (n_s x n_k x n_q)];
+# n_s = 0 (``EMPTY_SATURATION``) is no correction.
+
+EMPTY_SATURATION = np.zeros(3)
+
+
+def pack_saturation(sharpness_nodes, kappa_nodes, q_nodes_deg_s, log_ratio) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The flat array :func:`saturation_log_ratio` reads, from a ``SaturationTable``'s fields."""
+    s = np.asarray(sharpness_nodes, np.float64)
+    k = np.asarray(kappa_nodes, np.float64)
+    q = np.log(np.asarray(q_nodes_deg_s, np.float64))
+    r = np.asarray(log_ratio, np.float64)
+    return np.concatenate(([s.size, k.size, q.size], s, k, q, r))
+
+
+@nb.njit(cache=True, nogil=True)
+def saturation_log_ratio(sharpness, kappa, lq, sat):  # pragma: no cover - compiled
+    """``log(omega / omega_table)`` at (sharpness, kappa, log q): trilinear between the nodes,
+    clamped to them; 0 for the empty correction or a coordinate that is not finite."""
+    n_s = int(sat[0])
+    if n_s == 0 or not (math.isfinite(sharpness) and math.isfinite(kappa) and math.isfinite(lq)):
+        return 0.0
+    n_k = int(sat[1])
+    n_q = int(sat[2])
+    at = 3
+    i0, i1, ti = _bracket(sat[at : at + n_s], sharpness)
+    at += n_s
+    j0, j1, tj = _bracket(sat[at : at + n_k], kappa)
+    at += n_k
+    l0, l1, tl = _bracket(sat[at : at + n_q], lq)
+    at += n_q
+    acc = 0.0
+    for i, wi in ((i0, 1.0 - ti), (i1, ti)):
+        for j, wj in ((j0, 1.0 - tj), (j1, tj)):
+            base = at + (i * n_k + j) * n_q
+            acc += wi * wj * ((1.0 - tl) * sat[base + l0] + tl * sat[base + l1])
+    return acc

@@ -88,6 +88,7 @@ def scale_config(config: AVDMConfig, factor: int, shape: tuple[int, int], table_
     decoder = DecoderConfig(
         kind=DecoderKind.CALIBRATED,
         table=ms.tables[table_index],
+        saturation=ms.saturation[table_index] if ms.saturation else None,
         direction_deadband=d.direction_deadband,
         fitted_pixel_pitch_deg=None if d.fitted_pixel_pitch_deg is None else d.fitted_pixel_pitch_deg * factor,
         fitted_frame_rate_hz=d.fitted_frame_rate_hz,

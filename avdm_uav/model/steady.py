@@ -47,8 +47,8 @@ POOL_KEEP_SUMS = 1  # pooling.pool_level_sums from the frame (k = 2), keeping th
 POOL_FROM_FINER = 2  # pooling.pool_level_sums from the finer scale's block sums (k twice its factor)
 # ``at[s, :]``: the scale's image shape and where its arrays lie in the shared buffers (see ``SteadyScales``).
 A_H, A_W, A_IMAGES, A_HIST, A_SCRATCH, A_BINARY, A_POOL, A_COEF, A_N_COEF, A_RING, A_OUT = range(11)
-A_PERIODS, A_N_PERIODS, A_SPEEDS, A_N_SPEEDS, A_TAB, A_SUMS = range(11, 17)
-N_AT = 17
+A_PERIODS, A_N_PERIODS, A_SPEEDS, A_N_SPEEDS, A_TAB, A_SUMS, A_SAT, A_N_SAT = range(11, 19)
+N_AT = 19
 # ``i64[:N_HEADER]``: the number of scales, their window, and where the shared arrays lie in
 # the buffers (``i64`` itself, ``f64``, ``f32``): every array the steady call needs is in one
 # of four typed regions of one byte buffer (``i64`` first), so a call converts one array
@@ -189,7 +189,7 @@ def _select(a, k):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def decode(o, p, log_periods, log_w, tab):  # pragma: no cover - compiled
+def decode(o, p, log_periods, log_w, tab, sat):  # pragma: no cover - compiled
     """``Decoder.decode`` of the window aggregate ``o`` with the parameters ``p`` (``F_*``):
     ``(code, omega_deg_s, contrast, period_deg, response)``."""
     lo = o[K.S_IMIN]
@@ -224,6 +224,11 @@ def decode(o, p, log_periods, log_w, tab):  # pragma: no cover - compiled
         return _NO_BOUNDARIES, math.nan, contrast, period, response
     q = p[F_Q_SCALE] * math.sqrt(response / grad)
     omega = K.calibrated_omega(math.log(period), math.log(q), grad / grad_sq, log_periods, log_w, tab, p[F_MIN_SEP])
+    if sat[0] > 0:  # CalibratedDecoder: the correction for natural textures
+        same = pref + null
+        cross = o[K.S_CROSS]
+        kappa = (same - cross) / (same + cross) if same + cross > 0.0 else math.nan
+        omega *= math.exp(K.saturation_log_ratio(grad / grad_sq, kappa, math.log(q), sat))
     direction_index = (pref - null) / (pref + null)
     return CODE_VALID, (-omega if direction_index < -p[F_DEADBAND] else omega), contrast, period, response
 
@@ -246,8 +251,8 @@ def _scale(frame, images, hist, coef, scratch, binary, ring, out, tables, state,
         res[R_CODE] = CODE_NONFINITE if status == K.STATUS_NONFINITE else CODE_OUT_OF_RANGE
         res[R_CONF] = 0.0
         return
-    log_periods, log_w, tab = tables
-    code, omega, contrast, period, response = decode(out, p, log_periods, log_w, tab)
+    log_periods, log_w, tab, sat = tables
+    code, omega, contrast, period, response = decode(out, p, log_periods, log_w, tab, sat)
     conf = 0.0
     ring_omega = math.nan
     if code == CODE_VALID:  # AVDM.advance's gate (past warm-up, Timing.NEXT)
@@ -414,6 +419,7 @@ def steady_frame(frame, scale, raw, noise_slot, integers):  # pragma: no cover -
             f64[a[A_PERIODS] : a[A_PERIODS] + n_p],
             f64[a[A_SPEEDS] : a[A_SPEEDS] + n_w],
             f64[a[A_TAB] : a[A_TAB] + 2 * n_p * (n_w + 2)].reshape(2, n_p, n_w + 2),
+            f64[a[A_SAT] : a[A_SAT] + a[A_N_SAT]],
         )
         mode = i[I_POOL] if integers else POOL_FRAME
         if mode == POOL_FRAME:
@@ -591,6 +597,8 @@ class SteadyScales:
             at[s, A_PERIODS], at[s, A_N_PERIODS] = f64.add(periods), periods.size
             at[s, A_SPEEDS], at[s, A_N_SPEEDS] = f64.add(speeds), speeds.size
             at[s, A_TAB] = f64.add(tab)
+            sat = d.saturation if isinstance(d, CalibratedDecoder) else K.EMPTY_SATURATION
+            at[s, A_SAT], at[s, A_N_SAT] = f64.add(sat), sat.size
             at[s, A_SUMS] = f32.add(np.zeros((h + BLUR_ROWS, w), np.float32))
         header[H_N], header[H_WINDOW] = n, window
         header[H_FLOATS] = f64.add(np.zeros((n, N_FLOATS)))

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from avdm_uav.model import AVDMConfig
+from avdm_uav.model.config import SaturationTable
 from avdm_uav.model.multiscale import MultiscaleAVDM
 from avdm_uav.model.steady import CODE_VALID, N_RESULTS, R_CODE, R_CONF, R_OMEGA, R_PERIOD, SteadyScales, choose
 from avdm_uav.paths import DEFAULT_AVDM_CONFIG
@@ -74,11 +75,35 @@ def _run(det: MultiscaleAVDM, frames: np.ndarray) -> dict[str, list[object]]:
     return got
 
 
-@pytest.mark.parametrize("fitted", [True, False], ids=["fitted", "unfitted"])
-def test_that_the_steady_path_gives_the_same_bits_as_the_python_path(fitted: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+def with_saturation(config: AVDMConfig, seed: int = 5) -> AVDMConfig:
+    """``config`` with a drawn correction for natural textures at every scale (|log ratio| up to 0.4)."""
+    ms = config.decoder.multiscale
+    assert ms is not None and ms.tables
+    rng = np.random.default_rng(seed)
+    s_nodes, k_nodes, q_nodes = (0.0, 0.3, 0.6, 1.0), (-0.5, 0.0, 0.5, 1.0), (10.0, 100.0, 1000.0)
+    sat = tuple(
+        SaturationTable(s_nodes, k_nodes, q_nodes, tuple(rng.uniform(-0.4, 0.4, len(s_nodes) * len(k_nodes) * len(q_nodes))))
+        for _ in ms.tables
+    )
+    return dataclasses.replace(
+        config, decoder=dataclasses.replace(config.decoder, multiscale=dataclasses.replace(ms, saturation=sat))
+    )
+
+
+@pytest.mark.parametrize("kind", ["fitted", "unfitted", "saturation"])
+def test_that_the_steady_path_gives_the_same_bits_as_the_python_path(kind: str, monkeypatch: pytest.MonkeyPatch) -> None:
     config = AVDMConfig.from_yaml(DEFAULT_AVDM_CONFIG)
-    if not fitted:
+    if kind == "unfitted":
         config = dataclasses.replace(config, decoder=dataclasses.replace(config.decoder, multiscale=None))
+    if kind == "saturation":
+        plain = MultiscaleAVDM(config, (66, 61))
+        config = with_saturation(config)
+        corrected = MultiscaleAVDM(config, (66, 61))
+        frames = _streams()["pink-u8"]
+        a = [plain.step(f, i / 200.0).omega_deg_s for i, f in enumerate(frames)]
+        b = [corrected.step(f, i / 200.0).omega_deg_s for i, f in enumerate(frames)]
+        changed = [x != y for x, y in zip(a, b, strict=True) if math.isfinite(x)]
+        assert changed and all(changed)  # the correction is in effect on every valid frame
     runs = 0
     run = SteadyScales.run
 
