@@ -142,6 +142,21 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
     src = args.config if args.config is not None else DEFAULT_AVDM_CONFIG
     config = AVDMConfig.from_yaml(src) if src.is_file() else AVDMConfig()
+    command = "avdm-uav fit " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else "avdm-uav fit"
+    spec = fit.QUICK if args.quick else fit.FitSpec()
+    if args.no_saturation:
+        spec = dataclasses.replace(spec, saturation=False)
+    if args.only == "saturation":
+        eye_options = ("pixel_pitch_deg", "frame_rate_hz", "rows", "cols", "tau_s", "acceptance_deg", "peers_out")
+        given = [f"--{k.replace('_', '-')}" for k in eye_options if getattr(args, k) is not None]
+        if given or args.no_saturation:
+            print(
+                f"avdm-uav fit: error: --only saturation keeps the config's eye and fits; drop {', '.join(given) or '--no-saturation'}",
+                file=sys.stderr,
+            )
+            return 2
+        fit.run_saturation(config, args.out, spec, command.strip(), force=args.force)
+        return 0
     overrides = {
         k: v
         for k, v in (
@@ -161,13 +176,12 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from avdm_uav.model import DecoderKind
 
     config = dataclasses.replace(config, decoder=dataclasses.replace(config.decoder, kind=DecoderKind(args.decoder), table=None))
-    command = "avdm-uav fit " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else "avdm-uav fit"
     fit.run(
         config,
         args.out,
         _load_peers(None),
         args.peers_out,
-        fit.QUICK if args.quick else None,
+        spec,
         args.acceptance_deg,
         command.strip(),
         force=args.force,
@@ -367,6 +381,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="the decoder the written config selects",
     )
     f.add_argument("--quick", action="store_true", help="a coarse fit (for smoke tests)")
+    f.add_argument(
+        "--only",
+        choices=("saturation",),
+        default=None,
+        help="refit only this part of an already fitted --config (saturation: the multiscale tables' correction for natural textures)",
+    )
+    f.add_argument(
+        "--no-saturation", action="store_true", help="fit the multiscale tables without their correction for natural textures"
+    )
     f.set_defaults(func=cmd_fit)
 
     b = sub.add_parser("bench", help="time AVDM.step against OpenCV Farneback")

@@ -21,7 +21,17 @@ from avdm_uav import paths
 from avdm_uav.commands.gratings import eye_for
 from avdm_uav.configfiles import render_avdm_yaml, render_peers_yaml
 from avdm_uav.detectors.config import PeersConfig
-from avdm_uav.experiments.fitting import PEERS_FITTED, FitResult, FitSpec, collect, collect_multiscale, fit_all, fit_multiscale
+from avdm_uav.experiments.fitting import (
+    PEERS_FITTED,
+    FitResult,
+    FitSpec,
+    collect,
+    collect_multiscale,
+    collect_saturation,
+    fit_all,
+    fit_multiscale,
+    fit_saturation,
+)
 from avdm_uav.model import AVDMConfig
 from avdm_uav.progress import Progress
 from avdm_uav.stimuli import Eye
@@ -34,6 +44,9 @@ QUICK = FitSpec(
     min_measure_s=0.3,
     max_measure_s=0.6,
     multiscale_widths=(1.0,),
+    saturation_kinds=("pink", "dots"),
+    saturation_seeds=(1,),
+    saturation_scales_deg=(9.0,),
 )
 
 
@@ -89,6 +102,9 @@ def fit_for_eye(
     points = collect(config, eye, spec, PEERS_FITTED if fit_peers else (), peers=peers, progress=progress)
     result = fit_all(config, spec, points, peers, command)
     ms = fit_multiscale(config, spec, collect_multiscale(config, spec, progress=progress))
+    if spec.saturation:
+        fitted = dataclasses.replace(config, decoder=dataclasses.replace(result.decoder, multiscale=ms))
+        ms = fit_saturation(fitted, spec, collect_saturation(fitted, spec, progress=progress))
     return dataclasses.replace(result, decoder=dataclasses.replace(result.decoder, multiscale=ms))
 
 
@@ -96,6 +112,42 @@ def _write(path: Path, text: str, force: bool) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w" if force else "x") as f:  # "x": a file that appeared during the fit is not replaced
         f.write(text)
+
+
+def run_saturation(
+    config: AVDMConfig,
+    out: Path,
+    spec: FitSpec | None = None,
+    command: str = "avdm-uav fit --only saturation",
+    quiet: bool = False,
+    force: bool = False,
+) -> AVDMConfig:
+    """Refit only the multiscale tables' correction for natural textures
+    (``decoder.multiscale.saturation``) of an already fitted ``config``, keeping every other fit
+    bit for bit, and write the config to ``out`` (same refusals as :func:`run`)."""
+    ms = config.decoder.multiscale
+    if ms is None or not ms.tables:
+        raise OutputRefused("--only saturation needs a config with fitted multiscale tables; run a full `avdm-uav fit` first")
+    check_outputs({"--out": out}, force)
+    spec = spec if spec is not None else FitSpec()
+    bar = Progress("fit saturation", stream=None if quiet else sys.stderr)
+    points = collect_saturation(config, spec, progress=bar.update)
+    bar.close()
+    fitted = dataclasses.replace(
+        config, decoder=dataclasses.replace(config.decoder, multiscale=fit_saturation(config, spec, points))
+    )
+    header = [
+        "AVDM configuration: Table 1 of Wang et al., the eye, and the fitted decoders.",
+        f"Decoders fitted by: {config.decoder.fitted_by or 'unknown'}",
+        f"The multiscale tables' correction for natural textures fitted by: {command}",
+        "Load with AVDMConfig.from_yaml(path); every key is checked.",
+    ]
+    check_outputs({"--out": out}, force)
+    _write(out, render_avdm_yaml(fitted, header), force)
+    if not quiet:
+        counts = ", ".join(f"scale {k}: {len(v)}" for k, v in points.items())
+        print(f"saturation correction: points per scale {counts}; wrote {out}")
+    return fitted
 
 
 def run(

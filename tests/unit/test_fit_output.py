@@ -180,3 +180,52 @@ def test_that_no_peers_and_peers_out_conflict(tmp_path: Path, capsys: pytest.Cap
         main(["fit", "--out", str(tmp_path / "a.yaml"), "--no-peers", "--peers-out", str(tmp_path / "p.yaml")])
     assert info.value.code == 2
     assert "not allowed with" in capsys.readouterr().err
+
+
+def test_that_only_saturation_refits_the_correction_alone_and_refuses_a_shipped_config_without_force(
+    shipped: Path, fits: list[bool], capsys: pytest.CaptureFixture[str]
+) -> None:
+    target = shipped / "avdm.yaml"
+    before = target.read_bytes()
+    argv = ["fit", "--config", str(target), "--only", "saturation", "--quick", "--out", str(target)]
+    _refused(argv, capsys, fits, "shipped config")
+    assert target.read_bytes() == before
+    assert main([*argv, "--force"]) == 0
+    assert fits == []  # the grating fits were not run
+    old, new = AVDMConfig.from_yaml(CONFIGS / "avdm.yaml"), AVDMConfig.from_yaml(target)
+    assert old.decoder.multiscale is not None and new.decoder.multiscale is not None
+    assert len(new.decoder.multiscale.saturation) == len(new.decoder.multiscale.tables) == 3
+    assert new.decoder.multiscale.tables == old.decoder.multiscale.tables  # every other fit kept
+    assert new.decoder.table == old.decoder.table and (new.decoder.a, new.decoder.b) == (old.decoder.a, old.decoder.b)
+    text = target.read_text()
+    assert (
+        "# The multiscale tables' correction for natural textures fitted by: avdm-uav fit" in text
+    )  # (the command from sys.argv)
+
+
+def test_that_only_saturation_refuses_a_new_eye_and_a_config_without_tables(
+    tmp_path: Path, fits: list[bool], capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "a.yaml"
+    assert main(["fit", "--only", "saturation", "--frame-rate-hz", "30", "--out", str(out)]) == 2
+    assert "--frame-rate-hz" in capsys.readouterr().err
+    bare = tmp_path / "bare.yaml"
+    bare.write_text("rows: 66\n")
+    assert main(["fit", "--config", str(bare), "--only", "saturation", "--out", str(out)]) == 2
+    assert "fitted multiscale tables" in capsys.readouterr().err
+    assert not out.exists() and fits == []
+
+
+def test_that_no_saturation_fits_without_the_correction(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    specs: list[FitSpec] = []
+
+    def stub(
+        config: AVDMConfig, eye: Eye, spec: FitSpec, peers: PeersConfig, fit_peers: bool, command: str, progress: object = None
+    ) -> FitResult:
+        specs.append(spec)
+        return FitResult(decoder=config.decoder, peers=peers, points=[], paper_rms_rel_error=0.0)
+
+    monkeypatch.setattr(fit, "fit_for_eye", stub)
+    assert main(["fit", "--out", str(tmp_path / "a.yaml")]) == 0
+    assert main(["fit", "--no-saturation", "--out", str(tmp_path / "b.yaml")]) == 0
+    assert [s.saturation for s in specs] == [True, False]
