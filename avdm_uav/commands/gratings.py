@@ -14,6 +14,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,6 +39,9 @@ from avdm_uav.experiments.gratings import (
 from avdm_uav.model import AVDMConfig
 from avdm_uav.progress import Progress
 from avdm_uav.stimuli import Eye
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 QUICK = SweepSpec(
     periods_deg=(12.0, 38.0, 72.0),
@@ -269,6 +273,23 @@ def run_rates(
     return ms
 
 
+def rate_axes(ax: Axes, speeds: Sequence[float]) -> None:
+    """Log speed with the set's speeds as plain ticks; error linear to 10 %, logarithmic to 100 %."""
+    from matplotlib.ticker import FixedFormatter, FixedLocator, NullLocator
+
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(FixedLocator(list(speeds)))
+    ax.xaxis.set_major_formatter(FixedFormatter([f"{w:g}" for w in speeds]))
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.set_yscale("symlog", linthresh=10, linscale=2)
+    ticks = [0, 2, 4, 6, 8, 10, 20, 50, 100]
+    ax.yaxis.set_major_locator(FixedLocator(ticks))
+    ax.yaxis.set_major_formatter(FixedFormatter([str(t) for t in ticks]))
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.set_ylim(0, 110)
+    ax.grid(alpha=0.3)
+
+
 def _rates_figure(results: Sequence[HeldOutPoint], path: Path) -> Path:
     """Median error against speed, one panel per detector, one line per frame rate."""
     detectors = list(dict.fromkeys(r.detector for r in results))
@@ -281,8 +302,7 @@ def _rates_figure(results: Sequence[HeldOutPoint], path: Path) -> Path:
             med = [100 * float(np.median([r.relative_error for r in mine if r.omega_true_deg_s == w])) for w in speeds]
             ax.plot(speeds, med, "o-", ms=3, label=f"{rate:g} Hz")
         ax.axhline(8, color="grey", lw=0.8, ls=":", label="8 %")
-        ax.set_xscale("log")
-        ax.set_yscale("symlog", linthresh=5)
+        rate_axes(ax, sorted({r.omega_true_deg_s for r in results}))
         ax.set_title(d)
         ax.set_xlabel("omega, deg/s")
     axes[0][0].set_ylabel("median error, % (no estimate: 100 %)")
