@@ -11,10 +11,6 @@ Re-recorded for ``avdm-ms`` and ``avdm-ms-unfitted`` only (``python -m
 tests.unit.test_multiscale_speed_identity avdm-ms avdm-ms-unfitted``, which checks that the
 others are unchanged bit for bit): the blend's reference speed weighs each coarser scale by its
 confidence (``multiscale._reference``), which changed blended omegas and confidences.
-Re-recorded for ``avdm-ms`` alone (``python -m tests.unit.test_multiscale_speed_identity
-avdm-ms``): the shipped config gained the tables' correction for natural textures
-(``decoder.multiscale.saturation``), which changes the fitted scales' omegas; ``avdm-ms-unfitted``,
-``avdm`` and ``avdm-cal`` are unchanged bit for bit.
 
 The streams: sine and square gratings (``avdm_uav.stimuli``, float and uint8), a 1/f-noise
 texture, the bench's drifting texture at 320 x 240 (no timestamps), the companion's 30-row
