@@ -19,16 +19,21 @@ from avdm_uav.model import AVDMConfig
 from avdm_uav.stimuli import Eye
 from tests.conftest import CONFIGS
 
+SPECS: list[FitSpec] = []  # the spec of every stubbed fit of the running test (``fits`` clears it)
+
 
 @pytest.fixture
 def fits(monkeypatch: pytest.MonkeyPatch) -> list[bool]:
-    """Replaces the expensive fit with a stub; the list records one entry (fit_peers) per fit."""
+    """Replaces the expensive fit with a stub; the list records one entry (fit_peers) per fit,
+    ``SPECS`` the spec it was given."""
     calls: list[bool] = []
+    SPECS.clear()
 
     def stub(
         config: AVDMConfig, eye: Eye, spec: FitSpec, peers: PeersConfig, fit_peers: bool, command: str, progress: object = None
     ) -> FitResult:
         calls.append(fit_peers)
+        SPECS.append(spec)
         return FitResult(decoder=config.decoder, peers=peers, points=[], paper_rms_rel_error=0.0)
 
     monkeypatch.setattr(fit, "fit_for_eye", stub)
@@ -216,16 +221,7 @@ def test_that_only_saturation_refuses_a_new_eye_and_a_config_without_tables(
     assert not out.exists() and fits == []
 
 
-def test_that_no_saturation_fits_without_the_correction(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    specs: list[FitSpec] = []
-
-    def stub(
-        config: AVDMConfig, eye: Eye, spec: FitSpec, peers: PeersConfig, fit_peers: bool, command: str, progress: object = None
-    ) -> FitResult:
-        specs.append(spec)
-        return FitResult(decoder=config.decoder, peers=peers, points=[], paper_rms_rel_error=0.0)
-
-    monkeypatch.setattr(fit, "fit_for_eye", stub)
+def test_that_no_saturation_fits_without_the_correction(tmp_path: Path, fits: list[bool]) -> None:
     assert main(["fit", "--out", str(tmp_path / "a.yaml")]) == 0
     assert main(["fit", "--no-saturation", "--out", str(tmp_path / "b.yaml")]) == 0
-    assert [s.saturation for s in specs] == [True, False]
+    assert len(fits) == 2 and [s.saturation for s in SPECS] == [True, False]
