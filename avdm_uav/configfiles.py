@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from avdm_uav.detectors.config import PeersConfig, PowerLaw
-from avdm_uav.model.config import AVDMConfig, MultiscaleConfig, TextureCurves
+from avdm_uav.model.config import AVDMConfig, MultiscaleConfig, SaturationTable, TextureCurves
 
 
 def _num(x: float) -> str:
@@ -88,6 +88,9 @@ def render_avdm_yaml(config: AVDMConfig, header: Sequence[str] = ()) -> str:
         ]
         out += _curves("smooth", t.smooth, "measured on sine gratings")
         out += _curves("edges", t.edges, "measured on square gratings")
+    if d.saturation is not None:  # (``avdm-uav fit`` writes one per multiscale scale, not here)
+        out.append("  saturation:  # the calibrated table's correction for natural textures")
+        out += _saturation_lines(d.saturation, "    ", "log(omega / omega_table) by sharpness, kappa, q")
     return "\n".join(out) + "\n" + render_multiscale_yaml(d.multiscale)
 
 
@@ -156,11 +159,20 @@ def render_multiscale_yaml(ms: MultiscaleConfig | None) -> str:
     if ms.saturation:
         out.append("    saturation:  # one per factor: log(omega / omega_table) for natural textures, by sharpness, kappa, q")
         for k, sat in zip(ms.factors, ms.saturation, strict=True):
-            out.append(f"      - sharpness_nodes: {_exact_flow(sat.sharpness_nodes)}  # factor {k}")
-            out.append(f"        kappa_nodes: {_exact_flow(sat.kappa_nodes)}")
-            out.append(f"        q_nodes_deg_s: {_exact_flow(sat.q_nodes_deg_s)}")
-            out.append(f"        log_ratio: {_fixed_flow(sat.log_ratio)}  # sharpness slowest, then kappa, then q")
+            out += _saturation_lines(sat, "      - ", f"factor {k}")
     return "\n".join(out) + "\n"
+
+
+def _saturation_lines(sat: SaturationTable, first: str, comment: str) -> list[str]:
+    """A ``SaturationTable`` as YAML keys, the first line starting with ``first`` (the others
+    indented as far)."""
+    rest = " " * len(first)
+    return [
+        f"{first}sharpness_nodes: {_exact_flow(sat.sharpness_nodes)}  # {comment}",
+        f"{rest}kappa_nodes: {_exact_flow(sat.kappa_nodes)}",
+        f"{rest}q_nodes_deg_s: {_exact_flow(sat.q_nodes_deg_s)}",
+        f"{rest}log_ratio: {_fixed_flow(sat.log_ratio)}  # sharpness slowest, then kappa, then q",
+    ]
 
 
 def _exact_flow(values: Sequence[float]) -> str:

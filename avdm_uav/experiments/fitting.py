@@ -19,6 +19,7 @@ from avdm_uav.detectors import get_detector
 from avdm_uav.detectors.config import PeersConfig, PowerLaw
 from avdm_uav.model import AVDM, AVDMConfig, CalibrationTable, DecoderConfig
 from avdm_uav.model import kernels as K
+from avdm_uav.model.certainty import coherence
 from avdm_uav.model.config import MultiscaleConfig, SaturationTable
 from avdm_uav.model.decoder import michelson, normalised_response, period_from_boundaries
 from avdm_uav.model.estimate import Invalid
@@ -350,8 +351,7 @@ def _saturation_features(model: AVDM, frames: np.ndarray, settle: int, rate_hz: 
             continue
         o = model.window_aggregate()
         q, sharp = normalised_response(cfg, o)
-        same, cross = o[K.S_CORR_PREF] + o[K.S_CORR_NULL], o[K.S_CROSS]
-        kappa = (same - cross) / (same + cross) if same + cross > 0.0 else math.nan
+        kappa = coherence(o)
         if math.isfinite(q) and math.isfinite(kappa):
             rows.append((sharp, kappa, q, abs(est.omega_deg_s)))
     if n == 0 or len(rows) < 0.5 * n:
@@ -392,17 +392,14 @@ def collect_saturation(
     fastest = SATURATION_MAX_SHIFT_PX * config.pixel_pitch_deg * factors[-1] * rate
     jobs = [j for j in jobs if j[2] <= fastest]  # no scale would use it
     out: dict[int, list[SaturationPoint]] = {k: [] for k in factors}
-    seen_cache: dict[tuple[int, int], np.ndarray] = {}
+    seen_for: tuple[Eye, Texture] | None = None  # the jobs go texture by texture: the last one's imaged tile
+    seen = np.zeros(0)
     for n, (eye, what, om) in enumerate(jobs):
         if isinstance(what, Texture):
-            key = (id(eye), id(what))
-            if key not in seen_cache:
-                seen_cache.clear()
-                seen_cache[key] = texture_seen(what, eye)
+            if seen_for != (eye, what):
+                seen_for, seen = (eye, what), texture_seen(what, eye)
             span_s = min(spec.max_measure_s, max(spec.min_measure_s, spec.saturation_span_deg / om))
-            frames = texture_frames(
-                dataclasses.replace(what, omega_deg_s=om), eye, settle + round(span_s * rate), seen=seen_cache[key]
-            )
+            frames = texture_frames(dataclasses.replace(what, omega_deg_s=om), eye, settle + round(span_s * rate), seen=seen)
             stimulus, period = str(what.kind), math.nan
         else:
             lam, wf = what  # type: ignore[misc]

@@ -159,9 +159,7 @@ class CalibratedDecoder(Decoder):
         omega = self.table.omega(period, q, grad / grad_sq)
         pref, null = o[K.S_CORR_PREF], o[K.S_CORR_NULL]
         if self.saturation[0] > 0:  # the correction for natural textures (config.SaturationTable)
-            same, cross = pref + null, o[K.S_CROSS]
-            kappa = (same - cross) / (same + cross) if same + cross > 0.0 else math.nan
-            omega *= math.exp(K.saturation_log_ratio(grad / grad_sq, kappa, math.log(q), self.saturation))
+            omega *= K.saturation_factor(pref, null, o[K.S_CROSS], grad / grad_sq, math.log(q), self.saturation)
         direction_index = (pref - null) / (pref + null)
         return (-omega if direction_index < -self.deadband else omega), None
 

@@ -697,3 +697,16 @@ def saturation_log_ratio(sharpness, kappa, lq, sat):  # pragma: no cover - compi
             base = at + (i * n_k + j) * n_q
             acc += wi * wj * ((1.0 - tl) * sat[base + l0] + tl * sat[base + l1])
     return acc
+
+
+@nb.njit(cache=True, nogil=True)
+def saturation_factor(pref, null, cross, sharpness, lq, sat):  # pragma: no cover - compiled
+    """What the calibrated decoder multiplies its table's omega by: ``exp`` of
+    :func:`saturation_log_ratio` at the window's sharpness, its coherence
+    ``kappa = (S - X) / (S + X)`` (``S = pref + null``, ``X = cross``) and log q; 1 for the
+    empty correction. One function for ``CalibratedDecoder`` and its compiled twin alike."""
+    if sat[0] == 0:
+        return 1.0
+    same = pref + null
+    kappa = (same - cross) / (same + cross) if same + cross > 0.0 else math.nan
+    return math.exp(saturation_log_ratio(sharpness, kappa, lq, sat))

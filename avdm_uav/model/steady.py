@@ -225,10 +225,7 @@ def decode(o, p, log_periods, log_w, tab, sat):  # pragma: no cover - compiled
     q = p[F_Q_SCALE] * math.sqrt(response / grad)
     omega = K.calibrated_omega(math.log(period), math.log(q), grad / grad_sq, log_periods, log_w, tab, p[F_MIN_SEP])
     if sat[0] > 0:  # CalibratedDecoder: the correction for natural textures
-        same = pref + null
-        cross = o[K.S_CROSS]
-        kappa = (same - cross) / (same + cross) if same + cross > 0.0 else math.nan
-        omega *= math.exp(K.saturation_log_ratio(grad / grad_sq, kappa, math.log(q), sat))
+        omega *= K.saturation_factor(pref, null, o[K.S_CROSS], grad / grad_sq, math.log(q), sat)
     direction_index = (pref - null) / (pref + null)
     return CODE_VALID, (-omega if direction_index < -p[F_DEADBAND] else omega), contrast, period, response
 

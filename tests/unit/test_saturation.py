@@ -99,6 +99,10 @@ def test_that_a_config_with_corrections_round_trips_through_its_yaml(tmp_path) -
     assert back.decoder.multiscale is not None
     assert back.decoder.multiscale.saturation == sat
     assert back == fitted
+    # the calibrated decoder's own correction (a config of one's own) is written too, not dropped
+    own = dataclasses.replace(fitted, decoder=dataclasses.replace(fitted.decoder, saturation=sat[1]))
+    path.write_text(render_avdm_yaml(own))
+    assert AVDMConfig.from_yaml(path) == own
 
 
 def _point(s: float, k: float, q: float, log_ratio: float, stimulus: str = "pink") -> SaturationPoint:
