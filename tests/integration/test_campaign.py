@@ -210,7 +210,7 @@ def test_that_a_flight_whose_worker_dies_is_flown_again_on_another(cluster: Any,
         while not (busy := [w for w, tasks in client.processing().items() if tasks]):
             assert time.monotonic() < deadline and run.is_alive(), "the flight never started"
             time.sleep(0.05)
-        time.sleep(1.0)  # mid-flight
+        time.sleep(0.3)  # mid-flight: a 5 s flat flight takes about a second of wall time once warm (1 s raced its end)
         os.kill(pids[busy[0]], signal.SIGKILL)
         run.join(timeout=120)
         removed = [e for _, e in client.get_events(busy[0]) if e.get("action") == "remove-worker"]
