@@ -323,6 +323,21 @@ def vertical_limits_text(limits: tuple[float, float]) -> str:
     return f"{VERTICAL_LIMITS} {limits[0]!r} m/s up, {limits[1]!r} m/s down"
 
 
+CALIBRATED_ON_RISE = "the ground rose under the calibration: calibrated on the level flight so far, omega_set"
+_RISE_TEXT = re.compile(re.escape(CALIBRATED_ON_RISE) + r" (\S+) deg/s")
+
+
+def calibrated_on_rise_of(text: str) -> float | None:
+    """The omega_set of a ``CALIBRATED_ON_RISE`` event (exact); None for any other text."""
+    m = _RISE_TEXT.match(text)
+    if m is None:
+        return None
+    try:
+        return float(m.group(1))
+    except ValueError:
+        return None
+
+
 def vertical_limits_of(text: str) -> tuple[float, float] | None:
     """The limits of a ``vertical_limits_text`` event; None for any other text."""
     m = _LIMITS_TEXT.match(text)
@@ -390,6 +405,8 @@ class OffboardPilot:
         self.takeoff: Takeoff | None = None  # under way while not None and not done
         self.took_off = False
         self.vertical_limits_m_s: tuple[float, float] | None = None  # the autopilot's, once flown within
+        # calibrated on rising ground: the frames' times (first, last) of the level flight omega_set came from
+        self.calibration_reference_s: tuple[float, float] | None = None
 
     @property
     def hand_back_reason(self) -> str | None:
@@ -451,6 +468,7 @@ class OffboardPilot:
         self.supervisor.start(now_s, start_altitude_m)
         self._centred = False
         self._calibrated = False
+        self.calibration_reference_s = None
         self.following = True
         self._event(t_s, FOLLOWER_RESET)
         self._event(t_s, f"cruise {self.guidance.cruise.speed_m_s:g} m/s on course {self.guidance.course_deg:.1f} deg")
@@ -515,12 +533,26 @@ class OffboardPilot:
             setpoint = self.guidance.setpoint(cmd, tel, t_s)
             climb = -tel.velocity_ned_m_s[2]
             setpoint = sup.on_frame(now_s, est, cmd, setpoint, altitude_m, speed, self.guidance.hold(t_s), steady, climb)
+            if math.isfinite(sup.rise_reference_m):  # the ground rose under the calibration's level flight
+                first, last = sup.rising.span_s
+                self.calibration_reference_s = (first - now_s + t_s, last - now_s + t_s)  # on the frames' clock
+                self._calibrate_on_rise(t_s, sup.rise_reference_m)
+                sup.rise_reference_m = math.nan
         else:
             cmd, setpoint = self.neutral, self.guidance.neutral()
         self._send(setpoint, now_s)
         before = link.setpoints_sent
         link.service(now_s)
         return PilotStep(est, cmd, link.setpoints_sent > before, active, setpoint, steady, sup.guard, speed_ratio)
+
+    def _calibrate_on_rise(self, t_s: float, reference_m: float) -> None:
+        """The ground has risen a third of the reference height under the calibration's level
+        flight (``Supervisor``, ``RisingGround``): omega_set from the reference height at the
+        cruise now, so the law follows from the next frame. Said in an event that replay reads
+        (``CALIBRATED_ON_RISE``, omega_set exactly)."""
+        omega_set = math.degrees(self.guidance.speed_m_s / reference_m)
+        if self.companion.follower.calibrate_on(t_s, omega_set):
+            self._event(t_s, f"{CALIBRATED_ON_RISE} {omega_set!r} deg/s (reference height {reference_m:.3f} m)")
 
     def _send(self, setpoint: Setpoint, now_s: float) -> None:
         self._setpoint = setpoint

@@ -181,6 +181,7 @@ def loop_faults(outcome: LoopOutcome, pilot: OffboardPilot) -> dict[str, Any]:
         "ceiling_cuts": sup.ceiling_cuts,
         "non_finite_setpoints": sup.non_finite,
         "unanswered_climbs": sup.unanswered_climbs,
+        "calibrations_on_rise": sup.calibrations_on_rise,
         "mavlink": dict(counters) if counters else {},
     }
 

@@ -24,7 +24,7 @@ from avdm_common.camera import CameraGeometry
 from avdm_common.configio import build
 from avdm_common.errors import ConfigError
 from avdm_uav.camera_sources import EndOfSource, SourceError, open_source
-from avdm_uav.companion import FOLLOWER_RESET, Companion, CompanionConfig, vertical_limits_of
+from avdm_uav.companion import FOLLOWER_RESET, Companion, CompanionConfig, calibrated_on_rise_of, vertical_limits_of
 from avdm_uav.confidence import ConfidenceConfig
 from avdm_uav.control import Command, ControlLaw, ControllerConfig, TerrainFollower
 from avdm_uav.flightlog import FlightLog, read_flight
@@ -243,6 +243,7 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
         if c.get("speed_ratio") is not None:
             speed_by_seq[c["seq"]] = c["speed_ratio"]
     limits = _vertical_limits_events(frames.log)
+    rises = _calibrated_on_rise_events(frames.log)
     offset_by_seq = (
         {e["seq"]: e["roi_row_offset"] for e in frames.log.estimates if e.get("roi_row_offset") is not None} if frames.log else {}
     )
@@ -260,6 +261,8 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
             pipeline.recentre(int(offset_by_seq[seq]))  # where the flight put its region of interest
         while limits and limits[0][0] <= t_s:  # the autopilot's vertical limits, from the frame the flight took them
             pipeline.follower.limit_vertical(*limits.pop(0)[1])
+        while rises and rises[0][0] < t_s:  # calibrated on rising ground after an earlier frame, as the flight was
+            pipeline.follower.calibrate_on(*rises.pop(0))
         est, cmd = pipeline.on_frame(frame, t_s, steady_by_seq.get(seq, True), speed_by_seq.get(seq, math.nan))
         estimates.append((seq, t_s, est))
         commands.append(cmd if started else None)
@@ -306,6 +309,12 @@ def compare_with_log(result: ReplayResult) -> dict[str, Any]:
     return {"identical": identical and matched > 0, "compared": matched, "logged": len(logged), "both_valid": both_valid,
             "missing_frames": missing,
             "max_abs_diff_deg_s": max_diff, "validity_differs": validity_differs, "first_difference": first_diff}  # fmt: skip
+
+
+def _calibrated_on_rise_events(log: FlightLog | None) -> list[tuple[float, float]]:
+    """(t_s, omega_set) of the flight's calibrations on rising ground, in order."""
+    found = [(e["t_s"], calibrated_on_rise_of(e.get("text") or "")) for e in (log.events if log is not None else [])]
+    return sorted((t, w) for t, w in found if w is not None and isinstance(t, float) and math.isfinite(t))
 
 
 def _vertical_limits_events(log: FlightLog | None) -> list[tuple[float, tuple[float, float]]]:

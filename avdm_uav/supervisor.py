@@ -28,6 +28,14 @@ Rules (``SupervisorConfig``):
   flat that is no climb; over hills a climb that covers a rise as steep as the hills have been.
   Never a descent. It is the one owner of the blind climb (the controller's holding is level
   flight).
+- **Rising ground while calibrating** (``calibrate_on_rise``): the controller flies level
+  until a steady, confident window gives omega_set, which over noisy ground (snow) may take
+  seconds. Meanwhile the supervisor keeps the vision's height ``h = v / omega`` over the
+  calibration (``RisingGround``: the median of the usable estimates, the reference height once
+  they span half a second) and the ground's altitude under the vehicle (a second
+  ``GroundRise``). Once the ground has risen ``calibration_rise_heights`` (1/3) reference
+  heights, level flight is no longer safe: the controller is calibrated on the reference
+  height now (omega_set = cruise / reference, ``OffboardPilot``) and follows from the next frame.
 - **Vision not answering to height**: a climb at the controller's limit that has risen
   ``2 h`` (h = v / omega, the height the vision claimed when it began) should have cut omega to
   a third; if omega has not fallen by even ``unanswered_fall`` (15 %), the vision sees
@@ -45,6 +53,7 @@ Rules (``SupervisorConfig``):
 
 from __future__ import annotations
 
+import bisect
 import enum
 import math
 from dataclasses import dataclass, field
@@ -76,6 +85,9 @@ class SupervisorConfig:
     blind_climb_max_m_s: float = 0.8  # ... climbed at most this fast
     blind_climb_max_heights: float = 1.0  # ... and at most this many calibration heights (v / omega_set) per blind stretch
     blind_clearance_heights: float = 0.5  # ... kept this many calibration heights above that risen ground
+    # rising ground while calibrating (docs/SAFETY.md, "Calibrating over rising ground"): calibrate on the level flight so far
+    calibrate_on_rise: bool = True  # false: the vehicle flies level until a steady window, whatever it sees
+    calibration_rise_heights: float = 0.33  # ... once the ground has risen this many reference heights (omega 1.5x)
 
     def __post_init__(self) -> None:
         for name in ("frame_timeout_s", "vision_lost_s", "unanswered_climb_heights", "unanswered_fall", "limit_fraction",
@@ -86,7 +98,12 @@ class SupervisorConfig:
         require(
             self.unanswered_fall < 1.0 and self.limit_fraction <= 1.0, "unanswered_fall", "must be < 1 (and limit_fraction <= 1)"
         )
-        require(isinstance(self.blind_climb, bool), "blind_climb", f"must be true or false, got {self.blind_climb!r}")
+        for name in ("blind_climb", "calibrate_on_rise"):
+            v = getattr(self, name)
+            require(isinstance(v, bool), name, f"must be true or false, got {v!r}")
+        v = self.calibration_rise_heights
+        require(isinstance(v, (int, float)) and math.isfinite(v) and 0 < v < 1, "calibration_rise_heights",
+                f"must be in (0, 1) reference heights, got {v!r}")  # fmt: skip
         for name in ("blind_rise_sigmas", "blind_climb_max_m_s", "blind_climb_max_heights", "blind_clearance_heights"):
             v = getattr(self, name)
             require(isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 10, name, f"must be in [0, 10], got {v!r}")
@@ -119,6 +136,7 @@ class SupervisorStats:
     low_confidence: int = 0  # valid estimates too unsure to fly on (below the controller's min_confidence)
     blind_climbs: int = 0  # blind stretches that climbed (the ground may have been rising)
     blind_climb_max_m: float = 0.0  # the most climbed in one blind stretch
+    calibrations_on_rise: int = 0  # calibrations cut short by ground rising under the level flight
     events: list[tuple[float, str]] = field(default_factory=list)
 
 
@@ -146,6 +164,8 @@ class Supervisor:
         self.h_cal_m = math.nan  # the calibration height v / omega_set
         self._blind_from_m = math.nan  # the altitude where the current blind stretch began (NaN: not blind)
         self._blind_climbed = False
+        self.rising = RisingGround(config.ground_rise_tau_s, config.ground_roughness_tau_s)
+        self.rise_reference_m = math.nan  # the reference height to calibrate on now (NaN: none); taken by the pilot
 
     # -- inputs -------------------------------------------------------------------------
     def start(self, now_s: float, altitude_m: float) -> None:
@@ -157,6 +177,8 @@ class Supervisor:
         self.ground.reset()
         self.h_cal_m = math.nan
         self._blind_from_m = math.nan
+        self.rising.reset()
+        self.rise_reference_m = math.nan
         m = self.config.max_altitude_above_start_m
         if m is not None and math.isfinite(altitude_m):
             self.ceiling_m = altitude_m + m
@@ -223,6 +245,8 @@ class Supervisor:
         if (not usable or self._resume) and following:
             self.guard = Guard.HOLDING
             out = hold if self._resume else self._blind(now_s, hold, altitude_m)
+        elif command.phase is Phase.CALIBRATING and self.config.calibrate_on_rise:
+            self._calibrating(now_s, estimate.valid and sure, command, altitude_m, speed_m_s, steady)
         if not setpoint_finite(out):
             self.stats.non_finite += 1
             out = hold if setpoint_finite(hold) else brake_setpoint(setpoint)
@@ -305,6 +329,21 @@ class Supervisor:
             self.stats.blind_climb_max_m = max(self.stats.blind_climb_max_m, climbed_m)
         return _with_down(hold, -climb)
 
+    def _calibrating(self, now_s: float, usable: bool, command: Command, altitude_m: float, speed_m_s: float,
+                     steady: bool) -> None:  # fmt: skip
+        """Calibrating (level flight): watch the ground under it (``RisingGround``); once it has
+        risen ``calibration_rise_heights`` reference heights, ``rise_reference_m`` is the
+        reference height to calibrate on now (``OffboardPilot``), and it is said and counted."""
+        if not steady:  # accelerating, turning or a take-off: what it reads is no reference
+            return
+        h = vision_height_m(speed_m_s, command.omega_deg_s) if usable else math.nan
+        rising = self.rising
+        if rising.update(now_s, altitude_m, h, self.config.calibration_rise_heights):
+            self.stats.calibrations_on_rise += 1
+            self.rise_reference_m = rising.reference_m
+            self._event(now_s, f"calibrating: the ground rose {rising.risen_m:.2f} m under the level flight "
+                               f"(reference height {rising.reference_m:.2f} m): calibrate on it now")  # fmt: skip
+
     def _unanswered(self, now_s: float, command: Command, estimate: Estimate, altitude_m: float, speed_m_s: float) -> bool:
         c, k = self.config, self.controller
         if k.law is ControlLaw.CLIMB_RATE:
@@ -350,6 +389,57 @@ class Supervisor:
             self.stats.ceiling_cuts += 1
             return _with_down(hold, -min(room_m_s, self.controller.max_climb_m_s))
         return out
+
+
+class RisingGround:
+    """While calibrating: the reference height and the ground's altitude under the level flight
+    (pure: fed by the supervisor with the loop's clock, the altitude and the vision's height
+    ``v / omega``), and whether the ground has risen ``rise_heights`` reference heights.
+
+    The reference height is the median of the vision's heights, once they span ``REFERENCE_S``
+    (the median: a texture boundary's or a noisy patch's estimates move it little); the ground
+    is ``GroundRise``'s fitted line (altitude minus height), extrapolated at its rise (up only)
+    while unseen. ``update`` is True on the frame the height above that ground first falls
+    below ``1 - rise_heights`` reference heights (then ``reference_m`` and ``risen_m`` say by how much)."""
+
+    REFERENCE_S = 0.5  # the usable estimates must span this long (calibration.window_s's default) before a reference
+    MAX_HEIGHTS = 20_000  # the reference is the median of the first this many (100 s at 200 Hz; calibration.max_s is 5 s)
+
+    def __init__(self, rise_tau_s: float, roughness_tau_s: float) -> None:
+        self.ground = GroundRise(rise_tau_s, roughness_tau_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self.ground.reset()
+        self._heights: list[float] = []  # sorted
+        self._first_s = math.nan  # the reference's first and last usable estimates (the loop's clock)
+        self._last_s = math.nan
+        self.risen = False
+        self.reference_m = math.nan
+        self.risen_m = math.nan  # how far the ground had risen
+        self.span_s = (math.nan, math.nan)  # the reference's estimates, first and last (the loop's clock), once risen
+
+    def update(self, now_s: float, altitude_m: float, height_m: float, rise_heights: float) -> bool:
+        if self.risen or not math.isfinite(altitude_m):
+            return False
+        g = self.ground
+        if math.isfinite(height_m) and height_m > 0:
+            g.update(now_s, altitude_m, height_m)
+            if len(self._heights) < self.MAX_HEIGHTS:
+                bisect.insort(self._heights, height_m)
+                self._first_s = now_s if not math.isfinite(self._first_s) else self._first_s
+                self._last_s = now_s
+        if not (self._last_s - self._first_s >= self.REFERENCE_S and math.isfinite(g.level_m)):
+            return False
+        n = len(self._heights)
+        ref = 0.5 * (self._heights[(n - 1) // 2] + self._heights[n // 2])
+        rise = max(0.0, g.rate_m_s) if math.isfinite(g.rate_m_s) else 0.0
+        clearance = altitude_m - (g.level_m + rise * (now_s - g.t_s))
+        if clearance >= (1.0 - rise_heights) * ref:
+            return False
+        self.risen, self.reference_m, self.risen_m = True, ref, ref - clearance
+        self.span_s = (self._first_s, self._last_s)
+        return True
 
 
 def _with_down(sp: VelocityNedSetpoint | VelocityBodySetpoint, down_m_s: float) -> Setpoint:

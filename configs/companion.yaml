@@ -47,6 +47,8 @@ supervisor:                 # what the vehicle is told when things go wrong (doc
   blind_climb_max_m_s: 0.8  # ... at most this fast ...
   blind_climb_max_heights: 1.0  # ... and at most this many calibration heights per blind stretch
   blind_clearance_heights: 0.5  # ... once the ground, risen so since last seen, would be nearer than this many calibration heights
+  calibrate_on_rise: true   # calibrating (level flight): ground that rises under it ends the calibration on the level flight so far
+  calibration_rise_heights: 0.33  # ... once it has risen this share of the height the vision read (omega 1.5x)
 
 controller:
   law: climb-rate                    # climb-rate (PX4/ArduPilot velocity setpoints) or thrust (the paper's law)

@@ -53,6 +53,8 @@ class FlightResult:
     handed_back_at_s: float = math.nan  # when (the trace's clock); the flight goes on under the autopilot
     extra: dict[str, Any] = field(default_factory=dict)
     min_confidence: float = math.nan  # the companion's controller.min_confidence; NaN: not known (no unsure share)
+    # calibrated on rising ground (docs/SAFETY.md): the times (first, last) of the level flight omega_set came from
+    calibration_reference_s: tuple[float, float] | None = None
 
     @property
     def frames(self) -> int:
@@ -64,6 +66,21 @@ def _rel_rms(agl: np.ndarray) -> float:
         return math.nan
     mean = float(np.mean(agl))
     return float(np.std(agl)) / mean if mean > 0 else math.nan
+
+
+def _calibration_agl(tr: dict[str, np.ndarray], after: np.ndarray, cal: float,
+                     reference_s: tuple[float, float] | None) -> float:  # fmt: skip
+    """The true height the calibration meant: the AGL at its first judged frame; for a
+    calibration on rising ground (omega_set from the level flight before the rise), the median
+    AGL over that level flight's frames (at the alarm the ground had already risen a third)."""
+    if not (math.isfinite(cal) and after.any()):
+        return math.nan
+    if reference_s is not None:
+        first, last = reference_s
+        span = (tr["t_s"] >= first) & (tr["t_s"] <= last)
+        if span.any():
+            return float(np.median(tr["agl_m"][span]))
+    return float(tr["agl_m"][np.argmax(after)])
 
 
 def summarise(result: FlightResult) -> dict[str, Any]:
@@ -87,7 +104,7 @@ def summarise(result: FlightResult) -> dict[str, Any]:
         level = np.array([])
     rel = _rel_rms(agl)
     level_rel = _rel_rms(level)
-    agl_cal = float(tr["agl_m"][np.argmax(after)]) if math.isfinite(cal) and after.any() else math.nan
+    agl_cal = _calibration_agl(tr, after, cal, result.calibration_reference_s)
     cal_dev = float(np.percentile(np.abs(agl / agl_cal - 1.0), 95)) if agl.size and agl_cal > 0 else math.nan
     ratio = rel / level_rel if math.isfinite(rel) and math.isfinite(level_rel) and level_rel > 1e-9 else math.nan
     valid = tr["valid"][after] if after.any() else tr["valid"]
@@ -121,6 +138,7 @@ def summarise(result: FlightResult) -> dict[str, Any]:
         "level_would_crash": bool(level.size and float(np.min(level)) <= c.crash_agl_m),
         "omega_set_deg_s": result.omega_set_deg_s,
         "calibrated_at_s": cal,
+        "calibrated_on_rise": result.calibration_reference_s is not None,
         "calibration_altitude_m": alt_cal,
         "camera_rate_hz": c.camera.frame_rate_hz,
         "frames": frames,

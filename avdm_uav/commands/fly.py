@@ -178,6 +178,8 @@ def run(opts: FlyOptions, loaded: Loaded | None = None) -> FlyResult:
         "ceiling_above_start_m": pilot.supervisor.ceiling_m - pilot.supervisor.start_altitude_m,
         # the autopilot's (climb, descent) limits the controller flew within; None: not read (ArduPilot, no answer)
         "vertical_limits_m_s": None if pilot.vertical_limits_m_s is None else list(pilot.vertical_limits_m_s),
+        # calibrated on rising ground: the frames' times of the level flight omega_set came from (None: a window)
+        "calibration_reference_s": None if pilot.calibration_reference_s is None else list(pilot.calibration_reference_s),
         "faults": loop_faults(outcome, pilot),
         "link_state": str(link.state),
         "link_reason": link.reason,

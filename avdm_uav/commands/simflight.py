@@ -241,6 +241,7 @@ def fly_lockstep(flight: SitlFlight, progress: Callable[[int, int], None] | None
         min_confidence=settings.controller.min_confidence,
         omega_set_deg_s=f.omega_set_deg_s,
         calibrated_at_s=f.calibrated_at_s,
+        calibration_reference_s=pilot.calibration_reference_s,
         wall_s=time.perf_counter() - t_wall,
         aborted=_aborted(f.phase is Phase.ABORTED, link.state is State.FAILED, link.reason, link.activated_at_s),
         handed_back=pilot.hand_back_reason,
@@ -314,6 +315,13 @@ def merge_traces(
     trace["reason"][~seen] = REASON_CODES[NOT_PROCESSED]
     reasons = [REASONS.get(int(code)) for code in trace["reason"]]
     return trace, reasons
+
+
+def _reference_span(value: Any) -> tuple[float, float] | None:
+    """The fly summary's ``calibration_reference_s`` (two finite times), or None."""
+    if isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in value):
+        return float(value[0]), float(value[1])
+    return None
 
 
 def _handed_back_at_s(fly_summary: dict[str, Any], trace: dict[str, np.ndarray]) -> float:
@@ -479,6 +487,7 @@ def fly_realtime(flight: SitlFlight, out: Path, backend: str = "pymavlink", auto
         min_confidence=flight.settings.settings.controller.min_confidence,
         omega_set_deg_s=num("omega_set_deg_s"),
         calibrated_at_s=num("calibrated_at_s"),
+        calibration_reference_s=_reference_span(fly_summary.get("calibration_reference_s")),
         wall_s=wall,
         handed_back=fly_summary.get("handed_back"),
         handed_back_at_s=_handed_back_at_s(fly_summary, trace),

@@ -22,6 +22,10 @@ A frame whose time is not finite is not a measurement: the filter is not touched
 command is level flight. A law whose output is not finite (a NaN that got in anyway) gives
 level flight and restarts the filter.
 - ``aborted``: calibration found no valid window within ``calibration.max_s``.
+
+``calibrate_on`` ends the calibration early with a given omega_set: the companion's pilot
+does so when the ground rises under the level flight before a steady window came
+(docs/SAFETY.md, "Calibrating over rising ground").
 """
 
 from __future__ import annotations
@@ -178,6 +182,15 @@ class TerrainFollower:
         self.phase = Phase.FOLLOWING
         self._last_command = self._level(t_s, Phase.FOLLOWING, omega, None)
         return self._last_command
+
+    def calibrate_on(self, t_s: float, omega_set_deg_s: float) -> bool:
+        """Calibrated now on ``omega_set_deg_s`` (the ground rose under the level flight before a
+        steady window came: ``Supervisor``, ``RisingGround``), following from the next update.
+        False (nothing done) unless calibrating and the value is a finite omega > 0."""
+        if self.phase is not Phase.CALIBRATING or not (math.isfinite(omega_set_deg_s) and omega_set_deg_s > 0):
+            return False
+        self._calibrated(t_s, math.nan, omega_set_deg_s)
+        return True
 
     def rebase(self) -> None:
         """The camera's clock restarted: the timers and the filter were in the old one.
