@@ -10,11 +10,13 @@ the motion axis):
 - each column's mean along the motion axis is removed: what is left is the texture the motion
   moves past the pixels (stripes along the track leave nothing but noise);
 - the *texture energy* is the part of that variance that is correlated, over one pixel along
-  the motion axis (in the frame) or over one frame (at the same pixel), whichever is larger:
-  white sensor noise correlates with neither, so noise alone has a texture energy of zero
-  (within its sampling spread, ~ 1/sqrt(pixels) of its variance); a texture finer than two
-  pixels decorrelates within a pixel but not within a frame at a fast camera, a fast motion
-  decorrelates within a frame but not within a pixel;
+  the motion axis (in the frame) or over one frame (at the same pixel, or moved by the whole
+  rows along the motion axis, up to ``max_shift_px``, that correlate best), whichever is
+  larger: white sensor noise correlates with none, so noise alone has a texture energy near
+  zero (within a few sampling spreads, ~ 1/sqrt(pixels) of its variance each); a texture
+  finer than two pixels decorrelates within a pixel, and at a slow camera (30-60 frames/s)
+  also at the same pixel within a frame once it moves a pixel or more a frame, but not at the
+  shift it moved by;
 - the *noise energy* is the rest of the variance, and never less than the sensor's noise
   floor squared (``noise_floor``, a fraction of full scale: a uniform frame from a camera
   with no noise at all still has its quantisation and read noise);
@@ -42,7 +44,8 @@ estimate's ``confidence``) is how far the weakest of the three ratios (texture /
 motion / noise against ``min_snr``, the texture's amplitude against ``min_texture``) clears
 its threshold, on a log scale: 0 at the threshold (or below: not confident), 1 at
 ``full_ratio`` times it or more (``log(r) / log(full_ratio)`` between).
-This is pure numpy on the region of interest (30 x 60 pixels: a few microseconds).
+This is numpy on the region of interest (30 x 60 pixels), with the shifted correlation
+compiled (``avdm_uav.confidence_kernels``).
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avdm_common.configio import require
+from avdm_uav.confidence_kernels import best_shift_correlation
 
 
 @dataclass(frozen=True)
@@ -143,8 +147,9 @@ class TextureConfidence:
         var = _mean32(d * d)
         spatial = _mean32(d[1:] * d[:-1])
         temporal = -math.inf
-        if self._prev is not None and self._prev.shape == d.shape:
-            temporal = _mean32(d * self._prev)
+        if self._prev is not None and self._prev.shape == d.shape:  # at the shift the texture moved by
+            s_max = min(c.max_shift_px, d.shape[0] // 3)
+            temporal = best_shift_correlation(d, self._prev, s_max) if d.shape[1] >= 2 else _mean32(d * self._prev)
         self._prev = d
         tex = max(0.0, spatial, temporal)
         motion = self._motion_energy(x, t_s, rotation_deg_s)

@@ -3,13 +3,15 @@
     PYTHONPATH=. python tools/texture_test_rates.py [--out runs/texture_test_rates.json]
 
 The test counts as texture the part of the region's variance that correlates over one pixel
-along the motion axis or over one frame at the same pixel. A texture finer than about two
-pixels that moves more than about a pixel per frame correlates over neither, so at a slow
-camera it reads as noise, and the companion marks the estimate invalid
-(``no-texture-above-noise``) however well the model decodes it. This runs the test on the
-companion's 30 x 60 region (box pixels, 1 % noise) over the generated textures (seed 101,
-6 deg features) at 50-400 deg/s and 30, 60 and 200 frames/s, and prints the share of frames
-found textured after the first third (the smoothing's start-up).
+along the motion axis, or over one frame at the shift the texture moved by (whole pixels, up to
+``max_shift_px``). Until the shift was searched (the same pixel only), a texture finer than
+about two pixels that moves more than about a pixel per frame correlated over neither, so at a
+slow camera it read as noise and the companion marked the estimate invalid
+(``no-texture-above-noise``): at 30 frames/s gravel from 100 deg/s and dots at 50, at 60
+frames/s gravel from 220. This runs the test on the companion's 30 x 60 region (box pixels, 1 %
+noise) over the generated textures (seed 101, 6 deg features) at 50-400 deg/s and 30, 60 and
+200 frames/s, and prints the share of frames found textured after the first third (the
+smoothing's start-up).
 """
 
 from __future__ import annotations

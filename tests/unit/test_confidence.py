@@ -85,3 +85,42 @@ def test_that_a_broken_frame_is_not_confident() -> None:
 def test_that_a_bad_confidence_config_names_its_key(key: str, value: object) -> None:
     with pytest.raises(ConfigError, match=key):
         ConfidenceConfig(**{key: value})  # type: ignore[arg-type]
+
+
+def _fine_ground(n: int, px_per_frame: float, noise: float, seed: int = 0) -> list[np.ndarray]:
+    """A texture finer than two pixels (white, box-averaged over a third of a pixel: gravel seen
+    from high up) moving ``px_per_frame`` along the rows, with ``noise``, as uint8."""
+    rng = np.random.default_rng(seed)
+    fine = rng.random((3 * (ROWS + int(px_per_frame * n) + 4), COLS))
+    out = []
+    for k in range(n):
+        start = round(3 * px_per_frame * (n - k))  # moving toward increasing row index
+        box = fine[start : start + 3 * ROWS].reshape(ROWS, 3, COLS).mean(axis=1)
+        img = 0.2 + 0.6 * box + rng.normal(0.0, noise, (ROWS, COLS))
+        out.append(np.clip(np.round(img * 255), 0, 255).astype(np.uint8))
+    return out
+
+
+@pytest.mark.parametrize("px_per_frame", [1.0, 2.0, 3.3, 6.7])
+def test_that_fine_ground_moving_pixels_a_frame_at_a_slow_camera_is_texture(px_per_frame: float) -> None:
+    """30 frames/s at 2 deg per pixel: 100-400 deg/s are 1.7-6.7 pixels a frame. The same
+    pixel's product has decorrelated after one frame and the neighbour's within the frame, but
+    the product at the shift the ground moved by has not."""
+    tc = TextureConfidence(ConfidenceConfig())
+    dt = 1 / 30
+    seen = [tc.update(f, k * dt) for k, f in enumerate(_fine_ground(30, px_per_frame, 0.01))]
+    assert all(v.confident for v in seen[5:])
+    # the texture's variance, not a noise-sized fluke (noise alone: about 0); a third of a pixel off the
+    # nearest whole shift (3.3, 6.7) leaves a third of this white texture's variance uncorrelated: about 2
+    assert min(v.snr for v in seen[5:]) > (10.0 if px_per_frame == round(px_per_frame) else 1.4)
+
+
+def test_that_noise_alone_has_no_texture_at_any_shift() -> None:
+    """The shift is chosen on one half of the columns and read on the other: noise gains nothing
+    by the search (texture energy within a few sampling spreads of 0)."""
+    rng = np.random.default_rng(5)
+    tc = TextureConfidence(ConfidenceConfig())
+    out = [tc.update(np.clip(np.round((0.45 + 0.05 * rng.standard_normal((ROWS, COLS))) * 255), 0, 255).astype(np.uint8),
+                     k / 30) for k in range(60)]  # fmt: skip
+    var = 0.05**2
+    assert all(abs(v.texture_energy) < 0.1 * var and not v.confident for v in out[5:])

@@ -5,7 +5,9 @@ recorded.
 The fixture was recorded from the code before the lockstep speed-up (commit 8409af7) by
 running this module as a script from the repository's root
 (``python -m tests.unit.test_sim_speed_identity``), which rewrites it; do that only for a
-change that is *meant* to change frames or verdicts, and say so.
+change that is *meant* to change frames or verdicts, and say so. Re-recorded since: the
+verdicts, when the texture test's frame-to-frame correlation was taken at the shift the
+texture moved by (fine ground at 30-60 frames/s; the frames' digests unchanged).
 
 Frames: the cameras of ``snow_mountain`` (snow-rock, the 2-D texture path), ``mountain`` and
 ``grating_hills`` (gratings: one value per row) over their terrains and seeds, level, pitched,
