@@ -22,6 +22,7 @@ from avdm_uav.commands import replay as replay_cmd
 from avdm_uav.commands import sitl
 from avdm_uav.flightlog import read_flight
 from avdm_uav.replay import ReplayFrames, controller_start_seq, model_from_log, replay
+from avdm_uav.stimuli import Eye, Imaging, Texture, TextureKind, texture_frames
 from tests.conftest import CONFIGS
 
 pytestmark = pytest.mark.slow
@@ -334,3 +335,26 @@ def test_that_a_replay_keeps_to_the_vertical_limits_the_flight_took_from_its_aut
     r = replay(blind, model, companion.detector, companion, shape, controller)
     # commands beyond -1.0 where the flight kept to it, by at most the clamps' difference (-1.5 against -1.0)
     assert r.controller["identical"] is False and 0.2 < r.controller["max_abs_diff"] <= 0.5 + 1e-12
+
+
+def test_that_a_30_fps_video_of_fine_ground_is_seen_as_texture(tmp_path: Path) -> None:
+    """Gravel filmed at 30 frames/s, 0.5 deg per pixel, moving 100 deg/s: resampled to the
+    model's 2 deg per pixel it moves 1.7 pixels a frame, so its grain decorrelates at the same
+    pixel within a frame. The companion's texture test reads the frame-to-frame correlation at
+    the shift it moved by (before: 0 % valid, every frame no-texture-above-noise)."""
+    eye = dataclasses.replace(Eye(180, 160, 0.5, 30.0), imaging=Imaging.BOX)
+    frames = texture_frames(Texture(TextureKind.GRAVEL, 100.0, seed=7), eye, 90)
+    frames = np.clip(frames + 0.01 * np.random.default_rng(2).standard_normal(frames.shape), 0.0, 1.0)
+    video = tmp_path / "gravel30.avi"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (160, 180), False)
+    assert w.isOpened()
+    for f in frames:
+        w.write(np.round(f * 255).astype(np.uint8))
+    w.release()
+    cfg = tmp_path / "avdm_30hz.yaml"
+    assert main(["fit", "--frame-rate-hz", "30", "--tau-s", str(1 / 30), "--no-peers", "--quick", "--out", str(cfg)]) == 0
+    rc, doc = _replay(video, tmp_path / "r", "--fov-deg", "90", "--config", str(cfg), "--detector", "avdm-ms")
+    assert rc == 0
+    s = doc["summary"]
+    assert s["valid_fraction"] > 0.8 and set(s["invalid_reasons"]) == {"warming-up"}
+    assert s["omega_median_deg_s"] == pytest.approx(100.0, rel=0.2)  # a coarse (--quick) fit: +10 % here
