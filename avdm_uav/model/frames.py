@@ -39,8 +39,9 @@ def check_frame(frame: object, shape: tuple[int, int]) -> tuple[np.ndarray, floa
     if frame.shape != shape:
         raise FrameError(f"frame shape {frame.shape} does not match the model's {shape}")
     dtype = frame.dtype
-    if dtype in _SCALES:
-        return frame, _SCALES[dtype], False
+    scale = _SCALES.get(dtype)
+    if scale is not None:
+        return frame, scale, False
     if dtype in _FLOATS:
         return frame, 1.0, True
     raise FrameError(f"frame dtype {dtype} is not supported: use uint8, uint16, or float in [0, 1]")
@@ -52,6 +53,11 @@ class Timing(enum.Enum):
     GAP = "gap"  # frames were missed before this one
     FAST = "fast"  # arrived sooner than one frame interval
     IGNORE = "ignore"  # not usable at all: skip it, keep the state
+
+
+# The members as module globals, for the per-frame paths: on Python 3.11 reading a member off
+# its class (``Timing.NEXT``) costs about 0.17 us, a global about 0.02 us; the same objects.
+NEXT, FIRST, GAP, FAST, IGNORE = Timing.NEXT, Timing.FIRST, Timing.GAP, Timing.FAST, Timing.IGNORE
 
 
 @dataclass
@@ -73,21 +79,21 @@ class FrameClock:
     def classify(self, t_s: float | None) -> tuple[Timing, Invalid | None, int]:
         """Return the timing class, a reason for non-NEXT classes, and missed frames."""
         if t_s is not None and not math.isfinite(t_s):
-            return Timing.IGNORE, Invalid.TIMESTAMP_NON_FINITE, 0
+            return IGNORE, Invalid.TIMESTAMP_NON_FINITE, 0
         first = not self.started
         self.started = True
         last = self.last_t_s
         if t_s is None or last is None:
             if t_s is not None:
                 self.last_t_s = t_s
-            return (Timing.FIRST if first else Timing.NEXT), None, 0
+            return (FIRST if first else NEXT), None, 0
         dt = t_s - last
         if dt <= 0.0:
-            return Timing.IGNORE, Invalid.TIMESTAMP_BACKWARDS, 0
+            return IGNORE, Invalid.TIMESTAMP_BACKWARDS, 0
         self.last_t_s = t_s
         ratio = dt / self.frame_interval_s
         if ratio > 1.0 + self.tolerance:
-            return Timing.GAP, Invalid.GAP, max(1, round(ratio) - 1)
+            return GAP, Invalid.GAP, max(1, round(ratio) - 1)
         if ratio < 1.0 - self.tolerance:
-            return Timing.FAST, Invalid.RATE_MISMATCH, 0
-        return Timing.NEXT, None, 0
+            return FAST, Invalid.RATE_MISMATCH, 0
+        return NEXT, None, 0

@@ -186,11 +186,7 @@ def _extremes(img):  # pragma: no cover - compiled
     if lo >= 0:
         if hi >= _FLOAT32_INF_BITS:
             return False, np.float32(np.nan), np.float32(np.nan)
-        pair = np.empty(2, np.int32)
-        pair[0] = lo
-        pair[1] = hi
-        f = pair.view(np.float32)
-        return True, f[0], f[1]
+        return True, np.int32(lo).view(np.float32), np.int32(hi).view(np.float32)  # the same bits as floats, no array
     flat = img.reshape(img.size)
     a = np.float32(np.inf)
     b = np.float32(-np.inf)
@@ -233,8 +229,9 @@ def _grad_pass_float(img, grad, row):  # pragma: no cover - compiled
     h, w = img.shape
     n = h * w
     f = img.reshape(n)
-    acc = np.zeros(LANES, np.float32)
-    acc2 = np.zeros(LANES, np.float32)
+    lanes = np.zeros((2, LANES), np.float32)  # one allocation for both lane sums
+    acc = lanes[0]
+    acc2 = lanes[1]
     lo = GRAD_HALF * w
     hi = n - GRAD_HALF * w  # derivative at rows GRAD_HALF .. h-1-GRAD_HALF
     c45 = np.float32(45.0)  # float32 constants: a float64 literal would promote the loop
@@ -254,20 +251,24 @@ def _grad_pass_float(img, grad, row):  # pragma: no cover - compiled
         _square_lanes(g, acc)
         energy += _lane_sum(acc)
     mid = _grad_mid(h, w)
-    halves = np.zeros(2)
-    for half in range(2):
-        start = lo + w if half == 0 else mid
-        stop = mid if half == 0 else hi
-        prod = 0.0
-        for b0 in range(start, stop, _CHUNK):
-            e = min(stop, b0 + _CHUNK)
-            _pair_lanes(grad[b0 - w : e - w], grad[b0:e], acc2)
-            prod += _lane_sum(acc2)
-        halves[half] = prod
+    top = _float_pair_sum(grad, lo + w, mid, w, acc2)
+    bottom = _float_pair_sum(grad, mid, hi, w, acc2)
     # (ab + |ab|) is twice the rectified product; /2 more for the ON and OFF halves; 60^2
     # undoes the stencil's denominator.
-    _grad_rows(row, halves[0], halves[1], lo, mid, hi, w, 4.0 * 3600.0)
+    _grad_rows(row, top, bottom, lo, mid, hi, w, 4.0 * 3600.0)
     row[S_GRAD_SQ] = energy / ((hi - lo) * 3600.0)
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
+def _float_pair_sum(grad, start, stop, w, acc):  # pragma: no cover - compiled
+    """The sum of ab + |ab| over the float32 derivatives' neighbour pairs grad[start:stop]
+    (b) and the row above (a), chunk by chunk in ``LANES`` lanes (``acc``: scratch)."""
+    prod = 0.0
+    for b0 in range(start, stop, _CHUNK):
+        e = min(stop, b0 + _CHUNK)
+        _pair_lanes(grad[b0 - w : e - w], grad[b0:e], acc)
+        prod += _lane_sum(acc)
+    return prod
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, nogil=True)
@@ -442,10 +443,11 @@ def _correlator_pass(hist, head, delay, w, row):  # pragma: no cover - compiled
     h = cur.shape[0] // w
     mid = ((h - 1) // 2) * w  # detectors are indexed by their upper pixel, rows 0 .. h-2
     sums = np.zeros((2, 4))  # per half: same-sign pref, null; cross-sign (both arms); ON x ON (both arms)
-    ps = np.zeros(LANES, np.float32)
-    ns = np.zeros(LANES, np.float32)
-    xs = np.zeros(LANES, np.float32)
-    os_ = np.zeros(LANES, np.float32)
+    lanes = np.zeros((4, LANES), np.float32)  # one allocation for the four lane sums
+    ps = lanes[0]
+    ns = lanes[1]
+    xs = lanes[2]
+    os_ = lanes[3]
     for half in range(2):
         start = 0 if half == 0 else mid
         stop = mid if half == 0 else n

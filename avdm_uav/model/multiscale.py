@@ -56,7 +56,7 @@ from avdm_uav.model.avdm import AVDM, as_estimate
 from avdm_uav.model.config import AVDMConfig, DecoderConfig, DecoderKind, MultiscaleConfig
 from avdm_uav.model.decoder import CalibratedDecoder, Decoded, normalised_response_scale
 from avdm_uav.model.estimate import Estimate, Invalid, quick_estimate
-from avdm_uav.model.frames import FrameClock, Timing, check_frame
+from avdm_uav.model.frames import IGNORE, NEXT, FrameClock, Timing, check_frame
 from avdm_uav.model.pooling import Pyramids, pooled_shape
 from avdm_uav.model.steady import (
     CODE_NONFINITE,
@@ -200,9 +200,9 @@ class NoiseMeter:
         """``update`` before its compiled call: ``(slot, have, measure)``, the slot of
         ``_prev`` the frame goes into and whether its pixels are measured; ``end`` takes the
         compiled call's value (the steady path runs that call with the scales' when not measuring)."""
-        if timing is not Timing.NEXT:
+        if timing is not NEXT:
             self._have = 0
-        have = min(self._have + 1, 3)
+        have = self._have + 1 if self._have < 3 else 3  # min(self._have + 1, 3), without the call
         return self._slot, have, have >= 3 and slow and self._since % self.EVERY == 0
 
     def end(self, m: float, have: int, slow: bool, measure: bool) -> float:
@@ -296,15 +296,13 @@ class MultiscaleAVDM:
         self._frame_index += 1
         index = self._frame_index
         timing, reason, missed = self._clock.classify(t_s)
-        if timing is Timing.IGNORE:  # every scale ignores it, state untouched
+        if timing is IGNORE:  # every scale ignores it, state untouched
             return Estimate.invalid(reason or Invalid.TIMESTAMP_BACKWARDS, index, t_s)
         # the noise is measured while the last estimate says the finest scale moves at most max_shift_px a frame
         slow = abs(self._last_omega) * self._shift_unit <= 1.0  # False for NaN (no estimate)
         noise = self._noise
         steady = self._steady
-        if (timing is Timing.NEXT and steady.active) or steady.ready(
-            timing
-        ):  # the common frame: every scale in one compiled call ...
+        if (timing is NEXT and steady.active) or steady.ready(timing):  # the common frame: every scale in one compiled call ...
             slot, have, measure = noise.begin(timing, slow)
             if measure:  # ... after the noise meter's own call when it measures (one frame in NoiseMeter.EVERY)
                 m = temporal_noise(checked, scale, noise._prev, slot, noise.col_step, noise._scratch, True)

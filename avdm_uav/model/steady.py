@@ -31,7 +31,7 @@ from avdm_uav.model import kernels as K
 from avdm_uav.model.avdm import AVDM
 from avdm_uav.model.decoder import BlendedTable, CalibratedDecoder, normalised_response_scale
 from avdm_uav.model.estimate import Invalid
-from avdm_uav.model.frames import Timing
+from avdm_uav.model.frames import NEXT, Timing
 from avdm_uav.model.pooling import BLUR_ROWS, pool_level, pool_level_sums
 
 # Decoder kinds (``floats[s, F_KIND]``).
@@ -115,32 +115,45 @@ def temporal_noise(frame, scale, prev, slot, col_step, scratch, measure):  # pra
     a grating's period apart would change together. NaN if a pixel is not finite. See
     ``multiscale.NoiseMeter``."""
     h, w = frame.shape
+    if not measure:
+        keep_samples(frame, scale, prev, slot, col_step)
+        for i in range(h):  # what was kept, as it was kept (float32)
+            o = prev[slot, i]
+            for j in range(0, w, col_step):
+                if not np.isfinite(o[j]):
+                    return math.nan
+        return -1.0
     sc = np.float32(scale)
     two = np.float32(2.0)
     n = 0
-    finite = True
     for i in range(h):
         src = frame[i]
         o = prev[slot, i]
-        if measure:
-            b = prev[1 - slot, i]
-            for j in range(0, w, col_step):
-                x = np.float32(src[j]) * sc
-                scratch[n] = abs(x - two * b[j] + o[j])
-                o[j] = x
-                n += 1
-        else:
-            for j in range(0, w, col_step):
-                x = np.float32(src[j]) * sc
-                finite = finite and np.isfinite(x)
-                o[j] = x
-    if not measure:
-        return -1.0 if finite else math.nan
+        b = prev[1 - slot, i]
+        for j in range(0, w, col_step):
+            x = np.float32(src[j]) * sc
+            scratch[n] = abs(x - two * b[j] + o[j])
+            o[j] = x
+            n += 1
     values = scratch[:n]
     for j in range(n):
         if not np.isfinite(values[j]):
             return math.nan
     return _median(values)
+
+
+@nb.njit(cache=True, nogil=True)
+def keep_samples(frame, scale, prev, slot, col_step):  # pragma: no cover - compiled
+    """``temporal_noise``'s pixels of the frame into ``prev[slot]`` (float32, ``frame * scale``),
+    nothing measured: a frame of integers (uint8, uint16) is finite, so for one this is all
+    ``temporal_noise`` does when not measuring (it returns -1 then), without its check."""
+    h, w = frame.shape
+    sc = np.float32(scale)
+    for i in range(h):
+        src = frame[i]
+        o = prev[slot, i]
+        for j in range(0, w, col_step):
+            o[j] = np.float32(src[j]) * sc
 
 
 @nb.njit(cache=True, nogil=True)
@@ -391,7 +404,11 @@ def steady_frame(frame, scale, raw, noise_slot, integers):  # pragma: no cover -
     if noise_slot >= 0:
         rows, cols = frame.shape
         prev = f32[i64[H_NOISE_PREV] : i64[H_NOISE_PREV] + 2 * rows * cols].reshape(2, rows, cols)
-        summary[U_NOISE] = temporal_noise(frame, scale, prev, noise_slot, i64[H_NOISE_COL_STEP], f32[:0], False)
+        if integers:  # finite: only the copy (temporal_noise returns -1 for it)
+            keep_samples(frame, scale, prev, noise_slot, i64[H_NOISE_COL_STEP])
+            summary[U_NOISE] = -1.0
+        else:
+            summary[U_NOISE] = temporal_noise(frame, scale, prev, noise_slot, i64[H_NOISE_COL_STEP], f32[:0], False)
     for s in range(n_scales):
         results[s, R_CODE] = CODE_NOT_RUN
     worst = CODE_VALID
@@ -543,7 +560,18 @@ def drop_stale_cache() -> bool:
     frame); True if it was."""
     if _compiled_against() == _SOURCES_DIGEST:
         return False
-    for f in (noise_free_response, temporal_noise, _median, _select, decode, _scale, choose, steady_frame, _compiled_against):
+    for f in (
+        noise_free_response,
+        temporal_noise,
+        keep_samples,
+        _median,
+        _select,
+        decode,
+        _scale,
+        choose,
+        steady_frame,
+        _compiled_against,
+    ):
         f._cache.flush()  # type: ignore[union-attr]  # numba: the dispatcher's on-disk cache
     return True
 
@@ -666,7 +694,7 @@ class SteadyScales:
     def ready(self, timing: Timing) -> bool:
         """Whether a frame of this timing is steady at every scale (if not, the state is
         handed back to the instances first)."""
-        if timing is Timing.NEXT and (self.active or all(m._since >= m._warm_up and m._tainted == 0 for m in self.models)):
+        if timing is NEXT and (self.active or all(m._since >= m._warm_up and m._tainted == 0 for m in self.models)):
             return True
         self.release()
         return False
