@@ -59,8 +59,15 @@ from avdm_uav.model.estimate import Estimate, Invalid, quick_estimate
 from avdm_uav.model.frames import IGNORE, NEXT, FrameClock, Timing, check_frame
 from avdm_uav.model.pooling import Pyramids, pooled_shape
 from avdm_uav.model.steady import (
+    C_HAVE,
+    C_SINCE,
+    C_SLOT,
     CODE_NONFINITE,
     CODE_REASONS,
+    METER_FAST,
+    METER_SLOW,
+    METER_TAKEN,
+    N_COUNTERS,
     N_SUMMARY,
     U_CODE,
     U_CONFIDENCE,
@@ -178,13 +185,16 @@ class NoiseMeter:
         self._prev = np.zeros((2, *shape), np.float32)
         self._scratch = np.zeros(rows * -(-cols // self.col_step), np.float32)
         self._values = [0.0] * window
-        self._slot = 0
+        # the counters (C_*), in an array: the multiscale decoder's steady call keeps them itself
+        # (steady.meter_step) on the frames it does not measure
+        self.counters = np.zeros(N_COUNTERS, np.int64)
         self.reset()
 
     def reset(self) -> None:
-        self._have = 0  # frames in _prev of the current run of consecutive frames
+        c = self.counters
+        c[C_HAVE] = 0  # frames in _prev of the current run of consecutive frames
+        c[C_SINCE] = 0  # frames that qualified (one in EVERY is measured, the first at once)
         self._count = 0  # values measured (the mean is over min(count, window) of them)
-        self._since = 0  # frames that qualified (one in EVERY is measured, the first at once)
         self._values[:] = [0.0] * len(self._values)
         self.variance = 0.0
 
@@ -199,21 +209,23 @@ class NoiseMeter:
     def begin(self, timing: Timing, slow: bool) -> tuple[int, int, bool]:
         """``update`` before its compiled call: ``(slot, have, measure)``, the slot of
         ``_prev`` the frame goes into and whether its pixels are measured; ``end`` takes the
-        compiled call's value (the steady path runs that call with the scales' when not measuring)."""
+        compiled call's value (``steady.meter_step`` is the same two steps for a frame not measured)."""
+        c = self.counters
         if timing is not NEXT:
-            self._have = 0
-        have = self._have + 1 if self._have < 3 else 3  # min(self._have + 1, 3), without the call
-        return self._slot, have, have >= 3 and slow and self._since % self.EVERY == 0
+            c[C_HAVE] = 0
+        have = int(c[C_HAVE]) + 1 if c[C_HAVE] < 3 else 3  # min(have + 1, 3)
+        return int(c[C_SLOT]), have, have >= 3 and slow and bool(c[C_SINCE] % self.EVERY == 0)
 
     def end(self, m: float, have: int, slow: bool, measure: bool) -> float:
         """``update`` after its compiled call (``m``: what ``temporal_noise`` returned): the variance."""
-        self._slot = 1 - self._slot
+        c = self.counters
+        c[C_SLOT] = 1 - c[C_SLOT]
         if not math.isfinite(m):
-            self._have = 0
+            c[C_HAVE] = 0
             return self.variance
-        self._have = have
+        c[C_HAVE] = have
         if have >= 3 and slow:
-            self._since += 1
+            c[C_SINCE] += 1
         if measure:
             n = len(self._values)
             self._values[self._count % n] = (m / MEDIAN_ABS_NORMAL) ** 2 / 6.0
@@ -267,9 +279,10 @@ class MultiscaleAVDM:
         self._q = [_QDecoder(m) for m in self.models]
         self._steady = SteadyScales(
             self.models, self.factors, not self.fitted, self._levels, self._min_period_deg, self._shift_unit,
-            self._noise._prev, self._noise.col_step,
+            self._noise._prev, self._noise.col_step, self._noise.counters, NoiseMeter.EVERY,
         )  # fmt: skip
         self._noise._prev = self._steady.noise_prev  # the same values, in the steady call's buffer
+        self._noise.counters = self._steady.noise_counters  # ... and the counters
         self._steady.set_noise(self._per_variance)
         self._steady_variance = 0.0  # the variance the steady call's parameters hold
 
@@ -303,21 +316,17 @@ class MultiscaleAVDM:
         noise = self._noise
         steady = self._steady
         if (timing is NEXT and steady.active) or steady.ready(timing):  # the common frame: every scale in one compiled call ...
-            slot, have, measure = noise.begin(timing, slow)
-            if measure:  # ... after the noise meter's own call when it measures (one frame in NoiseMeter.EVERY)
+            variance = noise.variance
+            if variance != self._steady_variance:  # _set_noise(variance, True)
+                self._set_noise(variance, True)
+            meter = METER_SLOW if slow else METER_FAST
+            summary = steady.run(checked, scale, meter, not check_range)  # the meter's steps too (steady.meter_step) ...
+            if summary is None:  # ... unless it measures this frame (one in NoiseMeter.EVERY): its own call first
+                slot, have, _ = noise.begin(timing, slow)
                 m = temporal_noise(checked, scale, noise._prev, slot, noise.col_step, noise._scratch, True)
                 self._set_noise(noise.end(m, have, slow, True), True)
-                n_valid, omega, conf, code, contrast, period, response, _ = steady.run(checked, scale, -1, not check_range)
-            else:  # ... with the noise meter's copy of the frame's pixels
-                variance = noise.variance
-                if variance != self._steady_variance:  # _set_noise(variance, True)
-                    self._set_noise(variance, True)
-                try:  # the summary, in the order of steady.U_*
-                    n_valid, omega, conf, code, contrast, period, response, m = steady.run(checked, scale, slot, not check_range)
-                except BaseException:  # out-of-range intensities: the meter has the frame's pixels all the same
-                    noise.end(steady.noise_result, have, slow, False)
-                    raise
-                noise.end(m, have, slow, False)
+                summary = steady.run(checked, scale, METER_TAKEN, not check_range)
+            n_valid, omega, conf, code, contrast, period, response, _ = summary  # in the order of steady.U_*
             if n_valid:  # _blend from the summary: the same Estimate
                 est = quick_estimate(omega, True, None, contrast, period, response, t_s, index, conf)
             else:

@@ -56,7 +56,15 @@ N_AT = 19
 H_N, H_WINDOW, H_AT, H_INTS, H_FLOATS, H_OMEGAS, H_RESULTS, H_LEVELS, H_MIN_PERIOD, H_SHIFT = range(10)
 H_SUMMARY, H_NOISE_PREV, H_NOISE_COL_STEP = range(10, 13)
 H_I64_N, H_F64_AT, H_F64_N, H_F32_AT, H_F32_N, H_U8_AT, H_U8_N = range(13, 20)  # the regions: byte offset, length
-N_HEADER = 20
+H_NOISE_COUNTERS, H_NOISE_EVERY = 20, 21  # the noise meter's counters (C_*) and its NoiseMeter.EVERY
+N_HEADER = 22
+# ``multiscale.NoiseMeter.counters``: frames in its ``prev`` of the current run, frames that
+# qualified for a measurement, the slot of ``prev`` the next frame goes into.
+C_HAVE, C_SINCE, C_SLOT = range(3)
+N_COUNTERS = 3
+# ``steady_frame``'s ``meter``: the noise meter's two steps are not taken (the caller took the
+# frame into the meter), or taken with the caller's ``slow`` False or True (``meter_step``).
+METER_TAKEN, METER_FAST, METER_SLOW = -1, 0, 1
 # ``f64[i64[H_SUMMARY]:][:N_SUMMARY]``: what the caller needs of a steady frame, in one place (one
 # ``tolist``): the blend (``choose``), the finest scale's code and fields, ``temporal_noise``'s return.
 U_VALID_SCALES, U_OMEGA, U_CONFIDENCE, U_CODE, U_CONTRAST, U_PERIOD, U_RESPONSE, U_NOISE = range(8)
@@ -87,6 +95,7 @@ _BLACK, _LOW_CONTRAST, _NO_BOUNDARIES, _NON_POSITIVE, _OUT_OF_RANGE, _NO_MOTION 
 CODE_NONFINITE = 100  # the kernel found non-finite pixels: the scale restarts, nothing decoded
 CODE_OUT_OF_RANGE = 101  # the kernel found float intensities outside [0, 1] (the caller raises); later scales not run
 CODE_NOT_RUN = 102
+CODE_MEASURE = 103  # the noise meter measures this frame: nothing done (the caller measures first, then calls again)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -140,6 +149,31 @@ def temporal_noise(frame, scale, prev, slot, col_step, scratch, measure):  # pra
         if not np.isfinite(values[j]):
             return math.nan
     return _median(values)
+
+
+@nb.njit(cache=True, nogil=True)
+def meter_step(frame, scale, prev, counters, col_step, every, slow, integers):  # pragma: no cover - compiled
+    """``NoiseMeter.begin``, ``temporal_noise`` and ``NoiseMeter.end`` (``counters``: its
+    ``C_*``) for a frame that follows its predecessor, unless the meter measures it: then
+    nothing is done and it returns ``CODE_MEASURE``; else what ``temporal_noise`` returned
+    (-1, or NaN). The same steps in the same order as the Python methods."""
+    have = counters[C_HAVE] + 1 if counters[C_HAVE] < 3 else 3  # begin
+    if have >= 3 and slow and counters[C_SINCE] % every == 0:
+        return float(CODE_MEASURE)
+    slot = counters[C_SLOT]
+    if integers:  # finite: only the copy (temporal_noise returns -1 for it)
+        keep_samples(frame, scale, prev, slot, col_step)
+        m = -1.0
+    else:
+        m = temporal_noise(frame, scale, prev, slot, col_step, prev[0, 0, :0], False)
+    counters[C_SLOT] = 1 - slot  # end, not measuring
+    if not math.isfinite(m):
+        counters[C_HAVE] = 0
+        return m
+    counters[C_HAVE] = have
+    if have >= 3 and slow:
+        counters[C_SINCE] += 1
+    return m
 
 
 @nb.njit(cache=True, nogil=True)
@@ -371,7 +405,7 @@ def choose(results, levels, min_period_deg, shift_unit, blend):  # pragma: no co
 
 
 @nb.njit(cache=True, nogil=True)
-def steady_frame(frame, scale, raw, noise_slot, integers):  # pragma: no cover - compiled
+def steady_frame(frame, scale, raw, meter, integers):  # pragma: no cover - compiled
     """Every scale of one steady frame, finest first: ``results[s]`` (``R_*``) from the
     frame's stored values times ``scale``; returns the largest code (``CODE_*``: at least
     ``CODE_NONFINITE`` if a scale's kernel failed). The arrays are views of the four typed
@@ -383,9 +417,10 @@ def steady_frame(frame, scale, raw, noise_slot, integers):  # pragma: no cover -
     ``AVDM.advance`` advances it. A scale whose kernel fails leaves its state untouched (its
     code says why); one that reports out-of-range intensities stops the frame there
     (``CODE_NOT_RUN`` after it), as the exception does in ``AVDM.advance``. Then the blend
-    (:func:`choose`) and the finest scale's fields into the summary (``U_*``). First, if
-    ``noise_slot`` >= 0, the noise meter's pixels of this frame into its ``prev[noise_slot]``
-    (:func:`temporal_noise`, not measuring; what it returns into the summary's ``U_NOISE``). A
+    (:func:`choose`) and the finest scale's fields into the summary (``U_*``). First, unless
+    ``meter`` is ``METER_TAKEN``, the noise meter's steps (:func:`meter_step`, with its
+    ``slow`` from ``meter``; what ``temporal_noise`` returned into the summary's ``U_NOISE``),
+    or, if the meter measures this frame, nothing but ``CODE_MEASURE``. A
     frame of ``integers`` (uint8, uint16) is pooled from the finer scales' block sums where it
     can (``I_POOL``; bit for bit the same)."""
     i64 = raw[: 8 * N_HEADER].view(np.int64)
@@ -401,14 +436,14 @@ def steady_frame(frame, scale, raw, noise_slot, integers):  # pragma: no cover -
     floats = f64[i64[H_FLOATS] : i64[H_FLOATS] + n_scales * N_FLOATS].reshape(n_scales, N_FLOATS)
     omegas = f64[i64[H_OMEGAS] : i64[H_OMEGAS] + n_scales * window].reshape(n_scales, window)
     results = f64[i64[H_RESULTS] : i64[H_RESULTS] + n_scales * N_RESULTS].reshape(n_scales, N_RESULTS)
-    if noise_slot >= 0:
+    if meter != METER_TAKEN:
         rows, cols = frame.shape
         prev = f32[i64[H_NOISE_PREV] : i64[H_NOISE_PREV] + 2 * rows * cols].reshape(2, rows, cols)
-        if integers:  # finite: only the copy (temporal_noise returns -1 for it)
-            keep_samples(frame, scale, prev, noise_slot, i64[H_NOISE_COL_STEP])
-            summary[U_NOISE] = -1.0
-        else:
-            summary[U_NOISE] = temporal_noise(frame, scale, prev, noise_slot, i64[H_NOISE_COL_STEP], f32[:0], False)
+        counters = i64[i64[H_NOISE_COUNTERS] : i64[H_NOISE_COUNTERS] + N_COUNTERS]
+        m = meter_step(frame, scale, prev, counters, i64[H_NOISE_COL_STEP], i64[H_NOISE_EVERY], meter == METER_SLOW, integers)
+        if m == CODE_MEASURE:
+            return CODE_MEASURE
+        summary[U_NOISE] = m
     for s in range(n_scales):
         results[s, R_CODE] = CODE_NOT_RUN
     worst = CODE_VALID
@@ -563,6 +598,7 @@ def drop_stale_cache() -> bool:
     for f in (
         noise_free_response,
         temporal_noise,
+        meter_step,
         keep_samples,
         _median,
         _select,
@@ -589,7 +625,7 @@ class SteadyScales:
 
     def __init__(
         self, models: list[AVDM], factors: tuple[int, ...], by_q: bool, levels: np.ndarray, min_period_deg: list[float],
-        shift_unit: float, noise_prev: np.ndarray, noise_col_step: int,
+        shift_unit: float, noise_prev: np.ndarray, noise_col_step: int, noise_counters: np.ndarray, noise_every: int,
     ) -> None:  # fmt: skip
         drop_stale_cache()
         self.models = models
@@ -635,6 +671,8 @@ class SteadyScales:
         header[H_SUMMARY] = f64.add(np.zeros(N_SUMMARY))
         header[H_NOISE_PREV] = f32.add(noise_prev)
         header[H_NOISE_COL_STEP] = noise_col_step
+        header[H_NOISE_COUNTERS] = i64.add(noise_counters)
+        header[H_NOISE_EVERY] = noise_every
         header[H_I64_N], header[H_F64_N], header[H_F32_N], header[H_U8_N] = i64.size, f64.size, f32.size, u8.size
         packs = (i64, f64, f32, u8)  # i64 first: the header at byte 0
         _, header[H_F64_AT], header[H_F32_AT], header[H_U8_AT], _ = buffer_layout(packs)
@@ -649,6 +687,7 @@ class SteadyScales:
             m._ring = f64.view(int(a[A_RING]), m._ring.shape)
             m._out = f64.view(int(a[A_OUT]), m._out.shape)
         self.noise_prev = f32.view(int(header[H_NOISE_PREV]), noise_prev.shape)  # the noise meter's, from now on
+        self.noise_counters = i64.view(int(header[H_NOISE_COUNTERS]), (N_COUNTERS,))  # ... and its counters
         self._ints = i64.view(int(header[H_INTS]), (n, N_INTS))
         self._floats = f64.view(int(header[H_FLOATS]), (n, N_FLOATS))
         self._omegas = f64.view(int(header[H_OMEGAS]), (n, window))
@@ -725,16 +764,20 @@ class SteadyScales:
             m._omegas[:] = omegas
         self.active = False
 
-    def run(self, frame: np.ndarray, scale: float, noise_slot: int = -1, integers: bool = False) -> list[float]:
+    def run(self, frame: np.ndarray, scale: float, meter: int = METER_TAKEN, integers: bool = False) -> list[float] | None:
         """Advance every scale by one steady frame: the summary (``U_*``: the blend, the
         finest scale's code and fields; each scale's row of ``R_*`` values is in ``results``).
         A scale that saw non-finite pixels restarts, as in ``AVDM.advance``.
-        With ``noise_slot`` >= 0 the same call takes the frame's pixels into the noise
-        meter's ``prev[noise_slot]`` (``temporal_noise`` not measuring; what it returned is
-        the summary's ``U_NOISE``, and ``noise_result``). ``integers``: the frame holds integers (uint8, uint16)."""
+        Unless ``meter`` is ``METER_TAKEN``, the same call takes the noise meter's steps for
+        the frame (``meter_step``; ``METER_SLOW``: its ``slow``), or, if the meter measures
+        this frame, does nothing and returns None (the caller measures, then calls again with
+        ``METER_TAKEN``). ``integers``: the frame holds integers (uint8, uint16)."""
         if not self.active:
             self._take()
-        if steady_frame(frame, scale, self._raw, noise_slot, integers) >= CODE_NONFINITE:
+        code = steady_frame(frame, scale, self._raw, meter, integers)
+        if code >= CODE_NONFINITE:
+            if code == CODE_MEASURE:
+                return None
             self._fail(self._results[:, R_CODE].tolist())
         return self._summary.tolist()
 
@@ -742,11 +785,6 @@ class SteadyScales:
     def results(self) -> np.ndarray:
         """Each scale's row of ``R_*`` values from the last ``run`` (a reused array)."""
         return self._results
-
-    @property
-    def noise_result(self) -> float:
-        """What the last ``run`` with a ``noise_slot`` had ``temporal_noise`` return (-1, or NaN)."""
-        return float(self._summary[U_NOISE])
 
     def _fail(self, codes: list[float]) -> None:
         self.release()
