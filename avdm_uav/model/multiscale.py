@@ -326,6 +326,7 @@ class MultiscaleAVDM:
                 m = temporal_noise(checked, scale, noise._prev, slot, noise.col_step, noise._scratch, True)
                 self._set_noise(noise.end(m, have, slow, True), True)
                 summary = steady.run(checked, scale, METER_TAKEN, not check_range)
+                assert summary is not None  # METER_TAKEN always advances the scales
             n_valid, omega, conf, code, contrast, period, response, _ = summary  # in the order of steady.U_*
             if n_valid:  # _blend from the summary: the same Estimate
                 est = quick_estimate(omega, True, None, contrast, period, response, t_s, index, conf)
