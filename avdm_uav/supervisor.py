@@ -36,6 +36,8 @@ Rules (``SupervisorConfig``):
   ``GroundRise``). Once the ground has risen ``calibration_rise_heights`` (1/3) reference
   heights, level flight is no longer safe: the controller is calibrated on the reference
   height now (omega_set = cruise / reference, ``OffboardPilot``) and follows from the next frame.
+  Blind meanwhile, once there is a reference, the blind climb below applies, with the
+  calibration's ground and the reference height for the calibration height.
 - **Vision not answering to height**: a climb at the controller's limit that has risen
   ``2 h`` (h = v / omega, the height the vision claimed when it began) should have cut omega to
   a third; if omega has not fallen by even ``unanswered_fall`` (15 %), the vision sees
@@ -164,6 +166,7 @@ class Supervisor:
         self.h_cal_m = math.nan  # the calibration height v / omega_set
         self._blind_from_m = math.nan  # the altitude where the current blind stretch began (NaN: not blind)
         self._blind_climbed = False
+        self._cal_blind_from_m = math.nan  # the same, blind while calibrating
         self.rising = RisingGround(config.ground_rise_tau_s, config.ground_roughness_tau_s)
         self.rise_reference_m = math.nan  # the reference height to calibrate on now (NaN: none); taken by the pilot
 
@@ -179,6 +182,7 @@ class Supervisor:
         self._blind_from_m = math.nan
         self.rising.reset()
         self.rise_reference_m = math.nan
+        self._cal_blind_from_m = math.nan
         m = self.config.max_altitude_above_start_m
         if m is not None and math.isfinite(altitude_m):
             self.ceiling_m = altitude_m + m
@@ -246,7 +250,7 @@ class Supervisor:
             self.guard = Guard.HOLDING
             out = hold if self._resume else self._blind(now_s, hold, altitude_m)
         elif command.phase is Phase.CALIBRATING and self.config.calibrate_on_rise:
-            self._calibrating(now_s, estimate.valid and sure, command, altitude_m, speed_m_s, steady)
+            out = self._calibrating(now_s, estimate.valid and sure, command, out, hold, altitude_m, speed_m_s, steady)
         if not setpoint_finite(out):
             self.stats.non_finite += 1
             out = hold if setpoint_finite(hold) else brake_setpoint(setpoint)
@@ -295,7 +299,8 @@ class Supervisor:
         self.hand_back_reason = reason
         self._event(now_s, f"hand back: {reason}")
 
-    def _blind(self, now_s: float, hold: Setpoint, altitude_m: float) -> Setpoint:
+    def _blind(self, now_s: float, hold: Setpoint, altitude_m: float, ground: GroundRise | None = None,
+               h_cal_m: float | None = None, calibrating: bool = False) -> Setpoint:  # fmt: skip
         """Blind while following: the altitude held with the cruise on, kept
         ``blind_clearance_heights`` calibration heights above the ground as it may have risen
         since it was last seen (its last rate, up only, plus ``blind_rise_sigmas`` times its
@@ -303,23 +308,32 @@ class Supervisor:
         followed; at most ``blind_climb_max_m_s`` and ``blind_climb_max_heights`` calibration
         heights over where the blind stretch began. Never a descent: the ground falling away
         under a blind vehicle costs height above it, not the vehicle. Without a calibration
-        height (or a ground seen), the climb is the worst-case rise itself."""
+        height (or a ground seen), the climb is the worst-case rise itself. ``calibrating``: the
+        same while the controller calibrates, with the calibration's ``ground`` and reference
+        height as ``h_cal_m`` (``RisingGround``)."""
         c = self.config
-        if not math.isfinite(self._blind_from_m):
-            self._blind_from_m, self._blind_climbed = altitude_m, False
-        ground = self.ground
+        ground = self.ground if ground is None else ground
+        h_cal = self.h_cal_m if h_cal_m is None else h_cal_m
+        if calibrating:
+            if not math.isfinite(self._cal_blind_from_m):
+                self._cal_blind_from_m, self._blind_climbed = altitude_m, False
+            blind_from_m = self._cal_blind_from_m
+        else:
+            if not math.isfinite(self._blind_from_m):
+                self._blind_from_m, self._blind_climbed = altitude_m, False
+            blind_from_m = self._blind_from_m
         g, rms = ground.rate_m_s, ground.roughness_m_s
         if not (c.blind_climb and isinstance(hold, VelocityNedSetpoint) and math.isfinite(g) and math.isfinite(rms)):
             return hold
         rise = max(0.0, g) + c.blind_rise_sigmas * rms  # the fastest the ground may be rising
         climb = rise
-        floor_m = ground.level_m + rise * (now_s - ground.t_s) + c.blind_clearance_heights * self.h_cal_m
+        floor_m = ground.level_m + rise * (now_s - ground.t_s) + c.blind_clearance_heights * h_cal
         if math.isfinite(floor_m) and math.isfinite(altitude_m):
             climb = rise + (floor_m - altitude_m) / CEILING_TIME_S
         climb = min(climb, c.blind_climb_max_m_s, self.controller.max_climb_m_s)
-        climbed_m = altitude_m - self._blind_from_m
-        if math.isfinite(self.h_cal_m) and math.isfinite(climbed_m):
-            climb = min(climb, max(0.0, (c.blind_climb_max_heights * self.h_cal_m - climbed_m) / CEILING_TIME_S))
+        climbed_m = altitude_m - blind_from_m
+        if math.isfinite(h_cal) and math.isfinite(climbed_m):
+            climb = min(climb, max(0.0, (c.blind_climb_max_heights * h_cal - climbed_m) / CEILING_TIME_S))
         if not climb > 0.0:
             return hold
         if not self._blind_climbed:
@@ -329,20 +343,31 @@ class Supervisor:
             self.stats.blind_climb_max_m = max(self.stats.blind_climb_max_m, climbed_m)
         return _with_down(hold, -climb)
 
-    def _calibrating(self, now_s: float, usable: bool, command: Command, altitude_m: float, speed_m_s: float,
-                     steady: bool) -> None:  # fmt: skip
+    def _calibrating(self, now_s: float, usable: bool, command: Command, out: Setpoint, hold: Setpoint,
+                     altitude_m: float, speed_m_s: float, steady: bool) -> Setpoint:  # fmt: skip
         """Calibrating (level flight): watch the ground under it (``RisingGround``); once it has
         risen ``calibration_rise_heights`` reference heights, ``rise_reference_m`` is the
-        reference height to calibrate on now (``OffboardPilot``), and it is said and counted."""
+        reference height to calibrate on now (``OffboardPilot``), and it is said and counted.
+        Blind meanwhile (the ground under the level flight unseen), the blind climb of
+        following (``_blind``) with the calibration's ground and its reference height; else ``out``."""
         if not steady:  # accelerating, turning or a take-off: what it reads is no reference
-            return
-        h = vision_height_m(speed_m_s, command.omega_deg_s) if usable else math.nan
+            self._cal_blind_from_m = math.nan
+            return out
         rising = self.rising
+        h = vision_height_m(speed_m_s, command.omega_deg_s) if usable else math.nan
         if rising.update(now_s, altitude_m, h, self.config.calibration_rise_heights):
             self.stats.calibrations_on_rise += 1
             self.rise_reference_m = rising.reference_m
             self._event(now_s, f"calibrating: the ground rose {rising.risen_m:.2f} m under the level flight "
                                f"(reference height {rising.reference_m:.2f} m): calibrate on it now")  # fmt: skip
+        if usable:
+            self._cal_blind_from_m = math.nan
+            return out
+        ref = rising.reference_now_m
+        if not (self.config.blind_climb and math.isfinite(ref)):
+            return out
+        self.guard = Guard.HOLDING
+        return self._blind(now_s, hold, altitude_m, rising.ground, ref, calibrating=True)
 
     def _unanswered(self, now_s: float, command: Command, estimate: Estimate, altitude_m: float, speed_m_s: float) -> bool:
         c, k = self.config, self.controller
@@ -419,6 +444,14 @@ class RisingGround:
         self.risen_m = math.nan  # how far the ground had risen
         self.span_s = (math.nan, math.nan)  # the reference's estimates, first and last (the loop's clock), once risen
 
+    @property
+    def reference_now_m(self) -> float:
+        """The reference height so far: the median of the heights once they span ``REFERENCE_S`` (else NaN)."""
+        if not self._last_s - self._first_s >= self.REFERENCE_S:
+            return math.nan
+        n = len(self._heights)
+        return 0.5 * (self._heights[(n - 1) // 2] + self._heights[n // 2])
+
     def update(self, now_s: float, altitude_m: float, height_m: float, rise_heights: float) -> bool:
         if self.risen or not math.isfinite(altitude_m):
             return False
@@ -429,10 +462,9 @@ class RisingGround:
                 bisect.insort(self._heights, height_m)
                 self._first_s = now_s if not math.isfinite(self._first_s) else self._first_s
                 self._last_s = now_s
-        if not (self._last_s - self._first_s >= self.REFERENCE_S and math.isfinite(g.level_m)):
+        ref = self.reference_now_m
+        if not (math.isfinite(ref) and math.isfinite(g.level_m)):
             return False
-        n = len(self._heights)
-        ref = 0.5 * (self._heights[(n - 1) // 2] + self._heights[n // 2])
         rise = max(0.0, g.rate_m_s) if math.isfinite(g.rate_m_s) else 0.0
         clearance = altitude_m - (g.level_m + rise * (now_s - g.t_s))
         if clearance >= (1.0 - rise_heights) * ref:

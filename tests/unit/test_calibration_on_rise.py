@@ -130,3 +130,46 @@ def test_that_the_keys_are_checked() -> None:
                 {"calibration_rise_heights": math.nan}):  # fmt: skip
         with pytest.raises(ConfigError):
             SupervisorConfig(**bad)
+
+
+def _blind_calibration(config: SupervisorConfig, seen_until_s: float = 1.6, rate_m_s: float = 0.2,
+                       total_s: float = 4.0) -> tuple[Supervisor, list[float], np.ndarray]:  # fmt: skip
+    """Calibrating over flat ground for 1 s, then ground rising at ``rate_m_s``, seen until
+    ``seen_until_s`` (less than a third of the height risen), blind after; the vehicle climbs as
+    told. Returns the supervisor, the climbs while blind and the true heights."""
+    rng = np.random.default_rng(4)
+    s = Supervisor(config, ControllerConfig())
+    s.start(0.0, H0)
+    alt, climbs, agl = H0, [], []
+    for k in range(int(total_s / DT)):
+        t = k * DT
+        z = rate_m_s * max(0.0, t - 1.0)
+        h = alt - z
+        if t < seen_until_s:
+            omega = math.degrees(V / (h * (1.0 + 0.05 * rng.standard_normal())))
+            est = Estimate(omega, True, None, 0.8, 20.0, 1.0, t, k, confidence=0.9)
+        else:
+            omega, est = math.nan, Estimate.invalid(Invalid.NO_TEXTURE, k, t)
+        sp = s.on_frame(t, est, _calibrating(omega), LEVEL, alt, V, LEVEL)
+        assert isinstance(sp, VelocityNedSetpoint)
+        if t >= seen_until_s:
+            climbs.append(-sp.down_m_s)
+        agl.append(h)
+        alt -= sp.down_m_s * DT
+    return s, climbs, np.asarray(agl)
+
+
+def test_that_blind_while_calibrating_it_keeps_clear_of_ground_that_was_rising() -> None:
+    """Bare ground while the controller still calibrates: the blind climb of following, with the
+    calibration's ground line and its reference height (docs/SAFETY.md)."""
+    s, climbs, agl = _blind_calibration(SupervisorConfig())
+    assert math.isnan(s.rise_reference_m)  # never a third of the height risen while seen: no calibration on it
+    assert min(climbs) >= 0.0 and max(climbs) <= SupervisorConfig().blind_climb_max_m_s  # never a descent
+    assert max(climbs) > 0.15 and s.stats.blind_climbs == 1
+    # it spends its margin down to half the reference height, then keeps there as the ground rises
+    assert agl.min() > 0.5 * H0 - 0.05 and agl[-1] > 0.5 * H0 - 0.05
+    # without the blind climb (or before a reference) the level flight goes on down the slope
+    _, off, agl_off = _blind_calibration(SupervisorConfig(blind_climb=False))
+    assert max(off) == 0.0 and agl_off[-1] < 0.25
+    _, early, _ = _blind_calibration(SupervisorConfig(), seen_until_s=0.3)  # blind before the estimates span 0.5 s
+    assert max(early) == 0.0
