@@ -423,9 +423,13 @@ class RisingGround:
 
     The reference height is the median of the vision's heights, once they span ``REFERENCE_S``
     (the median: a texture boundary's or a noisy patch's estimates move it little); the ground
-    is ``GroundRise``'s fitted line (altitude minus height), extrapolated at its rise (up only)
-    while unseen. ``update`` is True on the frame the height above that ground first falls
-    below ``1 - rise_heights`` reference heights (then ``reference_m`` and ``risen_m`` say by how much)."""
+    is ``GroundRise``'s fitted line (altitude minus height). ``update`` is True on the usable
+    estimate at which the height above that ground first falls below ``1 - rise_heights``
+    reference heights (then ``reference_m`` and ``risen_m`` say by how much). Unseen ground
+    raises no alarm: extrapolated over a blind stretch, a rise fitted to the end of the
+    acceleration to the cruise (the estimate catching up reads as the ground rising) did, over
+    flat ground (snow_mountain seed 68); blind, the supervisor's blind climb keeps the vehicle
+    clear instead."""
 
     REFERENCE_S = 0.5  # the usable estimates must span this long (calibration.window_s's default) before a reference
     MAX_HEIGHTS = 20_000  # the reference is the median of the first this many (100 s at 200 Hz; calibration.max_s is 5 s)
@@ -455,18 +459,18 @@ class RisingGround:
     def update(self, now_s: float, altitude_m: float, height_m: float, rise_heights: float) -> bool:
         if self.risen or not math.isfinite(altitude_m):
             return False
+        if not (math.isfinite(height_m) and height_m > 0):  # unseen: no alarm (the blind climb's, not this)
+            return False
         g = self.ground
-        if math.isfinite(height_m) and height_m > 0:
-            g.update(now_s, altitude_m, height_m)
-            if len(self._heights) < self.MAX_HEIGHTS:
-                bisect.insort(self._heights, height_m)
-                self._first_s = now_s if not math.isfinite(self._first_s) else self._first_s
-                self._last_s = now_s
+        g.update(now_s, altitude_m, height_m)
+        if len(self._heights) < self.MAX_HEIGHTS:
+            bisect.insort(self._heights, height_m)
+            self._first_s = now_s if not math.isfinite(self._first_s) else self._first_s
+            self._last_s = now_s
         ref = self.reference_now_m
         if not (math.isfinite(ref) and math.isfinite(g.level_m)):
             return False
-        rise = max(0.0, g.rate_m_s) if math.isfinite(g.rate_m_s) else 0.0
-        clearance = altitude_m - (g.level_m + rise * (now_s - g.t_s))
+        clearance = altitude_m - g.level_m  # the fitted line at this estimate
         if clearance >= (1.0 - rise_heights) * ref:
             return False
         self.risen, self.reference_m, self.risen_m = True, ref, ref - clearance

@@ -173,3 +173,20 @@ def test_that_blind_while_calibrating_it_keeps_clear_of_ground_that_was_rising()
     assert max(off) == 0.0 and agl_off[-1] < 0.25
     _, early, _ = _blind_calibration(SupervisorConfig(), seen_until_s=0.3)  # blind before the estimates span 0.5 s
     assert max(early) == 0.0
+
+
+def test_that_unseen_ground_raises_no_alarm_however_the_line_was_rising() -> None:
+    """Seen for 1 s with the height read falling (the estimate catching up with the acceleration
+    to the cruise reads as ground rising at 0.15 m/s), then blind for 1.5 s over flat ground:
+    no calibration on a rise (the line extrapolated did raise one, snow_mountain seed 68)."""
+    s = Supervisor(SupervisorConfig(), ControllerConfig())
+    s.start(0.0, H0)
+    for k in range(int(2.5 / DT)):
+        t = k * DT
+        if t < 1.0:
+            omega = math.degrees(V / (1.2 * H0 - 0.15 * t))
+            est = Estimate(omega, True, None, 0.8, 20.0, 1.0, t, k, confidence=0.9)
+        else:
+            omega, est = math.nan, Estimate.invalid(Invalid.NO_TEXTURE, k, t)
+        s.on_frame(t, est, _calibrating(omega), LEVEL, H0, V, LEVEL)
+    assert math.isnan(s.rise_reference_m) and s.stats.calibrations_on_rise == 0
