@@ -327,26 +327,28 @@ CALIBRATED_ON_RISE = "the ground rose under the calibration: calibrated on the l
 _RISE_TEXT = re.compile(re.escape(CALIBRATED_ON_RISE) + r" (\S+) deg/s")
 
 
-def calibrated_on_rise_of(text: str) -> float | None:
-    """The omega_set of a ``CALIBRATED_ON_RISE`` event (exact); None for any other text."""
-    m = _RISE_TEXT.match(text)
+def _numbers_of(pattern: re.Pattern[str], text: str) -> tuple[float, ...] | None:
+    """The numbers ``pattern``'s groups hold at the start of ``text``; None if it does not match
+    or a group is no number."""
+    m = pattern.match(text)
     if m is None:
         return None
     try:
-        return float(m.group(1))
+        return tuple(float(g) for g in m.groups())
     except ValueError:
         return None
+
+
+def calibrated_on_rise_of(text: str) -> float | None:
+    """The omega_set of a ``CALIBRATED_ON_RISE`` event (exact); None for any other text."""
+    found = _numbers_of(_RISE_TEXT, text)
+    return None if found is None else found[0]
 
 
 def vertical_limits_of(text: str) -> tuple[float, float] | None:
     """The limits of a ``vertical_limits_text`` event; None for any other text."""
-    m = _LIMITS_TEXT.match(text)
-    if m is None:
-        return None
-    try:
-        return float(m.group(1)), float(m.group(2))
-    except ValueError:
-        return None
+    found = _numbers_of(_LIMITS_TEXT, text)
+    return None if found is None else (found[0], found[1])
 
 
 class PilotStep(NamedTuple):

@@ -148,7 +148,7 @@ class TextureConfidence:
         spatial = _mean32(d[1:] * d[:-1])
         temporal = -math.inf
         if self._prev is not None and self._prev.shape == d.shape:  # at the shift the texture moved by
-            s_max = min(c.max_shift_px, d.shape[0] // 3)
+            s_max = self._shift_margin(d.shape[0])
             temporal = best_shift_correlation(d, self._prev, s_max) if d.shape[1] >= 2 else _mean32(d * self._prev)
         self._prev = d
         tex = max(0.0, spatial, temporal)
@@ -183,6 +183,10 @@ class TextureConfidence:
                         clearance(math.sqrt(self._tex), c.min_texture, c.full_ratio))  # fmt: skip
         return Texture(self._tex, noise, snr, confident, motion_snr, level)
 
+    def _shift_margin(self, rows: int) -> int:
+        """The whole-row shifts both tests search: up to ``max_shift_px``, and a third of the rows."""
+        return min(self.config.max_shift_px, rows // 3)
+
     def _motion_energy(self, x: np.ndarray, t_s: float, rotation_deg_s: float) -> float:
         """How much better a translation along the motion axis explains the change from the
         frame ``motion_lag_s`` ago than the vehicle's rotation alone (mean squared, >= 0);
@@ -207,7 +211,7 @@ class TextureConfidence:
         rows = x.shape[0]
         rot = rotation_deg_s if math.isfinite(rotation_deg_s) else 0.0
         rot_px = rot * (t_s - t_old) / self.pixel_pitch_deg
-        s_max = min(c.max_shift_px, rows // 3)
+        s_max = self._shift_margin(rows)
         if abs(rot_px) > s_max:
             return math.nan  # rotating faster than the search reaches: no verdict (the last one holds)
         static = _shifted_residual(x, prev, rot_px, s_max)

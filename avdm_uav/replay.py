@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -31,6 +31,8 @@ from avdm_uav.flightlog import FlightLog, read_flight
 from avdm_uav.jsonsafe import finite_or_none
 from avdm_uav.model import AVDMConfig, Estimate
 from avdm_uav.telemetry import VehicleTelemetry
+
+T = TypeVar("T", float, tuple[float, float])  # what an event's text is parsed into
 
 FEED_AHEAD_S = 0.5  # the logged rates are fed this far ahead of each frame (the history keeps 2 s)
 
@@ -242,8 +244,8 @@ def replay(frames: ReplayFrames, model: AVDMConfig, detector: str, companion: Co
             steady_by_seq[c["seq"]] = c["steady"]
         if c.get("speed_ratio") is not None:
             speed_by_seq[c["seq"]] = c["speed_ratio"]
-    limits = _vertical_limits_events(frames.log)
-    rises = _calibrated_on_rise_events(frames.log)
+    limits = _events_of(frames.log, vertical_limits_of)  # the autopilot's vertical limits (companion.vertical_limits_text)
+    rises = _events_of(frames.log, calibrated_on_rise_of)  # calibrations on rising ground: omega_set
     offset_by_seq = (
         {e["seq"]: e["roi_row_offset"] for e in frames.log.estimates if e.get("roi_row_offset") is not None} if frames.log else {}
     )
@@ -311,16 +313,9 @@ def compare_with_log(result: ReplayResult) -> dict[str, Any]:
             "max_abs_diff_deg_s": max_diff, "validity_differs": validity_differs, "first_difference": first_diff}  # fmt: skip
 
 
-def _calibrated_on_rise_events(log: FlightLog | None) -> list[tuple[float, float]]:
-    """(t_s, omega_set) of the flight's calibrations on rising ground, in order."""
-    found = [(e["t_s"], calibrated_on_rise_of(e.get("text") or "")) for e in (log.events if log is not None else [])]
-    return sorted((t, w) for t, w in found if w is not None and isinstance(t, float) and math.isfinite(t))
-
-
-def _vertical_limits_events(log: FlightLog | None) -> list[tuple[float, tuple[float, float]]]:
-    """(time, (climb, descent)) of each time the flight's law took the autopilot's vertical limits
-    (``companion.vertical_limits_text``), in time order."""
-    found = [(e["t_s"], vertical_limits_of(e.get("text") or "")) for e in (log.events if log is not None else [])]
+def _events_of(log: FlightLog | None, parse: Callable[[str], T | None]) -> list[tuple[float, T]]:
+    """(time, value) of each of the flight's events whose text ``parse`` reads, in time order."""
+    found = [(e["t_s"], parse(e.get("text") or "")) for e in (log.events if log is not None else [])]
     return sorted((t, v) for t, v in found if v is not None and isinstance(t, float) and math.isfinite(t))
 
 
